@@ -1,0 +1,435 @@
+"""NI certificates: what was proved, with the data to re-check it without any solver.
+
+A :class:`NICertificate` with status ``ni`` carries the matrix ``Y`` of the NI lemma
+(Lemma 1 of the paper): ``Y = Y^T > 0``, ``A Y + Y A^T <= 0`` and ``B + A Y C^T = 0``, with
+``det A != 0`` and ``D = D^T``. A ``not_ni`` certificate carries a :class:`Witness` (a
+frequency where ``j(G(jw) - G(jw)^*)`` has a negative eigenvalue, or an offending pole) that
+is re-checked the same way. :meth:`NICertificate.verify` recomputes every condition from the
+plant and ``Y`` (or the witness) alone, with tolerances relative to the data's scale.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from nicert.errors import CertificateFormatError
+from nicert.plant import Plant
+
+__all__ = [
+    "Check",
+    "LemmaCheck",
+    "NICertificate",
+    "Status",
+    "Tolerances",
+    "VerificationReport",
+    "Witness",
+    "check_lemma",
+    "check_witness",
+]
+
+Array = NDArray[np.float64]
+FORMAT = "nicert-certificate"
+VERSION = 1
+
+
+class Status(str, enum.Enum):
+    """Verdict of a certificate."""
+
+    NI = "ni"
+    NOT_NI = "not_ni"
+    INCONCLUSIVE = "inconclusive"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Relative tolerances of the independent check.
+
+    Attributes
+    ----------
+    equality : float
+        Largest accepted ``||S(B + A Y C^T)|| / (||S B|| + ||S A S^-1|| ||S Y S|| ||C S^-1||)``
+        in the coordinates ``S = diag(Y)^{-1/2}`` that give ``Y`` a unit diagonal.
+    psd : float
+        ``A Y + Y A^T`` may have eigenvalues up to ``psd * ||An|| ||Yn||`` above zero (forced
+        faces make some exactly zero), in the same coordinates.
+    pd : float
+        ``Y`` needs ``lambda_min(Yn) > pd * ||Yn||``.
+    symmetry : float
+        ``||D - D^T|| <= symmetry * max(||D||, ||G(0)||, tiny)``.
+    witness : float
+        A frequency witness needs ``lambda_min(j(G - G^*)) < -witness * ||G(jw)||``.
+    """
+
+    equality: float = 1e-9
+    psd: float = 1e-9
+    pd: float = 1e-11
+    symmetry: float = 1e-12
+    witness: float = 1e-9
+
+
+@dataclass(frozen=True)
+class Witness:
+    """Why a plant is not NI, in a form anyone can re-check.
+
+    Attributes
+    ----------
+    kind : str
+        ``"frequency"`` (``j(G(jw) - G(jw)^*)`` has a negative eigenvalue at ``omega``),
+        ``"pole"`` (a pole in the open right half plane, at the origin, or a repeated or
+        non-semisimple pole on the imaginary axis), ``"residue"`` (the residue of a
+        ``jw``-axis pole is not Hermitian PSD), ``"feedthrough"`` (``D != D^T``) or
+        ``"dc_gain"`` (``G(0)`` not symmetric).
+    detail : str
+        A sentence for people.
+    omega : float or None
+        Frequency in rad/s (``frequency`` and ``residue`` witnesses).
+    eigenvalue : float or None
+        The negative eigenvalue (``frequency``, ``residue``) or the asymmetry.
+    pole_real, pole_imag : float or None
+        The offending pole (``pole`` witnesses).
+    """
+
+    kind: str
+    detail: str
+    omega: float | None = None
+    eigenvalue: float | None = None
+    pole_real: float | None = None
+    pole_imag: float | None = None
+
+    @property
+    def pole(self) -> complex | None:
+        """The offending pole as a complex number, if any."""
+        if self.pole_real is None:
+            return None
+        return complex(self.pole_real, self.pole_imag or 0.0)
+
+
+@dataclass(frozen=True)
+class Check:
+    """One recomputed condition: its value, the limit, and whether it holds."""
+
+    name: str
+    value: float
+    limit: float
+    passed: bool
+    meaning: str = ""
+
+
+@dataclass(frozen=True)
+class VerificationReport:
+    """Result of :meth:`NICertificate.verify`.
+
+    Attributes
+    ----------
+    passed : bool
+        Whether every check holds.
+    checks : tuple of Check
+        The recomputed conditions.
+    """
+
+    passed: bool
+    checks: tuple[Check, ...]
+
+    def __bool__(self) -> bool:
+        return self.passed
+
+    def failures(self) -> list[Check]:
+        """Checks that did not hold."""
+        return [c for c in self.checks if not c.passed]
+
+
+@dataclass(frozen=True)
+class LemmaCheck:
+    """Margins and residuals of a candidate ``Y`` (see :func:`check_lemma`)."""
+
+    report: VerificationReport
+    margins: dict[str, float]
+    residuals: dict[str, float]
+
+
+def _sym(M: Array) -> Array:
+    return np.asarray(0.5 * (M + M.T))
+
+
+def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaCheck:
+    """Recompute the NI-lemma conditions for ``plant`` and ``Y`` with plain numpy.
+
+    Conditions are evaluated after the congruence ``S = diag(Y)^{-1/2}``, which leaves the
+    signs of eigenvalues unchanged (Sylvester's law of inertia) and makes the tolerances
+    relative to the scale of each state, so models with entries from 1e-3 to 1e8 are judged
+    fairly.
+
+    Parameters
+    ----------
+    plant : Plant
+    Y : ndarray, shape (n, n)
+    tol : Tolerances, optional
+
+    Returns
+    -------
+    LemmaCheck
+        The report, the margins (``y_min_eig``: smallest eigenvalue of ``Yn``;
+        ``lyapunov_max_eig``: largest eigenvalue of ``Ln = S (A Y + Y A^T) S`` relative to
+        ``||An|| ||Yn||``; ``a_min_singular``: smallest singular value of ``An`` relative to
+        its norm) and residuals (``equality``, ``symmetry_Y``, ``symmetry_D``).
+
+    References
+    ----------
+    Lemma 1 (NI lemma) of the paper. Sufficiency holds without minimality: any such ``Y``
+    proves that ``G`` is NI.
+    """
+    tol = tol or Tolerances()
+    A, B, C, D = plant.A, plant.B, plant.C, plant.D
+    Y = np.asarray(Y, dtype=float)
+    checks: list[Check] = []
+    n = A.shape[0]
+    if Y.shape != (n, n) or not np.all(np.isfinite(Y)):
+        chk = Check("shape", float("nan"), 0.0, False, f"Y must be a finite {n}x{n} matrix")
+        return LemmaCheck(VerificationReport(False, (chk,)), {}, {})
+    asym = float(np.linalg.norm(Y - Y.T) / max(np.linalg.norm(Y), 1e-300))
+    checks.append(Check("Y symmetric", asym, 1e-12, asym <= 1e-12, "||Y - Y^T|| / ||Y||"))
+    Ys = _sym(Y)
+    d = np.diag(Ys)
+    if np.any(d <= 0):
+        chk = Check("Y > 0", float(np.min(d)), 0.0, False, "Y has a non-positive diagonal entry")
+        return LemmaCheck(VerificationReport(False, (*checks, chk)), {}, {})
+    s = 1.0 / np.sqrt(d)
+    Yn = _sym(s[:, None] * Ys * s[None, :])
+    An = s[:, None] * A / s[None, :]
+    Bn = s[:, None] * B
+    Cn = C / s[None, :]
+    nY = float(np.linalg.norm(Yn, 2))
+    nA = float(np.linalg.norm(An, 2))
+    # Y > 0
+    ymin = float(np.linalg.eigvalsh(Yn)[0]) / nY
+    checks.append(Check("Y > 0", ymin, tol.pd, ymin > tol.pd, "lambda_min(Yn) / ||Yn||"))
+    # A Y + Y A^T <= 0
+    Ln = _sym(An @ Yn + Yn @ An.T)
+    lmax = float(np.linalg.eigvalsh(Ln)[-1]) / max(nA * nY, 1e-300)
+    checks.append(Check("AY + YA^T <= 0", lmax, tol.psd, lmax <= tol.psd,
+                        "lambda_max(Ln) / (||An|| ||Yn||)"))
+    # B + A Y C^T = 0
+    R = Bn + An @ Yn @ Cn.T
+    denom = float(np.linalg.norm(Bn) + nA * nY * np.linalg.norm(Cn)) or 1e-300
+    eq = float(np.linalg.norm(R)) / denom
+    checks.append(Check("B + AYC^T = 0", eq, tol.equality, eq <= tol.equality,
+                        "||S(B + AYC^T)|| / (||SB|| + ||An|| ||Yn|| ||C S^-1||)"))
+    # det A != 0 (follows from Y > 0 and the equality only if G has no pole at 0)
+    sv = np.linalg.svd(An, compute_uv=False)
+    amin = float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0
+    checks.append(Check("det A != 0", amin, 1e-13, amin > 1e-13, "sigma_min(An) / ||An||"))
+    # D = D^T
+    dscale = max(float(np.linalg.norm(D)), float(np.linalg.norm(Cn @ Yn @ Cn.T)), 1e-300)
+    dasym = float(np.linalg.norm(D - D.T)) / dscale
+    checks.append(Check("D = D^T", dasym, tol.symmetry, dasym <= tol.symmetry,
+                        "||D - D^T|| / max(||D||, ||C Y C^T||)"))
+    report = VerificationReport(all(c.passed for c in checks), tuple(checks))
+    margins = {"y_min_eig": ymin, "lyapunov_max_eig": lmax, "a_min_singular": amin}
+    residuals = {"equality": eq, "symmetry_Y": asym, "symmetry_D": dasym}
+    return LemmaCheck(report, margins, residuals)
+
+
+def check_witness(plant: Plant, witness: Witness, tol: Tolerances | None = None
+                  ) -> VerificationReport:
+    """Re-check a not-NI witness against the plant with plain numpy.
+
+    Parameters
+    ----------
+    plant : Plant
+        The (minimal) realization the witness refers to.
+    witness : Witness
+    tol : Tolerances, optional
+
+    Returns
+    -------
+    VerificationReport
+    """
+    tol = tol or Tolerances()
+    kind = witness.kind
+    if kind == "frequency":
+        if witness.omega is None or not np.isfinite(witness.omega) or witness.omega <= 0:
+            chk = Check("frequency witness", float("nan"), 0.0, False, "omega must be > 0")
+            return VerificationReport(False, (chk,))
+        G = plant.freqresp([witness.omega])[0]
+        Phi = 1j * (G - G.conj().T)
+        Phi = 0.5 * (Phi + Phi.conj().T)
+        lam = float(np.linalg.eigvalsh(Phi)[0])
+        scale = max(float(np.linalg.norm(G, 2)), 1e-300)
+        rel = lam / scale
+        chk = Check("j(G - G*) has a negative eigenvalue", rel, -tol.witness,
+                    rel < -tol.witness, "lambda_min(j(G(jw) - G(jw)^*)) / ||G(jw)||")
+        return VerificationReport(chk.passed, (chk,))
+    if kind == "pole":
+        p = witness.pole
+        if p is None:
+            return VerificationReport(False, (Check("pole witness", float("nan"), 0.0, False),))
+        ev = plant.poles()
+        scale = max(float(np.max(np.abs(ev))), 1e-300)
+        dist = float(np.min(np.abs(ev - p))) / scale
+        present = Check("pole is an eigenvalue of A", dist, 1e-6, dist <= 1e-6,
+                        "min |eig(A) - p| / max |eig(A)|")
+        # the pole must be unacceptable: Re > 0, at the origin, or repeated on the axis
+        bad_rhp = p.real > 1e-9 * scale
+        at_origin = abs(p) <= 1e-9 * scale
+        on_axis = abs(p.real) <= 1e-9 * scale and not at_origin
+        repeated = on_axis and int(np.count_nonzero(np.abs(ev - p) <= 1e-6 * scale)) >= 2
+        bad = bad_rhp or at_origin or repeated
+        why = Check("pole is not allowed by Definition 1", float(p.real / scale), 0.0, bad,
+                    "Re p > 0, p = 0, or a repeated j-axis pole")
+        return VerificationReport(present.passed and why.passed, (present, why))
+    if kind == "feedthrough":
+        D = plant.D
+        val = float(np.linalg.norm(D - D.T)) / max(float(np.linalg.norm(D)), 1e-300)
+        chk = Check("D != D^T", val, tol.symmetry, val > tol.symmetry, "||D - D^T|| / ||D||")
+        return VerificationReport(chk.passed, (chk,))
+    if kind in ("residue", "dc_gain"):
+        # re-checked by the frequency-domain module, which owns residue computations
+        from nicert.frequency import recheck_witness
+
+        return recheck_witness(plant, witness, tol)
+    chk = Check("witness kind", float("nan"), 0.0, False, f"unknown witness kind {kind!r}")
+    return VerificationReport(False, (chk,))
+
+
+def _array_or_none(v: Any) -> Array | None:
+    return None if v is None else np.asarray(v, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class NICertificate:
+    """The answer of :func:`nicert.certify`.
+
+    Attributes
+    ----------
+    status : Status
+        ``ni``, ``not_ni`` or ``inconclusive``.
+    plant : Plant
+        The realization the certificate refers to (minimal; see ``reduced_from``).
+    Y : ndarray of shape (n, n), or None
+        The NI-lemma matrix (only for ``ni``).
+    witness : Witness or None
+        Why the plant is not NI (only for ``not_ni``).
+    margins : dict
+        Slack of each condition (see :func:`check_lemma`).
+    residuals : dict
+        Violation of each equality (see :func:`check_lemma`).
+    route : str
+        How ``Y`` or the witness was found (e.g. ``"structured"``, ``"riccati"``, ``"sdp"``,
+        ``"frequency"``).
+    message : str
+        A sentence for people (for ``inconclusive``: the reason).
+    tolerances : Tolerances
+        The tolerances ``verify()`` uses.
+    reduced_from : int or None
+        Order of the given realization when it was not minimal and was reduced.
+    attempts : tuple of str
+        Routes tried, in order, with their outcome.
+    """
+
+    status: Status
+    plant: Plant
+    Y: Array | None = None
+    witness: Witness | None = None
+    margins: dict[str, float] = field(default_factory=dict)
+    residuals: dict[str, float] = field(default_factory=dict)
+    route: str = ""
+    message: str = ""
+    tolerances: Tolerances = field(default_factory=Tolerances)
+    reduced_from: int | None = None
+    attempts: tuple[str, ...] = ()
+
+    @property
+    def is_ni(self) -> bool:
+        """Whether the certificate proves the NI property."""
+        return self.status is Status.NI
+
+    def verify(self) -> VerificationReport:
+        """Recompute every condition from the plant and ``Y`` (or the witness) alone.
+
+        Returns
+        -------
+        VerificationReport
+            For ``ni``: the NI-lemma conditions of :func:`check_lemma`. For ``not_ni``: the
+            witness re-check of :func:`check_witness`. For ``inconclusive``: a failed report
+            (nothing was proved).
+        """
+        if self.status is Status.NI:
+            if self.Y is None:
+                return VerificationReport(False, (Check("Y present", 0.0, 1.0, False),))
+            return check_lemma(self.plant, self.Y, self.tolerances).report
+        if self.status is Status.NOT_NI:
+            if self.witness is None:
+                return VerificationReport(False, (Check("witness present", 0.0, 1.0, False),))
+            return check_witness(self.plant, self.witness, self.tolerances)
+        return VerificationReport(False, (Check("conclusive", 0.0, 1.0, False, self.message),))
+
+    # ---------------------------------------------------------------- JSON
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dictionary (floats keep full precision)."""
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "status": self.status.value,
+            "plant": self.plant.to_dict(),
+            "Y": None if self.Y is None else np.asarray(self.Y).tolist(),
+            "witness": None if self.witness is None else asdict(self.witness),
+            "margins": dict(self.margins),
+            "residuals": dict(self.residuals),
+            "route": self.route,
+            "message": self.message,
+            "tolerances": asdict(self.tolerances),
+            "reduced_from": self.reduced_from,
+            "attempts": list(self.attempts),
+        }
+
+    def to_json(self, *, indent: int | None = None) -> str:
+        """Serialize to JSON; :meth:`from_json` restores an equal certificate."""
+        return json.dumps(self.to_dict(), indent=indent)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> NICertificate:
+        """Rebuild a certificate from :meth:`to_dict` output.
+
+        Raises
+        ------
+        CertificateFormatError
+            If the data is not a nicert certificate of a known version.
+        """
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            raise CertificateFormatError("not a nicert certificate (missing 'format' field)")
+        if data.get("version") != VERSION:
+            raise CertificateFormatError(f"unknown certificate version {data.get('version')!r}")
+        try:
+            status = Status(data["status"])
+            plant = Plant.from_dict(data["plant"])
+            w = data.get("witness")
+            witness = Witness(**w) if w else None
+            return cls(
+                status=status, plant=plant, Y=_array_or_none(data.get("Y")), witness=witness,
+                margins={k: float(v) for k, v in data.get("margins", {}).items()},
+                residuals={k: float(v) for k, v in data.get("residuals", {}).items()},
+                route=str(data.get("route", "")), message=str(data.get("message", "")),
+                tolerances=Tolerances(**data.get("tolerances", {})),
+                reduced_from=data.get("reduced_from"),
+                attempts=tuple(data.get("attempts", ())),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CertificateFormatError(f"malformed certificate: {exc}") from None
+
+    @classmethod
+    def from_json(cls, text: str) -> NICertificate:
+        """Parse :meth:`to_json` output."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise CertificateFormatError(f"certificate is not valid JSON: {exc}") from None
+        return cls.from_dict(data)

@@ -1,0 +1,53 @@
+"""Command-line interface: ``nicert <command> ...``. A thin layer over the public API.
+
+Each sub-command lives in its own module exposing ``register(subparsers)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+__all__ = ["main"]
+
+_COMMAND_MODULES = (
+    "nicert.cli.certify_cmd",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every sub-command registered."""
+    parser = argparse.ArgumentParser(
+        prog="nicert",
+        description="Checkable certificates for negative imaginary plants and HIGS loops.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in _COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``nicert`` script; returns the process exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args))
+    except BrokenPipeError:  # pragma: no cover - e.g. `nicert ... | head`
+        return 0
+    except Exception as exc:
+        from nicert.errors import NicertError
+
+        if isinstance(exc, NicertError | OSError):
+            print(f"nicert: error: {exc}", file=sys.stderr)
+            return 2
+        raise
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

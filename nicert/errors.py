@@ -1,0 +1,45 @@
+"""Exceptions raised by nicert.
+
+Every exception subclasses :class:`NicertError` *and* the matching builtin, so callers can
+catch either ``nicert.DimensionError`` or ``ValueError``.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "DimensionError",
+    "NicertError",
+    "NonFiniteError",
+    "NotMinimalError",
+    "NotSquareError",
+    "PlantFileError",
+    "CertificateFormatError",
+]
+
+
+class NicertError(Exception):
+    """Base class of every nicert exception."""
+
+
+class DimensionError(NicertError, ValueError):
+    """An array has the wrong number of dimensions or incompatible sizes."""
+
+
+class NotSquareError(DimensionError):
+    """The transfer matrix is not square (inputs differ from outputs)."""
+
+
+class NonFiniteError(NicertError, ValueError):
+    """An array holds NaN or infinite entries."""
+
+
+class NotMinimalError(NicertError, ValueError):
+    """The realization is not minimal and reduction was not requested."""
+
+
+class PlantFileError(NicertError, ValueError):
+    """A plant file is missing, unreadable, or lacks the keys A, B, C (and optional D)."""
+
+
+class CertificateFormatError(NicertError, ValueError):
+    """A serialized certificate is malformed or of an unknown version."""

@@ -1,0 +1,432 @@
+"""The :class:`Plant`: a validated, square, real LTI state-space model ``(A, B, C, D)``.
+
+``G(s) = C (sI - A)^{-1} B + D`` with ``A`` of shape ``(n, n)``, ``B`` ``(n, m)``,
+``C`` ``(m, n)`` and ``D`` ``(m, m)``. Construction validates shapes and finiteness and never
+changes the data; conversions from python-control objects, transfer functions and files live
+here as class methods.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
+
+from nicert.errors import DimensionError, NonFiniteError, NotSquareError, PlantFileError
+
+__all__ = ["Plant", "Scaling"]
+
+Array = NDArray[np.float64]
+
+
+def _as_matrix(name: str, value: ArrayLike, *, ndim_hint: str) -> Array:
+    """Convert ``value`` to a 2-D float64 array or raise a named error."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise DimensionError(f"argument {name!r}: cannot be read as a real matrix ({exc})") from None
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1:
+        arr = arr.reshape(1, -1) if ndim_hint == "row" else arr.reshape(-1, 1)
+    if arr.ndim != 2:
+        raise DimensionError(f"argument {name!r}: expected a 2-D matrix, got {arr.ndim} dimensions")
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.count_nonzero(~np.isfinite(arr)))
+        raise NonFiniteError(f"argument {name!r}: {bad} entries are NaN or infinite")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """A change of coordinates that maps a plant to a well-scaled one.
+
+    The scaled plant is ``At = T^{-1} A T / alpha``, ``Bt = T^{-1} B / (alpha beta)``,
+    ``Ct = C T / gamma``, ``Dt = D / (beta gamma)``, so ``Gt(s) = G(alpha s) / (beta gamma)``.
+    A NI-lemma matrix ``Yt`` of the scaled plant maps back to
+    ``Y = (beta / gamma) T Yt T^T`` (see :meth:`unscale_Y`); time scaling by ``alpha`` leaves
+    ``Y`` unchanged.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Diagonal of the state scaling ``T``.
+    alpha, beta, gamma : float
+        Frequency, input and output scale factors (all positive).
+    """
+
+    t: Array
+    alpha: float
+    beta: float
+    gamma: float
+
+    def unscale_Y(self, Yt: Array) -> Array:
+        """Map a lemma matrix of the scaled plant back to original coordinates."""
+        Y = (self.beta / self.gamma) * (self.t[:, None] * Yt * self.t[None, :])
+        return np.asarray(0.5 * (Y + Y.T))
+
+    def scale_Y(self, Y: Array) -> Array:
+        """Map a lemma matrix of the original plant to scaled coordinates."""
+        Yt = (self.gamma / self.beta) * (Y / self.t[:, None] / self.t[None, :])
+        return np.asarray(0.5 * (Yt + Yt.T))
+
+
+@dataclass(frozen=True, eq=False)
+class Plant:
+    """A square real LTI plant ``G(s) = C (sI - A)^{-1} B + D``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix.
+    B : array_like, shape (n, m)
+        Input matrix (a 1-D array is read as a column).
+    C : array_like, shape (m, n)
+        Output matrix (a 1-D array is read as a row).
+    D : array_like, shape (m, m), optional
+        Feedthrough; zero when omitted.
+    name : str, optional
+        A label carried into results.
+
+    Raises
+    ------
+    DimensionError
+        If the shapes do not fit together.
+    NotSquareError
+        If the number of outputs differs from the number of inputs.
+    NonFiniteError
+        If any entry is NaN or infinite.
+    """
+
+    A: Array
+    B: Array
+    C: Array
+    D: Array = field(default=None)  # type: ignore[assignment]
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        A = _as_matrix("A", self.A, ndim_hint="col")
+        B = _as_matrix("B", self.B, ndim_hint="col")
+        C = _as_matrix("C", self.C, ndim_hint="row")
+        n = A.shape[0]
+        if A.shape[0] != A.shape[1]:
+            raise DimensionError(f"argument 'A': must be square, got shape {A.shape}")
+        if n == 0:
+            raise DimensionError("argument 'A': the plant must have at least one state")
+        if B.shape[0] != n:
+            raise DimensionError(f"argument 'B': expected {n} rows to match A, got shape {B.shape}")
+        if C.shape[1] != n:
+            raise DimensionError(
+                f"argument 'C': expected {n} columns to match A, got shape {C.shape}"
+            )
+        m_in, m_out = B.shape[1], C.shape[0]
+        if m_in != m_out:
+            raise NotSquareError(
+                f"arguments 'B', 'C': the transfer matrix must be square, got {m_out} outputs "
+                f"and {m_in} inputs"
+            )
+        if self.D is None:
+            D = np.zeros((m_out, m_in))
+            D.setflags(write=False)
+        else:
+            D = _as_matrix("D", self.D, ndim_hint="row")
+            if D.shape != (m_out, m_in):
+                raise DimensionError(
+                    f"argument 'D': expected shape {(m_out, m_in)}, got {D.shape}"
+                )
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "B", B)
+        object.__setattr__(self, "C", C)
+        object.__setattr__(self, "D", D)
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def n_states(self) -> int:
+        """Number of states ``n``."""
+        return int(self.A.shape[0])
+
+    @property
+    def n_io(self) -> int:
+        """Number of inputs (= number of outputs) ``m``."""
+        return int(self.B.shape[1])
+
+    @property
+    def is_siso(self) -> bool:
+        """Whether the plant has one input and one output."""
+        return self.n_io == 1
+
+    # ------------------------------------------------------------- conversions
+    @classmethod
+    def from_tf(cls, num: Sequence[float] | ArrayLike, den: Sequence[float] | ArrayLike,
+                *, name: str = "") -> Plant:
+        """Build a SISO plant from transfer-function coefficients (highest power first).
+
+        Parameters
+        ----------
+        num, den : array_like, shape (k,)
+            Numerator and denominator coefficients; ``len(num) <= len(den)`` (proper).
+        name : str, optional
+            Label of the plant.
+
+        Returns
+        -------
+        Plant
+            The controllable canonical realization (balanced-free, exact coefficients).
+
+        Raises
+        ------
+        DimensionError
+            If the transfer function is improper, the denominator is zero, or the
+            coefficient arrays are not 1-D.
+        NonFiniteError
+            If a coefficient is NaN or infinite.
+        """
+        numa = np.atleast_1d(np.array(num, dtype=float))
+        dena = np.atleast_1d(np.array(den, dtype=float))
+        for label, arr in (("num", numa), ("den", dena)):
+            if arr.ndim != 1:
+                raise DimensionError(f"argument {label!r}: expected a 1-D coefficient array")
+            if not np.all(np.isfinite(arr)):
+                raise NonFiniteError(f"argument {label!r}: coefficients must be finite")
+        dena = np.trim_zeros(dena, "f")
+        numa = np.trim_zeros(numa, "f")
+        if dena.size == 0:
+            raise DimensionError("argument 'den': the denominator is zero")
+        if numa.size == 0:
+            numa = np.zeros(1)
+        if numa.size > dena.size:
+            raise DimensionError(
+                "arguments 'num', 'den': the transfer function is improper "
+                f"(numerator degree {numa.size - 1} > denominator degree {dena.size - 1})"
+            )
+        n = dena.size - 1
+        if n == 0:
+            raise DimensionError("argument 'den': the plant must have at least one pole")
+        lead = dena[0]
+        a = dena[1:] / lead
+        bnum = np.concatenate([np.zeros(dena.size - numa.size), numa]) / lead
+        d = bnum[0]
+        c = bnum[1:] - d * a
+        A = np.zeros((n, n))
+        A[0, :] = -a
+        A[1:, :-1] = np.eye(n - 1)
+        B = np.zeros((n, 1))
+        B[0, 0] = 1.0
+        C = c.reshape(1, n)
+        return cls(A, B, C, np.array([[d]]), name=name)
+
+    @classmethod
+    def from_control(cls, sys: Any, *, name: str = "") -> Plant:
+        """Build a plant from a python-control ``StateSpace`` or ``TransferFunction``.
+
+        Parameters
+        ----------
+        sys : control.StateSpace or control.TransferFunction
+            A continuous-time LTI system.
+        name : str, optional
+            Label of the plant.
+
+        Raises
+        ------
+        TypeError
+            If ``sys`` is not a python-control LTI object or is discrete-time.
+        """
+        import control
+
+        if isinstance(sys, control.TransferFunction):
+            if sys.ninputs == 1 and sys.noutputs == 1:
+                num = np.asarray(sys.num[0][0], dtype=float)
+                den = np.asarray(sys.den[0][0], dtype=float)
+                if sys.dt not in (0, None):
+                    raise TypeError("argument 'sys': only continuous-time systems are supported")
+                return cls.from_tf(num, den, name=name)
+            sys = control.tf2ss(sys)
+        if not isinstance(sys, control.StateSpace):
+            raise TypeError(
+                "argument 'sys': expected a python-control StateSpace or TransferFunction, "
+                f"got {type(sys).__name__}"
+            )
+        if sys.dt not in (0, None):
+            raise TypeError("argument 'sys': only continuous-time systems are supported")
+        return cls(np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C), np.asarray(sys.D),
+                   name=name)
+
+    def to_control(self) -> Any:
+        """Return the plant as a python-control ``StateSpace``."""
+        import control
+
+        return control.ss(self.A, self.B, self.C, self.D)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, name: str = "") -> Plant:
+        """Build a plant from a mapping with keys ``A``, ``B``, ``C`` and optional ``D``.
+
+        Raises
+        ------
+        PlantFileError
+            If a required key is missing.
+        """
+        missing = [k for k in ("A", "B", "C") if k not in data]
+        if missing:
+            raise PlantFileError(f"plant data lacks the key(s) {', '.join(missing)}")
+        D = data.get("D")
+        if D is not None and np.size(D) == 0:
+            D = None
+        label = name or str(data.get("name", ""))
+        return cls(data["A"], data["B"], data["C"], D, name=label)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the plant as a JSON-ready dictionary of nested lists."""
+        return {"name": self.name, "A": self.A.tolist(), "B": self.B.tolist(),
+                "C": self.C.tolist(), "D": self.D.tolist()}
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> Plant:
+        """Load a plant from a ``.json``, ``.npz`` or MATLAB ``.mat`` file.
+
+        The file must hold the matrices under the keys ``A``, ``B``, ``C`` and optionally
+        ``D``.
+
+        Raises
+        ------
+        PlantFileError
+            If the file is missing, of an unknown type, unreadable, or lacks a key.
+        """
+        p = Path(path)
+        if not p.is_file():
+            raise PlantFileError(f"plant file {str(p)!r} does not exist")
+        suffix = p.suffix.lower()
+        try:
+            if suffix == ".json":
+                data: Mapping[str, Any] = json.loads(p.read_text())
+            elif suffix == ".npz":
+                with np.load(p, allow_pickle=False) as npz:
+                    data = {k: npz[k] for k in npz.files}
+                    if "name" in data:
+                        data = {**data, "name": str(data["name"])}
+            elif suffix == ".mat":
+                import scipy.io
+
+                raw = scipy.io.loadmat(p)
+                data = {k: v for k, v in raw.items() if not k.startswith("__")}
+                if "name" in data:
+                    data = {**data, "name": str(np.asarray(data["name"]).ravel()[0])}
+            else:
+                raise PlantFileError(
+                    f"plant file {str(p)!r}: unknown type {suffix!r} (use .json, .npz or .mat)"
+                )
+        except PlantFileError:
+            raise
+        except Exception as exc:  # unreadable file of a known type
+            raise PlantFileError(f"plant file {str(p)!r} cannot be read: {exc}") from None
+        if not isinstance(data, Mapping):
+            raise PlantFileError(f"plant file {str(p)!r}: expected an object with keys A, B, C")
+        return cls.from_dict(data, name=str(data.get("name", "")) or p.stem)
+
+    def save(self, path: str | Path) -> None:
+        """Write the plant to a ``.json``, ``.npz`` or ``.mat`` file (by suffix)."""
+        p = Path(path)
+        suffix = p.suffix.lower()
+        if suffix == ".json":
+            p.write_text(json.dumps(self.to_dict()))
+        elif suffix == ".npz":
+            np.savez(p, A=self.A, B=self.B, C=self.C, D=self.D, name=self.name)
+        elif suffix == ".mat":
+            import scipy.io
+
+            scipy.io.savemat(p, {"A": self.A, "B": self.B, "C": self.C, "D": self.D,
+                                 "name": self.name})
+        else:
+            raise PlantFileError(f"plant file {str(p)!r}: unknown type {suffix!r}")
+
+    # ------------------------------------------------------------- properties
+    def poles(self) -> NDArray[np.complex128]:
+        """Eigenvalues of ``A`` (the poles of a minimal realization)."""
+        return np.asarray(np.linalg.eigvals(self.A), dtype=complex)
+
+    def dc_gain(self) -> Array:
+        """``G(0) = D - C A^{-1} B``.
+
+        Raises
+        ------
+        ZeroDivisionError
+            If ``A`` is singular (a pole at the origin): ``G(0)`` is not defined.
+        """
+        try:
+            lu = sla.lu_factor(self.A, check_finite=False)
+        except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - lu never raises here
+            raise ZeroDivisionError("G(0) is undefined: A is singular") from None
+        if np.min(np.abs(np.diag(lu[0]))) <= 1e-14 * max(np.abs(self.A).max(), 1e-300):
+            raise ZeroDivisionError("G(0) is undefined: A is singular (a pole at the origin)")
+        return np.asarray(self.D - self.C @ sla.lu_solve(lu, self.B, check_finite=False))
+
+    def freqresp(self, omega: ArrayLike) -> NDArray[np.complex128]:
+        """Frequency response ``G(j omega)``.
+
+        Parameters
+        ----------
+        omega : array_like, shape (k,)
+            Angular frequencies in rad/s.
+
+        Returns
+        -------
+        ndarray, shape (k, m, m)
+            ``G(j omega_i)`` for each frequency. Uses a Hessenberg form of ``A`` so each
+            frequency costs ``O(n^2)``.
+        """
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        H, Q = sla.hessenberg(self.A, calc_q=True)
+        Bh = Q.T @ self.B
+        Ch = self.C @ Q
+        n = self.n_states
+        out = np.empty((w.size, self.n_io, self.n_io), dtype=complex)
+        eye = np.eye(n)
+        for i, wi in enumerate(w):
+            X = np.linalg.solve(1j * wi * eye - H, Bh)
+            out[i] = Ch @ X + self.D
+        return out
+
+    def scaling(self) -> Scaling:
+        """A diagonal balancing of the realization with frequency, input and output scales.
+
+        Returns
+        -------
+        Scaling
+            ``T`` from :func:`scipy.linalg.matrix_balance` of ``[[A, B], [C, 0]]`` (only the
+            state part is used, so the input/output coordinates are untouched), then
+            scalars that bring ``||A||``, ``||B||`` and ``||C||`` to one.
+        """
+        n, m = self.n_states, self.n_io
+        M = np.zeros((n + m, n + m))
+        M[:n, :n] = self.A
+        M[:n, n:] = self.B
+        M[n:, :n] = self.C
+        _, (s, _perm) = sla.matrix_balance(M, permute=False, separate=True)
+        t = np.asarray(s[:n], dtype=float)
+        At = self.A / t[:, None] * t[None, :]
+        alpha = float(np.linalg.norm(At, 2)) or 1.0
+        Bt = self.B / t[:, None] / alpha
+        Ct = self.C * t[None, :]
+        beta = float(np.linalg.norm(Bt, 2)) or 1.0
+        gamma = float(np.linalg.norm(Ct, 2)) or 1.0
+        return Scaling(t=t, alpha=alpha, beta=beta, gamma=gamma)
+
+    def scaled(self, sc: Scaling | None = None) -> tuple[Plant, Scaling]:
+        """Return the plant in the coordinates of ``sc`` (default :meth:`scaling`)."""
+        sc = sc or self.scaling()
+        t = sc.t
+        At = self.A / t[:, None] * t[None, :] / sc.alpha
+        Bt = self.B / t[:, None] / (sc.alpha * sc.beta)
+        Ct = self.C * t[None, :] / sc.gamma
+        return Plant(At, Bt, Ct, self.D / (sc.beta * sc.gamma), name=self.name), sc
+
+    def __repr__(self) -> str:
+        label = f" {self.name!r}" if self.name else ""
+        return f"Plant{label}(n={self.n_states}, m={self.n_io})"

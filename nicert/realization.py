@@ -1,0 +1,117 @@
+"""Minimality of a realization: orthogonal staircase (block Arnoldi) reduction.
+
+The NI lemma (Lemma 1 of the paper) needs a minimal realization. :func:`controllable_basis`
+computes an orthonormal basis of the controllable subspace with the orthogonal staircase
+algorithm, which is numerically stable and costs ``O(n^3)``; :func:`minimal_part` applies it
+twice (controllability, then observability of the result).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+
+from nicert.plant import Plant
+
+__all__ = ["MinimalityReport", "controllable_basis", "minimal_part"]
+
+Array = NDArray[np.float64]
+
+
+def controllable_basis(A: Array, B: Array, *, rtol: float = 1e-10) -> Array:
+    """Orthonormal basis of the controllable subspace of ``(A, B)``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, m)
+    rtol : float
+        A new Krylov direction counts when its norm exceeds ``rtol * max(||A||, ||B||)``
+        (after the data are balanced by the caller).
+
+    Returns
+    -------
+    ndarray, shape (n, r)
+        Columns spanning the controllable subspace (``r = n`` when controllable).
+    """
+    n = A.shape[0]
+    scale = max(float(np.linalg.norm(A, 2)), float(np.linalg.norm(B, 2)), 1e-300)
+    tol = rtol * scale
+    basis = np.zeros((n, 0))
+    block = B.copy()
+    for _ in range(n):
+        # orthogonalise twice against the basis (classical Gram-Schmidt, repeated)
+        for _rep in range(2):
+            if basis.shape[1]:
+                block = block - basis @ (basis.T @ block)
+        if block.size == 0:
+            break
+        U, s, _ = sla.svd(block, full_matrices=False, check_finite=False)
+        r = int(np.count_nonzero(s > tol))
+        if r == 0:
+            break
+        new = U[:, :r]
+        basis = np.hstack([basis, new])
+        if basis.shape[1] >= n:
+            break
+        block = A @ new
+    return basis
+
+
+@dataclass(frozen=True)
+class MinimalityReport:
+    """How far a realization is from minimal.
+
+    Attributes
+    ----------
+    n_states : int
+        States of the given realization.
+    n_controllable : int
+        Dimension of the controllable subspace.
+    n_minimal : int
+        Order of the minimal realization.
+    """
+
+    n_states: int
+    n_controllable: int
+    n_minimal: int
+
+    @property
+    def is_minimal(self) -> bool:
+        """Whether no state can be removed."""
+        return self.n_minimal == self.n_states
+
+
+def minimal_part(plant: Plant, *, rtol: float = 1e-10) -> tuple[Plant, MinimalityReport]:
+    """Return a minimal realization of ``plant`` and a report.
+
+    When the plant is already minimal the *same object* is returned, so callers keep their
+    coordinates (and their certificates stay in those coordinates).
+
+    Parameters
+    ----------
+    plant : Plant
+    rtol : float
+        Rank tolerance relative to the balanced data.
+    """
+    scaled, _ = plant.scaled()
+    A, B, C = scaled.A, scaled.B, scaled.C
+    n = plant.n_states
+    Vc = controllable_basis(A, B, rtol=rtol)
+    nc = Vc.shape[1]
+    Ac, Bc, Cc = Vc.T @ A @ Vc, Vc.T @ B, C @ Vc
+    Vo = controllable_basis(Ac.T, Cc.T, rtol=rtol)
+    no = Vo.shape[1]
+    report = MinimalityReport(n_states=n, n_controllable=nc, n_minimal=no)
+    if no == n:
+        return plant, report
+    # map back to the original scale: the scaled plant is G(alpha s)/(beta gamma)
+    sc = plant.scaling()
+    T = Vc @ Vo  # scaled-state basis of the minimal part
+    Am = (T.T @ A @ T) * sc.alpha
+    Bm = (T.T @ B) * (sc.alpha * sc.beta)
+    Cm = (C @ T) * sc.gamma
+    return Plant(Am, Bm, Cm, plant.D, name=plant.name), report
