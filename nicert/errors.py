@@ -14,6 +14,9 @@ __all__ = [
     "NotSquareError",
     "PlantFileError",
     "CertificateFormatError",
+    "FeedthroughError",
+    "NotSISOError",
+    "ParameterError",
 ]
 
 
@@ -43,3 +46,15 @@ class PlantFileError(NicertError, ValueError):
 
 class CertificateFormatError(NicertError, ValueError):
     """A serialized certificate is malformed or of an unknown version."""
+
+
+class ParameterError(NicertError, ValueError):
+    """A scalar option is outside its allowed range (e.g. ``k_h <= 0``, ``t_final <= 0``)."""
+
+
+class NotSISOError(DimensionError):
+    """A single-input single-output plant was required."""
+
+
+class FeedthroughError(NicertError, ValueError):
+    """The plant has a feedthrough ``D != 0`` where the HIGS loop needs ``D = 0``."""
