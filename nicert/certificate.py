@@ -62,7 +62,8 @@ class Tolerances:
         ``A Y + Y A^T`` may have eigenvalues up to ``psd * ||An|| ||Yn||`` above zero (forced
         faces make some exactly zero), in the same coordinates.
     pd : float
-        ``Y`` needs ``lambda_min(Yn) > pd * ||Yn||``.
+        ``Y`` needs ``lambda_min(Yn) > max(pd, 20 n eps) * ||Yn||`` (``eps`` the machine
+        epsilon: below that the sign of the smallest eigenvalue is not resolved).
     symmetry : float
         ``||D - D^T|| <= symmetry * max(||D||, ||G(0)||, tiny)``.
     witness : float
@@ -71,7 +72,7 @@ class Tolerances:
 
     equality: float = 1e-9
     psd: float = 1e-9
-    pd: float = 1e-11
+    pd: float = 1e-13
     symmetry: float = 1e-12
     witness: float = 1e-9
 
@@ -211,7 +212,8 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
     nA = float(np.linalg.norm(An, 2))
     # Y > 0
     ymin = float(np.linalg.eigvalsh(Yn)[0]) / nY
-    checks.append(Check("Y > 0", ymin, tol.pd, ymin > tol.pd, "lambda_min(Yn) / ||Yn||"))
+    pd_tol = max(tol.pd, 20 * n * float(np.finfo(float).eps))
+    checks.append(Check("Y > 0", ymin, pd_tol, ymin > pd_tol, "lambda_min(Yn) / ||Yn||"))
     # A Y + Y A^T <= 0
     Ln = _sym(An @ Yn + Yn @ An.T)
     lmax = float(np.linalg.eigvalsh(Ln)[-1]) / max(nA * nY, 1e-300)

@@ -1,0 +1,216 @@
+"""``certify``: decide whether a plant is negative imaginary and return a checkable answer.
+
+Order of work (each step's cost is ``O(n^3)``):
+
+1. validation: ``D = D^T``; minimality (reduce with a warning, or refuse);
+2. pole screen (Definition 1, condition 1): a pole in ``Re s > 0``, at the origin, or a
+   repeated imaginary-axis pole gives ``not_ni`` with the pole as witness;
+3. NI-lemma candidates, cheapest route first (:mod:`nicert.lemma.routes`); the first one that
+   passes the independent check :func:`nicert.check_lemma` gives ``ni``;
+4. otherwise the frequency-domain test of Definition 1 looks for a witness; a witness is
+   reported only if :func:`nicert.check_witness` confirms it;
+5. otherwise ``inconclusive`` with every route's reason — never a certificate.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any, Literal
+
+import numpy as np
+
+from nicert.certificate import (
+    NICertificate,
+    Status,
+    Tolerances,
+    Witness,
+    check_lemma,
+    check_witness,
+)
+from nicert.errors import NotMinimalError
+from nicert.lemma.routes import ROUTES, candidates
+from nicert.plant import Plant
+from nicert.realization import minimal_part
+
+__all__ = ["NotMinimalWarning", "certify", "pole_witness"]
+
+
+class NotMinimalWarning(UserWarning):
+    """The realization was not minimal and was reduced before certification."""
+
+
+def pole_witness(plant: Plant, *, axis_rtol: float = 1e-9) -> Witness | None:
+    """Check condition 1 of Definition 1 (and simplicity of imaginary-axis poles).
+
+    Parameters
+    ----------
+    plant : Plant
+        A minimal realization (its eigenvalues are the poles).
+    axis_rtol : float
+        A pole with ``|Re p| <= axis_rtol * max|p|`` counts as on the imaginary axis.
+
+    Returns
+    -------
+    Witness or None
+        A ``pole`` witness for a pole in ``Re s > 0``, at the origin, or a repeated pole on
+        the imaginary axis; ``None`` if every pole is allowed.
+
+    References
+    ----------
+    Definition 1, conditions 1 and 3 (simple imaginary-axis poles).
+    """
+    ev = plant.poles()
+    scale = max(float(np.max(np.abs(ev))), 1e-300)
+    tol = axis_rtol * scale
+    origin = np.abs(ev) <= tol
+    if np.any(origin):
+        p = ev[np.argmax(origin)]
+        return Witness("pole", "a pole at the origin (det A = 0)", pole_real=float(p.real),
+                       pole_imag=float(p.imag))
+    rhp = ev.real > tol
+    if np.any(rhp):
+        p = ev[np.argmax(np.where(rhp, ev.real, -np.inf))]
+        return Witness("pole", f"a pole in the right half plane at {p:.6g}",
+                       pole_real=float(p.real), pole_imag=float(p.imag))
+    axis = np.where(np.abs(ev.real) <= tol)[0]
+    for i in axis:
+        close = np.abs(ev[axis] - ev[i]) <= 1e-6 * scale
+        if np.count_nonzero(close) >= 2:
+            p = ev[i]
+            return Witness("pole", f"a repeated pole on the imaginary axis at {p:.6g}",
+                           pole_real=float(p.real), pole_imag=float(p.imag))
+    return None
+
+
+def _definition_witness(plant: Plant, tol: Tolerances) -> tuple[Witness | None, str]:
+    """Run the frequency-domain test; return a confirmed witness or a note."""
+    try:
+        from nicert.frequency import definition_test
+    except ImportError:  # pragma: no cover - module always present in releases
+        return None, "frequency test unavailable"
+    res = definition_test(plant, tol=tol)
+    if res.witness is not None and check_witness(plant, res.witness, tol).passed:
+        return res.witness, res.message
+    return None, res.message
+
+
+def certify(
+    plant: Plant | Any,
+    *,
+    tolerances: Tolerances | None = None,
+    routes: tuple[str, ...] = ROUTES,
+    reduce: bool = True,
+    definition: Literal["on_failure", "always", "never"] = "on_failure",
+) -> NICertificate:
+    """Certify that ``plant`` is negative imaginary, or show that it is not.
+
+    Parameters
+    ----------
+    plant : Plant or python-control LTI object
+        The plant (square, continuous time).
+    tolerances : Tolerances, optional
+        Tolerances of the independent check (default :class:`Tolerances`).
+    routes : tuple of str
+        NI-lemma routes to try, in order (see :data:`nicert.lemma.routes.ROUTES`).
+    reduce : bool
+        Reduce a non-minimal realization (with a :class:`NotMinimalWarning`); when False, a
+        non-minimal realization raises :class:`NotMinimalError`.
+    definition : {"on_failure", "always", "never"}
+        When to run the frequency-domain test of Definition 1: only to look for a witness
+        when no lemma candidate verifies (default), also as a cross-check of a verified
+        ``Y`` (a disagreement makes the result ``inconclusive``), or never.
+
+    Returns
+    -------
+    NICertificate
+        ``ni`` with a verified ``Y``; ``not_ni`` with a verified witness; or
+        ``inconclusive`` with the reason.
+
+    Raises
+    ------
+    TypeError
+        If ``plant`` is not a :class:`Plant` or a python-control system.
+    NotMinimalError
+        If the realization is not minimal and ``reduce`` is False.
+
+    References
+    ----------
+    Definition 1 and Lemma 1 (NI lemma) of the paper.
+    """
+    if not isinstance(plant, Plant):
+        try:
+            plant = Plant.from_control(plant)
+        except (TypeError, ImportError):
+            raise TypeError(
+                f"argument 'plant': expected a nicert.Plant, got {type(plant).__name__}"
+            ) from None
+    if definition not in ("on_failure", "always", "never"):
+        raise ValueError(
+            f"argument 'definition': expected 'on_failure', 'always' or 'never', got {definition!r}"
+        )
+    tol = tolerances or Tolerances()
+    attempts: list[str] = []
+
+    def result(status: Status, p: Plant, **kw: Any) -> NICertificate:
+        return NICertificate(status=status, plant=p, tolerances=tol, attempts=tuple(attempts),
+                             **kw)
+
+    D = plant.D
+    dscale = max(float(np.linalg.norm(D)), 1e-300)
+    if float(np.linalg.norm(D - D.T)) > tol.symmetry * dscale:
+        w = Witness("feedthrough", "D is not symmetric, so j(G - G^*) -> j(D - D^T) "
+                    "is indefinite at high frequency", eigenvalue=float(np.linalg.norm(D - D.T)))
+        return result(Status.NOT_NI, plant, witness=w, route="validation",
+                      message="D != D^T (NI lemma condition 1)")
+
+    work, report = minimal_part(plant)
+    reduced_from: int | None = None
+    if not report.is_minimal:
+        if not reduce:
+            raise NotMinimalError(
+                f"argument 'plant': the realization has {report.n_states} states but a minimal "
+                f"one has {report.n_minimal}; pass reduce=True to reduce it"
+            )
+        warnings.warn(
+            f"realization is not minimal: reduced from {report.n_states} to "
+            f"{report.n_minimal} states", NotMinimalWarning, stacklevel=2)
+        reduced_from = report.n_states
+
+    pw = pole_witness(work)
+    if pw is not None and check_witness(work, pw, tol).passed:
+        return result(Status.NOT_NI, work, witness=pw, route="poles", message=pw.detail,
+                      reduced_from=reduced_from)
+
+    for cand in candidates(work, routes=routes):
+        if cand.Y is None:
+            attempts.append(f"{cand.route}: {cand.reason}")
+            continue
+        chk = check_lemma(work, cand.Y, tol)
+        if not chk.report.passed:
+            failed = "; ".join(f"{c.name} ({c.value:.2e} vs {c.limit:.0e})"
+                               for c in chk.report.failures())
+            attempts.append(f"{cand.route}: candidate failed the check: {failed}")
+            continue
+        attempts.append(f"{cand.route}: verified")
+        if definition == "always":
+            wit, note = _definition_witness(work, tol)
+            if wit is not None:
+                attempts.append(f"definition: witness {wit.detail}")
+                return result(Status.INCONCLUSIVE, work, route=cand.route,
+                              message="a verified Y and a verified frequency witness "
+                              "disagree: numerical trouble, no verdict",
+                              reduced_from=reduced_from)
+            attempts.append(f"definition: {note}")
+        return result(Status.NI, work, Y=cand.Y, margins=chk.margins, residuals=chk.residuals,
+                      route=cand.route, message="NI-lemma matrix Y found and verified",
+                      reduced_from=reduced_from)
+
+    if definition != "never":
+        wit, note = _definition_witness(work, tol)
+        if wit is not None:
+            return result(Status.NOT_NI, work, witness=wit, route="frequency",
+                          message=wit.detail, reduced_from=reduced_from)
+        attempts.append(f"definition: {note}")
+    return result(Status.INCONCLUSIVE, work, route="",
+                  message="no NI-lemma candidate passed the independent check and no "
+                  "not-NI witness was confirmed", reduced_from=reduced_from)

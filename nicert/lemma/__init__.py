@@ -1,0 +1,1 @@
+"""How the NI-lemma matrix Y is found: structure, closed forms, Riccati and SDP routes."""

@@ -1,0 +1,121 @@
+"""The Riccati route: after face removal the NI lemma is a regular Riccati inequality.
+
+In the basis ``[V, U]`` of a :class:`~nicert.lemma.structure.Reduction`, ``Y`` has the known
+blocks ``S11 = V^T Phi``, ``Y21 = U^T Phi`` and the free block ``Z``. With
+``A11 = V^T A V``, ``A12 = V^T A U``, ``A21 = U^T A V``, ``A22 = U^T A U``::
+
+    L11 = M                          (known, <= 0)
+    L12 = A12 Z + E,   E = A11 Y12 + S11 A21^T + Y12 A22^T
+    L22 = A22 Z + Z A22^T + F,   F = A21 Y12 + Y21 A21^T
+
+With ``R = (-M)^+`` (the forced null space of ``M`` carries no constraint after the
+reduction) the Schur complement gives the Riccati inequality
+
+``f(Z) = Abar Z + Z Abar^T + Z G Z + Q <= 0``,
+``Abar = A22 + E^T R A12``, ``G = A12^T R A12``, ``Q = F + E^T R E``.
+
+``f`` is matrix-convex, its solution set lies between the two extremal solutions of
+``f(Z) = 0``, and the midpoint ``Zc = (Z- + Z+) / 2`` satisfies
+``f(Zc) = -(Z+ - Z-) G (Z+ - Z-) / 4 <= 0``: strictly inside when ``G > 0``. Both extremal
+solutions come from :func:`scipy.linalg.solve_continuous_are` (stabilising solutions of the
+equation for ``Abar`` and ``-Abar``). Cost: two ``O(n^3)`` Hamiltonian Schur forms.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+
+from nicert.lemma.structure import Reduction
+
+__all__ = ["RiccatiFailure", "riccati_Z"]
+
+Array = NDArray[np.float64]
+
+
+class RiccatiFailure(RuntimeError):
+    """The Riccati route could not produce a candidate (reason in the message)."""
+
+
+def riccati_terms(red: Reduction) -> tuple[Array, Array, Array, Array]:
+    """Return ``(Abar, Gfac, Q, Rsqrt)``: ``f(Z) = Abar Z + Z Abar^T + Z Gfac Gfac^T Z + Q``."""
+    V, U, A, Phi = red.V, red.U, red.A, red.Phi
+    S11 = V.T @ Phi
+    S11 = 0.5 * (S11 + S11.T)
+    Y21 = U.T @ Phi
+    Y12 = Y21.T
+    AV, AU = A @ V, A @ U
+    A11, A12 = V.T @ AV, V.T @ AU
+    A21, A22 = U.T @ AV, U.T @ AU
+    E = A11 @ Y12 + S11 @ A21.T + Y12 @ A22.T
+    F = A21 @ Y12
+    F = F + F.T
+    lam, Ev = np.linalg.eigh(red.M)
+    scale = max(float(np.max(np.abs(lam))), 1e-300)
+    neg = lam < -1e-9 * scale
+    Nn = Ev[:, neg]
+    inv_sqrt = 1.0 / np.sqrt(-lam[neg])
+    Rs = Nn * inv_sqrt[None, :]  # R = Rs Rs^T
+    RE = Rs.T @ E  # (r, p)
+    RA = Rs.T @ A12  # (r, p)
+    Abar = A22 + RE.T @ RA
+    Q = F + RE.T @ RE
+    Q = 0.5 * (Q + Q.T)
+    Gfac = RA.T  # G = Gfac Gfac^T
+    return Abar, Gfac, Q, Rs
+
+
+def riccati_Z(red: Reduction) -> Array:
+    """Central solution ``Zc`` of the Riccati inequality of a reduction.
+
+    Parameters
+    ----------
+    red : Reduction
+        Output of :func:`~nicert.lemma.structure.reduce_problem` for a Hurwitz ``A``.
+
+    Returns
+    -------
+    ndarray, shape (p, p)
+        The free block; ``red.Y(Zc)`` is the candidate ``Y`` (to be verified).
+
+    Raises
+    ------
+    RiccatiFailure
+        If an algebraic Riccati equation has no stabilising solution (e.g. Hamiltonian
+        eigenvalues on the imaginary axis) or the data are degenerate.
+    """
+    p = red.U.shape[1]
+    if p == 0:
+        return np.zeros((0, 0))
+    Abar, Gfac, Q, _ = riccati_terms(red)
+    gnorm = float(np.linalg.norm(Gfac, 2)) if Gfac.size else 0.0
+    anorm = max(float(np.linalg.norm(Abar, 2)), 1e-300)
+    qnorm = float(np.linalg.norm(Q, 2))
+    if gnorm**2 <= 1e-14 * anorm:
+        # no quadratic term: a Lyapunov inequality, solvable iff Abar is Hurwitz
+        ev = np.linalg.eigvals(Abar)
+        if np.max(ev.real) >= 0:
+            raise RiccatiFailure("the reduced Lyapunov inequality has a non-Hurwitz matrix")
+        P = np.eye(p) * max(qnorm, anorm * 1e-6)
+        Z = sla.solve_continuous_lyapunov(Abar, -(Q + P))
+        return np.asarray(0.5 * (Z + Z.T))
+    # scale the quadratic term to unit size: Z = c Zt
+    c = 1.0 / gnorm**2
+    # f(Z) = Abar Z + Z Abar^T + Z G Z + Q with Z = c Zt:
+    #   = c [Abar Zt + Zt Abar^T + Zt (c G) Zt + Q / c]
+    Gt = Gfac * np.sqrt(c)
+    Qt = Q / c
+    r = Gt.shape[1]
+    eye = np.eye(r)
+    try:
+        # Abar X + X Abar^T - X G X - Q = 0 with X = -Zt  (a = Abar^T, b = Gt, q = -Qt)
+        Xs = sla.solve_continuous_are(Abar.T, Gt, -Qt, eye)
+        Xp = sla.solve_continuous_are(-Abar.T, Gt, -Qt, eye)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise RiccatiFailure(f"no stabilising Riccati solution: {exc}") from None
+    if not (np.all(np.isfinite(Xs)) and np.all(np.isfinite(Xp))):
+        raise RiccatiFailure("Riccati solution is not finite")
+    Zt = 0.5 * (Xp - Xs)
+    Z = c * 0.5 * (Zt + Zt.T)
+    return np.asarray(Z)
