@@ -5,7 +5,7 @@ The public API is re-exported here; the modules behind it are private to the pac
 
 from __future__ import annotations
 
-from nicert import examples
+from nicert import examples, families
 from nicert.certificate import (
     NICertificate,
     Status,
@@ -20,6 +20,7 @@ from nicert.closedloop import StorageMatrix, admissible_kh, storage_matrix
 from nicert.errors import (
     CertificateFormatError,
     DimensionError,
+    FamilySpecError,
     NicertError,
     NonFiniteError,
     NotMinimalError,
@@ -31,6 +32,7 @@ from nicert.plant import Plant
 __all__ = [
     "CertificateFormatError",
     "DimensionError",
+    "FamilySpecError",
     "NICertificate",
     "NicertError",
     "NonFiniteError",
@@ -48,6 +50,7 @@ __all__ = [
     "check_lemma",
     "check_witness",
     "examples",
+    "families",
     "storage_matrix",
 ]
 

@@ -7,16 +7,17 @@ catch either ``nicert.DimensionError`` or ``ValueError``.
 from __future__ import annotations
 
 __all__ = [
+    "CertificateFormatError",
     "DimensionError",
+    "FamilySpecError",
+    "FeedthroughError",
     "NicertError",
     "NonFiniteError",
     "NotMinimalError",
-    "NotSquareError",
-    "PlantFileError",
-    "CertificateFormatError",
-    "FeedthroughError",
     "NotSISOError",
+    "NotSquareError",
     "ParameterError",
+    "PlantFileError",
 ]
 
 
@@ -58,3 +59,7 @@ class NotSISOError(DimensionError):
 
 class FeedthroughError(NicertError, ValueError):
     """The plant has a feedthrough ``D != 0`` where the HIGS loop needs ``D = 0``."""
+
+
+class FamilySpecError(NicertError, ValueError):
+    """A plant family, its options, or a batch specification is invalid."""
