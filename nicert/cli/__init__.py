@@ -14,6 +14,7 @@ __all__ = ["main"]
 
 _COMMAND_MODULES = (
     "nicert.cli.certify_cmd",
+    "nicert.cli.batch_cmd",
 )
 
 

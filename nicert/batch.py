@@ -1,0 +1,1138 @@
+"""Batch certification of plant families: serial, local processes, or Dask; resumable.
+
+:func:`certify_family` runs :func:`nicert.certify` on every member and returns a
+:class:`BatchResult`: one :class:`ResultRow` per member and a :class:`FamilySummary` that
+answers the family-level question of Theorem 2 — which single HIGS gain ``k_h`` is admissible
+for every member (the smallest ``sup k_h = 1 / lambda_max(G(0))`` over the certified
+members), which member limits it, and which members block a family certificate.
+
+Back ends
+---------
+``"serial"``
+    In this process. The per-member time limit uses ``SIGALRM`` (main thread only) and can
+    only interrupt Python code, not a long call inside a compiled solver.
+``"processes"`` (default)
+    ``jobs`` worker processes (default: all cores), each started with one BLAS / OpenMP
+    thread (``OMP_NUM_THREADS=1`` etc. in its environment). Each worker is supervised by a
+    thread of this process: a member that runs past ``time_limit`` gets a soft ``SIGALRM``
+    inside the worker, and if it still has not returned after a grace period the worker is
+    killed (``SIGKILL``) and replaced, the member becomes a ``timeout`` row, and the rest of
+    the chunk goes on in the new worker. A worker that dies (segfault, out of memory) costs
+    only the member it was running (``worker_crash`` row).
+``"dask"``
+    Chunks are tasks on a ``distributed`` cluster: an existing scheduler (``scheduler=
+    "tcp://host:port"``), an existing ``client``, or a ``LocalCluster`` started for the run.
+    With a ``time_limit`` each Dask worker thread runs its chunks in a supervised child
+    process exactly as above (so a hung member is killed, not leaked); with
+    ``time_limit=None`` the chunks run in the Dask worker threads directly.
+
+Work is sent in chunks (``chunk_size``; by default about four chunks per worker, at most 64
+members each) so that per-task overhead does not dominate small plants.
+
+Resuming
+--------
+With ``out="results.jsonl"`` every finished chunk's rows are appended to the file as JSON
+lines and flushed to disk (``flush`` + ``fsync``) before the next chunk is recorded. With
+``resume=True`` a re-run reads the rows already there, drops a torn last line (a run killed
+while writing; the file is truncated to its last complete line), and certifies only the
+members whose id has no row. Rows are whole lines written by this process only, so a run
+killed at any moment loses no recorded row and leaves no duplicate or corrupt one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import importlib
+import io
+import json
+import math
+import os
+import pickle
+import queue
+import select
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nicert.errors import FamilySpecError, NicertError
+from nicert.modelsets import Member, as_members
+
+__all__ = [
+    "BACKENDS",
+    "BatchResult",
+    "FamilySummary",
+    "Progress",
+    "ResultRow",
+    "ResultsFileError",
+    "certify_family",
+    "certify_member",
+    "read_results",
+    "summarize",
+    "write_csv",
+    "write_jsonl",
+]
+
+BACKENDS = ("serial", "processes", "dask")
+
+#: Environment of worker processes: one BLAS / OpenMP thread each.
+SINGLE_THREAD_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "VECLIB_MAXIMUM_THREADS": "1",
+    "NUMEXPR_NUM_THREADS": "1",
+    "RAYON_NUM_THREADS": "1",
+}
+
+DEFAULT_FUNC = "nicert:certify"
+
+
+class ResultsFileError(NicertError, ValueError):
+    """A results file exists without ``resume``, or holds a line that is not a result row."""
+
+
+# ------------------------------------------------------------------------- rows
+def _enc(x: Any) -> Any:
+    """JSON-safe copy: non-finite floats become the strings ``"inf"``, ``"-inf"``, ``"nan"``."""
+    if isinstance(x, float | np.floating):
+        v = float(x)
+        if math.isfinite(v):
+            return v
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    if isinstance(x, dict):
+        return {str(k): _enc(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_enc(v) for v in x]
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def _dec_float(x: Any) -> float | None:
+    if x is None:
+        return None
+    if isinstance(x, str):
+        return float(x)  # "inf", "-inf", "nan"
+    return float(x)
+
+
+@dataclass(frozen=True)
+class ResultRow:
+    """The outcome for one member.
+
+    Attributes
+    ----------
+    id : str
+        Member id.
+    status : str
+        ``"ni"``, ``"not_ni"`` or ``"inconclusive"`` (every error row is inconclusive).
+    reason : str
+        A sentence: the route and verification (``ni``), the witness (``not_ni``), the
+        certifier's message or the error (``inconclusive``).
+    error : str
+        ``""``, or ``"malformed"`` (no plant), ``"exception"`` (the certifier raised),
+        ``"timeout"`` (past the time limit), ``"worker_crash"`` (the worker process died),
+        ``"unverified"`` (the certificate failed its independent re-check).
+    route : str
+        How the certificate was found (see :class:`nicert.NICertificate`).
+    verified : bool or None
+        Result of :meth:`nicert.NICertificate.verify` (``None`` when not run).
+    witness : dict or None
+        The not-NI witness (fields of :class:`nicert.Witness`).
+    margins, residuals : dict of str to float
+        From the certificate.
+    g0 : list of list of float, or None
+        ``G(0)``, shape ``(m, m)`` (``None`` when there is a pole at the origin).
+    g0_max_eig : float or None
+        ``lambda_max`` of the symmetric part of ``G(0)``.
+    kh_sup : float or None
+        ``sup k_h = 1 / lambda_max(G(0))`` of Theorem 2 (``inf`` when ``lambda_max <= 0``);
+        only for certified members with ``D = 0``.
+    n_states, n_io : int or None
+        Size of the plant.
+    time_s : float
+        Wall time of certification and verification in the worker, in seconds.
+    params : dict of str to float
+        Parameters of a parametric member.
+    name : str
+        Name of the plant.
+    """
+
+    id: str
+    status: str
+    reason: str = ""
+    error: str = ""
+    route: str = ""
+    verified: bool | None = None
+    witness: dict[str, Any] | None = None
+    margins: dict[str, float] = field(default_factory=dict)
+    residuals: dict[str, float] = field(default_factory=dict)
+    g0: list[list[float]] | None = None
+    g0_max_eig: float | None = None
+    kh_sup: float | None = None
+    n_states: int | None = None
+    n_io: int | None = None
+    time_s: float = 0.0
+    params: dict[str, float] = field(default_factory=dict)
+    name: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dictionary (non-finite floats as strings)."""
+        return dict(_enc(asdict(self)))
+
+    def to_json(self) -> str:
+        """One line of JSON (no newline)."""
+        return json.dumps(self.to_dict(), allow_nan=False, separators=(",", ":"))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ResultRow:
+        """Rebuild a row from :meth:`to_dict` output.
+
+        Raises
+        ------
+        ResultsFileError
+            If ``id`` or ``status`` is missing or the status is unknown.
+        """
+        if not isinstance(data, Mapping) or "id" not in data or "status" not in data:
+            raise ResultsFileError("a result row needs the keys 'id' and 'status'")
+        if data["status"] not in ("ni", "not_ni", "inconclusive"):
+            raise ResultsFileError(f"unknown status {data['status']!r}")
+        known = {f.name for f in fields(cls)}
+        kw = {k: v for k, v in data.items() if k in known}
+        for key in ("g0_max_eig", "kh_sup"):
+            if key in kw:
+                kw[key] = _dec_float(kw[key])
+        for key in ("margins", "residuals", "params"):
+            if key in kw and kw[key] is not None:
+                kw[key] = {k: _dec_float(v) for k, v in kw[key].items()}
+        if kw.get("witness"):
+            kw["witness"] = {k: (_dec_float(v) if k in ("omega", "eigenvalue", "pole_real",
+                                                          "pole_imag") else v)
+                             for k, v in kw["witness"].items()}
+        kw["id"] = str(kw["id"])
+        kw["time_s"] = float(kw.get("time_s", 0.0))
+        return cls(**kw)
+
+    @property
+    def certified(self) -> bool:
+        """Whether the member is certified NI (and the certificate re-checked)."""
+        return self.status == "ni" and not self.error
+
+
+# ----------------------------------------------------------------- one member
+class _MemberTimeout(BaseException):
+    """Raised by the ``SIGALRM`` handler (a BaseException: certifiers' ``except Exception``
+    blocks must not swallow it)."""
+
+
+def _on_alarm(signum: int, frame: Any) -> None:
+    raise _MemberTimeout
+
+
+def _resolve(func: str | Callable[..., Any]) -> Callable[..., Any]:
+    if callable(func):
+        return func
+    module, _, qual = func.partition(":")
+    obj: Any = importlib.import_module(module)
+    for part in qual.split("."):
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise FamilySpecError(f"certifier {func!r} is not callable")
+    return obj
+
+
+def _error_row(member: Member, error: str, reason: str, elapsed: float = 0.0) -> ResultRow:
+    plant = member.plant
+    return ResultRow(id=member.id, status="inconclusive", reason=reason, error=error,
+                     n_states=None if plant is None else plant.n_states,
+                     n_io=None if plant is None else plant.n_io, time_s=elapsed,
+                     params=dict(member.params), name="" if plant is None else plant.name)
+
+
+def _finite_dict(d: Mapping[str, Any]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for k, v in d.items():
+        try:
+            out[str(k)] = float(v)
+        except (TypeError, ValueError):
+            continue
+    return out
+
+
+def certify_member(member: Member, *, func: str | Callable[..., Any] = DEFAULT_FUNC,
+                   verify: bool = True, time_limit: float | None = None,
+                   keep_certificate: bool = False) -> tuple[ResultRow, str | None]:
+    """Certify one member and summarize the certificate as a row; never raises.
+
+    Parameters
+    ----------
+    member : Member
+    func : callable or str
+        The certifier, ``plant -> NICertificate`` (default :func:`nicert.certify`); a string
+        ``"module:qualname"`` is imported.
+    verify : bool
+        Re-check every ``ni`` / ``not_ni`` certificate with
+        :meth:`~nicert.NICertificate.verify`; one that fails becomes an ``unverified``
+        inconclusive row.
+    time_limit : float or None
+        Seconds; enforced with ``SIGALRM`` when called in the main thread (Python code only).
+    keep_certificate : bool
+        Also return the certificate as JSON.
+
+    Returns
+    -------
+    ResultRow
+    str or None
+        The certificate JSON (``keep_certificate=True`` and a certificate was made).
+    """
+    if member.plant is None:
+        return _error_row(member, "malformed", member.error or "no plant"), None
+    plant = member.plant
+    limit = 0.0 if time_limit is None else float(time_limit)
+    use_alarm = (limit > 0 and threading.current_thread() is threading.main_thread()
+                 and hasattr(signal, "setitimer"))
+    old_handler: Any = None
+    t0 = time.perf_counter()
+    try:
+        if use_alarm:
+            old_handler = signal.signal(signal.SIGALRM, _on_alarm)
+            signal.setitimer(signal.ITIMER_REAL, limit)
+        try:
+            cert = _resolve(func)(plant)
+            report = cert.verify() if verify and str(cert.status) in ("ni", "not_ni") else None
+        finally:
+            if use_alarm:
+                signal.setitimer(signal.ITIMER_REAL, 0.0)
+                signal.signal(signal.SIGALRM, old_handler)
+    except _MemberTimeout:
+        elapsed = time.perf_counter() - t0
+        return _error_row(member, "timeout", f"no answer within the time limit of "
+                                             f"{time_limit:g} s", elapsed), None
+    except Exception as exc:
+        elapsed = time.perf_counter() - t0
+        return _error_row(member, "exception", f"{type(exc).__name__}: {exc}", elapsed), None
+    elapsed = time.perf_counter() - t0
+    try:
+        row = _row_from_certificate(member, cert, report, elapsed)
+        text = cert.to_json() if keep_certificate else None
+    except Exception as exc:  # a certifier that returned something else
+        return _error_row(member, "exception",
+                          f"{type(exc).__name__} while reading the certificate: {exc}",
+                          elapsed), None
+    return row, text
+
+
+def _row_from_certificate(member: Member, cert: Any, report: Any, elapsed: float) -> ResultRow:
+    plant = member.plant
+    assert plant is not None
+    status = str(cert.status)
+    if status not in ("ni", "not_ni", "inconclusive"):
+        raise TypeError(f"unknown certificate status {status!r}")
+    error = ""
+    verified = None if report is None else bool(report.passed)
+    witness = None
+    if cert.witness is not None:
+        witness = asdict(cert.witness)
+    if status == "ni":
+        reason = f"Y found by route {cert.route!r}" + (", verified" if verified else "")
+    elif status == "not_ni":
+        w = cert.witness
+        reason = (f"{w.kind} witness: {w.detail}" if w is not None else cert.message)
+    else:
+        reason = cert.message
+    if verified is False:
+        fails = ", ".join(c.name for c in report.failures())
+        reason = f"{status} certificate failed its independent re-check ({fails})"
+        status = "inconclusive"
+        error = "unverified"
+    g0: list[list[float]] | None = None
+    g0_max: float | None = None
+    kh: float | None = None
+    try:
+        G0 = plant.dc_gain()
+        g0 = np.asarray(G0, dtype=float).tolist()
+        g0_max = float(np.max(np.linalg.eigvalsh(0.5 * (G0 + G0.T))))
+    except (ZeroDivisionError, np.linalg.LinAlgError):
+        pass
+    if status == "ni" and g0_max is not None:
+        if np.any(plant.D != 0):
+            reason += "; no k_h: Theorem 2 needs D = 0"
+        else:
+            kh = math.inf if g0_max <= 0 else 1.0 / g0_max
+    return ResultRow(id=member.id, status=status, reason=reason, error=error, route=cert.route,
+                     verified=verified, witness=witness, margins=_finite_dict(cert.margins),
+                     residuals=_finite_dict(cert.residuals), g0=g0, g0_max_eig=g0_max,
+                     kh_sup=kh, n_states=plant.n_states, n_io=plant.n_io, time_s=elapsed,
+                     params=dict(member.params), name=plant.name)
+
+
+# ------------------------------------------------------------------- summary
+@dataclass(frozen=True)
+class FamilySummary:
+    """The family-level answer.
+
+    Attributes
+    ----------
+    total : int
+        Members in the family.
+    counts : dict of str to int
+        Rows by status (``ni``, ``not_ni``, ``inconclusive``).
+    errors : dict of str to int
+        Rows by error kind (``timeout``, ``exception``, ...).
+    family_kh : float or None
+        The smallest ``sup k_h`` over the certified members: every ``0 < k_h < family_kh``
+        is admissible for each of them (Theorem 2). ``None`` when no member has one.
+    limiting_member : str or None
+        The member that attains ``family_kh``.
+    blocking : tuple of str
+        Members that prevent a family certificate: not certified NI, or NI without a
+        Theorem-2 gain (``D != 0`` or a pole at the origin).
+    certified_for_all : bool
+        Every member is certified and ``family_kh`` holds for all of them.
+    elapsed_s : float
+        Wall time of this run (without resumed rows).
+    new_rows : int
+        Rows computed by this run (the others were read from the results file).
+    """
+
+    total: int
+    counts: dict[str, int]
+    errors: dict[str, int]
+    family_kh: float | None
+    limiting_member: str | None
+    blocking: tuple[str, ...]
+    certified_for_all: bool
+    elapsed_s: float = 0.0
+    new_rows: int = 0
+
+    @property
+    def rate(self) -> float:
+        """Members certified per second by this run."""
+        return self.new_rows / self.elapsed_s if self.elapsed_s > 0 else 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dictionary."""
+        d = asdict(self)
+        d["blocking"] = list(self.blocking)
+        d["rate"] = self.rate
+        return dict(_enc(d))
+
+
+def summarize(rows: Sequence[ResultRow], *, elapsed_s: float = 0.0,
+              new_rows: int = 0) -> FamilySummary:
+    """The :class:`FamilySummary` of ``rows``.
+
+    Parameters
+    ----------
+    rows : sequence of ResultRow
+    elapsed_s : float
+        Wall time to report.
+    new_rows : int
+        Rows computed in the reported time.
+
+    References
+    ----------
+    Theorem 2: ``W > 0`` iff ``k_h G(0) < 1``; a gain below every member's ``sup k_h`` is
+    admissible for the whole family.
+    """
+    counts = {"ni": 0, "not_ni": 0, "inconclusive": 0}
+    errors: dict[str, int] = {}
+    best: float | None = None
+    limiting: str | None = None
+    blocking: list[str] = []
+    for r in rows:
+        counts[r.status] = counts.get(r.status, 0) + 1
+        if r.error:
+            errors[r.error] = errors.get(r.error, 0) + 1
+        if r.certified and r.kh_sup is not None:
+            if best is None or r.kh_sup < best:
+                best, limiting = r.kh_sup, r.id
+        else:
+            blocking.append(r.id)
+    ok = bool(rows) and not blocking
+    return FamilySummary(total=len(rows), counts=counts, errors=errors, family_kh=best,
+                         limiting_member=limiting, blocking=tuple(blocking),
+                         certified_for_all=ok, elapsed_s=elapsed_s, new_rows=new_rows)
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Rows (in member order) and the family summary of :func:`certify_family`.
+
+    Attributes
+    ----------
+    rows : tuple of ResultRow
+    summary : FamilySummary
+    out : Path or None
+        The JSON-lines file the rows were appended to.
+    resumed : int
+        Rows read back from ``out`` instead of computed.
+    """
+
+    rows: tuple[ResultRow, ...]
+    summary: FamilySummary
+    out: Path | None = None
+    resumed: int = 0
+
+    def row(self, member_id: str) -> ResultRow:
+        """The row of one member."""
+        for r in self.rows:
+            if r.id == member_id:
+                return r
+        raise KeyError(member_id)
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Reported to the ``progress`` callback after every chunk.
+
+    Attributes
+    ----------
+    done : int
+        Members finished in this run.
+    total : int
+        Members to certify in this run (without those resumed).
+    resumed : int
+        Members skipped because their rows were already in the results file.
+    elapsed_s : float
+        Seconds since the run started.
+    counts : dict of str to int
+        Rows of this run by status.
+    """
+
+    done: int
+    total: int
+    resumed: int
+    elapsed_s: float
+    counts: dict[str, int]
+
+    @property
+    def rate(self) -> float:
+        """Members per second so far."""
+        return self.done / self.elapsed_s if self.elapsed_s > 0 else 0.0
+
+    @property
+    def eta_s(self) -> float | None:
+        """Estimated seconds left (``None`` before the first chunk)."""
+        r = self.rate
+        return (self.total - self.done) / r if r > 0 else None
+
+
+# --------------------------------------------------------------- files
+def write_jsonl(rows: Iterable[ResultRow], path: str | Path) -> None:
+    """Write rows to a JSON-lines file (replacing it)."""
+    with Path(path).open("w") as fh:
+        for r in rows:
+            fh.write(r.to_json() + "\n")
+
+
+CSV_COLUMNS = ("id", "status", "error", "reason", "route", "verified", "g0", "g0_max_eig",
+               "kh_sup", "n_states", "n_io", "time_s", "witness_kind", "witness_omega",
+               "witness_eigenvalue", "margins", "residuals", "params", "name")
+
+
+def write_csv(rows: Iterable[ResultRow], path: str | Path) -> None:
+    """Write rows to a CSV file with the columns :data:`CSV_COLUMNS`.
+
+    ``g0`` is a number for SISO members and a JSON matrix otherwise; ``margins``,
+    ``residuals`` and ``params`` are JSON objects; ``inf`` is written as ``inf``.
+    """
+    with Path(path).open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_COLUMNS)
+        for r in rows:
+            d = r.to_dict()
+            wit = r.witness or {}
+            g0 = r.g0
+            g0_cell = "" if g0 is None else (repr(float(g0[0][0])) if len(g0) == 1
+                                            else json.dumps(_enc(g0)))
+            w.writerow([r.id, r.status, r.error, r.reason, r.route,
+                        "" if r.verified is None else str(r.verified).lower(), g0_cell,
+                        "" if r.g0_max_eig is None else repr(r.g0_max_eig),
+                        "" if r.kh_sup is None else repr(r.kh_sup),
+                        "" if r.n_states is None else r.n_states,
+                        "" if r.n_io is None else r.n_io, f"{r.time_s:.6g}",
+                        wit.get("kind", ""),
+                        "" if wit.get("omega") is None else repr(wit["omega"]),
+                        "" if wit.get("eigenvalue") is None else repr(wit["eigenvalue"]),
+                        json.dumps(d["margins"]), json.dumps(d["residuals"]),
+                        json.dumps(d["params"]), r.name])
+
+
+def read_results(path: str | Path, *, repair: bool = False) -> list[ResultRow]:
+    """Read a results JSON-lines file.
+
+    Parameters
+    ----------
+    path : str or Path
+    repair : bool
+        Truncate the file after its last complete row when the last line is torn (no
+        newline, or not valid JSON) — what a run killed while writing leaves behind.
+
+    Returns
+    -------
+    list of ResultRow
+        In file order. A torn last line is ignored.
+
+    Raises
+    ------
+    ResultsFileError
+        If a line other than the last is not a valid row, or an id occurs twice.
+    """
+    p = Path(path)
+    data = p.read_bytes()
+    rows: list[ResultRow] = []
+    seen: set[str] = set()
+    good_end = 0
+    pos = 0
+    lineno = 0
+    while pos < len(data):
+        nl = data.find(b"\n", pos)
+        lineno += 1
+        last = nl < 0 or data[nl + 1:].strip() == b""
+        line = data[pos:] if nl < 0 else data[pos:nl]
+        end = len(data) if nl < 0 else nl + 1
+        if not line.strip():
+            pos = end
+            good_end = end if nl >= 0 else good_end
+            continue
+        try:
+            if nl < 0:
+                raise ValueError("no newline: the write was cut off")
+            row = ResultRow.from_dict(json.loads(line.decode("utf-8")))
+        except (ValueError, UnicodeDecodeError, ResultsFileError) as exc:
+            if last:
+                break  # a torn last line
+            raise ResultsFileError(f"{p}: line {lineno} is not a result row ({exc})") from None
+        if row.id in seen:
+            raise ResultsFileError(f"{p}: member {row.id!r} has two rows (line {lineno})")
+        seen.add(row.id)
+        rows.append(row)
+        good_end = end
+        pos = end
+    if repair and good_end < len(data):
+        with p.open("r+b") as fh:
+            fh.truncate(good_end)
+            fh.flush()
+            os.fsync(fh.fileno())
+    return rows
+
+
+def _safe_name(member_id: str) -> str:
+    keep = "".join(c if c.isalnum() or c in "-_.=+" else "_" for c in member_id)
+    return keep.lstrip(".") or "member"
+
+
+class _Recorder:
+    """Appends finished chunks to the results file and writes certificates (main thread)."""
+
+    def __init__(self, out: Path | None, certificates: Path | None) -> None:
+        self.out = out
+        self.certificates = certificates
+        self.fh: io.BufferedWriter | None = None
+        if out is not None:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            self.fh = out.open("ab")
+        if certificates is not None:
+            certificates.mkdir(parents=True, exist_ok=True)
+
+    def record(self, results: Sequence[tuple[ResultRow, str | None]]) -> None:
+        if self.certificates is not None:
+            for row, text in results:
+                if text is None:
+                    continue
+                target = self.certificates / f"{_safe_name(row.id)}.json"
+                tmp = target.with_suffix(".json.tmp")
+                tmp.write_text(text)
+                os.replace(tmp, target)
+        if self.fh is not None:
+            payload = "".join(r.to_json() + "\n" for r, _ in results).encode("utf-8")
+            self.fh.write(payload)
+            self.fh.flush()
+            os.fsync(self.fh.fileno())
+
+    def close(self) -> None:
+        if self.fh is not None:
+            self.fh.close()
+            self.fh = None
+
+
+# ------------------------------------------------------- worker process protocol
+_HEADER = struct.Struct("!Q")
+
+
+def _send(fh: Any, obj: Any) -> None:
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    fh.write(_HEADER.pack(len(data)) + data)
+    fh.flush()
+
+
+def _recv_blocking(fh: Any) -> Any:
+    head = fh.read(_HEADER.size)
+    if len(head) < _HEADER.size:
+        raise EOFError
+    (size,) = _HEADER.unpack(head)
+    data = fh.read(size)
+    if len(data) < size:
+        raise EOFError
+    return pickle.loads(data)
+
+
+def _worker_main() -> None:
+    """Loop of a worker process: read ``(func, options, members)``, stream rows back.
+
+    Messages are length-prefixed pickles on the original stdout; the worker's own stdout is
+    redirected to stderr so stray prints cannot corrupt the stream. It exits at end of input
+    (its supervisor closed the pipe or died).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the supervisor decides when to stop
+    out = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)
+    sys.stdout = sys.stderr
+    inp = sys.stdin.buffer
+    _send(out, ("ready", os.getpid()))
+    while True:
+        try:
+            msg = _recv_blocking(inp)
+        except EOFError:
+            return
+        func, verify, time_limit, keep, members = msg
+        for i, member in enumerate(members):
+            row, text = certify_member(member, func=func, verify=verify,
+                                       time_limit=time_limit, keep_certificate=keep)
+            _send(out, ("row", i, row, text))
+        _send(out, ("done", len(members)))
+
+
+class _WorkerDiedError(Exception):
+    pass
+
+
+class _AbortedError(Exception):
+    pass
+
+
+class _Supervisor:
+    """One worker process and the logic that enforces the per-member time limit.
+
+    Used by one thread at a time.
+    """
+
+    STARTUP_TIMEOUT = 300.0
+
+    def __init__(self, *, grace: float = 2.0) -> None:
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.buf = bytearray()
+        self.grace = grace
+        self.aborted = False
+
+    def abort(self) -> None:
+        """Stop for good (from another thread): kill the worker, start no other."""
+        self.aborted = True
+        self.kill()
+
+    # -- process management
+    def _start(self) -> None:
+        env = dict(os.environ)
+        env.update(SINGLE_THREAD_ENV)
+        path = [os.getcwd() if p == "" else p for p in sys.path]
+        env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(path))
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", "from nicert.batch import _worker_main; _worker_main()"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+            stderr=None if os.environ.get("NICERT_WORKER_STDERR") else subprocess.DEVNULL,
+            env=env, close_fds=True)
+        self.buf = bytearray()
+        msg = self._recv(self.STARTUP_TIMEOUT)
+        if msg is None or msg[0] != "ready":
+            self.kill()
+            raise _WorkerDiedError("worker process did not start")
+
+    def kill(self) -> None:
+        proc, self.proc = self.proc, None
+        if proc is None:
+            return
+        with contextlib.suppress(OSError):
+            proc.kill()
+        for fh in (proc.stdin, proc.stdout):
+            try:
+                if fh is not None:
+                    fh.close()
+            except OSError:
+                pass
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=10)
+
+    def close(self) -> None:
+        """Stop the worker (end of input, then kill if it does not exit)."""
+        proc = self.proc
+        if proc is None:
+            return
+        try:
+            if proc.stdin is not None:
+                proc.stdin.close()
+            proc.wait(timeout=2)
+        except (OSError, subprocess.TimeoutExpired):
+            pass
+        self.kill()
+
+    def _recv(self, timeout: float | None) -> Any:
+        """Next message, ``None`` on timeout; raises :class:`_WorkerDiedError` at end of file."""
+        assert self.proc is not None and self.proc.stdout is not None
+        fd = self.proc.stdout.fileno()
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            if len(self.buf) >= _HEADER.size:
+                (size,) = _HEADER.unpack_from(self.buf)
+                if len(self.buf) >= _HEADER.size + size:
+                    data = bytes(self.buf[_HEADER.size:_HEADER.size + size])
+                    del self.buf[:_HEADER.size + size]
+                    return pickle.loads(data)
+            wait = None if deadline is None else max(0.0, deadline - time.monotonic())
+            ready, _, _ = select.select([fd], [], [], wait)
+            if not ready:
+                return None
+            chunk = os.read(fd, 1 << 20)
+            if not chunk:
+                raise _WorkerDiedError("worker process exited")
+            self.buf.extend(chunk)
+
+    # -- work
+    def run_chunk(self, members: Sequence[Member], *, func: str | Callable[..., Any],
+                  verify: bool, time_limit: float | None, keep: bool
+                  ) -> list[tuple[ResultRow, str | None]]:
+        """Certify ``members`` in the worker; a hang or crash costs only that member."""
+        results: list[tuple[ResultRow, str | None]] = []
+        todo = list(members)
+        hard = None if time_limit is None else time_limit + max(self.grace, 0.5 * time_limit)
+        while todo:
+            if self.aborted:
+                raise _AbortedError
+            if self.proc is None:
+                self._start()
+            assert self.proc is not None and self.proc.stdin is not None
+            try:
+                _send(self.proc.stdin, (func, verify, time_limit, keep, todo))
+            except (BrokenPipeError, OSError):
+                self.kill()
+                results.append((_error_row(todo[0], "worker_crash",
+                                           "the worker process died"), None))
+                todo = todo[1:]
+                continue
+            got = 0
+            t_member = time.perf_counter()
+            try:
+                while got < len(todo):
+                    msg = self._recv(hard)
+                    if msg is None:  # hard time limit: kill and replace the worker
+                        self.kill()
+                        elapsed = time.perf_counter() - t_member
+                        results.append((_error_row(
+                            todo[got], "timeout",
+                            f"no answer within the time limit of {time_limit:g} s "
+                            "(worker killed)", elapsed), None))
+                        got += 1
+                        break
+                    if msg[0] == "row":
+                        results.append((msg[2], msg[3]))
+                        got += 1
+                        t_member = time.perf_counter()
+                else:
+                    done = self._recv(hard)
+                    if done is None or done[0] != "done":  # pragma: no cover - protocol
+                        self.kill()
+            except _WorkerDiedError:
+                self.kill()
+                if self.aborted:
+                    raise _AbortedError from None
+                if got < len(todo):
+                    results.append((_error_row(todo[got], "worker_crash",
+                                               "the worker process died while certifying "
+                                               "this member"), None))
+                    got += 1
+            todo = todo[got:]
+        return results
+
+
+# ------------------------------------------------------------------ back ends
+def _chunks(items: Sequence[Member], size: int) -> Iterator[list[Member]]:
+    for i in range(0, len(items), size):
+        yield list(items[i:i + size])
+
+
+def _default_jobs() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+Emit = Callable[[list[tuple[ResultRow, str | None]]], None]
+
+
+def _run_serial(chunks: Iterable[list[Member]], emit: Emit, *, func: str | Callable[..., Any],
+                verify: bool, time_limit: float | None, keep: bool) -> None:
+    fn = _resolve(func)
+    for chunk in chunks:
+        emit([certify_member(m, func=fn, verify=verify, time_limit=time_limit,
+                             keep_certificate=keep) for m in chunk])
+
+
+def _run_processes(chunks: Iterable[list[Member]], emit: Emit, *, jobs: int,
+                   func: str | Callable[..., Any], verify: bool, time_limit: float | None,
+                   keep: bool) -> None:
+    todo: queue.Queue[list[Member] | None] = queue.Queue()
+    done: queue.Queue[tuple[str, Any]] = queue.Queue()
+    n_chunks = 0
+    for c in chunks:
+        todo.put(c)
+        n_chunks += 1
+    stop = threading.Event()
+    sups = [_Supervisor() for _ in range(min(jobs, max(n_chunks, 1)))]
+    for _ in sups:
+        todo.put(None)
+
+    def work(sup: _Supervisor) -> None:
+        try:
+            while not stop.is_set():
+                chunk = todo.get()
+                if chunk is None:
+                    return
+                done.put(("ok", sup.run_chunk(chunk, func=func, verify=verify,
+                                              time_limit=time_limit, keep=keep)))
+        except _AbortedError:
+            return
+        except BaseException as exc:  # pragma: no cover - reported in the main thread
+            done.put(("fail", exc))
+        finally:
+            sup.close()
+
+    threads = [threading.Thread(target=work, args=(s,), daemon=True, name=f"nicert-sup-{i}")
+               for i, s in enumerate(sups)]
+    for t in threads:
+        t.start()
+    try:
+        received = 0
+        while received < n_chunks:
+            kind, payload = done.get()
+            if kind == "fail":
+                raise RuntimeError(f"batch worker supervisor failed: {payload!r}") from payload
+            received += 1
+            emit(payload)
+    finally:
+        stop.set()
+        for sup in sups:
+            sup.abort()
+        for t in threads:
+            t.join(timeout=5)
+
+
+_DASK_POOL: list[_Supervisor] = []
+_DASK_POOL_LOCK = threading.Lock()
+
+
+def _dask_task(chunk: list[Member], func: str | Callable[..., Any], verify: bool,
+               time_limit: float | None, keep: bool) -> list[tuple[ResultRow, str | None]]:
+    """One Dask task: a chunk, in a supervised child process when there is a time limit."""
+    if time_limit is None:
+        fn = _resolve(func)
+        return [certify_member(m, func=fn, verify=verify, keep_certificate=keep)
+                for m in chunk]
+    with _DASK_POOL_LOCK:
+        sup = _DASK_POOL.pop() if _DASK_POOL else _Supervisor()
+    try:
+        return sup.run_chunk(chunk, func=func, verify=verify, time_limit=time_limit,
+                             keep=keep)
+    finally:
+        with _DASK_POOL_LOCK:
+            _DASK_POOL.append(sup)
+
+
+def _shutdown_dask_pool() -> None:
+    with _DASK_POOL_LOCK:
+        while _DASK_POOL:
+            _DASK_POOL.pop().close()
+
+
+def _run_dask(chunks: Iterable[list[Member]], emit: Emit, *, jobs: int, scheduler: str | None,
+              client: Any, func: str | Callable[..., Any], verify: bool,
+              time_limit: float | None, keep: bool) -> None:
+    from distributed import Client, LocalCluster, as_completed  # lazy: only for this back end
+
+    own_cluster = None
+    own_client = None
+    if client is None:
+        if scheduler:
+            own_client = Client(scheduler)
+        else:
+            import logging
+
+            own_cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=logging.ERROR)
+            own_client = Client(own_cluster)
+        client = own_client
+    try:
+        it = iter(chunks)
+        nthreads = sum(client.nthreads().values()) or jobs
+        in_flight = max(2, 3 * nthreads)
+        chunk_of: dict[str, list[Member]] = {}
+
+        def submit(chunk: list[Member]) -> Any:
+            fut = client.submit(_dask_task, chunk, func, verify, time_limit, keep, pure=False)
+            chunk_of[fut.key] = chunk
+            return fut
+
+        futures = []
+        for chunk in it:
+            futures.append(submit(chunk))
+            if len(futures) >= in_flight:
+                break
+        ac = as_completed(futures)
+        for fut in ac:
+            chunk = chunk_of.pop(fut.key)
+            try:
+                results = fut.result()
+            except Exception as exc:  # the task failed for good (e.g. KilledWorker)
+                why = f"Dask task failed: {type(exc).__name__}: {exc}"
+                results = [(_error_row(m, "worker_crash", why), None) for m in chunk]
+            emit(results)
+            fut.release()
+            nxt = next(it, None)
+            if nxt is not None:
+                ac.add(submit(nxt))
+    finally:
+        if own_client is not None:
+            with contextlib.suppress(Exception):  # best effort on shutdown
+                own_client.run(_shutdown_dask_pool)
+            own_client.close()
+        if own_cluster is not None:
+            own_cluster.close()
+
+
+# --------------------------------------------------------------- the batch
+def certify_family(members: Iterable[Any], *, backend: str = "processes",
+                   jobs: int | None = None, chunk_size: int | None = None,
+                   time_limit: float | None = 60.0, out: str | Path | None = None,
+                   resume: bool = False, certificates: str | Path | None = None,
+                   progress: Callable[[Progress], None] | None = None,
+                   scheduler: str | None = None, client: Any = None,
+                   func: str | Callable[..., Any] = DEFAULT_FUNC,
+                   verify: bool = True) -> BatchResult:
+    """Certify every member of a family; the family-wide admissible ``k_h``.
+
+    Parameters
+    ----------
+    members : iterable
+        Plants, ``(id, Plant)`` tuples, :class:`~nicert.modelsets.Member` or
+        :class:`~nicert.families.ParametricMember` objects (see
+        :func:`~nicert.modelsets.as_members`). Ids must be unique.
+    backend : {"processes", "serial", "dask"}
+        Where members are certified (see the module docstring).
+    jobs : int, optional
+        Worker processes (``processes``) or workers of a started ``LocalCluster``
+        (``dask``); default: all cores.
+    chunk_size : int, optional
+        Members per task; default about four chunks per worker, at most 64.
+    time_limit : float or None
+        Seconds per member before it becomes a ``timeout`` row (``None``: no limit).
+    out : str or Path, optional
+        JSON-lines file the rows are appended to as each chunk finishes.
+    resume : bool
+        Continue ``out``: keep its rows and certify only members without one. Without it an
+        existing non-empty ``out`` is an error.
+    certificates : str or Path, optional
+        Directory for one certificate file per member (``<id>.json``, for ``nicert verify``).
+    progress : callable, optional
+        Called with a :class:`Progress` after every chunk (in the calling thread).
+    scheduler : str, optional
+        Address of a Dask scheduler, e.g. ``"tcp://10.0.0.5:8786"`` (``dask`` back end).
+    client : distributed.Client, optional
+        An existing Dask client (``dask`` back end; takes precedence over ``scheduler``).
+    func : callable or str
+        The per-member certifier (default :func:`nicert.certify`). Worker processes need it
+        importable: a module-level function or a ``"module:qualname"`` string.
+    verify : bool
+        Re-check every certificate independently (:meth:`nicert.NICertificate.verify`).
+
+    Returns
+    -------
+    BatchResult
+        Rows in member order (resumed and new) and the :class:`FamilySummary`.
+
+    Raises
+    ------
+    FamilySpecError
+        For an unknown back end, bad options, or duplicate member ids.
+    ResultsFileError
+        If ``out`` exists and is not empty without ``resume``, or holds a corrupt row.
+
+    References
+    ----------
+    Lemma 1 (what a certificate proves) and Theorem 2 (``k_h G(0) < 1``) of the paper.
+    """
+    if backend not in BACKENDS:
+        raise FamilySpecError(f"argument 'backend': expected one of {BACKENDS}, got {backend!r}")
+    if jobs is not None and jobs < 1:
+        raise FamilySpecError(f"argument 'jobs': need >= 1, got {jobs!r}")
+    if chunk_size is not None and chunk_size < 1:
+        raise FamilySpecError(f"argument 'chunk_size': need >= 1, got {chunk_size!r}")
+    if time_limit is not None and not time_limit > 0:
+        raise FamilySpecError(f"argument 'time_limit': need > 0 or None, got {time_limit!r}")
+    mems = as_members(members)
+    out_path = None if out is None else Path(out)
+    existing: dict[str, ResultRow] = {}
+    if out_path is not None and out_path.exists() and out_path.stat().st_size > 0:
+        if not resume:
+            raise ResultsFileError(f"results file {str(out_path)!r} exists; resume it "
+                                   "(resume=True, --resume) or choose another file")
+        existing = {r.id: r for r in read_results(out_path, repair=True)}
+    pending = [m for m in mems if m.id not in existing]
+    resumed = len(mems) - len(pending)
+    n_jobs = jobs or _default_jobs()
+    workers = 1 if backend == "serial" else n_jobs
+    size = chunk_size or max(1, min(64, math.ceil(len(pending) / (4 * workers))))
+    new: dict[str, ResultRow] = {}
+    recorder = _Recorder(out_path, None if certificates is None else Path(certificates))
+    t0 = time.perf_counter()
+    counts = {"ni": 0, "not_ni": 0, "inconclusive": 0}
+
+    def emit(results: list[tuple[ResultRow, str | None]]) -> None:
+        recorder.record(results)
+        for row, _ in results:
+            new[row.id] = row
+            counts[row.status] = counts.get(row.status, 0) + 1
+        if progress is not None:
+            progress(Progress(done=len(new), total=len(pending), resumed=resumed,
+                              elapsed_s=time.perf_counter() - t0, counts=dict(counts)))
+
+    keep = certificates is not None
+    try:
+        if pending:
+            chunks = _chunks(pending, size)
+            if backend == "serial":
+                _run_serial(chunks, emit, func=func, verify=verify, time_limit=time_limit,
+                            keep=keep)
+            elif backend == "processes":
+                _run_processes(chunks, emit, jobs=n_jobs, func=func, verify=verify,
+                               time_limit=time_limit, keep=keep)
+            else:
+                _run_dask(chunks, emit, jobs=n_jobs, scheduler=scheduler, client=client,
+                          func=func, verify=verify, time_limit=time_limit, keep=keep)
+    finally:
+        recorder.close()
+    elapsed = time.perf_counter() - t0
+    rows = tuple(existing.get(m.id) or new[m.id] for m in mems)
+    return BatchResult(rows=rows, summary=summarize(rows, elapsed_s=elapsed, new_rows=len(new)),
+                       out=out_path, resumed=resumed)

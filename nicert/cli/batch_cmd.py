@@ -1,0 +1,217 @@
+"""``nicert batch SPEC --out results.jsonl``: certify a family, resumable, in parallel.
+
+Exit status: 0 when every member is certified NI (a family-wide ``k_h`` exists), 1 when some
+member blocks the family certificate, 2 for a usage or file error, 130 when interrupted (the
+rows finished so far are on disk; re-run with ``--resume``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from nicert.batch import (
+    BACKENDS,
+    BatchResult,
+    Progress,
+    certify_family,
+    write_csv,
+)
+from nicert.modelsets import members_from_spec
+
+__all__ = ["ProgressLine", "format_summary", "main", "register", "run"]
+
+SPEC_HELP = """\
+SPEC names the family:
+  random:n=10,count=1000,seed=1[,m=2,damping=1e-3:1e-1,decades=2,lag_fraction=0.2,
+         feedthrough=1,condition=100,lossless=1,structure=mechanical,badly_scaled=1]
+  non-ni:n=4,count=50,seed=0[,m=2,reason=phase]
+  mems-tolerance[:points=5,stiffness=0.1,damping=0.5,sampling=grid|random|corners]
+  a .jsonl file (one plant per line), an .npz file with stacked A/B/C/D,
+  a .json/.npz/.mat plant file, or a directory of such files
+"""
+
+
+def _fmt_time(s: float | None) -> str:
+    if s is None or not math.isfinite(s):
+        return "--"
+    if s < 60:
+        return f"{s:4.1f}s"
+    if s < 3600:
+        return f"{int(s // 60)}m{int(s % 60):02d}s"
+    return f"{int(s // 3600)}h{int(s % 3600 // 60):02d}m"
+
+
+class ProgressLine:
+    """A one-line progress bar on a stream: count, percent, rate and ETA.
+
+    Parameters
+    ----------
+    stream : text stream
+        Usually ``sys.stderr``.
+    tty : bool
+        Redraw in place (``\\r``); otherwise print a line at most every ``interval`` seconds.
+    interval : float
+        Seconds between lines when not redrawing in place.
+    """
+
+    def __init__(self, stream: TextIO, *, tty: bool, interval: float = 10.0) -> None:
+        self.stream = stream
+        self.tty = tty
+        self.interval = interval
+        self._last = -math.inf
+        self._drawn = False
+
+    def __call__(self, p: Progress) -> None:
+        now = time.monotonic()
+        final = p.done >= p.total
+        if not self.tty and not final and now - self._last < self.interval:
+            return
+        self._last = now
+        frac = p.done / p.total if p.total else 1.0
+        width = 24
+        fill = round(frac * width)
+        bar = "#" * fill + "." * (width - fill)
+        c = p.counts
+        line = (f"[{bar}] {p.done}/{p.total} {100 * frac:5.1f}%  {p.rate:7.1f}/s  "
+                f"ETA {_fmt_time(p.eta_s)}  ni {c.get('ni', 0)}  not_ni {c.get('not_ni', 0)}  "
+                f"inconclusive {c.get('inconclusive', 0)}")
+        if self.tty:
+            self.stream.write("\r" + line)
+            self._drawn = True
+            if final:
+                self.stream.write("\n")
+                self._drawn = False
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        """End a line left open by an in-place redraw."""
+        if self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._drawn = False
+
+
+def format_summary(result: BatchResult, *, spec: str = "", max_blocking: int = 10) -> str:
+    """The final summary table of a batch run, as text."""
+    s = result.summary
+    lines = []
+    head = f"family: {spec}  " if spec else ""
+    lines.append(f"{head}members: {s.total} (resumed {result.resumed}, new {s.new_rows})")
+    lines.append(f"{'status':<14}{'count':>8}")
+    for status in ("ni", "not_ni", "inconclusive"):
+        extra = ""
+        if status == "inconclusive" and s.errors:
+            extra = "   (" + ", ".join(f"{k} {v}" for k, v in sorted(s.errors.items())) + ")"
+        lines.append(f"{status:<14}{s.counts.get(status, 0):>8}{extra}")
+    if s.family_kh is None:
+        lines.append("family k_h: none (no certified member with D = 0 and finite G(0))")
+    else:
+        scope = "every member" if s.certified_for_all else "the certified members only"
+        lines.append(f"family k_h: sup = {s.family_kh:.6g} (limited by {s.limiting_member}); "
+                     f"every 0 < k_h < {s.family_kh:.6g} is admissible for {scope}")
+    if s.blocking:
+        by_id = {r.id: r for r in result.rows}
+        shown = []
+        for mid in s.blocking[:max_blocking]:
+            r = by_id[mid]
+            shown.append(f"  {mid}: {r.status}{' (' + r.error + ')' if r.error else ''} - "
+                         f"{r.reason[:100]}")
+        more = len(s.blocking) - len(shown)
+        lines.append(f"blocking the family certificate: {len(s.blocking)} member(s)")
+        lines.extend(shown)
+        if more > 0:
+            lines.append(f"  ... and {more} more (see the results file)")
+    else:
+        lines.append("family certificate: every member is certified NI")
+    lines.append(f"time: {_fmt_time(s.elapsed_s)}, {s.rate:.1f} members/s")
+    return "\n".join(lines)
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``batch`` sub-command to an ``argparse`` sub-parser collection."""
+    p = subparsers.add_parser(
+        "batch", help="certify a family of plants (parallel, resumable, Dask)",
+        description="Certify every member of a family and report the family-wide HIGS gain.",
+        epilog=SPEC_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(func=run)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``nicert batch``."""
+    p.add_argument("spec", metavar="SPEC", help="family spec or model file/directory")
+    p.add_argument("--out", required=True, type=Path,
+                   help="results file (JSON lines, appended chunk by chunk)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue OUT: skip members that already have a row")
+    p.add_argument("--jobs", "-j", type=int, default=None,
+                   help="worker processes / LocalCluster workers (default: all cores)")
+    p.add_argument("--backend", choices=BACKENDS, default=None,
+                   help="default: processes, or dask when --scheduler is given")
+    p.add_argument("--scheduler", default=None, metavar="ADDR",
+                   help="Dask scheduler address, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--chunk-size", type=int, default=None, help="members per task")
+    p.add_argument("--time-limit", type=float, default=60.0,
+                   help="seconds per member before it becomes a timeout row (0: no limit)")
+    p.add_argument("--csv", type=Path, default=None, help="also write every row as CSV")
+    p.add_argument("--certificates", type=Path, default=None, metavar="DIR",
+                   help="write one certificate per member (DIR/<id>.json)")
+    p.add_argument("--progress", choices=("auto", "always", "never"), default="auto",
+                   help="progress line on stderr (auto: when stderr is a terminal)")
+
+
+def run(args: argparse.Namespace, *, stdout: TextIO | None = None,
+        stderr: TextIO | None = None) -> int:
+    """Execute ``nicert batch`` for parsed arguments; returns the exit status."""
+    out = stdout or sys.stdout
+    err = stderr or sys.stderr
+    backend = args.backend or ("dask" if args.scheduler else "processes")
+    members = members_from_spec(args.spec)
+    tty = bool(getattr(err, "isatty", lambda: False)())
+    show = args.progress == "always" or (args.progress == "auto" and tty)
+    bar = ProgressLine(err, tty=tty) if show else None
+    limit = None if args.time_limit is not None and args.time_limit <= 0 else args.time_limit
+    try:
+        result = certify_family(members, backend=backend, jobs=args.jobs,
+                                chunk_size=args.chunk_size, time_limit=limit, out=args.out,
+                                resume=args.resume, certificates=args.certificates,
+                                progress=bar, scheduler=args.scheduler)
+    except KeyboardInterrupt:
+        if bar is not None:
+            bar.close()
+        err.write(f"nicert batch: interrupted; finished rows are in {args.out}, "
+                  "re-run with --resume to continue\n")
+        return 130
+    if bar is not None:
+        bar.close()
+    if args.csv is not None:
+        write_csv(result.rows, args.csv)
+    out.write(format_summary(result, spec=args.spec) + "\n")
+    out.flush()
+    return 0 if result.summary.certified_for_all else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``nicert batch`` on its own (same options), e.g. ``python -m nicert.cli.batch_cmd``."""
+    parser = argparse.ArgumentParser(prog="nicert batch", epilog=SPEC_HELP,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    from nicert.errors import NicertError
+
+    try:
+        return run(args)
+    except (NicertError, OSError) as exc:
+        print(f"nicert: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
