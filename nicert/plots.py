@@ -92,8 +92,8 @@ def plot_describing_function(higs: HIGS, *, f_min: float | None = None,
     ax_p.set_ylabel("Phase (deg)")
     ax_p.set_xlabel("Frequency (Hz)")
     ax_m.set_title(f"HIGS describing function, $k_h$ = {higs.k_h:g}, "
-                   rf"$\omega_h$ = {higs.omega_h:.5g} rad/s "
-                   rf"(dashed: $\omega_c$ = {fc:.4g} Hz)")
+                   rf"$\omega_h$ = {higs.omega_h:.5g} rad/s" "\n"
+                   rf"(dashed: cut-off $\omega_c/2\pi$ = {fc:.4g} Hz)", fontsize="medium")
     ax_m.legend(loc="lower left", fontsize="small")
     ax_p.legend(loc="lower left", fontsize="small")
     return fig
@@ -128,22 +128,25 @@ def plot_closed_loop_bode(frf: ClosedLoopFRF, *, title: str = "") -> Figure:
     return fig
 
 
-def _shade_gain(ax: Axes, traj: Trajectory, scale: float) -> None:
+def _shade_gain(ax: Axes, traj: Trajectory, scale: float, t_max: float) -> None:
     first = True
     for seg in traj._segments:
-        if seg.mode is Mode.GAIN and seg.t1 > seg.t0:
+        if seg.mode is Mode.GAIN and seg.t1 > seg.t0 and seg.t0 <= t_max:
             ax.axvspan(seg.t0 * scale, seg.t1 * scale, color="tab:orange", alpha=0.12, lw=0,
                        label="gain mode" if first else None)
             first = False
 
 
-def plot_trajectory(traj: Trajectory, *, title: str = "") -> Figure:
+def plot_trajectory(traj: Trajectory, *, t_max: float | None = None,
+                    title: str = "") -> Figure:
     """States, HIGS signals and ``W`` along a trajectory, gain mode shaded (the paper's Fig. 7).
 
     Parameters
     ----------
     traj : Trajectory
         From :func:`nicert.simulate`.
+    t_max : float, optional
+        Show ``[0, t_max]`` seconds only (default: the whole record).
     title : str, optional
 
     Returns
@@ -153,23 +156,26 @@ def plot_trajectory(traj: Trajectory, *, title: str = "") -> Figure:
     has_w = traj.W is not None
     fig, axes = _figure(3 if has_w else 2, height=7.5 if has_w else 5.5)
     ms = 1e3
-    t = traj.t * ms
+    tm = float(traj.t[-1]) if t_max is None else float(t_max)
+    keep = traj.t <= tm
+    t = traj.t[keep] * ms
     ax = axes[0]
     for i in range(traj.x.shape[1]):
-        ax.plot(t, traj.x[:, i], lw=1.0, label=f"$x_{i + 1}$")
+        ax.plot(t, traj.x[keep, i], lw=1.0, label=f"$x_{i + 1}$")
     ax.set_ylabel("plant state")
     ax = axes[1]
-    ax.plot(t, traj.e, lw=1.0, label="$e = y = Cx$")
-    ax.plot(t, traj.u, lw=1.0, label="$u = x_h$")
+    ax.plot(t, traj.e[keep], lw=1.0, label="$e = y = Cx$")
+    ax.plot(t, traj.u[keep], lw=1.0, label="$u = x_h$")
     ax.set_ylabel("HIGS input / output")
     if has_w and traj.W is not None:
         ax = axes[2]
-        W = np.asarray(traj.W)
+        W = np.asarray(traj.W)[keep]
         pos = W > 0
         ax.semilogy(t[pos], W[pos], color="k", lw=1.0, label="$W(x, x_h)$")
         ax.set_ylabel("storage $W$")
     for ax in axes:
-        _shade_gain(ax, traj, ms)
+        _shade_gain(ax, traj, ms, tm)
+        ax.set_xlim(0.0, tm * ms)
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize="small")
     axes[-1].set_xlabel("Time (ms)")

@@ -15,6 +15,7 @@ __all__ = ["main"]
 _COMMAND_MODULES = (
     "nicert.cli.certify_cmd",
     "nicert.cli.batch_cmd",
+    "nicert.cli.simulate_cmd",
 )
 
 
