@@ -1,0 +1,371 @@
+"""Tests of nicert.batch and nicert.modelsets: back ends agree, results are independently
+checkable, hangs/crashes/malformed members become rows, and runs resume after a kill -9."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import nicert
+from nicert import NICertificate, check_lemma
+from nicert.batch import (
+    ResultRow,
+    ResultsFileError,
+    certify_family,
+    read_results,
+    summarize,
+    write_csv,
+)
+from nicert.errors import FamilySpecError
+from nicert.families import mems_tolerance_family, ni_family, random_ni_plant, random_non_ni_plant
+from nicert.modelsets import Member, as_members, members_from_spec, read_models, write_models
+from nicert.plant import Plant
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def mixed_family() -> list[Member]:
+    """NI plants (known Y), non-NI plants with a pole reason, and a malformed member."""
+    out = [Member(mid, p) for mid, p in ni_family(12, 6, 1, seed=7)]
+    out += [Member(mid, p) for mid, p in ni_family(4, 4, 2, seed=8, prefix="mimo")]
+    for i, reason in enumerate(["rhp_pole", "origin_pole"]):
+        plant, _ = random_non_ni_plant(4, 1, rng=i, reason=reason)
+        out.append(Member(f"bad-{reason}", plant))
+    out.append(Member("broken", None, error="PlantFileError: no key A"))
+    return out
+
+
+def dc_kh(plant: Plant) -> float:
+    """sup k_h from G(0) computed with a plain solve (independent of nicert)."""
+    g0 = plant.D - plant.C @ np.linalg.solve(plant.A, plant.B)
+    lam = float(np.linalg.eigvalsh(0.5 * (g0 + g0.T))[-1])
+    return np.inf if lam <= 0 else 1.0 / lam
+
+
+def key(rows: tuple[ResultRow, ...] | list[ResultRow]) -> dict[str, tuple]:
+    return {r.id: (r.status, r.error, r.route, r.kh_sup) for r in rows}
+
+
+# --------------------------------------------------------------- serial run
+@pytest.fixture(scope="module")
+def serial_result(tmp_path_factory: pytest.TempPathFactory):
+    d = tmp_path_factory.mktemp("serial")
+    res = certify_family(mixed_family(), backend="serial", out=d / "r.jsonl",
+                         certificates=d / "certs")
+    return res, d
+
+
+def test_serial_rows_are_right_and_checkable(serial_result) -> None:
+    res, d = serial_result
+    fam = {m.id: m for m in mixed_family()}
+    assert [r.id for r in res.rows] == list(fam)
+    for r in res.rows:
+        member = fam[r.id]
+        if r.id.startswith(("random", "mimo")):
+            assert r.status == "ni" and r.verified and not r.error, r
+            assert r.kh_sup == pytest.approx(dc_kh(member.plant), rel=1e-9)
+            cert = NICertificate.from_json((d / "certs" / f"{r.id}.json").read_text())
+            assert cert.verify().passed
+            assert check_lemma(cert.plant, cert.Y).report.passed
+        elif r.id.startswith("bad"):
+            assert r.status == "not_ni" and r.witness is not None and r.witness["kind"] == "pole"
+            assert r.kh_sup is None
+        else:
+            assert r.status == "inconclusive" and r.error == "malformed"
+            assert "no key A" in r.reason
+    assert not (d / "certs" / "broken.json").exists()
+
+
+def test_summary_family_kh_is_the_smallest_sup(serial_result) -> None:
+    res, _ = serial_result
+    fam = {m.id: m for m in mixed_family()}
+    kh = {mid: dc_kh(m.plant) for mid, m in fam.items() if mid.startswith(("random", "mimo"))}
+    s = res.summary
+    assert s.limiting_member == min(kh, key=kh.__getitem__)
+    assert s.family_kh == pytest.approx(min(kh.values()), rel=1e-9)
+    assert set(s.blocking) == {"bad-rhp_pole", "bad-origin_pole", "broken"}
+    assert not s.certified_for_all
+    assert s.counts == {"ni": 16, "not_ni": 2, "inconclusive": 1}
+    assert s.errors == {"malformed": 1}
+
+
+def test_family_certified_for_all_when_nothing_blocks() -> None:
+    res = certify_family(mems_tolerance_family(points=3), backend="serial")
+    s = res.summary
+    assert s.certified_for_all and not s.blocking
+    # G(0) = 1.00531 / stiffness: the stiffest-minus-10 % member limits k_h
+    assert s.family_kh == pytest.approx(0.9 / 1.00531, rel=1e-4)
+    assert res.row(s.limiting_member).params["stiffness"] == pytest.approx(0.9)
+
+
+def test_feedthrough_member_is_ni_but_has_no_theorem2_gain() -> None:
+    p = random_ni_plant(4, 1, rng=1, feedthrough=True)
+    res = certify_family([("d", p)], backend="serial")
+    r = res.rows[0]
+    assert r.status == "ni" and r.kh_sup is None and "D = 0" in r.reason
+    assert res.summary.blocking == ("d",) and res.summary.family_kh is None
+
+
+def test_jsonl_and_csv_round_trip(serial_result, tmp_path: Path) -> None:
+    res, d = serial_result
+    back = read_results(d / "r.jsonl")
+    assert key(back) == key(res.rows)
+    assert [r.to_dict() for r in sorted(back, key=lambda r: r.id)] == \
+        [r.to_dict() for r in sorted(res.rows, key=lambda r: r.id)]
+    write_csv(res.rows, tmp_path / "r.csv")
+    import csv
+
+    with (tmp_path / "r.csv").open() as fh:
+        table = list(csv.DictReader(fh))
+    assert [t["id"] for t in table] == [r.id for r in res.rows]
+    assert table[0]["status"] == "ni" and float(table[0]["kh_sup"]) == res.rows[0].kh_sup
+
+
+def test_infinite_kh_survives_json() -> None:
+    row = ResultRow(id="x", status="ni", kh_sup=float("inf"), margins={"m": float("-inf")})
+    text = row.to_json()
+    assert "Infinity" not in text
+    assert ResultRow.from_dict(json.loads(text)) == row
+
+
+# ---------------------------------------------------------------- back ends
+def test_processes_backend_matches_serial(serial_result) -> None:
+    res, _ = serial_result
+    par = certify_family(mixed_family(), backend="processes", jobs=2, chunk_size=3)
+    assert key(par.rows) == key(res.rows)
+    assert par.summary.family_kh == res.summary.family_kh
+
+
+def test_dask_local_cluster_over_tcp_matches_serial(serial_result) -> None:
+    """A real scheduler and worker on loopback TCP (in this process), addressed by URL."""
+    from distributed import LocalCluster
+
+    res, _ = serial_result
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp",
+                      dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        fast = certify_family(mixed_family(), backend="dask",
+                              scheduler=cluster.scheduler_address, chunk_size=4,
+                              time_limit=None)
+        supervised = certify_family(mixed_family(), backend="dask",
+                                    scheduler=cluster.scheduler_address, chunk_size=5,
+                                    time_limit=30.0)
+    assert key(fast.rows) == key(res.rows)
+    assert key(supervised.rows) == key(res.rows)
+
+
+def test_dask_is_imported_lazily() -> None:
+    code = ("import sys, nicert, nicert.batch, nicert.cli.batch_cmd; "
+            "print('distributed' in sys.modules, 'dask' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=ROOT, check=True).stdout.split()
+    assert out == ["False", "False"]
+
+
+# ---------------------------------------------------- misbehaving members
+def flaky_certify(plant: Plant):
+    """The real certifier, except for members named to misbehave."""
+    if plant.name == "raise":
+        raise RuntimeError("solver exploded")
+    if plant.name == "sleep":  # interruptible: the soft SIGALRM ends it
+        time.sleep(600)
+    if plant.name == "stuck":  # SIGALRM blocked, like a long call in compiled code
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+        time.sleep(600)
+    if plant.name == "crash":
+        os.kill(os.getpid(), signal.SIGKILL)
+    if plant.name == "garbage":
+        return "not a certificate"
+    return nicert.certify(plant)
+
+
+def flaky_family(names: list[str]) -> list[Member]:
+    out = []
+    for i, name in enumerate(names):
+        p = random_ni_plant(4, 1, rng=i)
+        out.append(Member(f"m{i}-{name}", Plant(p.A, p.B, p.C, p.D, name=name)))
+    return out
+
+
+def test_processes_survive_raise_hang_crash_and_garbage() -> None:
+    names = ["ok", "raise", "ok", "sleep", "ok", "stuck", "ok", "crash", "ok", "garbage", "ok"]
+    res = certify_family(flaky_family(names), backend="processes", jobs=2, chunk_size=4,
+                         time_limit=1.0, func=flaky_certify)
+    assert [r.id for r in res.rows] == [m.id for m in flaky_family(names)]
+    by_name = {r.id.split("-", 1)[1]: r for r in res.rows if not r.id.endswith("-ok")}
+    assert by_name["raise"].error == "exception" and "solver exploded" in by_name["raise"].reason
+    assert by_name["sleep"].error == "timeout"
+    assert by_name["stuck"].error == "timeout" and "worker killed" in by_name["stuck"].reason
+    assert by_name["crash"].error == "worker_crash"
+    assert by_name["garbage"].error == "exception"
+    for r in res.rows:
+        assert r.status != "ni" or r.id.endswith("-ok")
+        if r.id.endswith("-ok"):
+            assert r.status == "ni" and r.verified
+    assert res.summary.errors == {"exception": 2, "timeout": 2, "worker_crash": 1}
+
+
+def test_serial_interrupts_python_hangs_with_an_alarm() -> None:
+    res = certify_family(flaky_family(["ok", "sleep", "raise", "ok"]), backend="serial",
+                         time_limit=0.5, func=flaky_certify)
+    assert [r.error for r in res.rows] == ["", "timeout", "exception", ""]
+
+
+# ------------------------------------------------------------------ resume
+def test_resume_skips_finished_members_and_repairs_a_torn_line(tmp_path: Path) -> None:
+    fam = [Member(mid, p) for mid, p in ni_family(20, 4, seed=3)]
+    out = tmp_path / "r.jsonl"
+    first = certify_family(fam[:8], backend="serial", out=out)
+    with out.open("ab") as fh:  # a run killed in the middle of writing a row
+        fh.write(b'{"id":"random-3-00008","status":"n')
+    with pytest.raises(ResultsFileError, match="resume"):
+        certify_family(fam, backend="serial", out=out)
+    calls: list[str] = []
+
+    def counting(plant: Plant):
+        calls.append(plant.name)
+        return nicert.certify(plant)
+
+    second = certify_family(fam, backend="serial", out=out, resume=True, func=counting)
+    assert second.resumed == 8 and len(calls) == 12
+    assert sorted(calls) == [m.id for m in fam[8:]]
+    rows = read_results(out)
+    assert len(rows) == 20 and len({r.id for r in rows}) == 20
+    assert key(rows) == key(second.rows)
+    assert key(first.rows).items() <= key(second.rows).items()
+    lines = out.read_bytes().split(b"\n")
+    assert lines[-1] == b"" and all(json.loads(x) for x in lines[:-1])
+    third = certify_family(fam, backend="serial", out=out, resume=True, func=counting)
+    assert third.resumed == 20 and len(calls) == 12
+
+
+def test_corrupt_row_in_the_middle_is_an_error(tmp_path: Path) -> None:
+    out = tmp_path / "r.jsonl"
+    out.write_text('{"id":"a","status":"ni"}\nnot json\n{"id":"b","status":"ni"}\n')
+    with pytest.raises(ResultsFileError, match="line 2"):
+        read_results(out)
+
+
+def test_duplicate_rows_are_an_error(tmp_path: Path) -> None:
+    out = tmp_path / "r.jsonl"
+    out.write_text('{"id":"a","status":"ni"}\n{"id":"a","status":"ni"}\n')
+    with pytest.raises(ResultsFileError, match="two rows"):
+        read_results(out)
+
+
+def _line_count(path: Path) -> int:
+    try:
+        return path.read_bytes().count(b"\n")
+    except FileNotFoundError:
+        return 0
+
+
+def test_kill_9_mid_run_then_resume_equals_an_uninterrupted_run(tmp_path: Path) -> None:
+    import psutil
+
+    spec = "random:n=10,count=300,seed=5"
+    out = tmp_path / "killed.jsonl"
+    cmd = [sys.executable, "-m", "nicert.cli.batch_cmd", spec, "--out", str(out), "--jobs",
+           "2", "--chunk-size", "5", "--resume", "--progress", "never"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while _line_count(out) < 30 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    children = psutil.Process(proc.pid).children(recursive=True) if proc.poll() is None else []
+    alive_when_killed = proc.poll() is None
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert alive_when_killed, proc.stderr.read().decode() if proc.stderr else ""
+    before = _line_count(out)
+    torn = len(out.read_bytes()) - (out.read_bytes().rfind(b"\n") + 1)
+    assert 30 <= before < 300
+    # the orphaned workers notice the closed pipe and exit
+    _, still = psutil.wait_procs(children, timeout=30)
+    assert not still
+    done = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert f"resumed {before}, new {300 - before}" in done.stdout
+    resumed_rows = read_results(out)
+    lines = out.read_bytes().split(b"\n")
+    assert lines[-1] == b"" and len(lines) - 1 == 300  # no duplicate, no torn line
+    reference = certify_family(members_from_spec(spec), backend="serial")
+    assert len({r.id for r in resumed_rows}) == 300
+    assert key(resumed_rows) == key(reference.rows)
+    print(f"\nkill -9 after {before}/300 rows (torn tail: {torn} bytes); resumed run added "
+          f"{300 - before}; 300 unique rows equal to an uninterrupted serial run")
+
+
+# --------------------------------------------------------------- model sets
+def test_read_models_directory_with_a_malformed_file(tmp_path: Path) -> None:
+    plants = [random_ni_plant(4, 1, rng=i) for i in range(3)]
+    plants[0].save(tmp_path / "a.json")
+    plants[1].save(tmp_path / "b.npz")
+    plants[2].save(tmp_path / "c.mat")
+    (tmp_path / "d.json").write_text('{"A": [[1]]}')
+    (tmp_path / "notes.txt").write_text("ignored")
+    members = read_models(tmp_path)
+    assert [m.id for m in members] == ["a", "b", "c", "d"]
+    assert members[3].plant is None and "B" in members[3].error
+    for m, p in zip(members[:3], plants, strict=True):
+        assert m.plant is not None and np.allclose(m.plant.A, p.A)
+    res = certify_family(members, backend="serial")
+    assert [r.status for r in res.rows] == ["ni", "ni", "ni", "inconclusive"]
+
+
+def test_jsonl_and_stacked_npz_model_sets(tmp_path: Path) -> None:
+    fam = list(ni_family(5, 4, 2, seed=1))
+    assert write_models(tmp_path / "set.jsonl", fam) == 5
+    assert write_models(tmp_path / "set.npz", fam) == 5
+    with (tmp_path / "set.jsonl").open("a") as fh:
+        fh.write("{broken\n")
+    a = read_models(tmp_path / "set.jsonl")
+    b = read_models(tmp_path / "set.npz")
+    assert [m.id for m in a[:5]] == [m.id for m in b] == [mid for mid, _ in fam]
+    assert a[5].plant is None and "not JSON" in a[5].error
+    for m, (_, p) in zip(b, fam, strict=True):
+        assert np.array_equal(m.plant.A, p.A) and np.array_equal(m.plant.D, p.D)
+
+
+def test_members_from_spec() -> None:
+    assert len(members_from_spec("random:n=4,count=7,seed=2,m=2")) == 7
+    assert len(members_from_spec("mems-tolerance:points=2")) == 4
+    assert len(members_from_spec("non-ni:n=4,count=3,seed=0")) == 3
+    a = members_from_spec("random:n=4,count=3,seed=2,structure=mechanical,badly_scaled=1")
+    assert a[0].plant is not None and a[0].plant.n_states == 4
+
+
+@pytest.mark.parametrize("spec", ["random:count=3", "random:n=4,count=3,colour=red",
+                                  "sobol:n=3", "random:n=x,count=3"],
+                         ids=["missing-n", "unknown-option", "unknown-family", "bad-int"])
+def test_bad_specs(spec: str) -> None:
+    with pytest.raises((FamilySpecError, nicert.PlantFileError)):
+        members_from_spec(spec)
+
+
+def test_duplicate_member_ids_are_refused() -> None:
+    p = random_ni_plant(2, rng=0)
+    with pytest.raises(FamilySpecError, match="more than once"):
+        as_members([("x", p), ("x", p)])
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"backend": "mpi"}, "backend"), ({"jobs": 0}, "jobs"), ({"chunk_size": 0}, "chunk_size"),
+    ({"time_limit": -1.0}, "time_limit")], ids=["backend", "jobs", "chunk", "limit"])
+def test_bad_batch_options(kwargs: dict, match: str) -> None:
+    with pytest.raises(FamilySpecError, match=match):
+        certify_family([random_ni_plant(2, rng=0)], **kwargs)
+
+
+def test_summarize_empty_family() -> None:
+    s = summarize([])
+    assert s.total == 0 and not s.certified_for_all and s.family_kh is None
