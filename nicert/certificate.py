@@ -33,20 +33,17 @@ __all__ = [
     "check_witness",
 ]
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]
 FORMAT = "nicert-certificate"
 VERSION = 1
 
 
-class Status(str, enum.Enum):
+class Status(enum.StrEnum):
     """Verdict of a certificate."""
 
     NI = "ni"
     NOT_NI = "not_ni"
     INCONCLUSIVE = "inconclusive"
-
-    def __str__(self) -> str:
-        return self.value
 
 
 @dataclass(frozen=True)
@@ -161,6 +158,17 @@ def _sym(M: Array) -> Array:
     return np.asarray(0.5 * (M + M.T))
 
 
+def _rcond(M: Array) -> float:
+    """Reciprocal 1-norm condition number estimate of ``M`` (LAPACK getrf + gecon)."""
+    from scipy.linalg import lapack
+
+    lu, _piv, info = lapack.dgetrf(M)
+    if info > 0:
+        return 0.0
+    rc, _ = lapack.dgecon(lu, float(np.abs(M).sum(axis=0).max()), norm="1")
+    return float(rc)
+
+
 def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaCheck:
     """Recompute the NI-lemma conditions for ``plant`` and ``Y`` with plain numpy.
 
@@ -180,8 +188,8 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
     LemmaCheck
         The report, the margins (``y_min_eig``: smallest eigenvalue of ``Yn``;
         ``lyapunov_max_eig``: largest eigenvalue of ``Ln = S (A Y + Y A^T) S`` relative to
-        ``||An|| ||Yn||``; ``a_min_singular``: smallest singular value of ``An`` relative to
-        its norm) and residuals (``equality``, ``symmetry_Y``, ``symmetry_D``).
+        ``||An|| ||Yn||``; ``a_rcond``: estimated reciprocal condition number of ``An``)
+        and residuals (``equality``, ``symmetry_Y``, ``symmetry_D``).
 
     References
     ----------
@@ -196,7 +204,7 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
     if Y.shape != (n, n) or not np.all(np.isfinite(Y)):
         chk = Check("shape", float("nan"), 0.0, False, f"Y must be a finite {n}x{n} matrix")
         return LemmaCheck(VerificationReport(False, (chk,)), {}, {})
-    asym = float(np.linalg.norm(Y - Y.T) / max(np.linalg.norm(Y), 1e-300))
+    asym = float(np.linalg.norm(Y - Y.T)) / max(float(np.linalg.norm(Y)), 1e-300)
     checks.append(Check("Y symmetric", asym, 1e-12, asym <= 1e-12, "||Y - Y^T|| / ||Y||"))
     Ys = _sym(Y)
     d = np.diag(Ys)
@@ -226,16 +234,16 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
     checks.append(Check("B + AYC^T = 0", eq, tol.equality, eq <= tol.equality,
                         "||S(B + AYC^T)|| / (||SB|| + ||An|| ||Yn|| ||C S^-1||)"))
     # det A != 0 (follows from Y > 0 and the equality only if G has no pole at 0)
-    sv = np.linalg.svd(An, compute_uv=False)
-    amin = float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0
-    checks.append(Check("det A != 0", amin, 1e-13, amin > 1e-13, "sigma_min(An) / ||An||"))
+    amin = _rcond(An)
+    checks.append(Check("det A != 0", amin, 1e-13, amin > 1e-13,
+                        "LAPACK estimate of 1 / cond_1(An)"))
     # D = D^T
     dscale = max(float(np.linalg.norm(D)), float(np.linalg.norm(Cn @ Yn @ Cn.T)), 1e-300)
     dasym = float(np.linalg.norm(D - D.T)) / dscale
     checks.append(Check("D = D^T", dasym, tol.symmetry, dasym <= tol.symmetry,
                         "||D - D^T|| / max(||D||, ||C Y C^T||)"))
     report = VerificationReport(all(c.passed for c in checks), tuple(checks))
-    margins = {"y_min_eig": ymin, "lyapunov_max_eig": lmax, "a_min_singular": amin}
+    margins = {"y_min_eig": ymin, "lyapunov_max_eig": lmax, "a_rcond": amin}
     residuals = {"equality": eq, "symmetry_Y": asym, "symmetry_D": dasym}
     return LemmaCheck(report, margins, residuals)
 

@@ -28,7 +28,7 @@ from nicert.certificate import (
     check_witness,
 )
 from nicert.errors import NotMinimalError
-from nicert.lemma.routes import ROUTES, candidates
+from nicert.lemma.routes import ROUTES, candidates, prepare
 from nicert.plant import Plant
 from nicert.realization import minimal_part
 
@@ -39,7 +39,8 @@ class NotMinimalWarning(UserWarning):
     """The realization was not minimal and was reduced before certification."""
 
 
-def pole_witness(plant: Plant, *, axis_rtol: float = 1e-9) -> Witness | None:
+def pole_witness(plant: Plant, *, axis_rtol: float = 1e-9,
+                 poles: np.ndarray | None = None) -> Witness | None:
     """Check condition 1 of Definition 1 (and simplicity of imaginary-axis poles).
 
     Parameters
@@ -48,6 +49,8 @@ def pole_witness(plant: Plant, *, axis_rtol: float = 1e-9) -> Witness | None:
         A minimal realization (its eigenvalues are the poles).
     axis_rtol : float
         A pole with ``|Re p| <= axis_rtol * max|p|`` counts as on the imaginary axis.
+    poles : ndarray of complex, optional
+        The eigenvalues of ``A`` when the caller already has them.
 
     Returns
     -------
@@ -59,7 +62,7 @@ def pole_witness(plant: Plant, *, axis_rtol: float = 1e-9) -> Witness | None:
     ----------
     Definition 1, conditions 1 and 3 (simple imaginary-axis poles).
     """
-    ev = plant.poles()
+    ev = plant.poles() if poles is None else np.asarray(poles, dtype=complex)
     scale = max(float(np.max(np.abs(ev))), 1e-300)
     tol = axis_rtol * scale
     origin = np.abs(ev) <= tol
@@ -163,9 +166,12 @@ def certify(
         return result(Status.NOT_NI, plant, witness=w, route="validation",
                       message="D != D^T (NI lemma condition 1)")
 
-    work, report = minimal_part(plant)
+    prep = prepare(plant)
+    work = plant
     reduced_from: int | None = None
-    if not report.is_minimal:
+    if prep.modal is None or prep.modal.minimal is not True:
+        work, report = minimal_part(plant)
+    if work is not plant:
         if not reduce:
             raise NotMinimalError(
                 f"argument 'plant': the realization has {report.n_states} states but a minimal "
@@ -175,13 +181,14 @@ def certify(
             f"realization is not minimal: reduced from {report.n_states} to "
             f"{report.n_minimal} states", NotMinimalWarning, stacklevel=2)
         reduced_from = report.n_states
+        prep = prepare(work)
 
-    pw = pole_witness(work)
+    pw = pole_witness(work, poles=prep.poles)
     if pw is not None and check_witness(work, pw, tol).passed:
         return result(Status.NOT_NI, work, witness=pw, route="poles", message=pw.detail,
                       reduced_from=reduced_from)
 
-    for cand in candidates(work, routes=routes):
+    for cand in candidates(prep, routes=routes):
         if cand.Y is None:
             attempts.append(f"{cand.route}: {cand.reason}")
             continue

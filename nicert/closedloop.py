@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -12,7 +13,7 @@ from nicert.plant import Plant
 
 __all__ = ["StorageMatrix", "admissible_kh", "storage_matrix"]
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]
 
 
 def admissible_kh(plant: Plant) -> float:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +22,7 @@ from nicert.errors import DimensionError, NonFiniteError, NotSquareError, PlantF
 
 __all__ = ["Plant", "Scaling"]
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]
 
 
 def _as_matrix(name: str, value: ArrayLike, *, ndim_hint: str) -> Array:
@@ -30,7 +30,8 @@ def _as_matrix(name: str, value: ArrayLike, *, ndim_hint: str) -> Array:
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise DimensionError(f"argument {name!r}: cannot be read as a real matrix ({exc})") from None
+        raise DimensionError(
+            f"argument {name!r}: cannot be read as a real matrix ({exc})") from None
     if arr.ndim == 0:
         arr = arr.reshape(1, 1)
     elif arr.ndim == 1:
@@ -105,10 +106,11 @@ class Plant:
         If any entry is NaN or infinite.
     """
 
-    A: Array
-    B: Array
-    C: Array
-    D: Array = field(default=None)  # type: ignore[assignment]
+    # array_like on input, read-only float64 ndarrays after __post_init__
+    A: Any
+    B: Any
+    C: Any
+    D: Any = None
     name: str = ""
 
     def __post_init__(self) -> None:
@@ -401,7 +403,7 @@ class Plant:
         Scaling
             ``T`` from :func:`scipy.linalg.matrix_balance` of ``[[A, B], [C, 0]]`` (only the
             state part is used, so the input/output coordinates are untouched), then
-            scalars that bring ``||A||``, ``||B||`` and ``||C||`` to one.
+            scalars that bring the Frobenius norms of ``A``, ``B`` and ``C`` to one.
         """
         n, m = self.n_states, self.n_io
         M = np.zeros((n + m, n + m))
@@ -411,11 +413,15 @@ class Plant:
         _, (s, _perm) = sla.matrix_balance(M, permute=False, separate=True)
         t = np.asarray(s[:n], dtype=float)
         At = self.A / t[:, None] * t[None, :]
-        alpha = float(np.linalg.norm(At, 2)) or 1.0
+
+        def fro(X: Array) -> float:
+            return float(np.sqrt(np.sum(X * X)))
+
+        alpha = fro(At) or 1.0
         Bt = self.B / t[:, None] / alpha
         Ct = self.C * t[None, :]
-        beta = float(np.linalg.norm(Bt, 2)) or 1.0
-        gamma = float(np.linalg.norm(Ct, 2)) or 1.0
+        beta = fro(Bt) or 1.0
+        gamma = fro(Ct) or 1.0
         return Scaling(t=t, alpha=alpha, beta=beta, gamma=gamma)
 
     def scaled(self, sc: Scaling | None = None) -> tuple[Plant, Scaling]:

@@ -9,6 +9,7 @@ twice (controllability, then observability of the result).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -18,7 +19,7 @@ from nicert.plant import Plant
 
 __all__ = ["MinimalityReport", "controllable_basis", "minimal_part"]
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]
 
 
 def controllable_basis(A: Array, B: Array, *, rtol: float = 1e-10) -> Array:
@@ -102,7 +103,7 @@ def minimal_part(plant: Plant, *, rtol: float = 1e-10) -> tuple[Plant, Minimalit
     n = plant.n_states
     Vc = controllable_basis(A, B, rtol=rtol)
     nc = Vc.shape[1]
-    Ac, Bc, Cc = Vc.T @ A @ Vc, Vc.T @ B, C @ Vc
+    Ac, Cc = Vc.T @ A @ Vc, C @ Vc
     Vo = controllable_basis(Ac.T, Cc.T, rtol=rtol)
     no = Vo.shape[1]
     report = MinimalityReport(n_states=n, n_controllable=nc, n_minimal=no)

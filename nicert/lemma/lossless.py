@@ -7,12 +7,14 @@ the linear equations ``A_l Y + Y A_l^T = 0``, ``Y C_l^T = b_l``.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ["LosslessFailure", "lossless_Y"]
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]
 
 
 class LosslessFailure(ValueError):
@@ -68,10 +70,12 @@ def lossless_Y(Al: Array, Cl: Array, bl: Array, *, rtol: float = 1e-9,
     rhs = np.concatenate([np.zeros(k * k), bl.ravel()])
     sol, _res, rank, _sv = np.linalg.lstsq(Mat, rhs, rcond=None)
     if rank < E.shape[1]:
-        raise LosslessFailure("the lossless NI-lemma matrix is not unique (realization not minimal?)")
+        raise LosslessFailure(
+            "the lossless NI-lemma matrix is not unique (realization not minimal?)")
     resid = float(np.linalg.norm(Mat @ sol - rhs))
     if resid > rtol * max(float(np.linalg.norm(rhs)), 1e-300) * 1e3:
-        raise LosslessFailure("lossless equations are inconsistent (a residue is not Hermitian PSD)")
+        raise LosslessFailure(
+            "lossless equations are inconsistent (a residue is not Hermitian PSD)")
     Y = (E @ sol).reshape(k, k)
     Y = 0.5 * (Y + Y.T)
     if np.linalg.eigvalsh(Y)[0] <= 0:

@@ -11,13 +11,15 @@ block of ``Y`` of order one for every mode, whatever the spread of frequencies.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import scipy.linalg as sla
 from numpy.typing import NDArray
 
 __all__ = ["ModalForm", "modal_form"]
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]
 
 
 class ModalFailure(ValueError):
@@ -40,6 +42,11 @@ class ModalForm:
         Number of states in imaginary-axis blocks (the first ones).
     cond : float
         Condition number of ``T`` (after scaling).
+    eigenvalues : ndarray of complex, shape (n,)
+        Eigenvalues of ``A``.
+    minimal : bool or None
+        PBH test in modal coordinates: True when the eigenvalues are distinct and every mode
+        is controllable and observable; None when eigenvalues repeat (undecided here).
     """
 
     T: Array
@@ -49,10 +56,14 @@ class ModalForm:
     blocks: tuple[tuple[int, int], ...]
     n_lossless: int
     cond: float
+    eigenvalues: NDArray[np.complex128]
+    minimal: bool | None
 
 
 def modal_form(A: Array, B: Array, C: Array, *, axis_rtol: float = 1e-9,
-               max_cond: float = 1e10) -> ModalForm:
+               max_cond: float = 1e10, eigen: tuple[NDArray[np.complex128],
+                                                    NDArray[np.complex128]] | None = None
+               ) -> ModalForm:
     """Real modal coordinates with per-block scaling.
 
     Parameters
@@ -64,6 +75,8 @@ def modal_form(A: Array, B: Array, C: Array, *, axis_rtol: float = 1e-9,
         Eigenvalues with ``|Re| <= axis_rtol |lambda|`` are lossless (imaginary axis).
     max_cond : float
         Largest accepted condition number of the eigenvector matrix.
+    eigen : (ndarray, ndarray), optional
+        ``numpy.linalg.eig(A)`` when the caller already has it.
 
     Raises
     ------
@@ -72,61 +85,73 @@ def modal_form(A: Array, B: Array, C: Array, *, axis_rtol: float = 1e-9,
         observable.
     """
     n = A.shape[0]
-    lam, Vc = np.linalg.eig(A)
-    order = np.argsort(np.abs(lam.imag) + 0.0)  # stable ordering helper
-    lam, Vc = lam[order], Vc[:, order]
+    lam, Vc = np.linalg.eig(A) if eigen is None else eigen
+    lam_all = np.asarray(lam)
     scale = max(float(np.max(np.abs(lam))), 1e-300)
-    used = np.zeros(n, dtype=bool)
-    cols: list[Array] = []
-    kinds: list[tuple[int, bool, float]] = []  # (size, lossless, |lambda|)
-    for i in range(n):
-        if used[i]:
-            continue
-        li = lam[i]
-        if abs(li.imag) <= 1e-12 * scale + 1e-10 * abs(li):
-            used[i] = True
-            cols.append(np.real(Vc[:, i]).reshape(n, 1))
-            kinds.append((1, abs(li.real) <= axis_rtol * abs(li), abs(li)))
-            continue
-        # find the conjugate partner
-        cand = np.where(~used)[0]
-        cand = cand[cand != i]
-        j = int(cand[np.argmin(np.abs(lam[cand] - np.conj(li)))])
-        used[i] = used[j] = True
-        k = i if li.imag > 0 else j
-        v = Vc[:, k]
-        cols.append(np.column_stack([v.real, v.imag]))
-        kinds.append((2, abs(lam[k].real) <= axis_rtol * abs(lam[k]), abs(lam[k])))
-    # lossless blocks first
-    idx = sorted(range(len(cols)), key=lambda q: (not kinds[q][1], kinds[q][2]))
-    cols = [cols[q] for q in idx]
-    kinds = [kinds[q] for q in idx]
-    T = np.hstack(cols)
+    # LAPACK (dgeev) returns real eigenvalues with an exactly zero imaginary part and complex
+    # conjugate pairs next to each other, the one with positive imaginary part first.
+    real = lam.imag == 0
+    upper = lam.imag > 0
+    if np.count_nonzero(upper) * 2 + np.count_nonzero(real) != n:
+        raise ModalFailure("eigenvalues are not in conjugate pairs")
+    lr, lc = lam[real].real, lam[upper]
+    Vr, Vcp = Vc[:, real].real, Vc[:, upper]
+    k1, k2 = lr.size, lc.size
+    # block kinds: (size, lossless, |lambda|) ; lossless blocks first, then by |lambda|
+    loss1 = np.zeros(k1, dtype=bool)  # a real pole on the axis is at the origin: not modal
+    loss2 = np.abs(lc.real) <= axis_rtol * np.abs(lc)
+    sizes = np.concatenate([np.ones(k1, dtype=int), 2 * np.ones(k2, dtype=int)])
+    lossv = np.concatenate([loss1, loss2])
+    mags = np.concatenate([np.abs(lr), np.abs(lc)])
+    order = np.lexsort((mags, ~lossv))
+    cols = np.empty((n, n))
+    col_of = np.empty(k1 + k2, dtype=int)
+    pos = 0
+    for q in order:
+        col_of[q] = pos
+        pos += sizes[q]
+    c1 = col_of[:k1]
+    c2 = col_of[k1:]
+    cols[:, c1] = Vr
+    cols[:, c2] = Vcp.real
+    cols[:, c2 + 1] = Vcp.imag
+    T = cols
     try:
-        Ti = np.linalg.inv(T)
-    except np.linalg.LinAlgError:
+        lu = sla.lu_factor(T, check_finite=False)
+    except (ValueError, np.linalg.LinAlgError):  # pragma: no cover
         raise ModalFailure("eigenvector matrix is singular (defective A)") from None
+    if np.min(np.abs(np.diag(lu[0]))) <= 1e-14 * np.max(np.abs(np.diag(lu[0]))):
+        raise ModalFailure("eigenvector matrix is singular (defective A)")
+    Ti = sla.lu_solve(lu, np.eye(n), check_finite=False)
     Bm, Cm = Ti @ B, C @ T
+    # block membership of each column, in block order
+    blk_sizes = sizes[order]
+    starts = np.concatenate([[0], np.cumsum(blk_sizes)[:-1]])
+    owner = np.repeat(np.arange(order.size), blk_sizes)
+    nb = np.sqrt(np.bincount(owner, weights=np.sum(Bm * Bm, axis=1)))
+    nc = np.sqrt(np.bincount(owner, weights=np.sum(Cm * Cm, axis=0)))
+    nti = np.sqrt(np.bincount(owner, weights=np.sum(Ti * Ti, axis=1)))
+    nt = np.sqrt(np.bincount(owner, weights=np.sum(T * T, axis=0)))
+    nB, nC = float(np.sqrt(np.sum(B * B))), float(np.sqrt(np.sum(C * C)))
+    # PBH in modal coordinates: mode k is controllable iff its rows of T^-1 B are nonzero
+    pbh = bool(np.all(nb > 1e-10 * nti * nB) and np.all(nc > 1e-10 * nt * nC))
+    if np.any(nb <= 1e-300) or np.any(nc <= 1e-300):
+        raise ModalFailure("a mode is not controllable or not observable")
     # per-block scaling:  ||B_k|| / ||C_k|| = |lambda_k|
-    s = np.ones(n)
-    blocks = []
-    start = 0
-    for size, _loss, mag in kinds:
-        sl = slice(start, start + size)
-        nb = float(np.linalg.norm(Bm[sl]))
-        nc = float(np.linalg.norm(Cm[:, sl]))
-        if nb <= 1e-13 * max(float(np.linalg.norm(Bm)), 1e-300) or nc <= 1e-13 * max(
-                float(np.linalg.norm(Cm)), 1e-300):
-            raise ModalFailure("a mode is not controllable or not observable")
-        s[sl] = np.sqrt(nb / (nc * max(mag, 1e-300)))
-        blocks.append((start, size))
-        start += size
+    sblk = np.sqrt(nb / (nc * np.maximum(mags[order], 1e-300)))
+    s = sblk[owner]
     T = T * s[None, :]
     Ti = Ti / s[:, None]
-    cond = float(np.linalg.norm(T, 2) * np.linalg.norm(Ti, 2))
+    cond = float(np.linalg.norm(T, 1) * np.linalg.norm(Ti, 1))
     if not np.isfinite(cond) or cond > max_cond:
         raise ModalFailure(f"modal coordinates are ill-conditioned (cond {cond:.2e})")
     Am = Ti @ A @ T
-    n_loss = sum(size for size, loss, _ in kinds if loss)
+    blocks = tuple((int(a), int(b)) for a, b in zip(starts, blk_sizes, strict=True))
+    n_loss = int(np.sum(blk_sizes[lossv[order]]))
+    srt = np.sort_complex(lam_all)
+    gaps = np.abs(np.diff(srt)) if n > 1 else np.array([np.inf])
+    distinct = bool(np.all(gaps > 1e-8 * scale)) if n > 1 else True
+    # repeated eigenvalues: PBH per block is not enough (several blocks share a pole)
+    minimal: bool | None = pbh if (distinct or not pbh) else None
     return ModalForm(T=T, Am=Am, Bm=Ti @ B, Cm=C @ T, blocks=tuple(blocks), n_lossless=n_loss,
-                     cond=cond)
+                     cond=cond, eigenvalues=lam_all, minimal=minimal)

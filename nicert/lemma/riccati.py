@@ -23,6 +23,8 @@ equation for ``Abar`` and ``-Abar``). Cost: two ``O(n^3)`` Hamiltonian Schur for
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
@@ -31,7 +33,7 @@ from nicert.lemma.structure import Reduction
 
 __all__ = ["RiccatiFailure", "riccati_Z"]
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]
 
 
 class RiccatiFailure(RuntimeError):

@@ -19,22 +19,24 @@ independent check :func:`nicert.check_lemma`. Routes, in order:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from nicert.lemma.blocks import first_order_blocks, mode_blocks
 from nicert.lemma.lossless import LosslessFailure, lossless_Y
 from nicert.lemma.modal import ModalFailure, ModalForm, modal_form
 from nicert.lemma.riccati import RiccatiFailure, riccati_Z
 from nicert.lemma.structure import Reduction, StructureError, block_split, reduce_problem
 from nicert.plant import Plant, Scaling
 
-__all__ = ["ROUTES", "Candidate", "candidates"]
+__all__ = ["ROUTES", "Candidate", "Prepared", "candidates", "prepare"]
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]
 _EXPECTED = (StructureError, RiccatiFailure, LosslessFailure, ModalFailure,
              np.linalg.LinAlgError, ValueError)
 
@@ -49,18 +51,78 @@ class Candidate:
 
 
 @dataclass(frozen=True)
-class _Work:
-    """Data shared by the routes of one plant (computed once)."""
+class Prepared:
+    """Data shared by the pole screen, the minimality test and the routes (computed once).
+
+    Attributes
+    ----------
+    plant : Plant
+        The plant in its own coordinates.
+    scaled : Plant
+        The balanced, normalised plant (see :meth:`Plant.scaling`).
+    sc : Scaling
+        The scaling that maps ``scaled`` back to ``plant``.
+    b : ndarray, shape (n, m)
+        ``-A^{-1} B`` of the scaled plant (``None`` when ``A`` is singular).
+    poles : ndarray of complex, shape (n,)
+        Eigenvalues of the plant's ``A`` (one ``eig`` of the scaled ``A``, rescaled).
+    modal : ModalForm or None
+        Scaled real modal coordinates, when the eigenvectors are well conditioned.
+    modal_reason : str
+        Why ``modal`` is None.
+    """
 
     plant: Plant
     scaled: Plant
     sc: Scaling
-    b: Array  # -A^{-1} B of the scaled plant
+    b: Array | None
+    poles: NDArray[np.complex128]
+    modal: ModalForm | None
+    modal_reason: str
 
 
-def _stable_Y(A: Array, C: Array, b: Array) -> tuple[Array, Reduction]:
-    red = reduce_problem(A, C, b)
+def prepare(plant: Plant) -> Prepared:
+    """Scale the plant, compute its eigen-decomposition and modal form once.
+
+    Parameters
+    ----------
+    plant : Plant
+
+    Returns
+    -------
+    Prepared
+    """
+    scaled, sc = plant.scaled()
+    eig = np.linalg.eig(scaled.A)
+    poles = np.asarray(eig[0] * sc.alpha, dtype=complex)
+    mf: ModalForm | None = None
+    reason = ""
+    b: Array | None = None
+    if np.min(np.abs(eig[0])) > 1e-13 * max(float(np.max(np.abs(eig[0]))), 1e-300):
+        b = -sla.lu_solve(sla.lu_factor(scaled.A, check_finite=False), scaled.B,
+                          check_finite=False)
+        try:
+            mf = modal_form(scaled.A, scaled.B, scaled.C, eigen=eig)
+        except (ModalFailure, np.linalg.LinAlgError) as exc:
+            reason = f"modal form unavailable: {exc}"
+    else:
+        reason = "A is singular"
+    return Prepared(plant=plant, scaled=scaled, sc=sc, b=b, poles=poles, modal=mf,
+                    modal_reason=reason)
+
+
+_Work = Prepared
+
+
+def _stable_Y(A: Array, C: Array, b: Array, rtol: float = 1e-9) -> tuple[Array, Reduction]:
+    red = reduce_problem(A, C, b, rtol=rtol)
     return red.Y(riccati_Z(red)), red
+
+
+def _b(w: Prepared) -> Array:
+    if w.b is None:  # pragma: no cover - candidates() returns early
+        raise StructureError("A is singular")
+    return w.b
 
 
 def _assemble(T: Array, Yz: Array, w: _Work) -> Array:
@@ -69,16 +131,38 @@ def _assemble(T: Array, Yz: Array, w: _Work) -> Array:
 
 
 def _modal(w: _Work, mf: ModalForm) -> Array:
-    Ti_b = np.linalg.solve(mf.T, w.b)
+    Ti_b = np.linalg.solve(mf.T, _b(w))
     n = mf.Am.shape[0]
     Yz = np.zeros((n, n))
-    for start, size in mf.blocks:
+    ones = [st for st, sz in mf.blocks if sz == 1 and st >= mf.n_lossless]
+    twos = [st for st, sz in mf.blocks if sz == 2 and st >= mf.n_lossless]
+    rest: list[tuple[int, int]] = [bl for bl in mf.blocks if bl[0] < mf.n_lossless]
+    if ones:
+        idx = np.array(ones)
+        y, ok = first_order_blocks(mf.Am[idx, idx], mf.Cm[:, idx].T, Ti_b[idx],
+                                   rtol=_BLOCK_RTOL)
+        Yz[idx[ok], idx[ok]] = y[ok]
+        rest += [(int(st), 1) for st in idx[~ok]]
+    if twos:
+        idx = np.array(twos)
+        ii = idx[:, None] + np.arange(2)[None, :]
+        Ak = mf.Am[ii[:, :, None], ii[:, None, :]]
+        Ck = np.transpose(mf.Cm[:, ii], (1, 0, 2))
+        bk = Ti_b[ii]
+        Yk, ok = mode_blocks(Ak, Ck, bk, rtol=_BLOCK_RTOL)
+        for j in np.nonzero(ok)[0]:
+            st = int(idx[j])
+            Yz[st:st + 2, st:st + 2] = Yk[j]
+        rest += [(int(st), 2) for st in idx[~ok]]
+    for start, size in rest:
         sl = slice(start, start + size)
-        Ak, Ck, bk = mf.Am[sl, sl], mf.Cm[:, sl], Ti_b[sl]
+        Ak2, Ck2, bk2 = mf.Am[sl, sl], mf.Cm[:, sl], Ti_b[sl]
         if start < mf.n_lossless:
-            Yz[sl, sl] = lossless_Y(Ak, Ck, bk)
+            Yz[sl, sl] = lossless_Y(Ak2, Ck2, bk2)
         else:
-            Yz[sl, sl] = _stable_Y(Ak, Ck, bk)[0]
+            # a mode's own data carry the rounding of the whole eigendecomposition:
+            # judge its faces with a looser tolerance (the assembled Y is verified anyway)
+            Yz[sl, sl] = _stable_Y(Ak2, Ck2, bk2, _BLOCK_RTOL)[0]
     return _assemble(mf.T, Yz, w)
 
 
@@ -99,7 +183,7 @@ def _split_solve(w: _Work, T: Array, Az: Array, Cz: Array, bz: Array, k: int,
 
 
 def _modal_riccati(w: _Work, mf: ModalForm) -> Array:
-    bz = np.linalg.solve(mf.T, w.b)
+    bz = np.linalg.solve(mf.T, _b(w))
     k = mf.n_lossless
     loss = tuple(bl for bl in mf.blocks if bl[0] < k)
     return _split_solve(w, mf.T, mf.Am, mf.Cm, bz, k, loss)
@@ -109,7 +193,7 @@ def _schur_riccati(w: _Work) -> Array:
     A, C = w.scaled.A, w.scaled.C
     T, k = block_split(A)
     Az = np.linalg.solve(T, A @ T)
-    bz = np.linalg.solve(T, w.b)
+    bz = np.linalg.solve(T, _b(w))
     return _split_solve(w, T, Az, C @ T, bz, k, None)
 
 
@@ -123,12 +207,15 @@ def _sdp(w: _Work, mf: ModalForm | None) -> Array:
         T, k = block_split(w.scaled.A)
         Az = np.linalg.solve(T, w.scaled.A @ T)
         Cz = w.scaled.C @ T
-    bz = np.linalg.solve(T, w.b)
+    bz = np.linalg.solve(T, _b(w))
     n = Az.shape[0]
     Yz = np.zeros((n, n))
     if k:
         Yz[:k, :k] = lossless_Y(Az[:k, :k], Cz[:, :k], bz[:k])
     if k < n:
+        if n - k > SDP_MAX_STATES:
+            raise RiccatiFailure(f"{n - k} states exceed the SDP fallback's limit "
+                                 f"{SDP_MAX_STATES} (its cost grows like n^6)")
         red = reduce_problem(Az[k:, k:], Cz[:, k:], bz[k:])
         res = solve_reduced(ReducedProblem(A=red.A, Y0=red.Y0, U=red.U, W=red.W))
         if res.Y is None:
@@ -137,16 +224,20 @@ def _sdp(w: _Work, mf: ModalForm | None) -> Array:
     return _assemble(T, Yz, w)
 
 
+_BLOCK_RTOL = 1e-6
+#: Largest stable part handed to the SDP fallback.
+SDP_MAX_STATES = 60
+
 ROUTES: tuple[str, ...] = ("modal", "modal-riccati", "schur-riccati", "sdp")
 
 
-def candidates(plant: Plant, *, routes: tuple[str, ...] = ROUTES) -> Iterator[Candidate]:
-    """Yield NI-lemma candidates for ``plant``, cheapest route first.
+def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES) -> Iterator[Candidate]:
+    """Yield NI-lemma candidates for a prepared plant, cheapest route first.
 
     Parameters
     ----------
-    plant : Plant
-        A minimal realization with ``det A != 0`` (checked by the caller).
+    prep : Prepared
+        From :func:`prepare` of a minimal realization with ``det A != 0``.
     routes : tuple of str
         Subset and order of :data:`ROUTES` to try.
 
@@ -158,34 +249,28 @@ def candidates(plant: Plant, *, routes: tuple[str, ...] = ROUTES) -> Iterator[Ca
     unknown = [r for r in routes if r not in ROUTES]
     if unknown:
         raise ValueError(f"argument 'routes': unknown route(s) {unknown}; choose from {ROUTES}")
-    scaled, sc = plant.scaled()
-    lu = sla.lu_factor(scaled.A)
-    work = _Work(plant=plant, scaled=scaled, sc=sc, b=-sla.lu_solve(lu, scaled.B))
-    mf: ModalForm | None = None
-    mf_reason = ""
-    if any(r.startswith("modal") or r == "sdp" for r in routes):
-        try:
-            mf = modal_form(scaled.A, scaled.B, scaled.C)
-        except (ModalFailure, np.linalg.LinAlgError) as exc:
-            mf_reason = f"modal form unavailable: {exc}"
+    work = prep
+    mf = prep.modal
+    mf_reason = prep.modal_reason
+    if prep.b is None:
+        for route in routes:
+            yield Candidate(route, None, "A is singular")
+        return
     for route in routes:
-        fn: Callable[[], Array]
-        if route == "modal":
-            if mf is None:
-                yield Candidate(route, None, mf_reason)
-                continue
-            fn = lambda mf=mf: _modal(work, mf)  # noqa: E731
-        elif route == "modal-riccati":
-            if mf is None:
-                yield Candidate(route, None, mf_reason)
-                continue
-            fn = lambda mf=mf: _modal_riccati(work, mf)  # noqa: E731
-        elif route == "schur-riccati":
-            fn = lambda: _schur_riccati(work)  # noqa: E731
-        else:
-            fn = lambda mf=mf: _sdp(work, mf)  # noqa: E731
+        if route in ("modal", "modal-riccati") and mf is None:
+            yield Candidate(route, None, mf_reason)
+            continue
         try:
-            Y = fn()
+            if route == "modal":
+                assert mf is not None
+                Y = _modal(work, mf)
+            elif route == "modal-riccati":
+                assert mf is not None
+                Y = _modal_riccati(work, mf)
+            elif route == "schur-riccati":
+                Y = _schur_riccati(work)
+            else:
+                Y = _sdp(work, mf)
         except _EXPECTED as exc:
             yield Candidate(route, None, f"{type(exc).__name__}: {exc}")
             continue

@@ -20,6 +20,7 @@ or a small SDP (see :mod:`nicert.lemma.sdp`). All work is ``O(n^3)``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -27,7 +28,7 @@ from numpy.typing import NDArray
 
 __all__ = ["Reduction", "StructureError", "reduce_problem"]
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]
 
 
 class StructureError(ValueError):

@@ -1,0 +1,144 @@
+"""Closed-form NI-lemma blocks for single modes, vectorised over all modes of a plant.
+
+For a mode in real modal coordinates (2x2 block ``A_k``, outputs ``C_k`` of shape ``(m, 2)``,
+``b_k = -A_k^{-1} B_k``) the lemma ``Y_k C_k^T = b_k``, ``A_k Y_k + Y_k A_k^T <= 0`` is solved
+in closed form:
+
+* ``rank C_k = 2``: ``Y_k = b_k (C_k^T)^+`` is the only candidate;
+* ``rank C_k = 1`` (every SISO mode): with ``C_k^T = u sigma w^T`` the known part is
+  ``Y_k u = phi = b_k w / sigma`` and one scalar ``z = u_perp^T Y_k u_perp`` is free. In the
+  basis ``[u, u_perp]`` the Lyapunov matrix is ``[[M, p + q z], [p + q z, r + s z]]`` with a
+  fixed ``M``. If ``M = 0`` (relative degree two: a forced face) the off-diagonal must vanish,
+  ``z = -p / q``; otherwise ``z`` maximises the determinant, ``z = (M s - 2 p q) / (2 q^2)``,
+  the most interior point.
+
+First-order blocks have ``y_k = b_k . C_k / |C_k|^2``. Blocks the formulas do not cover are
+reported back for the general per-block solver.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["first_order_blocks", "mode_blocks"]
+
+Array = NDArray[Any]
+
+
+def first_order_blocks(a: Array, C: Array, b: Array, *, rtol: float = 1e-6
+                       ) -> tuple[Array, NDArray[np.bool_]]:
+    """Closed-form ``y_k`` for 1x1 blocks.
+
+    Parameters
+    ----------
+    a : ndarray, shape (K,)
+        The real poles (negative).
+    C : ndarray, shape (K, m)
+        Output columns of the blocks.
+    b : ndarray, shape (K, m)
+        Rows of ``-A^{-1} B`` of the blocks.
+    rtol : float
+        Relative consistency tolerance of ``y_k C_k = b_k``.
+
+    Returns
+    -------
+    y : ndarray, shape (K,)
+    ok : ndarray of bool, shape (K,)
+        Whether the block's equations are consistent with ``y_k > 0`` and ``a_k < 0``.
+    """
+    cc = np.einsum("km,km->k", C, C)
+    y = np.einsum("km,km->k", b, C) / np.where(cc > 0, cc, 1.0)
+    res = np.linalg.norm(y[:, None] * C - b, axis=1)
+    ok = (cc > 0) & (y > 0) & (a < 0) & (res <= rtol * np.linalg.norm(b, axis=1) + 1e-300)
+    return y, ok
+
+
+def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6
+                ) -> tuple[Array, NDArray[np.bool_]]:
+    """Closed-form ``Y_k`` for 2x2 mode blocks.
+
+    Parameters
+    ----------
+    A : ndarray, shape (K, 2, 2)
+        Mode blocks (complex pole pairs in the open left half plane).
+    C : ndarray, shape (K, m, 2)
+        Output matrices of the blocks.
+    b : ndarray, shape (K, 2, m)
+        Blocks of ``-A^{-1} B``.
+    rtol : float
+        Relative tolerance for ranks, the forced face ``M = 0`` and consistency.
+
+    Returns
+    -------
+    Y : ndarray, shape (K, 2, 2)
+    ok : ndarray of bool, shape (K,)
+        Whether the block was solved (symmetric known part, consistent, ``L_k <= 0`` to
+        ``rtol``); the caller solves the others with the general method.
+    """
+    K, m = C.shape[0], C.shape[1]
+    Ct = np.swapaxes(C, 1, 2)  # (K, 2, m)
+    U, s, Vt = np.linalg.svd(Ct, full_matrices=False)
+    s1 = s[:, 0]
+    rank2 = (s.shape[1] > 1) & (s[:, -1] > rtol * s1) if m > 1 else np.zeros(K, dtype=bool)
+    Y = np.zeros((K, 2, 2))
+    ok = s1 > 0
+    # rank one: Y u = phi
+    u = U[:, :, 0]
+    w = Vt[:, 0, :]
+    phi = np.einsum("kim,km->ki", b, w) / np.where(s1 > 0, s1, 1.0)[:, None]
+    # consistency b (I - w w^T) = 0
+    resid = b - np.einsum("ki,km->kim", phi * s1[:, None], w)
+    bn = np.linalg.norm(b.reshape(K, -1), axis=1) + 1e-300
+    cons = np.linalg.norm(resid.reshape(K, -1), axis=1) <= 1e2 * rtol * bn
+    up = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    P = np.stack([u, up], axis=2)  # (K, 2, 2) columns u, u_perp
+    At = np.einsum("kji,kjl,klm->kim", P, A, P)  # P^T A P
+    y11 = np.einsum("ki,ki->k", u, phi)
+    y12 = np.einsum("ki,ki->k", up, phi)
+    a11, a12, a21, a22 = At[:, 0, 0], At[:, 0, 1], At[:, 1, 0], At[:, 1, 1]
+    M = 2.0 * (a11 * y11 + a12 * y12)
+    p = a11 * y12 + y11 * a21 + y12 * a22
+    q = a12
+    sc = 2.0 * a22
+    lam = np.sqrt(np.abs(A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]))  # |lambda|
+    scale = lam * (np.abs(y11) + np.abs(y12)) + 1e-300
+    face = np.abs(M) <= rtol * scale
+    qsafe = np.where(np.abs(q) > 1e-300, q, 1.0)
+    z_face = -p / qsafe
+    z_int = (M * sc - 2.0 * p * q) / (2.0 * qsafe**2)
+    z = np.where(face, z_face, z_int)
+    good_q = np.abs(q) > rtol * lam
+    Yt = np.empty((K, 2, 2))
+    Yt[:, 0, 0] = y11
+    Yt[:, 0, 1] = Yt[:, 1, 0] = y12
+    Yt[:, 1, 1] = z
+    Y1 = np.einsum("kij,kjl,kml->kim", P, Yt, P)  # P Yt P^T
+    ok1 = cons & good_q & (y11 > 0) & (face | (M < 0))
+    if np.any(rank2):
+        # (C^T)^+ = V diag(1/s) U^T
+        pinv = np.einsum("kji,kj,klj->kil", Vt, 1.0 / np.where(s > 0, s, 1.0), U)
+        Y2 = b @ pinv
+        asym = np.linalg.norm((Y2 - np.swapaxes(Y2, 1, 2)).reshape(K, -1), axis=1)
+        Y2 = 0.5 * (Y2 + np.swapaxes(Y2, 1, 2))
+        res2 = np.linalg.norm((Y2 @ Ct - b).reshape(K, -1), axis=1)
+        yn = np.linalg.norm(Y2.reshape(K, -1), axis=1) + 1e-300
+        ok2 = (asym <= 1e2 * rtol * yn) & (res2 <= 1e2 * rtol * bn)
+        Y = np.where(rank2[:, None, None], Y2, Y1)
+        ok = ok & np.where(rank2, ok2, ok1)
+    else:
+        Y = Y1
+        ok = ok & ok1
+    # the block's own Lyapunov matrix must be <= 0 and Y_k > 0 (within rtol)
+    L = A @ Y + Y @ np.swapaxes(A, 1, 2)
+    L = 0.5 * (L + np.swapaxes(L, 1, 2))
+    tr = L[:, 0, 0] + L[:, 1, 1]
+    det = L[:, 0, 0] * L[:, 1, 1] - L[:, 0, 1] ** 2
+    lnorm = lam * np.linalg.norm(Y.reshape(K, -1), axis=1) + 1e-300
+    lmax = 0.5 * tr + np.sqrt(np.maximum(0.25 * tr**2 - det, 0.0))
+    ydet = Y[:, 0, 0] * Y[:, 1, 1] - Y[:, 0, 1] ** 2
+    ok = ok & (lmax <= rtol * lnorm) & (Y[:, 0, 0] > 0) & (ydet > 0) & np.all(
+        np.isfinite(Y.reshape(K, -1)), axis=1)
+    return Y, ok
