@@ -6,6 +6,7 @@ The public API is re-exported here; the modules behind it are private to the pac
 from __future__ import annotations
 
 from nicert import examples, families
+from nicert.batch import BatchResult, FamilySummary, ResultRow, certify_family
 from nicert.certificate import (
     NICertificate,
     Status,
@@ -53,10 +54,12 @@ from nicert.simulate import (
 
 __all__ = [
     "HIGS",
+    "BatchResult",
     "CertificateFormatError",
     "ClosedLoopFRF",
     "DimensionError",
     "FamilySpecError",
+    "FamilySummary",
     "FeedthroughError",
     "Mode",
     "NICertificate",
@@ -69,6 +72,7 @@ __all__ = [
     "Plant",
     "PlantFileError",
     "ResonanceDamping",
+    "ResultRow",
     "SimStatus",
     "Status",
     "StepComparison",
@@ -81,6 +85,7 @@ __all__ = [
     "Witness",
     "admissible_kh",
     "certify",
+    "certify_family",
     "check_lemma",
     "check_witness",
     "closed_loop_frf",

@@ -9,8 +9,10 @@ members), which member limits it, and which members block a family certificate.
 Back ends
 ---------
 ``"serial"``
-    In this process. The per-member time limit uses ``SIGALRM`` (main thread only) and can
-    only interrupt Python code, not a long call inside a compiled solver.
+    In this process, with BLAS limited to one thread while a chunk runs (``threadpoolctl``,
+    when installed: small dense problems are several times faster that way). The
+    per-member time limit uses ``SIGALRM`` (main thread only) and can only interrupt Python
+    code, not a long call inside a compiled solver.
 ``"processes"`` (default)
     ``jobs`` worker processes (default: all cores), each started with one BLAS / OpenMP
     thread (``OMP_NUM_THREADS=1`` etc. in its environment). Each worker is supervised by a
@@ -882,12 +884,30 @@ def _default_jobs() -> int:
 Emit = Callable[[list[tuple[ResultRow, str | None]]], None]
 
 
+def _blas_limit(threads: int | None) -> contextlib.AbstractContextManager[Any]:
+    """Limit BLAS / OpenMP threads of this process (``threadpoolctl``, when installed).
+
+    Small plants are several times faster with one BLAS thread than with a pool that
+    fights for the cores.
+    """
+    if threads is None:
+        return contextlib.nullcontext()
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # optional: without it the process keeps its BLAS threads
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=threads)
+
+
 def _run_serial(chunks: Iterable[list[Member]], emit: Emit, *, func: str | Callable[..., Any],
-                verify: bool, time_limit: float | None, keep: bool) -> None:
+                verify: bool, time_limit: float | None, keep: bool,
+                blas_threads: int | None) -> None:
     fn = _resolve(func)
     for chunk in chunks:
-        emit([certify_member(m, func=fn, verify=verify, time_limit=time_limit,
-                             keep_certificate=keep) for m in chunk])
+        with _blas_limit(blas_threads):
+            results = [certify_member(m, func=fn, verify=verify, time_limit=time_limit,
+                                      keep_certificate=keep) for m in chunk]
+        emit(results)
 
 
 def _run_processes(chunks: Iterable[list[Member]], emit: Emit, *, jobs: int,
@@ -948,8 +968,9 @@ def _dask_task(chunk: list[Member], func: str | Callable[..., Any], verify: bool
     """One Dask task: a chunk, in a supervised child process when there is a time limit."""
     if time_limit is None:
         fn = _resolve(func)
-        return [certify_member(m, func=fn, verify=verify, keep_certificate=keep)
-                for m in chunk]
+        with _blas_limit(1):
+            return [certify_member(m, func=fn, verify=verify, keep_certificate=keep)
+                    for m in chunk]
     with _DASK_POOL_LOCK:
         sup = _DASK_POOL.pop() if _DASK_POOL else _Supervisor()
     try:
@@ -1029,7 +1050,7 @@ def certify_family(members: Iterable[Any], *, backend: str = "processes",
                    progress: Callable[[Progress], None] | None = None,
                    scheduler: str | None = None, client: Any = None,
                    func: str | Callable[..., Any] = DEFAULT_FUNC,
-                   verify: bool = True) -> BatchResult:
+                   verify: bool = True, blas_threads: int | None = 1) -> BatchResult:
     """Certify every member of a family; the family-wide admissible ``k_h``.
 
     Parameters
@@ -1065,6 +1086,10 @@ def certify_family(members: Iterable[Any], *, backend: str = "processes",
         importable: a module-level function or a ``"module:qualname"`` string.
     verify : bool
         Re-check every certificate independently (:meth:`nicert.NICertificate.verify`).
+    blas_threads : int or None
+        BLAS / OpenMP threads while the ``serial`` back end certifies a chunk (through
+        ``threadpoolctl`` when it is installed; ``None`` leaves them alone). Worker processes
+        always run with one thread.
 
     Returns
     -------
@@ -1123,7 +1148,7 @@ def certify_family(members: Iterable[Any], *, backend: str = "processes",
             chunks = _chunks(pending, size)
             if backend == "serial":
                 _run_serial(chunks, emit, func=func, verify=verify, time_limit=time_limit,
-                            keep=keep)
+                            keep=keep, blas_threads=blas_threads)
             elif backend == "processes":
                 _run_processes(chunks, emit, jobs=n_jobs, func=func, verify=verify,
                                time_limit=time_limit, keep=keep)
