@@ -22,6 +22,13 @@ absolute times.
 
 from __future__ import annotations
 
+import os
+
+# one BLAS thread, as in nicert's batch workers: on 2 shared cores multi-threaded BLAS makes
+# timings of small matrices erratic. Baseline and nicert run under the same setting.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import argparse
 import statistics
 import time

@@ -57,7 +57,7 @@ def first_order_blocks(a: Array, C: Array, b: Array, *, rtol: float = 1e-6
 
 
 def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6
-                ) -> tuple[Array, NDArray[np.bool_]]:
+                ) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
     """Closed-form ``Y_k`` for 2x2 mode blocks.
 
     Parameters
@@ -77,6 +77,9 @@ def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6
     ok : ndarray of bool, shape (K,)
         Whether the block was solved (symmetric known part, consistent, ``L_k <= 0`` to
         ``rtol``); the caller solves the others with the general method.
+    infeasible : ndarray of bool, shape (K,)
+        Blocks whose fixed part ``M`` is positive beyond ``rtol``: the mode alone is not NI
+        (its residue has a real part of the wrong sign), so no block-diagonal ``Y`` exists.
     """
     K, m = C.shape[0], C.shape[1]
     Ct = np.swapaxes(C, 1, 2)  # (K, 2, m)
@@ -141,4 +144,5 @@ def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6
     ydet = Y[:, 0, 0] * Y[:, 1, 1] - Y[:, 0, 1] ** 2
     ok = ok & (lmax <= rtol * lnorm) & (Y[:, 0, 0] > 0) & (ydet > 0) & np.all(
         np.isfinite(Y.reshape(K, -1)), axis=1)
-    return Y, ok
+    infeasible = ~rank2 & cons & (rtol * scale < M)
+    return Y, ok, infeasible

@@ -17,8 +17,9 @@ reduction) the Schur complement gives the Riccati inequality
 ``f`` is matrix-convex, its solution set lies between the two extremal solutions of
 ``f(Z) = 0``, and the midpoint ``Zc = (Z- + Z+) / 2`` satisfies
 ``f(Zc) = -(Z+ - Z-) G (Z+ - Z-) / 4 <= 0``: strictly inside when ``G > 0``. Both extremal
-solutions come from :func:`scipy.linalg.solve_continuous_are` (stabilising solutions of the
-equation for ``Abar`` and ``-Abar``). Cost: two ``O(n^3)`` Hamiltonian Schur forms.
+solutions come from one eigen-decomposition of the Hamiltonian (stable and anti-stable
+invariant subspaces), with :func:`scipy.linalg.solve_continuous_are` as the fallback.
+Cost: one ``O(n^3)`` eigen-decomposition of size ``2p``.
 """
 
 from __future__ import annotations
@@ -108,6 +109,47 @@ def riccati_Z(red: Reduction) -> Array:
     #   = c [Abar Zt + Zt Abar^T + Zt (c G) Zt + Q / c]
     Gt = Gfac * np.sqrt(c)
     Qt = Q / c
+    try:
+        Zt = _central_from_hamiltonian(Abar, Gt @ Gt.T, Qt)
+    except RiccatiFailure:
+        Zt = _central_from_care(Abar, Gt, Qt)
+    Z = c * 0.5 * (Zt + Zt.T)
+    return np.asarray(Z)
+
+
+def _central_from_hamiltonian(Abar: Array, G: Array, Q: Array) -> Array:
+    """Midpoint of the extremal solutions of ``Abar Z + Z Abar^T + Z G Z + Q = 0``.
+
+    Both come from one eigen-decomposition of the Hamiltonian
+    ``H = [[Abar^T, G], [-Q, -Abar]]``: the invariant subspace ``[U1; U2]`` of its ``p``
+    eigenvalues in the open left (right) half plane gives ``Z = U2 U1^{-1}``.
+    """
+    p = Abar.shape[0]
+    H = np.block([[Abar.T, G], [-Q, -Abar]])
+    lam, V = np.linalg.eig(H)
+    hs = max(float(np.max(np.abs(lam))), 1e-300)
+    if np.min(np.abs(lam.real)) <= 1e-10 * hs:
+        raise RiccatiFailure("Hamiltonian has eigenvalues on the imaginary axis")
+    out = []
+    for mask in (lam.real < 0, lam.real > 0):
+        if int(np.count_nonzero(mask)) != p:
+            raise RiccatiFailure("Hamiltonian eigenvalues do not split evenly")
+        U1, U2 = V[:p, mask], V[p:, mask]
+        try:
+            Zc = np.linalg.solve(U1.T, U2.T).T  # U2 U1^{-1}
+        except np.linalg.LinAlgError:
+            raise RiccatiFailure("invariant subspace is not a graph") from None
+        if np.linalg.norm(Zc.imag) > 1e-6 * max(float(np.linalg.norm(Zc.real)), 1e-300):
+            raise RiccatiFailure("Riccati solution is not real")
+        out.append(Zc.real)
+    Zc = 0.5 * (out[0] + out[1])
+    if not np.all(np.isfinite(Zc)):
+        raise RiccatiFailure("Riccati solution is not finite")
+    return np.asarray(Zc)
+
+
+def _central_from_care(Abar: Array, Gt: Array, Qt: Array) -> Array:
+    """The same midpoint from two calls of :func:`scipy.linalg.solve_continuous_are`."""
     r = Gt.shape[1]
     eye = np.eye(r)
     try:
@@ -118,6 +160,4 @@ def riccati_Z(red: Reduction) -> Array:
         raise RiccatiFailure(f"no stabilising Riccati solution: {exc}") from None
     if not (np.all(np.isfinite(Xs)) and np.all(np.isfinite(Xp))):
         raise RiccatiFailure("Riccati solution is not finite")
-    Zt = 0.5 * (Xp - Xs)
-    Z = c * 0.5 * (Zt + Zt.T)
-    return np.asarray(Z)
+    return np.asarray(0.5 * (Xp - Xs))

@@ -149,7 +149,11 @@ def _modal(w: _Work, mf: ModalForm) -> Array:
         Ak = mf.Am[ii[:, :, None], ii[:, None, :]]
         Ck = np.transpose(mf.Cm[:, ii], (1, 0, 2))
         bk = Ti_b[ii]
-        Yk, ok = mode_blocks(Ak, Ck, bk, rtol=_BLOCK_RTOL)
+        Yk, ok, infeasible = mode_blocks(Ak, Ck, bk, rtol=_BLOCK_RTOL)
+        if np.any(infeasible):
+            raise StructureError(
+                f"{int(np.count_nonzero(infeasible))} mode(s) are not NI on their own: the "
+                "modes are coupled, no block-diagonal Y exists")
         for j in np.nonzero(ok)[0]:
             st = int(idx[j])
             Yz[st:st + 2, st:st + 2] = Yk[j]
