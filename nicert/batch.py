@@ -202,6 +202,11 @@ class ResultRow:
     def from_dict(cls, data: Mapping[str, Any]) -> ResultRow:
         """Rebuild a row from :meth:`to_dict` output.
 
+        Parameters
+        ----------
+        data : mapping
+            A parsed JSON object (unknown keys are ignored).
+
         Raises
         ------
         ResultsFileError
@@ -489,7 +494,17 @@ class BatchResult:
     resumed: int = 0
 
     def row(self, member_id: str) -> ResultRow:
-        """The row of one member."""
+        """The row of one member.
+
+        Parameters
+        ----------
+        member_id : str
+
+        Raises
+        ------
+        KeyError
+            If no member has that id.
+        """
         for r in self.rows:
             if r.id == member_id:
                 return r

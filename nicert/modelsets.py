@@ -127,7 +127,7 @@ def _read_npz(path: Path) -> Iterator[Member]:
         src = f"{path}[{i}]"
         try:
             plant = Plant(A[i], data["B"][i], data["C"][i],
-                          data["D"][i] if "D" in data else None,  # type: ignore[arg-type]
+                          data["D"][i] if "D" in data else None,
                           name=mid)
         except (NicertError, ValueError, KeyError, IndexError) as exc:
             yield _bad(mid, src, exc)

@@ -273,8 +273,10 @@ def test_kill_9_mid_run_then_resume_equals_an_uninterrupted_run(tmp_path: Path) 
 
     spec = "random:n=10,count=300,seed=5"
     out = tmp_path / "killed.jsonl"
-    cmd = [sys.executable, "-m", "nicert.cli.batch_cmd", spec, "--out", str(out), "--jobs",
-           "2", "--chunk-size", "5", "--resume", "--progress", "never"]
+    nicert_cli = [sys.executable, "-c", "import sys; from nicert.cli import main; "
+                  "sys.exit(main())"]
+    cmd = [*nicert_cli, "batch", spec, "--out", str(out), "--jobs", "2", "--chunk-size", "5",
+           "--resume", "--progress", "never"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)

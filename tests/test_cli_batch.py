@@ -89,3 +89,14 @@ def test_progress_line_without_a_terminal_is_rate_limited() -> None:
     bar(Progress(done=40, total=40, resumed=0, elapsed_s=1.0, counts={}))
     lines = buf.getvalue().splitlines()
     assert len(lines) == 2 and "40/40" in lines[-1]
+
+
+def test_dispatcher_runs_batch(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from nicert.cli import main
+
+    code = main(["batch", "random:n=4,count=5,seed=3", "--out", str(tmp_path / "r.jsonl"),
+                 "--backend", "serial"])
+    assert code == 0
+    assert "members: 5 (resumed 0, new 5)" in capsys.readouterr().out
+    code = main(["batch", "random:n=4,count=5,seed=3", "--out", str(tmp_path / "r.jsonl")])
+    assert code == 2 and "--resume" in capsys.readouterr().err
