@@ -91,6 +91,8 @@ Disturbance = Callable[[float], float] | float | None
 _EVENT_BIAS = 1e-300  # breaks exact-zero ties of sigma at a restart (see module docstring)
 _TAYLOR_RTOL = 1e-8  # Taylor coefficients below this fraction of the local scale are noise
 _LINE_RTOL = 1e-10  # |u - k_h e| below this fraction of the local scale: on the line
+_NOISE = 64.0 * float(np.finfo(float).eps)  # rounding level of a sum, relative to sum(|terms|)
+_NOISE_DECIDE = 4.0 * _NOISE  # the mode decision treats 4x that level as zero
 
 
 class SimStatus(enum.StrEnum):
@@ -406,11 +408,18 @@ class _Loop:
         On a segment ``e`` keeps the sign ``sgn`` (it can only change sign through the corner
         ``e = u = 0``, where the event fires and the mode is re-decided), so the sector is
         ``sgn (k_h e - u) >= 0`` and the exit is a downward zero crossing of that function.
+        The function is shifted up by the rounding level of its terms (``_NOISE`` times the sum
+        of their absolute values), so rounding noise at a restart on the surface is never read
+        as a crossing; the switch happens that far past the surface (~1e-14 relative).
         """
         c, k_h, n = self.c, self.k_h, self.n
+        absc = np.abs(c)
 
         def line(t: float, z: Array) -> float:
-            return sgn * (k_h * float(c @ z[:n]) - float(z[n])) + _EVENT_BIAS
+            x = z[:n]
+            u = float(z[n])
+            beta = _NOISE * (k_h * float(absc @ np.abs(x)) + abs(u)) + _EVENT_BIAS
+            return sgn * (k_h * float(c @ x) - u) + beta
 
         return [_terminal(line)]
 
@@ -420,40 +429,48 @@ class _Loop:
         With ``e`` of sign ``sgn`` on the segment, ``g = |e| sgn (omega_h e - k_h de/dt)``, so
         the exits are the downward zero crossings of ``sgn e`` (``e = 0``) and of
         ``sgn (omega_h e - k_h de/dt)``. Both are linear in the state, so no exit can hide
-        between two solver steps as a double root of the product ``g``.
+        between two solver steps as a double root of the product ``g``. Both carry the same
+        rounding-level shift as :meth:`events_int`.
         """
         c, cAg, cb, k_h, w_h, dfn = self.c, self.cAg, self.cb, self.k_h, self.w_h, self.dfn
+        absc, abscAg = np.abs(c), np.abs(cAg)
 
         def zero(t: float, x: Array) -> float:
-            return sgn * float(c @ x)
+            return sgn * float(c @ x) + _NOISE * float(absc @ np.abs(x)) + _EVENT_BIAS
 
         def slope(t: float, x: Array) -> float:
-            edot = float(cAg @ x) + (cb * dfn(t) if dfn is not None else 0.0)
-            return sgn * (w_h * float(c @ x) - k_h * edot)
+            ax = np.abs(x)
+            dd = cb * dfn(t) if dfn is not None else 0.0
+            edot = float(cAg @ x) + dd
+            beta = _NOISE * (w_h * float(absc @ ax) + k_h * (float(abscAg @ ax) + abs(dd)))
+            return sgn * (w_h * float(c @ x) - k_h * edot) + beta + _EVENT_BIAS
 
         return [_terminal(zero), _terminal(slope)]
 
     def _taylor_e(self, t: float, z: Array, mode: Mode) -> Array:
-        """Scaled derivatives ``e^(k) tau^k`` along a mode's flow, ``d`` frozen at ``d(t)``."""
+        """Scaled derivatives ``e^(k) tau^k`` along a mode's flow, ``d`` frozen at ``d(t)``.
+
+        A derivative within the rounding level of its terms (``_NOISE_DECIDE`` times the sum
+        of their absolute values) is set to exactly zero.
+        """
         tau = self.tau
         dval = self.d(t)
         E = np.empty(self.order + 2)
+        absc = np.abs(self.c)
+        n = self.n
         if mode is Mode.GAIN:
-            v = np.array(z[: self.n], dtype=float)
-            E[0] = float(self.c @ v)
-            v = tau * (self.Ag @ v + self.b * dval)
-            E[1] = float(self.c @ v)
-            for k in range(2, E.size):
-                v = tau * (self.Ag @ v)
-                E[k] = float(self.c @ v)
+            v = np.array(z[:n], dtype=float)
+            G, g0 = self.Ag, self.b * dval
         else:
-            w = np.array(z, dtype=float)
-            E[0] = float(self.c @ w[: self.n])
-            w = tau * (self.M @ w + self.bz * dval)
-            E[1] = float(self.c @ w[: self.n])
-            for k in range(2, E.size):
-                w = tau * (self.M @ w)
-                E[k] = float(self.c @ w[: self.n])
+            v = np.array(z, dtype=float)
+            G, g0 = self.M, self.bz * dval
+        for k in range(E.size):
+            if k == 1:
+                v = tau * (G @ v + g0)
+            elif k > 1:
+                v = tau * (G @ v)
+            val = float(self.c @ v[:n])
+            E[k] = 0.0 if abs(val) <= _NOISE_DECIDE * float(absc @ np.abs(v[:n])) else val
         return E
 
     def sign_e(self, t: float, z: Array, mode: Mode) -> float:
@@ -475,7 +492,8 @@ class _Loop:
         line_scale = max(abs(xh), self.k_h * local)
         if line_scale == 0.0:
             return Mode.INTEGRATOR  # at rest
-        if abs(xh - self.k_h * e) > _LINE_RTOL * line_scale:
+        floor = _NOISE_DECIDE * (self.k_h * float(np.abs(self.c) @ np.abs(x)) + abs(xh))
+        if abs(xh - self.k_h * e) > max(_LINE_RTOL * line_scale, floor):
             return Mode.INTEGRATOR
         # Taylor coefficients of g = w_h e^2 - k_h e e' along the gain flow (scaled by tau)
         wt = self.w_h * tau
@@ -576,6 +594,13 @@ def _run(loop: _Loop, z0: Array, t_final: float, *, rtol: float, atol: float | N
         new_mode = loop.decide(t, x, xh)
         if new_mode is Mode.GAIN:
             xh = loop.k_h * float(loop.c @ x)
+        else:
+            # the event fires a rounding level past u = k_h e; never restart the integrator
+            # outside the sector (that jump of x_h is what Trajectory.xh_jump() reports)
+            e_now = float(loop.c @ x)
+            sg = loop.sign_e(t, np.concatenate([x, [xh]]), Mode.INTEGRATOR)
+            if sg * (loop.k_h * e_now - xh) < 0.0:
+                xh = loop.k_h * e_now
         if segments[-1].t1 == segments[-1].t0:
             n_zero += 1
         if new_mode is not mode:
