@@ -57,7 +57,8 @@ class Tolerances:
         in the coordinates ``S = diag(Y)^{-1/2}`` that give ``Y`` a unit diagonal.
     psd : float
         ``A Y + Y A^T`` may have eigenvalues up to ``psd * ||An|| ||Yn||`` above zero (forced
-        faces make some exactly zero), in the same coordinates.
+        faces make some exactly zero), in the same coordinates; ``||An||`` here is the bound
+        ``sqrt(||An||_1 ||An||_inf)`` of the 2-norm.
     pd : float
         ``Y`` needs ``lambda_min(Yn) > max(pd, 20 n eps) * ||Yn||`` (``eps`` the machine
         epsilon: below that the sign of the smallest eigenvalue is not resolved).
@@ -216,10 +217,13 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
     An = s[:, None] * A / s[None, :]
     Bn = s[:, None] * B
     Cn = C / s[None, :]
-    nY = float(np.linalg.norm(Yn, 2))
-    nA = float(np.linalg.norm(An, 2))
+    # 2-norm of Yn from its eigenvalues; for An the bound sqrt(||An||_1 ||An||_inf) >= ||An||_2
+    absA = np.abs(An)
+    nA = float(np.sqrt(absA.sum(axis=0).max() * absA.sum(axis=1).max()))
+    ev_y = np.linalg.eigvalsh(Yn)
+    nY = max(float(np.max(np.abs(ev_y))), 1e-300)
     # Y > 0
-    ymin = float(np.linalg.eigvalsh(Yn)[0]) / nY
+    ymin = float(ev_y[0]) / nY
     pd_tol = max(tol.pd, 20 * n * float(np.finfo(float).eps))
     checks.append(Check("Y > 0", ymin, pd_tol, ymin > pd_tol, "lambda_min(Yn) / ||Yn||"))
     # A Y + Y A^T <= 0

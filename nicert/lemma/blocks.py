@@ -82,6 +82,8 @@ def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6
         (its residue has a real part of the wrong sign), so no block-diagonal ``Y`` exists.
     """
     K, m = C.shape[0], C.shape[1]
+    if m == 1:
+        return _mode_blocks_siso(A, C[:, 0, :], b[:, :, 0], rtol=rtol)
     Ct = np.swapaxes(C, 1, 2)  # (K, 2, m)
     U, s, Vt = np.linalg.svd(Ct, full_matrices=False)
     s1 = s[:, 0]
@@ -145,4 +147,55 @@ def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6
     ok = ok & (lmax <= rtol * lnorm) & (Y[:, 0, 0] > 0) & (ydet > 0) & np.all(
         np.isfinite(Y.reshape(K, -1)), axis=1)
     infeasible = ~rank2 & cons & (rtol * scale < M)
+    return Y, ok, infeasible
+
+
+def _mode_blocks_siso(A: Array, c: Array, b: Array, *, rtol: float
+                      ) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
+    """:func:`mode_blocks` for one input and output, written out component by component.
+
+    ``c`` and ``b`` have shape ``(K, 2)``; the formulas are those of the module docstring
+    with ``w = 1`` (always consistent).
+    """
+    a00, a01, a10, a11 = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
+    sig = np.hypot(c[:, 0], c[:, 1])
+    sg = np.where(sig > 0, sig, 1.0)
+    u0, u1 = c[:, 0] / sg, c[:, 1] / sg
+    p0, p1 = b[:, 0] / sg, b[:, 1] / sg  # phi = Y u
+    # u_perp = (-u1, u0); At = P^T A P with P = [u, u_perp]
+    Au0, Au1 = a00 * u0 + a01 * u1, a10 * u0 + a11 * u1
+    Av0, Av1 = -a00 * u1 + a01 * u0, -a10 * u1 + a11 * u0
+    t11 = u0 * Au0 + u1 * Au1
+    t12 = u0 * Av0 + u1 * Av1
+    t21 = -u1 * Au0 + u0 * Au1
+    t22 = -u1 * Av0 + u0 * Av1
+    y11 = u0 * p0 + u1 * p1
+    y12 = -u1 * p0 + u0 * p1
+    M = 2.0 * (t11 * y11 + t12 * y12)
+    p = t11 * y12 + y11 * t21 + y12 * t22
+    q = t12
+    sc = 2.0 * t22
+    lam = np.sqrt(np.abs(a00 * a11 - a01 * a10))
+    scale = lam * (np.abs(y11) + np.abs(y12)) + 1e-300
+    face = np.abs(M) <= rtol * scale
+    qs = np.where(np.abs(q) > 1e-300, q, 1.0)
+    z = np.where(face, -p / qs, (M * sc - 2.0 * p * q) / (2.0 * qs**2))
+    # Y = y11 u u^T + y12 (u v^T + v u^T) + z v v^T,  v = u_perp
+    Y = np.empty((A.shape[0], 2, 2))
+    Y[:, 0, 0] = y11 * u0 * u0 - 2.0 * y12 * u0 * u1 + z * u1 * u1
+    Y[:, 1, 1] = y11 * u1 * u1 + 2.0 * y12 * u0 * u1 + z * u0 * u0
+    Y[:, 0, 1] = Y[:, 1, 0] = y11 * u0 * u1 + y12 * (u0 * u0 - u1 * u1) - z * u0 * u1
+    y00, y01, y10, y11b = Y[:, 0, 0], Y[:, 0, 1], Y[:, 1, 0], Y[:, 1, 1]
+    l00 = 2.0 * (a00 * y00 + a01 * y10)
+    l11 = 2.0 * (a10 * y01 + a11 * y11b)
+    l01 = a00 * y01 + a01 * y11b + y00 * a10 + y01 * a11
+    tr = l00 + l11
+    det = l00 * l11 - l01**2
+    lmax = 0.5 * tr + np.sqrt(np.maximum(0.25 * tr**2 - det, 0.0))
+    ynorm = np.sqrt(y00**2 + 2.0 * y01**2 + y11b**2)
+    ydet = y00 * y11b - y01**2
+    ok = ((sig > 0) & (np.abs(q) > rtol * lam) & (y11 > 0) & (face | (M < 0))
+          & (lmax <= rtol * (lam * ynorm + 1e-300)) & (y00 > 0) & (ydet > 0)
+          & np.isfinite(z))
+    infeasible = (sig > 0) & (rtol * scale < M)
     return Y, ok, infeasible

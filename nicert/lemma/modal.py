@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import NDArray
 
 __all__ = ["ModalForm", "modal_form"]
@@ -117,12 +116,9 @@ def modal_form(A: Array, B: Array, C: Array, *, axis_rtol: float = 1e-9,
     cols[:, c2 + 1] = Vcp.imag
     T = cols
     try:
-        lu = sla.lu_factor(T, check_finite=False)
-    except (ValueError, np.linalg.LinAlgError):  # pragma: no cover
+        Ti = np.linalg.inv(T)
+    except np.linalg.LinAlgError:
         raise ModalFailure("eigenvector matrix is singular (defective A)") from None
-    if np.min(np.abs(np.diag(lu[0]))) <= 1e-14 * np.max(np.abs(np.diag(lu[0]))):
-        raise ModalFailure("eigenvector matrix is singular (defective A)")
-    Ti = sla.lu_solve(lu, np.eye(n), check_finite=False)
     Bm, Cm = Ti @ B, C @ T
     # block membership of each column, in block order
     blk_sizes = sizes[order]
@@ -142,7 +138,7 @@ def modal_form(A: Array, B: Array, C: Array, *, axis_rtol: float = 1e-9,
     s = sblk[owner]
     T = T * s[None, :]
     Ti = Ti / s[:, None]
-    cond = float(np.linalg.norm(T, 1) * np.linalg.norm(Ti, 1))
+    cond = float(np.abs(T).sum(axis=0).max() * np.abs(Ti).sum(axis=0).max())  # 1-norm
     if not np.isfinite(cond) or cond > max_cond:
         raise ModalFailure(f"modal coordinates are ill-conditioned (cond {cond:.2e})")
     Am = Ti @ A @ T
