@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -157,7 +158,7 @@ def test_mems_storage_never_increases(mems_traj):
     assert mems_traj.completed
     assert mems_traj.certified and sc.positive_definite
     assert sc.nonincreasing and sc.max_increase_rel <= 1e-9
-    assert sc.W0 == pytest.approx(mems_traj.W[0])
+    assert mems_traj.W[0] == sc.W0
 
 
 def test_mems_state_converges(mems_traj):
@@ -175,7 +176,7 @@ def test_mems_sector_and_continuity(mems_traj):
     assert mems_traj.n_zero_length == 0
     modes = mems_traj.switch_modes.tolist()
     assert modes[0] == Mode.GAIN  # starts in the integrator from u = 0
-    assert all(m1 != m2 for m1, m2 in zip(modes, modes[1:], strict=False))
+    assert all(m1 != m2 for m1, m2 in itertools.pairwise(modes))
     assert mems_traj.n_switches > 100  # it oscillates through the whole horizon
 
 
