@@ -43,6 +43,7 @@ killed at any moment loses no recorded row and leaves no duplicate or corrupt on
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import csv
 import importlib
@@ -976,6 +977,7 @@ def _run_processes(chunks: Iterable[list[Member]], emit: Emit, *, jobs: int,
 
 _DASK_POOL: list[_Supervisor] = []
 _DASK_POOL_LOCK = threading.Lock()
+_DASK_POOL_ATEXIT = False
 
 
 def _dask_task(chunk: list[Member], func: str | Callable[..., Any], verify: bool,
@@ -986,8 +988,12 @@ def _dask_task(chunk: list[Member], func: str | Callable[..., Any], verify: bool
         with _blas_limit(1):
             return [certify_member(m, func=fn, verify=verify, keep_certificate=keep)
                     for m in chunk]
+    global _DASK_POOL_ATEXIT
     with _DASK_POOL_LOCK:
         sup = _DASK_POOL.pop() if _DASK_POOL else _Supervisor()
+        if not _DASK_POOL_ATEXIT:  # idle children must not outlive this process
+            atexit.register(_shutdown_dask_pool)
+            _DASK_POOL_ATEXIT = True
     try:
         return sup.run_chunk(chunk, func=func, verify=verify, time_limit=time_limit,
                              keep=keep)

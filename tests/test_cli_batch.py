@@ -40,6 +40,9 @@ def test_mems_tolerance_summary_csv_and_certificates(tmp_path: Path) -> None:
     for r in rows:
         cert = NICertificate.from_json((tmp_path / "certs" / f"{r.id}.json").read_text())
         assert cert.verify().passed
+    from nicert.cli import main
+
+    assert main(["verify", str(tmp_path / "certs" / f"{rows[0].id}.json")]) == 0
 
 
 def test_blocking_members_give_exit_1_and_are_listed(tmp_path: Path) -> None:
