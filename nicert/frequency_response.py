@@ -53,7 +53,18 @@ class ClosedLoopFRF:
 
     @staticmethod
     def db(H: CArray) -> Array:
-        """``20 log10 |H|``."""
+        """``20 log10 |H|``.
+
+        Parameters
+        ----------
+        H : ndarray of complex, shape (k,)
+            A frequency response.
+
+        Returns
+        -------
+        ndarray, shape (k,)
+            Magnitude in dB.
+        """
         return np.asarray(20.0 * np.log10(np.abs(H)))
 
 

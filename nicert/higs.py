@@ -191,7 +191,18 @@ class HIGS:
                                    np.where(ma == Mode.GAIN, self.k_h * da, np.nan)))
 
     def storage(self, xh: ArrayLike) -> Array:
-        """``V(x_h) = x_h^2 / (2 k_h)``, the storage function of Theorem 1."""
+        """``V(x_h) = x_h^2 / (2 k_h)``, the storage function of Theorem 1.
+
+        Parameters
+        ----------
+        xh : array_like
+            HIGS state(s).
+
+        Returns
+        -------
+        ndarray
+            ``V`` with the shape of ``xh``.
+        """
         xa = np.asarray(xh, dtype=float)
         return np.asarray(0.5 * xa * xa / self.k_h)
 
