@@ -991,7 +991,8 @@ class StepMetrics:
     final_value : float
         The steady-state value the band is centred on.
     peak : float
-        Largest value of ``sign(final_value) * y``, times ``sign(final_value)``.
+        Largest value of ``sign(final_value) * y``, times ``sign(final_value)`` (a sampled
+        maximum is refined by the parabola through it and its two neighbours).
     peak_time : float
         Time of the peak in s.
     overshoot : float
@@ -1054,7 +1055,15 @@ def step_metrics(t: ArrayLike, y: ArrayLike, *, final_value: float | None = None
         raise ParameterError("argument 'final_value': must be finite and non-zero")
     sgn = math.copysign(1.0, yf)
     ip = int(np.argmax(sgn * ya))
-    peak = float(ya[ip])
+    peak, t_peak = float(ya[ip]), float(ta[ip])
+    if 0 < ip < ya.size - 1 and ta[ip - 1] < ta[ip] < ta[ip + 1]:
+        # refine a sampled maximum by the parabola through its neighbours
+        coef = np.polyfit(ta[ip - 1:ip + 2] - ta[ip], sgn * ya[ip - 1:ip + 2], 2)
+        if coef[0] < 0:
+            tv = -coef[1] / (2 * coef[0])
+            if ta[ip - 1] - ta[ip] <= tv <= ta[ip + 1] - ta[ip]:
+                peak = sgn * float(np.polyval(coef, tv))
+                t_peak = float(ta[ip] + tv)
     overshoot = max(0.0, 100.0 * (sgn * peak - abs(yf)) / abs(yf))
     err = np.abs(ya - yf) - band * abs(yf)
     outside = np.nonzero(err > 0)[0]
@@ -1081,7 +1090,7 @@ def step_metrics(t: ArrayLike, y: ArrayLike, *, final_value: float | None = None
         return float(ta[j - 1] + (level - y0) / (y1 - y0) * (ta[j] - ta[j - 1]))
 
     rise = first_cross(0.9) - first_cross(0.1)
-    return StepMetrics(final_value=yf, peak=peak, peak_time=float(ta[ip]), overshoot=overshoot,
+    return StepMetrics(final_value=yf, peak=peak, peak_time=t_peak, overshoot=overshoot,
                        settling_time=ts, rise_time=rise, band=band, settled=settled)
 
 
