@@ -269,7 +269,7 @@ def test_gain_outside_admissible_range_is_simulated_but_not_certified(mems, mems
 
 # ----------------------------------------------------------------------------- disturbance
 def test_step_disturbance_reaches_gain_mode_equilibrium(mems, mems_cert):
-    cmp = step_responses(mems, MEMS_HIGS, 0.03, n_samples=30001)
+    cmp = step_responses(mems, MEMS_HIGS, 0.03)
     g0 = float(mems.dc_gain()[0, 0])
     assert cmp.metrics_open.final_value == pytest.approx(g0)
     assert cmp.metrics_closed.final_value == pytest.approx(g0 / (1 - MEMS_HIGS.k_h * g0))
@@ -279,7 +279,7 @@ def test_step_disturbance_reaches_gain_mode_equilibrium(mems, mems_cert):
     lam = np.linalg.eigvals(mems.A)[0]
     zeta = -lam.real / abs(lam)
     os_ref = 100 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2))
-    assert cmp.metrics_open.overshoot == pytest.approx(os_ref, rel=1e-3)
+    assert cmp.metrics_open.overshoot == pytest.approx(os_ref, rel=1e-4)
     assert cmp.metrics_open.settled and cmp.metrics_closed.settled
     assert cmp.metrics_closed.overshoot < cmp.metrics_open.overshoot
 
