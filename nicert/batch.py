@@ -403,7 +403,7 @@ class FamilySummary:
         The smallest ``sup k_h`` over the certified members: every ``0 < k_h < family_kh``
         is admissible for each of them (Theorem 2). ``None`` when no member has one.
     limiting_member : str or None
-        The member that attains ``family_kh``.
+        The member that attains ``family_kh`` (the first one in member order on a tie).
     blocking : tuple of str
         Members that prevent a family certificate: not certified NI, or NI without a
         Theorem-2 gain (``D != 0`` or a pole at the origin).
