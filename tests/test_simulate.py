@@ -212,6 +212,15 @@ def test_default_certificate_comes_from_certify(mems):
     assert "Theorem 2" in traj.certificate_note
 
 
+def test_plant_without_certificate_has_no_W():
+    unstable = Plant([[1.0]], [[1.0]], [[1.0]])  # a pole in the right half plane: not NI
+    traj = simulate(unstable, HIGS(0.5, 1.0), [1.0], 1.0)
+    assert traj.completed and traj.W is None and not traj.certified
+    assert "not_ni" in traj.certificate_note
+    with pytest.raises(ParameterError):
+        traj.check_storage()
+
+
 # ----------------------------------------------------------------------------- corners, guards
 def test_start_on_the_corner_does_not_chatter(mems, mems_cert):
     """x0 with e = C x0 = 0 and x_h = 0: the restart point of the known trap."""
