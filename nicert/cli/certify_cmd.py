@@ -6,12 +6,15 @@ from the public API. The default plant is the MEMS nanopositioner of Section IV 
 
 Exit status of ``certify``: 0 ``ni``, 1 ``not_ni``, 3 ``inconclusive``, 2 for a usage or file
 error. Exit status of ``verify``: 0 when the independent re-check passes, 1 otherwise, 2 for a
-usage or file error.
+usage or file error. A certificate file carries the tolerances it is judged with; ``verify``
+does not take looser-than-default tolerances on trust (a forged file could otherwise accept
+any ``Y``) unless ``--trust-tolerances`` is given.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import warnings
@@ -78,6 +81,10 @@ def register(subparsers: Any) -> None:
                     "condition from the plant and Y (or the witness) alone and print each "
                     "check. Exit code 0 if it passes, 1 otherwise, 2 for a bad file.")
     q.add_argument("cert_file", metavar="CERT.json", help="certificate file")
+    q.add_argument("--trust-tolerances", action="store_true",
+                   help="judge with the tolerances stored in the file even when they are "
+                        "looser than the defaults (by default such a certificate must also "
+                        "pass with the default tolerances)")
     q.set_defaults(func=_cmd_verify)
 
 
@@ -216,8 +223,26 @@ def _cmd_certify(args: argparse.Namespace) -> int:
     return EXIT_CODES[str(cert.status)]
 
 
+#: For each tolerance, whether a *larger* value accepts more (is looser).
+_LARGER_IS_LOOSER = {"equality": True, "psd": True, "pd": False, "symmetry": True,
+                     "witness": False}
+
+
+def _loosened(tol: Any) -> list[str]:
+    """Tolerances of a certificate that accept more than the defaults do."""
+    from nicert import Tolerances
+
+    default = Tolerances()
+    out = []
+    for name, larger_is_looser in _LARGER_IS_LOOSER.items():
+        mine, ref = getattr(tol, name), getattr(default, name)
+        if (mine > ref) if larger_is_looser else (mine < ref):
+            out.append(f"{name} = {mine:.3g} (default {ref:.3g})")
+    return out
+
+
 def _cmd_verify(args: argparse.Namespace) -> int:
-    from nicert import NICertificate
+    from nicert import NICertificate, Tolerances
 
     text = Path(args.cert_file).read_text()
     cert = NICertificate.from_json(text)
@@ -229,4 +254,14 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     if cert.witness is not None:
         _print_witness(cert.witness)
     _print_checks(report)
-    return 0 if report.passed else 1
+    loose = _loosened(cert.tolerances)
+    if not loose:
+        return 0 if report.passed else 1
+    print(f"tolerances     looser than the defaults: {'; '.join(loose)}")
+    if args.trust_tolerances:
+        print("               accepted as stored (--trust-tolerances)")
+        return 0 if report.passed else 1
+    strict = dataclasses.replace(cert, tolerances=Tolerances()).verify()
+    print("with the default tolerances:")
+    _print_checks(strict)
+    return 0 if (report.passed and strict.passed) else 1
