@@ -60,6 +60,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -369,7 +370,9 @@ def _row_from_certificate(member: Member, cert: Any, report: Any, elapsed: float
     g0_max: float | None = None
     kh: float | None = None
     try:
-        G0 = plant.dc_gain()
+        with warnings.catch_warnings():  # a singular A is reported as g0 = None, not a warning
+            warnings.simplefilter("ignore")
+            G0 = plant.dc_gain()
         g0 = np.asarray(G0, dtype=float).tolist()
         g0_max = float(np.max(np.linalg.eigvalsh(0.5 * (G0 + G0.T))))
     except (ZeroDivisionError, np.linalg.LinAlgError):

@@ -25,7 +25,13 @@ from nicert.batch import (
     write_csv,
 )
 from nicert.errors import FamilySpecError
-from nicert.families import mems_tolerance_family, ni_family, random_ni_plant, random_non_ni_plant
+from nicert.families import (
+    mems_tolerance_family,
+    ni_family,
+    non_ni_family,
+    random_ni_plant,
+    random_non_ni_plant,
+)
 from nicert.modelsets import Member, as_members, members_from_spec, read_models, write_models
 from nicert.plant import Plant
 
@@ -371,3 +377,15 @@ def test_bad_batch_options(kwargs: dict, match: str) -> None:
 def test_summarize_empty_family() -> None:
     s = summarize([])
     assert s.total == 0 and not s.certified_for_all and s.family_kh is None
+
+
+@pytest.mark.filterwarnings("ignore::scipy.linalg.LinAlgWarning")  # certify on det A = 0
+def test_non_ni_family_is_never_certified_and_witnesses_verify() -> None:
+    fam = [Member(mid, p) for mid, p, _ in non_ni_family(10, 6, 2, seed=4)]
+    res = certify_family(fam, backend="serial")
+    for r in res.rows:
+        assert r.status != "ni", r
+        if r.status == "not_ni":
+            assert r.verified and r.witness is not None
+    assert set(res.summary.blocking) == {m.id for m in fam}
+    assert res.summary.family_kh is None
