@@ -1,0 +1,725 @@
+"""The frequency-domain test of Definition 1, with a witness anyone can re-check.
+
+:func:`definition_test` decides the conditions of Definition 1 of the paper for a minimal
+realization, in this order, and stops at the first one that fails:
+
+1. ``D = D^T`` (witness kind ``"feedthrough"``): ``j(G - G^*) -> j(D - D^T)`` as
+   ``omega -> oo``, which is indefinite unless ``D`` is symmetric;
+2. poles (kind ``"pole"``): none at the origin or in ``Re s > 0``, imaginary-axis poles
+   simple -- this is :func:`nicert.certify.pole_witness`;
+3. ``G(0) = G(0)^T`` (kind ``"dc_gain"``): the limit ``omega -> 0`` of condition 2 of
+   Definition 1;
+4. the residue ``K0 = lim (s - j w0) j G(s)`` of every simple pole ``j w0`` (``w0 > 0``) is
+   Hermitian and positive semidefinite (kind ``"residue"``);
+5. ``Phi(w) = j(G(jw) - G(jw)^*) >= 0`` for all ``w > 0`` except the imaginary-axis poles
+   (kind ``"frequency"``).
+
+Condition 5 is decided exactly, not on a grid: ``lambda_min(Phi)`` is continuous between
+imaginary-axis poles and changes sign only where ``det Phi(w) = 0``, i.e. at the
+imaginary-axis zeros ``s = j w`` of ``Psi(s) = G(s) - G(-s)^T``. These are finite generalized
+eigenvalues of the system pencil of ``Psi`` (size ``2n + m``), computed once by the QZ
+algorithm. The sorted candidates (pencil eigenvalues near the axis, pole frequencies and two
+far probes) cut ``(0, oo)`` into intervals on which ``lambda_min(Phi)`` has one sign; one
+evaluation at the geometric midpoint of each interval decides it. Every frequency response
+costs ``O(n^2 m)`` through a complex Schur form, so the whole test costs ``O(n^3)``.
+
+Everything is computed on the balanced and scaled plant of :meth:`nicert.Plant.scaled`
+(``G~(s) = G(alpha s) / (beta gamma)``, which is NI exactly when ``G`` is) and reported in the
+units of the given plant. A witness is returned only after :func:`nicert.check_witness` has
+confirmed it on the given plant; residue and DC-gain witnesses are re-checked by
+:func:`recheck_witness` with an independent computation.
+
+Tolerances
+----------
+* A pole ``p`` is on the imaginary axis when ``|Re p| <= axis_rtol * |p|`` (default
+  ``1e-9``): a mode with damping ratio ``zeta`` has ``|Re p| = zeta |p|``, so lightly damped
+  modes (``zeta`` down to ``1e-8`` or so) are treated as damped, and their narrow resonance is
+  part of condition 5. :func:`~nicert.certify.pole_witness` uses the coarser
+  ``1e-9 * max |p|`` for its screen; every pole on the axis by the rule above is also on the
+  axis for it, so the simple-pole check covers every residue this module computes.
+* A pencil eigenvalue ``s`` is a candidate crossing when ``|Re s| <= crossing_rtol * |s|``
+  (default ``1e-2``, far above the ``O(eps cond)`` error of a computed simple zero); false
+  candidates only cost an evaluation, and the imaginary parts of all other finite pencil
+  eigenvalues are sampled as well.
+* Violations count when they exceed ``Tolerances.witness`` relative to ``||G(jw)||_2``, the
+  measure :func:`nicert.check_witness` uses, with a floor from rounding: where ``G(jw)`` is
+  not resolved by floating point (a small difference of large terms near a transmission
+  zero on the axis or a lossless pole, or an ill-conditioned ``jwI - A`` at low frequency),
+  ``||G||`` is replaced by ``8 (n + m) eps r(w) / Tolerances.witness``, where
+  ``r(w) = ||Y|| ||A|| ||X|| + ||C|| ||X|| + ||Y|| ||B|| + ||D||`` with
+  ``X = (jwI - A)^{-1} B`` and ``Y = C (jwI - A)^{-1}`` bounds the first-order effect of the
+  backward errors of the computation; rounding noise is never reported as a violation.
+* Residues count as not Hermitian PSD when ``||K0 - K0^*||`` or
+  ``-lambda_min((K0 + K0^*) / 2)`` exceeds ``limit ||K0||``, where ``limit`` is the larger of
+  ``Tolerances.witness`` and twice the rounding bound of the contour-integral re-check
+  (``radius`` times the mean of ``8 (n + m) eps r(s)`` on the contour; this is about
+  ``eps kappa(p) / gap`` with ``kappa(p)`` the condition number of the pole and ``gap`` the
+  distance to the next pole, ``1e-7`` for 100 states in random coordinates). The
+  eigenvector-based residue that finds the violation and the contour integral that
+  confirms it are independent computations.
+* The DC gain counts as not symmetric when ``||G(0) - G(0)^T||`` exceeds both
+  ``symmetry * ||G(0)||`` and the rounding bound ``64 n eps cond(A) ||C|| ||A^{-1} B||``
+  (scaled coordinates).
+
+References
+----------
+Definition 1 (negative imaginary systems) of Shi, Nikooienejad, Petersen, Moheimani, "A
+negative imaginary approach to hybrid integrator-gain system control"; the NI lemma (Lemma 1)
+is its state-space counterpart, decided elsewhere in :mod:`nicert`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+from scipy.optimize import minimize_scalar
+
+from nicert.certificate import Check, Tolerances, VerificationReport, Witness, check_witness
+from nicert.certify import pole_witness
+from nicert.errors import ParameterError
+from nicert.plant import Plant
+
+__all__ = ["DefinitionResult", "definition_test", "recheck_witness"]
+
+Array = NDArray[np.float64]
+CArray = NDArray[np.complex128]
+
+_EPS = float(np.finfo(float).eps)
+_TINY = 1e-300
+#: Rounding of a frequency response, in units of (n + m) eps r(w) (module docstring).
+_NOISE = 8.0
+#: Rounding of G(0), in units of n eps cond(A) ||C|| ||A^{-1} B||.
+_DC_NOISE = 64.0
+#: A pencil eigenvalue with |s| beyond this (scaled units, ||A~|| = 1) is infinite.
+_S_MAX = 1e12
+#: Both |alpha| and |beta| below this (relative) mark a singular pencil.
+_SINGULAR = 1e-10
+#: Far probes below the smallest and above the largest candidate.
+_PROBE = 1e3
+#: Contour points of the residue re-check.
+_CONTOUR_POINTS = 32
+#: Fewest frequencies solved as one batch, and complex entries of X per batch.
+_BATCH_MIN = 8
+_BLOCK = 32
+_BATCH_ENTRIES = 1 << 20
+#: Negative intervals refined by the minimizer before giving up on confirmation.
+_MAX_REFINE = 5
+
+
+@dataclass(frozen=True, eq=False)
+class DefinitionResult:
+    """Outcome of :func:`definition_test`.
+
+    Attributes
+    ----------
+    is_ni : bool or None
+        ``True``: every condition of Definition 1 holds within the tolerances. ``False``:
+        ``witness`` shows a violation and has passed :func:`nicert.check_witness`. ``None``:
+        no decision (``message`` says why, e.g. a violation that could not be confirmed).
+    witness : Witness or None
+        The confirmed witness when ``is_ni`` is False.
+    crossings : ndarray, shape (k,)
+        Candidate crossing frequencies in rad/s (pencil eigenvalues near the imaginary axis),
+        sorted; empty when the frequency condition was not reached.
+    min_eig : float
+        Smallest relative eigenvalue ``lambda_min(j(G(jw) - G(jw)^*)) / ||G(jw)||_2`` over
+        the tested frequencies (NaN when the frequency condition was not reached).
+    omega_min : float
+        Frequency in rad/s where ``min_eig`` was attained (NaN likewise).
+    message : str
+        A sentence for people: the verdict and the condition that decided it.
+    n_evaluations : int
+        Number of frequency responses ``G(jw)`` evaluated by the frequency condition.
+    """
+
+    is_ni: bool | None
+    witness: Witness | None
+    crossings: Array
+    min_eig: float
+    omega_min: float
+    message: str
+    n_evaluations: int
+
+
+# --------------------------------------------------------------------- frequency response
+class _Response:
+    """``G(jw)`` through the complex Schur form ``A = Z T Z^*``: ``O(n^2 m)`` per frequency."""
+
+    def __init__(self, plant: Plant) -> None:
+        T, Z = sla.schur(plant.A, output="complex", check_finite=False)
+        self.T: CArray = np.asarray(T)
+        self.Bh: CArray = np.asarray(Z.conj().T @ plant.B)
+        self.Ch: CArray = np.asarray(plant.C @ Z)
+        self.D: Array = plant.D
+        self.n = plant.n_states
+        self.m = plant.n_io
+        self.c_norm = float(np.linalg.norm(self.Ch, 2))
+        self.d_norm = float(np.linalg.norm(self.D, 2))
+        self.b_norm = float(np.linalg.norm(self.Bh, 2))
+        self.t_norm = float(np.linalg.norm(self.T, 2))
+        self.ChH: CArray = np.asarray(self.Ch.conj().T)
+        self._trtrs = sla.get_lapack_funcs("trtrs", (self.T,))
+        self.count = 0
+
+    @property
+    def poles(self) -> CArray:
+        """Eigenvalues of ``A`` (the diagonal of ``T``), shape (n,)."""
+        return np.asarray(np.diag(self.T))
+
+    def __call__(self, omega: Array) -> tuple[CArray, Array]:
+        """``G(j omega_i)``, shape (k, m, m), and its rounding bound, shape (k,).
+
+        The bound is the first-order effect of the backward errors of the Schur form and of
+        the triangular solve (``||dT|| <~ eps ||T||``) and of the products with ``B``, ``C``:
+        ``||Y|| ||T|| ||X|| + ||C|| ||X|| + ||Y|| ||B|| + ||D||`` with
+        ``X = (jwI - T)^{-1} B`` and ``Y = C (jwI - T)^{-1}`` (in units of ``eps``). Many
+        frequencies are solved together by one substitution sweep over the rows of ``T``
+        (``n`` BLAS calls, no ``n x n`` copy per frequency); a few one by one with LAPACK.
+        """
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        G = np.empty((w.size, self.m, self.m), dtype=complex)
+        nx = np.empty(w.size)
+        ny = np.empty(w.size)
+        with np.errstate(all="ignore"):
+            if w.size < _BATCH_MIN:
+                for i, wi in enumerate(w):
+                    G[i], nx[i], ny[i] = self._one(float(wi))
+            else:
+                chunk = max(_BATCH_MIN, _BATCH_ENTRIES // max(self.n * self.m, 1))
+                for j in range(0, w.size, chunk):
+                    sl = slice(j, j + chunk)
+                    G[sl], nx[sl], ny[sl] = self._batch(w[sl])
+            mag = ny * self.t_norm * nx + self.c_norm * nx + ny * self.b_norm + self.d_norm
+        self.count += w.size
+        return G, mag
+
+    def _one(self, w: float) -> tuple[CArray, float, float]:
+        M = -self.T
+        idx = np.arange(self.n)
+        M[idx, idx] += 1j * w
+        X, info_x = self._trtrs(M, self.Bh)
+        YH, info_y = self._trtrs(M, self.ChH, trans=2)
+        if info_x != 0 or info_y != 0:  # exactly singular: a pole
+            return np.full((self.m, self.m), np.nan + 0j), math.nan, math.nan
+        return (np.asarray(self.Ch @ X + self.D), float(np.linalg.norm(X)),
+                float(np.linalg.norm(YH)))
+
+    def _batch(self, w: Array) -> tuple[CArray, Array, Array]:
+        """``X = (jwI - T)^{-1} B`` and ``Y^* = (jwI - T)^{-*} C^*`` for all ``w`` at once.
+
+        Blocked substitution: rows of ``T`` in blocks of ``_BLOCK``; the coupling to the
+        solved rows is one matrix product per block, the recursion inside a block runs row by
+        row (``X_i = (B_i + T_{i,i+1:} X_{i+1:}) / (jw - T_ii)``, and the transposed forward
+        recursion for ``Y^*``).
+        """
+        n, m, k = self.n, self.m, w.size
+        km = k * m
+        T = self.T
+        Tc = T.conj()
+        jw = 1j * w
+        X = np.empty((n, km), dtype=complex)
+        Z = np.empty((n, km), dtype=complex)
+        Bt = np.repeat(self.Bh[:, None, :], k, axis=1).reshape(n, km)
+        Ct = np.repeat(self.ChH[:, None, :], k, axis=1).reshape(n, km)
+        dx = np.repeat((jw[None, :] - np.diag(T)[:, None])[:, :, None], m, axis=2).reshape(n, km)
+        for e in range(n, 0, -_BLOCK):  # back substitution, blocks [s, e)
+            s = max(0, e - _BLOCK)
+            rhs = Bt[s:e] + (T[s:e, e:] @ X[e:] if e < n else 0.0)
+            for i in range(e - 1, s - 1, -1):
+                acc = rhs[i - s] + (T[i, i + 1:e] @ X[i + 1:e] if i + 1 < e else 0.0)
+                X[i] = acc / dx[i]
+        dz = np.conj(dx)
+        for s in range(0, n, _BLOCK):  # forward substitution, blocks [s, e)
+            e = min(n, s + _BLOCK)
+            rhs = Ct[s:e] + (Tc[:s, s:e].T @ Z[:s] if s > 0 else 0.0)
+            for i in range(s, e):
+                acc = rhs[i - s] + (Tc[s:i, i] @ Z[s:i] if i > s else 0.0)
+                Z[i] = acc / dz[i]
+        X3 = X.reshape(n, k, m)
+        G = np.einsum("ai,ikb->kab", self.Ch, X3) + self.D[None]
+        nx = np.sqrt(np.sum(np.abs(X3) ** 2, axis=(0, 2)))
+        ny = np.sqrt(np.sum(np.abs(Z.reshape(n, k, m)) ** 2, axis=(0, 2)))
+        return np.asarray(G), np.asarray(nx), np.asarray(ny)
+
+
+def _phi_min(G: CArray) -> Array:
+    """``lambda_min(j(G - G^*))`` for each matrix of ``G``, shape (k,)."""
+    Phi = 1j * (G - np.conj(np.swapaxes(G, 1, 2)))
+    Phi = 0.5 * (Phi + np.conj(np.swapaxes(Phi, 1, 2)))
+    return np.asarray(np.linalg.eigvalsh(Phi)[:, 0])
+
+
+class _Sweep:
+    """Relative ``lambda_min`` of ``Phi`` with the rounding floor, on the scaled plant."""
+
+    def __init__(self, resp: _Response, witness_tol: float) -> None:
+        self.resp = resp
+        self.noise = _NOISE * (resp.n + resp.m) * _EPS / max(witness_tol, _EPS)
+        self.best_rel = math.inf
+        self.best_omega = math.nan
+
+    def rel(self, omega: Array) -> Array:
+        """``lambda_min(Phi(w)) / max(||G(jw)||, floor(w))``; NaN where ``G`` is not finite."""
+        G, mag = self.resp(omega)
+        out = np.full(G.shape[0], np.nan)
+        good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(mag)
+        if np.any(good):
+            Gg = G[good]
+            lam = _phi_min(Gg)
+            gn = np.linalg.norm(Gg, 2, axis=(1, 2))
+            out[good] = lam / np.maximum(np.maximum(gn, self.noise * mag[good]), _TINY)
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        if np.any(np.isfinite(out)):
+            k = int(np.nanargmin(out))
+            if out[k] < self.best_rel:
+                self.best_rel = float(out[k])
+                self.best_omega = float(w[k])
+        return out
+
+    def scalar(self, u: float) -> float:
+        """``rel`` at ``w = exp(u)`` (0 where not finite), for the minimizer."""
+        v = float(self.rel(np.array([math.exp(u)]))[0])
+        return v if math.isfinite(v) else 0.0
+
+
+# ------------------------------------------------------------------------ pencils
+def _pencil_eigs(p: Plant, shift: float = 0.0) -> tuple[CArray, bool]:
+    """Finite zeros of ``Psi(s) - j shift I`` and whether the pencil looks singular.
+
+    ``Psi(s) = G(s) - G(-s)^T`` has the realization ``A_Psi = blkdiag(A, -A^T)``,
+    ``B_Psi = [B; C^T]``, ``C_Psi = [C, B^T]``, ``D_Psi = D - D^T``; its zeros are the
+    finite eigenvalues of ``[[A_Psi, B_Psi], [C_Psi, D_Psi - j shift I]] - s blkdiag(I, 0)``.
+    """
+    A, B, C, D = p.A, p.B, p.C, p.D
+    n, m = p.n_states, p.n_io
+    k = 2 * n + m
+    M = np.zeros((k, k), dtype=complex if shift else float)
+    M[:n, :n] = A
+    M[n:2 * n, n:2 * n] = -A.T
+    M[:n, 2 * n:] = B
+    M[n:2 * n, 2 * n:] = C.T
+    M[2 * n:, :n] = C
+    M[2 * n:, n:2 * n] = B.T
+    M[2 * n:, 2 * n:] = (D - D.T) - 1j * shift * np.eye(m) if shift else D - D.T
+    N = np.zeros((k, k))
+    N[:2 * n, :2 * n] = np.eye(2 * n)
+    ab = sla.eig(M, N, right=False, homogeneous_eigvals=True, check_finite=False)
+    alpha, beta = np.asarray(ab[0]), np.asarray(ab[1])
+    scale = max(float(np.linalg.norm(M, 1)), 1.0)
+    both_tiny = (np.abs(alpha) <= _SINGULAR * scale) & (np.abs(beta) <= _SINGULAR)
+    finite = (np.abs(beta) * _S_MAX > np.abs(alpha)) & ~both_tiny
+    return np.asarray(alpha[finite] / beta[finite]), bool(np.any(both_tiny))
+
+
+def _split_candidates(s: CArray, crossing_rtol: float) -> tuple[Array, Array]:
+    """Candidate crossings ``|Im s|`` (near the axis) and other sample points."""
+    s = s[np.abs(s.imag) > 0]
+    near = np.abs(s.real) <= crossing_rtol * np.abs(s)
+    return np.abs(s.imag[near]), np.abs(s.imag[~near])
+
+
+def _merge(points: Array) -> Array:
+    """Sorted positive finite points with near-duplicates (relative 1e-13) merged."""
+    p = np.sort(points[np.isfinite(points) & (points > 0)])
+    if p.size == 0:
+        return p
+    keep = [p[0]]
+    for x in p[1:]:
+        if x > keep[-1] * (1.0 + 1e-13):
+            keep.append(x)
+    return np.asarray(keep)
+
+
+# ---------------------------------------------------------------------- DC gain
+def _dc_asymmetry(p: Plant) -> tuple[float, float, float, float]:
+    """``||G(0) - G(0)^T||``, the limit it must exceed, ``||G(0)||`` and ``||D||``.
+
+    Computed on the scaled plant and returned in the units of ``p``.
+    """
+    ps, sc = p.scaled()
+    A, B, C, D = ps.A, ps.B, ps.C, ps.D
+    n = ps.n_states
+    X = np.linalg.solve(A, B)
+    G0 = D - C @ X
+    asym = float(np.linalg.norm(G0 - G0.T, 2))
+    g0 = float(np.linalg.norm(G0, 2))
+    cond = float(np.linalg.cond(A))
+    noise = _DC_NOISE * n * _EPS * cond * float(np.linalg.norm(C, 2)) * float(
+        np.linalg.norm(X, 2))
+    k = sc.beta * sc.gamma
+    return k * asym, k * noise, k * g0, k * float(np.linalg.norm(D, 2))
+
+
+def _dc_limit(noise: float, g0: float, tol: Tolerances) -> float:
+    return max(tol.symmetry * g0, noise, _TINY)
+
+
+# ---------------------------------------------------------------------- residues
+def _schur_residue(resp: _Response, k: int) -> CArray:
+    """Residue of ``C (sI - A)^{-1} B`` at the simple eigenvalue ``T[k, k]`` (scaled plant).
+
+    With ``v`` the right and ``y`` the left eigenvector of the triangular ``T``, normalized
+    so that ``v_k = y_k = 1`` (then ``y^* v = 1``), the residue is ``C Z v y^* Z^* B``.
+    """
+    T = resp.T
+    n = resp.n
+    lam = T[k, k]
+    v = np.zeros(n, dtype=complex)
+    v[k] = 1.0
+    if k > 0:
+        v[:k] = sla.solve_triangular(T[:k, :k] - lam * np.eye(k), -T[:k, k],
+                                     check_finite=False)
+    y = np.zeros(n, dtype=complex)
+    y[k] = 1.0
+    if k < n - 1:
+        T22 = T[k + 1:, k + 1:] - lam * np.eye(n - k - 1)
+        y[k + 1:] = sla.solve_triangular(T22.conj().T, -T[k, k + 1:].conj(), lower=True,
+                                         check_finite=False)
+    return np.asarray(np.outer(resp.Ch @ v, y.conj() @ resp.Bh))
+
+
+def _residue_measures(K: CArray) -> tuple[float, float, float]:
+    """``||K||``, ``||K - K^*|| / ||K||`` and ``lambda_min((K + K^*)/2) / ||K||``."""
+    nK = float(np.linalg.norm(K, 2))
+    if nK == 0.0:
+        return 0.0, 0.0, 0.0
+    asym = float(np.linalg.norm(K - K.conj().T, 2)) / nK
+    lmin = float(np.linalg.eigvalsh(0.5 * (K + K.conj().T))[0]) / nK
+    return nK, asym, lmin
+
+
+def _residue_witness(omega0: float, K: CArray, tol: Tolerances) -> Witness | None:
+    nK, asym, lmin = _residue_measures(K)
+    if nK == 0.0:
+        return None
+    if lmin < -tol.witness:
+        return Witness("residue", f"the residue K0 of the pole at j{omega0:.6g} has the "
+                       f"eigenvalue {lmin * nK:.3g} < 0 (relative {lmin:.3g})",
+                       omega=omega0, eigenvalue=lmin * nK)
+    if asym > tol.witness:
+        return Witness("residue", f"the residue K0 of the pole at j{omega0:.6g} is not "
+                       f"Hermitian (||K0 - K0^*|| / ||K0|| = {asym:.3g})",
+                       omega=omega0, eigenvalue=asym * nK)
+    return None
+
+
+def _contour_residue(ps: Plant, s0: complex, radius: float) -> tuple[CArray, float]:
+    """``(1 / 2 pi j) \\oint G(s) ds`` on the circle ``|s - s0| = radius`` (trapezoid rule).
+
+    Returns the residue, shape (m, m), and a bound on its rounding error: the mean over the
+    contour of ``radius * (n + m) eps r(s)`` with ``r(s)`` as in the module docstring.
+    """
+    n, m = ps.n_states, ps.n_io
+    eye = np.eye(n)
+    acc = np.zeros((m, m), dtype=complex)
+    noise = 0.0
+    nA = float(np.linalg.norm(ps.A, 2))
+    nB = float(np.linalg.norm(ps.B, 2))
+    nC = float(np.linalg.norm(ps.C, 2))
+    theta = 2.0 * np.pi * (np.arange(_CONTOUR_POINTS) + 0.5) / _CONTOUR_POINTS
+    for z in radius * np.exp(1j * theta):
+        lu = sla.lu_factor((s0 + z) * eye - ps.A, check_finite=False)
+        X = sla.lu_solve(lu, ps.B.astype(complex), check_finite=False)
+        YH = sla.lu_solve(lu, ps.C.T.astype(complex), trans=2, check_finite=False)
+        acc += (ps.C @ X) * z
+        nx, ny = float(np.linalg.norm(X)), float(np.linalg.norm(YH))
+        noise += ny * nA * nx + nC * nx + ny * nB
+    scale = _NOISE * (n + m) * _EPS * radius / _CONTOUR_POINTS
+    return np.asarray(acc / _CONTOUR_POINTS), scale * noise
+
+
+def _residue_recheck(plant: Plant, omega: float, tol: Tolerances
+                     ) -> tuple[VerificationReport, float]:
+    """The residue re-check of :func:`recheck_witness`, and its rounding limit (relative)."""
+    ps, sc = plant.scaled()
+    ev = np.linalg.eigvals(ps.A)
+    scale = max(float(np.max(np.abs(ev))), _TINY)
+    s0 = 1j * omega / sc.alpha
+    d = np.abs(ev - s0)
+    i = int(np.argmin(d))
+    dist = float(d[i]) / scale
+    on_axis = abs(float(ev[i].real)) <= 1e-9 * scale
+    present = Check("j omega is a pole on the imaginary axis", dist, 1e-6,
+                    dist <= 1e-6 and on_axis,
+                    "min |eig(A) - j omega| / max |eig(A)|, with |Re| <= 1e-9 max |eig(A)|")
+    if not present.passed:
+        return VerificationReport(False, (present,)), math.inf
+    cluster = d <= 1e-6 * scale
+    others = d[~cluster]
+    radius = 0.25 * float(np.min(others)) if others.size else 0.5 * abs(s0)
+    radius = min(radius, 0.5 * abs(s0))
+    R, noise = _contour_residue(ps, s0, radius)
+    nK, asym, lmin = _residue_measures(1j * R * (sc.alpha * sc.beta * sc.gamma))
+    viol = max(asym, -lmin)
+    limit = max(tol.witness, 2.0 * noise / max(float(np.linalg.norm(R, 2)), _TINY))
+    bad = Check("residue K0 is not Hermitian PSD", viol, limit, nK > 0 and viol > limit,
+                "max(||K0 - K0^*||, -lambda_min((K0 + K0^*)/2)) / ||K0|| (contour integral); "
+                "limit: witness tolerance or rounding bound")
+    return VerificationReport(bad.passed, (present, bad)), limit
+
+
+# ---------------------------------------------------------------------- re-check
+def recheck_witness(plant: Plant, witness: Witness, tol: Tolerances | None = None
+                    ) -> VerificationReport:
+    """Re-check a ``"residue"`` or ``"dc_gain"`` witness from the plant alone.
+
+    Parameters
+    ----------
+    plant : Plant
+        The (minimal) realization the witness refers to, shapes ``A (n, n)``, ``B (n, m)``,
+        ``C (m, n)``, ``D (m, m)``.
+    witness : Witness
+        Kind ``"residue"`` (needs ``omega``, the pole frequency in rad/s) or ``"dc_gain"``.
+    tol : Tolerances, optional
+        ``witness`` bounds the residue violation, ``symmetry`` the DC asymmetry.
+
+    Returns
+    -------
+    VerificationReport
+        For ``"residue"``: ``j omega`` is an eigenvalue of ``A`` on the imaginary axis
+        (within ``1e-6`` and ``1e-9`` of ``max |eig(A)|``) and the residue
+        ``K0 = lim (s - j omega) j G(s)``, recomputed as a contour integral of ``G`` (32
+        points on a circle around ``j omega`` that excludes every other pole), is not
+        Hermitian or has an eigenvalue below ``-witness ||K0||``. For ``"dc_gain"``:
+        ``||G(0) - G(0)^T||`` exceeds ``symmetry ||G(0)||`` and the rounding bound of the
+        module docstring. Other kinds give a failed report.
+
+    References
+    ----------
+    Definition 1, condition 3 (residues of imaginary-axis poles) and the limit ``w -> 0``
+    of condition 2 (``G(0) = G(0)^T``).
+    """
+    tol = tol or Tolerances()
+    if witness.kind == "dc_gain":
+        try:
+            asym, noise, g0, dn = _dc_asymmetry(plant)
+        except np.linalg.LinAlgError:
+            chk = Check("G(0) defined", 0.0, 0.0, False, "A is singular: G(0) is undefined")
+            return VerificationReport(False, (chk,))
+        ref = max(g0, dn, _TINY)
+        limit = _dc_limit(noise, g0, tol)
+        chk = Check("G(0) != G(0)^T", asym / ref, limit / ref, asym > limit,
+                    "||G(0) - G(0)^T|| / ||G(0)|| (limit: symmetry tolerance or rounding bound)")
+        return VerificationReport(chk.passed, (chk,))
+    if witness.kind != "residue":
+        chk = Check("witness kind", float("nan"), 0.0, False,
+                    f"recheck_witness handles 'residue' and 'dc_gain', not {witness.kind!r}")
+        return VerificationReport(False, (chk,))
+    w0 = witness.omega
+    if w0 is None or not math.isfinite(w0) or w0 <= 0:
+        chk = Check("residue witness", float("nan"), 0.0, False, "omega must be > 0")
+        return VerificationReport(False, (chk,))
+    return _residue_recheck(plant, float(w0), tol)[0]
+
+
+# ---------------------------------------------------------------------- the test
+def _result(is_ni: bool | None, message: str, *, witness: Witness | None = None,
+            crossings: Array | None = None, min_eig: float = math.nan,
+            omega_min: float = math.nan, n_evaluations: int = 0) -> DefinitionResult:
+    c = np.zeros(0) if crossings is None else np.asarray(crossings, dtype=float)
+    c.setflags(write=False)
+    return DefinitionResult(is_ni=is_ni, witness=witness, crossings=c, min_eig=float(min_eig),
+                            omega_min=float(omega_min), message=message,
+                            n_evaluations=int(n_evaluations))
+
+
+def _frequency_witness(plant: Plant, omega: float, rel: float) -> Witness:
+    G = plant.freqresp([omega])[0]
+    lam = float(_phi_min(G[None])[0])
+    if plant.is_siso:
+        what = f"Im G(jw) = {G[0, 0].imag:.3g} > 0"
+    else:
+        what = f"j(G(jw) - G(jw)^*) has the eigenvalue {lam:.3g} < 0"
+    return Witness("frequency", f"{what} at w = {omega:.9g} rad/s (relative {rel:.3g})",
+                   omega=float(omega), eigenvalue=lam)
+
+
+def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: float = 1e-9,
+                    crossing_rtol: float = 1e-2) -> DefinitionResult:
+    """Decide Definition 1 for a minimal realization, with a checkable witness if not NI.
+
+    Parameters
+    ----------
+    plant : Plant
+        A minimal realization: ``A (n, n)``, ``B (n, m)``, ``C (m, n)``, ``D (m, m)``. (The
+        caller reduces a non-minimal one; an uncontrollable or unobservable mode would be
+        judged as a pole.)
+    tol : Tolerances, optional
+        ``witness`` (relative size of a frequency or residue violation) and ``symmetry``
+        (``D`` and ``G(0)``); default :class:`nicert.Tolerances`.
+    axis_rtol : float
+        A pole ``p`` is on the imaginary axis when ``|Re p| <= axis_rtol * |p|``.
+    crossing_rtol : float
+        A pencil eigenvalue ``s`` is a candidate crossing when
+        ``|Re s| <= crossing_rtol * |s|``.
+
+    Returns
+    -------
+    DefinitionResult
+        ``is_ni`` True / False (with a witness confirmed by :func:`nicert.check_witness`) /
+        None (undecided, with the reason in ``message``), the candidate crossings, the
+        smallest relative eigenvalue of ``j(G(jw) - G(jw)^*)`` found and where, and the
+        number of frequency responses evaluated. For a SISO plant the frequency condition
+        is ``Im G(jw) <= 0``.
+
+    Raises
+    ------
+    TypeError
+        If ``plant`` is not a :class:`nicert.Plant`.
+    ParameterError
+        If ``axis_rtol`` or ``crossing_rtol`` is not in ``(0, 1)``.
+
+    Notes
+    -----
+    Cost ``O(n^3)``: a Schur form of ``A`` (poles, residues, frequency responses at
+    ``O(n^2 m)`` each), one QZ of the ``(2n + m)``-square pencil of ``G(s) - G(-s)^T``, and
+    ``O(n)`` frequency responses. When that pencil is singular (``det(G(s) - G(-s)^T)``
+    vanishes identically, e.g. a lossless channel) its eigenvalues are supplemented by the
+    zeros of ``det(Phi + eps I)`` for ``eps / g = 1e-2, 1e-5, 1e-8`` (``g`` the size of the
+    scaled plant), which bracket every region where ``lambda_min(Phi) < -eps``.
+
+    References
+    ----------
+    Definition 1 (negative imaginary systems) of the paper: condition 1 (poles), condition 2
+    (``j(G(jw) - G(jw)^*) >= 0`` for ``w > 0``, with its limits ``D = D^T`` and
+    ``G(0) = G(0)^T``) and condition 3 (simple imaginary-axis poles with Hermitian PSD
+    residues).
+    """
+    if not isinstance(plant, Plant):
+        raise TypeError(f"argument 'plant': expected a nicert.Plant, got {type(plant).__name__}")
+    for name, val in (("axis_rtol", axis_rtol), ("crossing_rtol", crossing_rtol)):
+        if not (isinstance(val, int | float) and 0.0 < val < 1.0):
+            raise ParameterError(f"argument {name!r}: need 0 < value < 1, got {val!r}")
+    tol = tol or Tolerances()
+
+    # 1. feedthrough (the limit w -> oo of condition 2)
+    D = plant.D
+    dn = float(np.linalg.norm(D))
+    dasym = float(np.linalg.norm(D - D.T))
+    if dasym > tol.symmetry * max(dn, _TINY):
+        w = Witness("feedthrough", "D is not symmetric, so j(G - G^*) -> j(D - D^T) is "
+                    "indefinite at high frequency", eigenvalue=dasym)
+        if check_witness(plant, w, tol).passed:
+            return _result(False, f"not NI: D != D^T (||D - D^T|| = {dasym:.3g})", witness=w)
+        return _result(None, "D looks asymmetric but the witness was not confirmed")
+
+    # 2. poles (condition 1, and simple imaginary-axis poles)
+    pw = pole_witness(plant)
+    if pw is not None:
+        if check_witness(plant, pw, tol).passed:
+            return _result(False, f"not NI: {pw.detail}", witness=pw)
+        return _result(None, f"pole screen found {pw.detail!r} but its check failed")
+
+    ps, sc = plant.scaled()
+    resp = _Response(ps)
+
+    # 3. G(0) symmetric (the limit w -> 0 of condition 2)
+    asym0, noise0, g0, _ = _dc_asymmetry(plant)
+    if asym0 > _dc_limit(noise0, g0, tol):
+        w = Witness("dc_gain", f"G(0) is not symmetric (||G(0) - G(0)^T|| = {asym0:.3g}, "
+                    f"||G(0)|| = {g0:.3g})", eigenvalue=asym0)
+        if check_witness(plant, w, tol).passed:
+            return _result(False, f"not NI: {w.detail}", witness=w)
+        return _result(None, "G(0) looks asymmetric but the witness was not confirmed")
+
+    # 4. residues of simple imaginary-axis poles (condition 3)
+    poles = resp.poles
+    on_axis = np.abs(poles.real) <= axis_rtol * np.abs(poles)
+    axis_idx = np.where(on_axis & (poles.imag > 0))[0]
+    kscale = sc.alpha * sc.beta * sc.gamma
+    n_rounding = 0
+    for k in axis_idx:
+        omega0 = float(poles[k].imag * sc.alpha)
+        K = 1j * _schur_residue(resp, int(k)) * kscale
+        rw = _residue_witness(omega0, K, tol)
+        if rw is None:
+            continue
+        report, limit = _residue_recheck(plant, omega0, tol)
+        if report.passed and check_witness(plant, rw, tol).passed:
+            return _result(False, f"not NI: {rw.detail}", witness=rw)
+        _, asym, lmin = _residue_measures(K)
+        if max(asym, -lmin) > limit:
+            return _result(None, f"the residue at j{omega0:.6g} looks indefinite or not "
+                           f"Hermitian (relative {max(asym, -lmin):.3g}), but the "
+                           "contour-integral re-check did not confirm it")
+        n_rounding += 1  # within the rounding bound of the re-check: Hermitian PSD
+    axis_w = np.abs(poles.imag[on_axis])
+
+    # 5. j(G(jw) - G(jw)^*) >= 0 between the crossings (condition 2)
+    try:
+        s, singular = _pencil_eigs(ps)
+        cross, extra = _split_candidates(s, crossing_rtol)
+        if singular:
+            gref = max(float(np.linalg.norm(ps.D, 2)), resp.c_norm
+                       * float(np.linalg.norm(resp.Bh, 2)) / max(float(np.min(np.abs(poles))),
+                                                                 _TINY))
+            gref = min(gref, 1.0 / _EPS)
+            for level in (1e-2, 1e-5, 1e-8):
+                s_eps, _ = _pencil_eigs(ps, shift=level * gref)
+                c2, e2 = _split_candidates(s_eps, crossing_rtol)
+                cross = np.concatenate([cross, c2])
+                extra = np.concatenate([extra, e2])
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        return _result(None, f"the QZ algorithm failed on the pencil of G(s) - G(-s)^T: {exc}")
+    cross = _merge(cross)
+    pole_w = np.concatenate([np.abs(poles.imag), np.abs(poles)])
+    base = _merge(np.concatenate([cross, extra, pole_w]))
+    if base.size == 0:  # pragma: no cover - a plant has at least one nonzero pole here
+        base = np.ones(1)
+    cands = _merge(np.concatenate([base, [base[0] / _PROBE, base[-1] * _PROBE]]))
+    mids = np.sqrt(cands[:-1] * cands[1:])
+    pts = np.concatenate([cands, mids])
+    order = np.argsort(pts)
+    pts = pts[order]
+    # do not evaluate at the imaginary-axis poles themselves
+    skip = np.zeros(pts.size, dtype=bool)
+    for w0 in _merge(axis_w):
+        skip |= np.abs(pts - w0) <= 1e-13 * w0
+    sweep = _Sweep(resp, tol.witness)
+    rel = np.full(pts.size, np.nan)
+    rel[~skip] = sweep.rel(pts[~skip])
+    cross_out = cross * sc.alpha
+    if not np.any(np.isfinite(rel)):
+        return _result(None, "no frequency response could be evaluated", crossings=cross_out,
+                       n_evaluations=resp.count)
+
+    neg = np.where(np.isfinite(rel) & (rel < -tol.witness))[0]
+    neg = neg[np.argsort(rel[neg])]
+    tried: list[int] = []
+    for k in neg:
+        if len(tried) >= _MAX_REFINE:
+            break
+        if any(abs(int(k) - t) <= 1 for t in tried):
+            continue
+        tried.append(int(k))
+        lo = pts[k - 1] if k > 0 else pts[k] / _PROBE
+        hi = pts[k + 1] if k + 1 < pts.size else pts[k] * _PROBE
+        best_w, best_rel = float(pts[k]), float(rel[k])
+        opt = minimize_scalar(sweep.scalar, bounds=(math.log(lo), math.log(hi)),
+                              method="bounded", options={"xatol": 1e-12, "maxiter": 200})
+        if opt.success and float(opt.fun) < best_rel:
+            best_w, best_rel = math.exp(float(opt.x)), float(opt.fun)
+        w = _frequency_witness(plant, best_w * sc.alpha, best_rel)
+        if check_witness(plant, w, tol).passed:
+            return _result(False, f"not NI: {w.detail}", witness=w, crossings=cross_out,
+                           min_eig=sweep.best_rel, omega_min=sweep.best_omega * sc.alpha,
+                           n_evaluations=resp.count)
+    min_eig, omega_min = sweep.best_rel, sweep.best_omega * sc.alpha
+    if neg.size:
+        return _result(None, f"j(G - G^*) is negative (relative {min_eig:.3g} at w = "
+                       f"{omega_min:.6g} rad/s) but no witness passed the independent check",
+                       crossings=cross_out, min_eig=min_eig, omega_min=omega_min,
+                       n_evaluations=resp.count)
+    n_axis = int(axis_idx.size)
+    poles_note = (f"; {n_axis} simple imaginary-axis pole pair(s) with Hermitian PSD residues"
+                  if n_axis else "")
+    if n_rounding:
+        poles_note += f" ({n_rounding} of them only within the rounding bound)"
+    return _result(True, f"NI within tolerance: smallest relative eigenvalue of j(G - G^*) is "
+                   f"{min_eig:.3g} at w = {omega_min:.6g} rad/s ({resp.count} frequencies, "
+                   f"{cross.size} candidate crossings){poles_note}", crossings=cross_out,
+                   min_eig=min_eig, omega_min=omega_min, n_evaluations=resp.count)
