@@ -18,6 +18,7 @@ import nicert
 from nicert import NICertificate, NotMinimalError, Plant, Status, certify, examples
 from nicert.certify import NotMinimalWarning, pole_witness
 from nicert.families import NON_NI_REASONS, random_ni_plant, random_non_ni_plant
+from nicert.lemma.routes import ROUTES
 
 CheckNI = Callable[[NICertificate], None]
 
@@ -198,7 +199,7 @@ def test_unknown_route() -> None:
         certify(examples.first_order_lag(), routes=("magic",))
 
 
-@pytest.mark.parametrize("route", list(nicert.lemma.routes.ROUTES))
+@pytest.mark.parametrize("route", list(ROUTES))
 def test_each_route_alone_certifies_a_mode(route: str, check_ni: CheckNI) -> None:
     plant = examples.mode_sum([1.0, 5.0], [0.05, 0.01], [1.0, 2.0])
     cert = certify(plant, routes=(route,), definition="never")

@@ -20,8 +20,6 @@ import nicert
 #: parameter yet, with the parameters that are missing. Listed to their owners; remove an
 #: entry once fixed (``xfail(strict=False)``: a fix shows up as XPASS, not as a failure).
 KNOWN_UNDOCUMENTED: dict[str, tuple[str, ...]] = {
-    "ClosedLoopFRF.db": ("H",),
-    "HIGS.storage": ("xh",),
     "NICertificate.from_dict": ("data",),
     "NICertificate.from_json": ("text",),
     "NICertificate.to_json": ("indent",),

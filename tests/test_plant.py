@@ -42,7 +42,7 @@ def test_non_finite_entries_name_the_argument(arg: str, bad: float) -> None:
     mats[arg] = mats[arg].copy()
     mats[arg].flat[0] = bad
     with pytest.raises(NonFiniteError, match=f"'{arg}'") as info:
-        Plant(**mats)
+        Plant(mats["A"], mats["B"], mats["C"], mats["D"])
     assert isinstance(info.value, ValueError)
     assert isinstance(info.value, NicertError)
 
@@ -190,7 +190,8 @@ def _write(path: Path, data: dict[str, Any]) -> None:
     if path.suffix == ".json":
         path.write_text(json.dumps(data))
     elif path.suffix == ".npz":
-        np.savez(path, **{k: np.asarray(v) for k, v in data.items()})
+        arrays: dict[str, Any] = {k: np.asarray(v) for k, v in data.items()}
+        np.savez(path, **arrays)
     else:
         scipy.io.savemat(path, {k: np.asarray(v) for k, v in data.items()})
 
