@@ -16,7 +16,7 @@ from nicert.certificate import (
     check_lemma,
     check_witness,
 )
-from nicert.certify import certify
+from nicert.certify import certify, certify_many
 from nicert.closedloop import StorageMatrix, admissible_kh, storage_matrix
 from nicert.errors import (
     CertificateFormatError,
@@ -85,6 +85,7 @@ __all__ = [
     "Witness",
     "admissible_kh",
     "certify",
+    "certify_many",
     "certify_family",
     "check_lemma",
     "check_witness",

@@ -15,6 +15,7 @@ Order of work (each step's cost is ``O(n^3)``):
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from typing import Any, Literal
 
 import numpy as np
@@ -32,7 +33,7 @@ from nicert.lemma.routes import ROUTES, candidates, prepare
 from nicert.plant import Plant
 from nicert.realization import minimal_part
 
-__all__ = ["NotMinimalWarning", "certify", "pole_witness"]
+__all__ = ["NotMinimalWarning", "certify", "certify_many", "pole_witness"]
 
 
 class NotMinimalWarning(UserWarning):
@@ -221,3 +222,60 @@ def certify(
     return result(Status.INCONCLUSIVE, work, route="",
                   message="no NI-lemma candidate passed the independent check and no "
                   "not-NI witness was confirmed", reduced_from=reduced_from)
+
+
+def certify_many(
+    plants: Sequence[Plant],
+    *,
+    tolerances: Tolerances | None = None,
+    definition: Literal["on_failure", "always", "never"] = "on_failure",
+) -> list[NICertificate]:
+    """Certify many plants; same-size plants share stacked linear algebra.
+
+    Plants of equal size go through the *modal* route and the independent check together, on
+    ``(N, n, n)`` arrays (:mod:`nicert.lemma.stacked`); every plant the stacked path does not
+    settle — lossless or repeated poles, coupled modes, a failed check — is certified on its
+    own by :func:`certify`. The verdicts are those of :func:`certify`: a stacked ``ni``
+    certificate passed the same checks (with a safety factor of two on every tolerance), and
+    its :meth:`~NICertificate.verify` recomputes them one plant at a time.
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+    tolerances : Tolerances, optional
+    definition : {"on_failure", "always", "never"}
+        As for :func:`certify`; with ``"always"`` every plant takes the one-plant path.
+
+    Returns
+    -------
+    list of NICertificate
+        In the order of ``plants``.
+    """
+    from nicert.lemma.stacked import check_lemma_stack, modal_candidates
+
+    tol = tolerances or Tolerances()
+    out: list[NICertificate | None] = [None] * len(plants)
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, p in enumerate(plants):
+        if not isinstance(p, Plant):
+            raise TypeError(f"argument 'plants': item {i} is a {type(p).__name__}, not a Plant")
+        if definition != "always":
+            groups.setdefault((p.n_states, p.n_io), []).append(i)
+    for idx in groups.values():
+        A = np.stack([plants[i].A for i in idx])
+        B = np.stack([plants[i].B for i in idx])
+        C = np.stack([plants[i].C for i in idx])
+        D = np.stack([plants[i].D for i in idx])
+        with np.errstate(all="ignore"):
+            Y, ok, _poles = modal_candidates(A, B, C)
+            passed, margins, residuals = check_lemma_stack(A, B, C, D, Y, tol)
+        for j in np.nonzero(ok & passed)[0]:
+            i = idx[j]
+            out[i] = NICertificate(
+                status=Status.NI, plant=plants[i], Y=Y[j],
+                margins={k: float(v[j]) for k, v in margins.items()},
+                residuals={k: float(v[j]) for k, v in residuals.items()},
+                route="modal", message="NI-lemma matrix Y found and verified",
+                tolerances=tol, attempts=("modal (stacked): verified",))
+    return [c if c is not None else certify(plants[i], tolerances=tol, definition=definition)
+            for i, c in enumerate(out)]
