@@ -1,0 +1,82 @@
+"""certify_many and the stacked modal route agree with the one-plant path."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import nicert
+from nicert.certificate import check_lemma
+from nicert.families import random_ni_plant, random_non_ni_plant
+from nicert.lemma.stacked import check_lemma_stack, modal_candidates
+
+
+def _stack(plants: list[nicert.Plant]) -> tuple[np.ndarray, ...]:
+    return tuple(np.stack([getattr(p, k) for p in plants]) for k in "ABCD")
+
+
+@pytest.mark.parametrize(("n", "m"), [(2, 1), (4, 1), (6, 2), (10, 1), (12, 3)],
+                         ids=lambda v: str(v))
+def test_stacked_candidates_pass_the_scalar_check(n: int, m: int) -> None:
+    plants = [random_ni_plant(n, m, rng=100 * n + i, decades=1.0 + i % 3) for i in range(40)]
+    A, B, C, D = _stack(plants)
+    Y, ok, poles = modal_candidates(A, B, C)
+    passed, margins, residuals = check_lemma_stack(A, B, C, D, Y)
+    good = ok & passed
+    assert good.sum() >= 38  # sums of modes in random coordinates: the closed form applies
+    for i in np.nonzero(good)[0]:
+        chk = check_lemma(plants[i], Y[i])
+        assert chk.report.passed
+        assert chk.margins["y_min_eig"] == pytest.approx(margins["y_min_eig"][i], rel=1e-6)
+        assert residuals["equality"][i] <= 1e-9
+    np.testing.assert_allclose(np.sort_complex(poles[0]), np.sort_complex(plants[0].poles()),
+                               rtol=1e-8)
+
+
+def test_stacked_check_rejects_tampered_Y() -> None:
+    plants = [random_ni_plant(6, 1, rng=i) for i in range(10)]
+    A, B, C, D = _stack(plants)
+    Y, ok, _ = modal_candidates(A, B, C)
+    assert ok.all()
+    bad = Y.copy()
+    bad[0] = -bad[0]
+    bad[1] = bad[1] * 1.01  # breaks B + AYC^T = 0
+    bad[2] = bad[2] + 10 * np.linalg.norm(bad[2]) * np.eye(6)  # breaks the equality too
+    passed, _, _ = check_lemma_stack(A, B, C, D, bad)
+    assert not passed[:3].any()
+    assert passed[3:].all()
+    for i in range(3):
+        assert not check_lemma(plants[i], bad[i]).report.passed
+
+
+def test_certify_many_matches_certify_on_a_mixed_family() -> None:
+    rng = np.random.default_rng(7)
+    plants: list[nicert.Plant] = []
+    for i in range(30):
+        n = int(rng.choice([2, 4, 8]))
+        m = int(rng.choice([1, 2]))
+        plants.append(random_ni_plant(n, m, rng=i, structure=str(rng.choice(
+            ["modal", "mechanical"])), lossless=int(i % 7 == 0),
+            badly_scaled=bool(i % 3 == 0)))
+    reasons = ("negative_residue", "phase", "rhp_pole", "origin_pole")
+    plants += [random_non_ni_plant(6, 1, rng=i, reason=r)[0] for i, r in enumerate(reasons)]
+    plants.append(nicert.examples.mems_nanopositioner())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        many = nicert.certify_many(plants)
+        one = [nicert.certify(p) for p in plants]
+    assert [c.status for c in many] == [c.status for c in one]
+    for c in many:
+        if c.status is nicert.Status.NI:
+            assert c.verify().passed
+        else:
+            assert c.status is not nicert.Status.NI
+    assert all(c.status is nicert.Status.NI for c in many[:30])
+    assert all(c.status is nicert.Status.NOT_NI for c in many[30:34])
+
+
+def test_certify_many_rejects_non_plants() -> None:
+    with pytest.raises(TypeError, match="item 1"):
+        nicert.certify_many([nicert.examples.mems_nanopositioner(), "plant"])  # type: ignore[list-item]
