@@ -73,6 +73,16 @@ def test_reference_ni(plant: Plant, check_ni: CheckNI) -> None:
     assert cert.plant is plant  # a minimal realization keeps the caller's coordinates
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_lossless_mode_with_rank2_residue(seed: int, check_ni: CheckNI) -> None:
+    # a lossless mode psi psi^T + phi phi^T over s^2 + w^2 (2x2): the double eigenvalue +-jw
+    # of A is semisimple, so jw is a simple pole of G (Definition 1, condition 3). The
+    # family's own Y proves NI; a not-NI "witness" would contradict a valid certificate.
+    plant, Y = random_ni_plant(6, 2, rng=seed, lossless=1, residue_rank=2, return_Y=True)
+    assert nicert.check_lemma(plant, Y).report.passed
+    check_ni(certify(plant))
+
+
 def test_lag_Y_closed_form(check_ni: CheckNI) -> None:
     # g / (s + a) with B = g, C = 1: B + A Y C^T = g - a Y = 0 forces Y = g / a
     cert = certify(examples.first_order_lag(2.0, 3.0))
@@ -221,7 +231,7 @@ def test_rejects_other_objects() -> None:
 
 
 # ----------------------------------------------------------------- property tests
-PROPERTY = settings(max_examples=30, deadline=None, derandomize=True,
+PROPERTY = settings(max_examples=40, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow,
                                            HealthCheck.function_scoped_fixture])
 
@@ -239,7 +249,8 @@ def test_ni_by_construction_is_certified(seed: int, n: int, m: int, decades: int
                                      lossless=lossless, return_Y=True)
     # the family's own Y is a valid certificate (sanity of the generator)
     assert nicert.check_lemma(plant, Y_known).report.passed
-    cert = certify(plant, definition="never")
+    # "always": the frequency-domain test must not contradict a verified Y either
+    cert = certify(plant, definition="always")
     if cert.reduced_from is not None:  # a non-generic draw; the reduced plant must be NI too
         assert cert.plant.n_states < n
     check_ni(cert)
@@ -271,3 +282,17 @@ def test_non_ni_is_never_certified(seed: int, extra: int, m_extra: int, reason: 
     assert cert.Y is None
     if cert.status is Status.NOT_NI:
         assert cert.verify().passed, why
+
+
+@PROPERTY
+@given(seed=st.integers(0, 2**32 - 1), extra=st.integers(0, 6), m_extra=st.integers(0, 1),
+       reason=st.sampled_from(sorted(NON_NI_REASONS)))
+def test_non_ni_gets_a_verified_witness(seed: int, extra: int, m_extra: int,
+                                        reason: str) -> None:
+    # with the frequency-domain test of Definition 1, no reason may end "inconclusive"
+    n0, m0 = _reason_sizes(reason)
+    plant, why = random_non_ni_plant(n0 + extra, m0 + m_extra, rng=seed, reason=reason)
+    cert = certify(plant)
+    assert cert.status is Status.NOT_NI, (why, cert.message, cert.attempts)
+    assert cert.witness is not None
+    assert cert.verify().passed, why
