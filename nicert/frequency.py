@@ -382,6 +382,26 @@ def _schur_residue(resp: _Response, k: int) -> CArray:
     return np.asarray(np.outer(resp.Ch @ v, y.conj() @ resp.Bh))
 
 
+def _cluster_residue(ps: Plant, center: complex, radius: float) -> CArray:
+    """Residue of ``C (sI - A)^{-1} B`` for the eigenvalues within ``radius`` of ``center``.
+
+    For a repeated (semisimple) imaginary-axis eigenvalue the residues of the single computed
+    eigenvalues are ill-defined; their sum is the spectral projector ``P`` of the cluster,
+    obtained stably from a reordered Schur form ``[[T11, T12], [0, T22]]`` (cluster in
+    ``T11``) as ``P = [[I, X], [0, 0]]`` with ``T11 X - X T22 = T12``.
+    """
+    T, Z, k = sla.schur(ps.A, output="complex", sort=lambda x: abs(x - center) <= radius,
+                        check_finite=False)
+    k = int(k)
+    Bh = Z.conj().T @ ps.B
+    Ch = ps.C @ Z
+    if k == ps.n_states:
+        return np.asarray(Ch @ Bh)
+    trsyl = sla.get_lapack_funcs("trsyl", (T,))
+    X, scale, _info = trsyl(T[:k, :k], T[k:, k:], T[:k, k:], isgn=-1)
+    return np.asarray(Ch[:, :k] @ (Bh[:k] + (X / scale) @ Bh[k:]))
+
+
 def _residue_measures(K: CArray) -> tuple[float, float, float]:
     """``||K||``, ``||K - K^*|| / ||K||`` and ``lambda_min((K + K^*)/2) / ||K||``."""
     nK = float(np.linalg.norm(K, 2))
@@ -626,15 +646,27 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
             return _result(False, f"not NI: {w.detail}", witness=w)
         return _result(None, "G(0) looks asymmetric but the witness was not confirmed")
 
-    # 4. residues of simple imaginary-axis poles (condition 3)
+    # 4. residues of imaginary-axis poles (condition 3)
     poles = resp.poles
     on_axis = np.abs(poles.real) <= axis_rtol * np.abs(poles)
     axis_idx = np.where(on_axis & (poles.imag > 0))[0]
     kscale = sc.alpha * sc.beta * sc.gamma
     n_rounding = 0
+    pscale = max(float(np.max(np.abs(poles))), _TINY)
+    done = np.zeros(poles.size, dtype=bool)
     for k in axis_idx:
+        if done[k]:
+            continue
+        # a cluster of eigenvalues within 1e-6 max|p| (as pole_witness groups them): a
+        # semisimple repeated pole, whose residue is the sum over the cluster
+        cluster = np.abs(poles - poles[k]) <= 1e-6 * pscale
+        done |= cluster
         omega0 = float(poles[k].imag * sc.alpha)
-        K = 1j * _schur_residue(resp, int(k)) * kscale
+        if np.count_nonzero(cluster) == 1:
+            R = _schur_residue(resp, int(k))
+        else:
+            R = _cluster_residue(ps, complex(poles[k]), 1e-6 * pscale)
+        K = 1j * R * kscale
         rw = _residue_witness(omega0, K, tol)
         if rw is None:
             continue
@@ -696,8 +728,8 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
         if any(abs(int(k) - t) <= 1 for t in tried):
             continue
         tried.append(int(k))
-        lo = pts[k - 1] if k > 0 else pts[k] / _PROBE
-        hi = pts[k + 1] if k + 1 < pts.size else pts[k] * _PROBE
+        lo = pts[k - 1] if k > 0 else pts[k]  # the end points are the far probes
+        hi = pts[k + 1] if k + 1 < pts.size else pts[k]
         best_w, best_rel = float(pts[k]), float(rel[k])
         opt = minimize_scalar(sweep.scalar, bounds=(math.log(lo), math.log(hi)),
                               method="bounded", options={"xatol": 1e-12, "maxiter": 200})
@@ -714,8 +746,8 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
                        f"{omega_min:.6g} rad/s) but no witness passed the independent check",
                        crossings=cross_out, min_eig=min_eig, omega_min=omega_min,
                        n_evaluations=resp.count)
-    n_axis = int(axis_idx.size)
-    poles_note = (f"; {n_axis} simple imaginary-axis pole pair(s) with Hermitian PSD residues"
+    n_axis = int(np.count_nonzero(done))
+    poles_note = (f"; {n_axis} imaginary-axis pole(s) w > 0, simple with Hermitian PSD residues"
                   if n_axis else "")
     if n_rounding:
         poles_note += f" ({n_rounding} of them only within the rounding bound)"
