@@ -29,8 +29,10 @@ __all__ = [
     "Tolerances",
     "VerificationReport",
     "Witness",
+    "axis_pole_is_multiple",
     "check_lemma",
     "check_witness",
+    "strictest",
 ]
 
 Array = NDArray[Any]
@@ -295,10 +297,10 @@ def check_witness(plant: Plant, witness: Witness, tol: Tolerances | None = None
         bad_rhp = p.real > 1e-9 * scale
         at_origin = abs(p) <= 1e-9 * scale
         on_axis = abs(p.real) <= 1e-9 * scale and not at_origin
-        repeated = on_axis and int(np.count_nonzero(np.abs(ev - p) <= 1e-6 * scale)) >= 2
-        bad = bad_rhp or at_origin or repeated
+        multiple = on_axis and axis_pole_is_multiple(plant.A, p, ev)
+        bad = bad_rhp or at_origin or multiple
         why = Check("pole is not allowed by Definition 1", float(p.real / scale), 0.0, bad,
-                    "Re p > 0, p = 0, or a repeated j-axis pole")
+                    "Re p > 0, p = 0, or a j-axis pole of order > 1 (a Jordan block)")
         return VerificationReport(present.passed and why.passed, (present, why))
     if kind == "feedthrough":
         D = plant.D
@@ -312,6 +314,36 @@ def check_witness(plant: Plant, witness: Witness, tol: Tolerances | None = None
         return recheck_witness(plant, witness, tol)
     chk = Check("witness kind", float("nan"), 0.0, False, f"unknown witness kind {kind!r}")
     return VerificationReport(False, (chk,))
+
+
+def axis_pole_is_multiple(A: Array, p: complex, ev: NDArray[np.complex128] | None = None
+                          ) -> bool:
+    """Whether the imaginary-axis eigenvalue ``p`` of ``A`` is not semisimple.
+
+    A pole of ``G`` on the imaginary axis is simple (Definition 1, condition 3) when every
+    Jordan block of ``A`` for it is 1x1; a MIMO plant may repeat the eigenvalue (a residue of
+    rank > 1) and still have a simple pole. Decided by comparing the number of eigenvalues
+    within ``1e-6 max|eig|`` of ``p`` with the number of singular values of ``A - p I``
+    below that radius.
+    """
+    eigs = np.asarray(np.linalg.eigvals(A) if ev is None else ev, dtype=complex)
+    scale = max(float(np.max(np.abs(eigs))), 1e-300)
+    k = int(np.count_nonzero(np.abs(eigs - p) <= 1e-6 * scale))
+    if k < 2:
+        return False
+    sv = np.linalg.svd(A - p * np.eye(A.shape[0]), compute_uv=False)
+    return int(np.count_nonzero(sv <= 1e-6 * max(float(sv[0]), 1e-300))) < k
+
+
+def strictest(a: Tolerances, b: Tolerances) -> Tolerances:
+    """The stricter of two tolerance sets, field by field.
+
+    Smaller is stricter for ``equality``, ``psd`` and ``symmetry``; larger is stricter for
+    ``pd`` (``Y`` must clear it) and ``witness`` (a violation must exceed it).
+    """
+    return Tolerances(equality=min(a.equality, b.equality), psd=min(a.psd, b.psd),
+                      pd=max(a.pd, b.pd), symmetry=min(a.symmetry, b.symmetry),
+                      witness=max(a.witness, b.witness))
 
 
 def _array_or_none(v: Any) -> Array | None:
@@ -366,8 +398,15 @@ class NICertificate:
         """Whether the certificate proves the NI property."""
         return self.status is Status.NI
 
-    def verify(self) -> VerificationReport:
+    def verify(self, *, tolerances: Tolerances | None = None) -> VerificationReport:
         """Recompute every condition from the plant and ``Y`` (or the witness) alone.
+
+        Parameters
+        ----------
+        tolerances : Tolerances, optional
+            Tolerances to judge by. By default the certificate's own tolerances, but never
+            looser than :class:`Tolerances` ``()``: a (possibly edited) file cannot make a
+            bad certificate pass by carrying loose tolerances.
 
         Returns
         -------
@@ -376,14 +415,15 @@ class NICertificate:
             witness re-check of :func:`check_witness`. For ``inconclusive``: a failed report
             (nothing was proved).
         """
+        tol = tolerances if tolerances is not None else strictest(self.tolerances, Tolerances())
         if self.status is Status.NI:
             if self.Y is None:
                 return VerificationReport(False, (Check("Y present", 0.0, 1.0, False),))
-            return check_lemma(self.plant, self.Y, self.tolerances).report
+            return check_lemma(self.plant, self.Y, tol).report
         if self.status is Status.NOT_NI:
             if self.witness is None:
                 return VerificationReport(False, (Check("witness present", 0.0, 1.0, False),))
-            return check_witness(self.plant, self.witness, self.tolerances)
+            return check_witness(self.plant, self.witness, tol)
         return VerificationReport(False, (Check("conclusive", 0.0, 1.0, False, self.message),))
 
     # ---------------------------------------------------------------- JSON
@@ -406,12 +446,23 @@ class NICertificate:
         }
 
     def to_json(self, *, indent: int | None = None) -> str:
-        """Serialize to JSON; :meth:`from_json` restores an equal certificate."""
+        """Serialize to JSON; :meth:`from_json` restores an equal certificate.
+
+        Parameters
+        ----------
+        indent : int, optional
+            Indentation passed to :func:`json.dumps`.
+        """
         return json.dumps(self.to_dict(), indent=indent)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> NICertificate:
         """Rebuild a certificate from :meth:`to_dict` output.
+
+        Parameters
+        ----------
+        data : dict
+            The dictionary.
 
         Raises
         ------
@@ -441,7 +492,18 @@ class NICertificate:
 
     @classmethod
     def from_json(cls, text: str) -> NICertificate:
-        """Parse :meth:`to_json` output."""
+        """Parse :meth:`to_json` output.
+
+        Parameters
+        ----------
+        text : str
+            The JSON text.
+
+        Raises
+        ------
+        CertificateFormatError
+            If the text is not valid JSON or not a nicert certificate.
+        """
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:

@@ -25,6 +25,7 @@ from nicert.certificate import (
     Status,
     Tolerances,
     Witness,
+    axis_pole_is_multiple,
     check_lemma,
     check_witness,
 )
@@ -71,6 +72,17 @@ def pole_witness(plant: Plant, *, axis_rtol: float = 1e-9,
         p = ev[np.argmax(origin)]
         return Witness("pole", "a pole at the origin (det A = 0)", pole_real=float(p.real),
                        pole_imag=float(p.imag))
+    # a pole of order k on the axis is split by rounding to ~eps^(1/k) off the axis: look for
+    # near-axis clusters that are not semisimple before calling anything right-half-plane
+    near = np.where(np.abs(ev.real) <= 1e-6 * scale)[0]
+    for i in near:
+        close = np.abs(ev[near] - ev[i]) <= 1e-6 * scale
+        if np.count_nonzero(close) >= 2:
+            p = complex(0.0, float(np.mean(ev[near][close]).imag))
+            if axis_pole_is_multiple(plant.A, p, ev):
+                return Witness(
+                    "pole", f"a repeated pole (order > 1) on the imaginary axis at {p:.6g}",
+                    pole_real=0.0, pole_imag=p.imag)
     rhp = ev.real > tol
     if np.any(rhp):
         p = ev[np.argmax(np.where(rhp, ev.real, -np.inf))]
@@ -79,9 +91,9 @@ def pole_witness(plant: Plant, *, axis_rtol: float = 1e-9,
     axis = np.where(np.abs(ev.real) <= tol)[0]
     for i in axis:
         close = np.abs(ev[axis] - ev[i]) <= 1e-6 * scale
-        if np.count_nonzero(close) >= 2:
+        if np.count_nonzero(close) >= 2 and axis_pole_is_multiple(plant.A, ev[i], ev):
             p = ev[i]
-            return Witness("pole", f"a repeated pole on the imaginary axis at {p:.6g}",
+            return Witness("pole", f"a repeated pole (order > 1) on the imaginary axis at {p:.6g}",
                            pole_real=float(p.real), pole_imag=float(p.imag))
     return None
 

@@ -70,7 +70,19 @@ class StorageMatrix:
     min_eig_rel: float
 
     def W(self, x: NDArray[np.float64], xh: NDArray[np.float64] | float) -> NDArray[np.float64]:
-        """Evaluate ``W`` at states ``x`` (shape ``(n,)`` or ``(k, n)``) and ``x_h``."""
+        """Evaluate ``W(x, x_h)``.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,) or (k, n)
+            Plant states.
+        xh : float or ndarray, shape (k,) or (k, m)
+            HIGS states.
+
+        Returns
+        -------
+        ndarray, shape (k,)
+        """
         xa = np.atleast_2d(np.asarray(x, dtype=float))
         xha = np.asarray(xh, dtype=float).reshape(xa.shape[0], -1)
         z = np.hstack([xa, xha])

@@ -9,6 +9,7 @@ here as class methods.
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -249,7 +250,7 @@ class Plant:
                 if sys.dt not in (0, None):
                     raise TypeError("argument 'sys': only continuous-time systems are supported")
                 return cls.from_tf(num, den, name=name)
-            sys = control.tf2ss(sys)
+            return cls._from_mimo_tf(sys, name=name)
         if not isinstance(sys, control.StateSpace):
             raise TypeError(
                 "argument 'sys': expected a python-control StateSpace or TransferFunction, "
@@ -260,6 +261,49 @@ class Plant:
         return cls(np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C), np.asarray(sys.D),
                    name=name)
 
+    @classmethod
+    def _from_mimo_tf(cls, sys: Any, *, name: str) -> Plant:
+        """Realize a MIMO transfer matrix entry by entry (non-minimal; certify reduces it).
+
+        python-control's own ``tf2ss`` needs slycot for MIMO systems; this realization does
+        not. Entry ``(i, j)`` contributes its controllable canonical form, driven by input
+        ``j`` and read by output ``i``.
+        """
+        if sys.ninputs != sys.noutputs:
+            raise NotSquareError(
+                f"argument 'sys': the transfer matrix must be square, got {sys.noutputs} "
+                f"outputs and {sys.ninputs} inputs")
+        m = sys.ninputs
+        blocks = []
+        D = np.zeros((m, m))
+        for i in range(m):
+            for j in range(m):
+                num = np.asarray(sys.num[i][j], dtype=float)
+                den = np.asarray(sys.den[i][j], dtype=float)
+                if not np.any(num):
+                    continue
+                if np.trim_zeros(den, "f").size == 1:  # a constant entry
+                    D[i, j] += float(np.trim_zeros(num, "f")[-1] if num.size else 0.0) / float(
+                        np.trim_zeros(den, "f")[0])
+                    continue
+                p = cls.from_tf(num, den)
+                D[i, j] += p.D[0, 0]
+                blocks.append((i, j, p))
+        if not blocks:
+            raise DimensionError("argument 'sys': the transfer matrix has no dynamics")
+        n = sum(p.n_states for _, _, p in blocks)
+        A = np.zeros((n, n))
+        B = np.zeros((n, m))
+        C = np.zeros((m, n))
+        k = 0
+        for i, j, p in blocks:
+            q = p.n_states
+            A[k:k + q, k:k + q] = p.A
+            B[k:k + q, j] = p.B[:, 0]
+            C[i, k:k + q] = p.C[0]
+            k += q
+        return cls(A, B, C, D, name=name)
+
     def to_control(self) -> Any:
         """Return the plant as a python-control ``StateSpace``."""
         import control
@@ -269,6 +313,13 @@ class Plant:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, name: str = "") -> Plant:
         """Build a plant from a mapping with keys ``A``, ``B``, ``C`` and optional ``D``.
+
+        Parameters
+        ----------
+        data : mapping
+            The matrices (nested lists or arrays) and an optional ``name``.
+        name : str, optional
+            Label of the plant; overrides ``data["name"]``.
 
         Raises
         ------
@@ -295,6 +346,11 @@ class Plant:
 
         The file must hold the matrices under the keys ``A``, ``B``, ``C`` and optionally
         ``D``.
+
+        Parameters
+        ----------
+        path : str or Path
+            The file; its suffix selects the format.
 
         Raises
         ------
@@ -333,7 +389,18 @@ class Plant:
         return cls.from_dict(data, name=str(data.get("name", "")) or p.stem)
 
     def save(self, path: str | Path) -> None:
-        """Write the plant to a ``.json``, ``.npz`` or ``.mat`` file (by suffix)."""
+        """Write the plant to a ``.json``, ``.npz`` or ``.mat`` file (by suffix).
+
+        Parameters
+        ----------
+        path : str or Path
+            The file; its suffix selects the format.
+
+        Raises
+        ------
+        PlantFileError
+            If the suffix is not one of the three.
+        """
         p = Path(path)
         suffix = p.suffix.lower()
         if suffix == ".json":
@@ -361,10 +428,9 @@ class Plant:
         ZeroDivisionError
             If ``A`` is singular (a pole at the origin): ``G(0)`` is not defined.
         """
-        try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", sla.LinAlgWarning)
             lu = sla.lu_factor(self.A, check_finite=False)
-        except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - lu never raises here
-            raise ZeroDivisionError("G(0) is undefined: A is singular") from None
         if np.min(np.abs(np.diag(lu[0]))) <= 1e-14 * max(np.abs(self.A).max(), 1e-300):
             raise ZeroDivisionError("G(0) is undefined: A is singular (a pole at the origin)")
         return np.asarray(self.D - self.C @ sla.lu_solve(lu, self.B, check_finite=False))
@@ -380,13 +446,17 @@ class Plant:
         Returns
         -------
         ndarray, shape (k, m, m)
-            ``G(j omega_i)`` for each frequency. Uses a Hessenberg form of ``A`` so each
-            frequency costs ``O(n^2)``.
+            ``G(j omega_i)`` for each frequency. The realization is first balanced by the
+            diagonal state scaling of :meth:`scaling` (which leaves ``G`` unchanged and keeps
+            badly scaled models accurate), then reduced to Hessenberg form, so each frequency
+            costs ``O(n^2)``.
         """
         w = np.atleast_1d(np.asarray(omega, dtype=float))
-        H, Q = sla.hessenberg(self.A, calc_q=True)
-        Bh = Q.T @ self.B
-        Ch = self.C @ Q
+        t = self.scaling().t
+        Ab = self.A / t[:, None] * t[None, :]
+        H, Q = sla.hessenberg(Ab, calc_q=True)
+        Bh = Q.T @ (self.B / t[:, None])
+        Ch = (self.C * t[None, :]) @ Q
         n = self.n_states
         out = np.empty((w.size, self.n_io, self.n_io), dtype=complex)
         eye = np.eye(n)
@@ -425,7 +495,18 @@ class Plant:
         return Scaling(t=t, alpha=alpha, beta=beta, gamma=gamma)
 
     def scaled(self, sc: Scaling | None = None) -> tuple[Plant, Scaling]:
-        """Return the plant in the coordinates of ``sc`` (default :meth:`scaling`)."""
+        """Return the plant in the coordinates of a scaling.
+
+        Parameters
+        ----------
+        sc : Scaling, optional
+            The scaling to apply (default :meth:`scaling`).
+
+        Returns
+        -------
+        (Plant, Scaling)
+            The scaled plant ``G(alpha s) / (beta gamma)`` and the scaling used.
+        """
         sc = sc or self.scaling()
         t = sc.t
         At = self.A / t[:, None] * t[None, :] / sc.alpha

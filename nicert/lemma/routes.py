@@ -136,7 +136,10 @@ def _modal(w: _Work, mf: ModalForm) -> Array:
     Yz = np.zeros((n, n))
     ones = [st for st, sz in mf.blocks if sz == 1 and st >= mf.n_lossless]
     twos = [st for st, sz in mf.blocks if sz == 2 and st >= mf.n_lossless]
-    rest: list[tuple[int, int]] = [bl for bl in mf.blocks if bl[0] < mf.n_lossless]
+    rest: list[tuple[int, int]] = []
+    k = mf.n_lossless
+    if k:  # jointly: repeated lossless poles (MIMO residues of rank > 1) couple their blocks
+        Yz[:k, :k] = lossless_Y(mf.Am[:k, :k], mf.Cm[:, :k], Ti_b[:k])
     if ones:
         idx = np.array(ones)
         y, ok = first_order_blocks(mf.Am[idx, idx], mf.Cm[:, idx].T, Ti_b[idx],
@@ -161,12 +164,9 @@ def _modal(w: _Work, mf: ModalForm) -> Array:
     for start, size in rest:
         sl = slice(start, start + size)
         Ak2, Ck2, bk2 = mf.Am[sl, sl], mf.Cm[:, sl], Ti_b[sl]
-        if start < mf.n_lossless:
-            Yz[sl, sl] = lossless_Y(Ak2, Ck2, bk2)
-        else:
-            # a mode's own data carry the rounding of the whole eigendecomposition:
-            # judge its faces with a looser tolerance (the assembled Y is verified anyway)
-            Yz[sl, sl] = _stable_Y(Ak2, Ck2, bk2, _BLOCK_RTOL)[0]
+        # a mode's own data carry the rounding of the whole eigendecomposition:
+        # judge its faces with a looser tolerance (the assembled Y is verified anyway)
+        Yz[sl, sl] = _stable_Y(Ak2, Ck2, bk2, _BLOCK_RTOL)[0]
     return _assemble(mf.T, Yz, w)
 
 
@@ -188,9 +188,7 @@ def _split_solve(w: _Work, T: Array, Az: Array, Cz: Array, bz: Array, k: int,
 
 def _modal_riccati(w: _Work, mf: ModalForm) -> Array:
     bz = np.linalg.solve(mf.T, _b(w))
-    k = mf.n_lossless
-    loss = tuple(bl for bl in mf.blocks if bl[0] < k)
-    return _split_solve(w, mf.T, mf.Am, mf.Cm, bz, k, loss)
+    return _split_solve(w, mf.T, mf.Am, mf.Cm, bz, mf.n_lossless, None)
 
 
 def _schur_riccati(w: _Work) -> Array:

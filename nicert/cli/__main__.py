@@ -1,0 +1,7 @@
+"""``python -m nicert.cli``."""
+
+import sys
+
+from nicert.cli import main
+
+sys.exit(main())
