@@ -6,11 +6,13 @@ realization, in this order, and stops at the first one that fails:
 1. ``D = D^T`` (witness kind ``"feedthrough"``): ``j(G - G^*) -> j(D - D^T)`` as
    ``omega -> oo``, which is indefinite unless ``D`` is symmetric;
 2. poles (kind ``"pole"``): none at the origin or in ``Re s > 0``, imaginary-axis poles
-   simple -- this is :func:`nicert.certify.pole_witness`;
+   simple -- this is :func:`nicert.certify.pole_witness`, reused as it stands;
 3. ``G(0) = G(0)^T`` (kind ``"dc_gain"``): the limit ``omega -> 0`` of condition 2 of
    Definition 1;
-4. the residue ``K0 = lim (s - j w0) j G(s)`` of every simple pole ``j w0`` (``w0 > 0``) is
-   Hermitian and positive semidefinite (kind ``"residue"``);
+4. the residue ``K0 = lim (s - j w0) j G(s)`` of every imaginary-axis pole ``j w0``
+   (``w0 > 0``) is Hermitian and positive semidefinite (kind ``"residue"``); a simple pole
+   that repeats the eigenvalue (a lossless mode with a residue of rank > 1) is treated as
+   one cluster, whose residue is ``C P B`` with ``P`` the spectral projector;
 5. ``Phi(w) = j(G(jw) - G(jw)^*) >= 0`` for all ``w > 0`` except the imaginary-axis poles
    (kind ``"frequency"``).
 
@@ -102,7 +104,8 @@ _SINGULAR = 1e-10
 _PROBE = 1e3
 #: Contour points of the residue re-check.
 _CONTOUR_POINTS = 32
-#: Fewest frequencies solved as one batch, and complex entries of X per batch.
+#: Fewest frequencies solved as one batch, rows of T per block of the batched
+#: substitution, and complex entries of X per batch.
 _BATCH_MIN = 8
 _BLOCK = 32
 _BATCH_ENTRIES = 1 << 20
@@ -638,7 +641,11 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     resp = _Response(ps)
 
     # 3. G(0) symmetric (the limit w -> 0 of condition 2)
-    asym0, noise0, g0, _ = _dc_asymmetry(plant)
+    try:
+        asym0, noise0, g0, _ = _dc_asymmetry(plant)
+    except np.linalg.LinAlgError:
+        return _result(None, "A is numerically singular although no pole at the origin was "
+                       "found: G(0) is undefined")
     if asym0 > _dc_limit(noise0, g0, tol):
         w = Witness("dc_gain", f"G(0) is not symmetric (||G(0) - G(0)^T|| = {asym0:.3g}, "
                     f"||G(0)|| = {g0:.3g})", eigenvalue=asym0)
