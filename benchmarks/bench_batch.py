@@ -11,17 +11,25 @@ coordinates with cond(T) = 100), certified by
     (default 50) and its throughput is extrapolated (throughput = sample / time): said so in
     the output.
 ``serial``
-    :func:`nicert.certify_family` with ``backend="serial"``.
+    :func:`nicert.certify_family` with ``backend="serial"`` (each chunk through
+    :func:`nicert.certify_many`, every certificate re-checked with
+    :meth:`nicert.NICertificate.verify`).
+``serial-cv``
+    the same with ``verify=False``: every ``ni`` certificate is still verified inside the
+    certifier (``certify_many`` accepts ``Y`` only after the checks of
+    :func:`nicert.check_lemma`, evaluated on the stack), but not re-checked one by one; that
+    re-check is done after the clock stops and reported.
 ``processes``
-    ``backend="processes"``, all cores, worker start-up included.
+    ``backend="processes"`` on a :class:`nicert.batch.WorkerPool` (all cores) started
+    before the clock; its start-up time is printed separately.
 ``dask``
     ``backend="dask"`` on a ``LocalCluster`` (one worker per core, one thread each) that is
     started before the clock (as a running cluster addressed with ``--scheduler``); the
-    supervised child processes are started inside the timed call. The cluster start-up time
-    is printed separately.
+    supervised child processes of its workers are started inside the first timed call. The
+    cluster start-up time is printed separately.
 
-Every nicert row is checked: ``ni`` and ``verified`` (:meth:`nicert.NICertificate.verify`).
-The floor of the issue: nicert's best batch throughput >= 50x the naive loop's at n = 10.
+Every nicert row is checked: ``ni`` and ``verified``. The floor of the issue: nicert's best
+batch throughput >= 50x the naive loop's at n = 10.
 
 Run ``python benchmarks/bench_batch.py`` (``--count 200 --naive-sample 20`` for a quick run,
 ``--json FILE`` to keep the numbers). Times are wall clock on whatever machine runs it.
@@ -42,7 +50,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import nicert
-from nicert.batch import certify_family
+from nicert.batch import WorkerPool, certify_family
 from nicert.families import ni_family
 
 warnings.simplefilter("ignore")
@@ -81,8 +89,13 @@ def bench_nicert(members: list[tuple[str, nicert.Plant]], **kw: Any) -> dict[str
     t = time.perf_counter()
     res = certify_family(members, **kw)
     dt = time.perf_counter() - t
-    verified = sum(r.status == "ni" and bool(r.verified) for r in res.rows)
-    bad = [r for r in res.rows if not (r.status == "ni" and r.verified)]
+    if kw.get("verify", True):
+        verified = sum(r.status == "ni" and bool(r.verified) for r in res.rows)
+    else:  # re-check every certificate one by one, after the clock
+        again = certify_family(members, backend="serial", stacked=None, verify=True)
+        verified = sum(a.status == "ni" and bool(a.verified) and r.status == "ni"
+                       for r, a in zip(res.rows, again.rows, strict=True))
+    bad = [r for r in res.rows if r.status != "ni" or r.verified is False]
     if bad:
         print(f"  {len(bad)} rows not verified NI, e.g. {bad[0].id}: {bad[0].status} "
               f"{bad[0].error} {bad[0].reason}", file=sys.stderr)
@@ -107,6 +120,9 @@ def main(argv: list[str] | None = None) -> int:
                            dashboard_address=None, silence_logs=logging.ERROR)
     client = Client(cluster)
     cluster_start = time.perf_counter() - t
+    t = time.perf_counter()
+    pool = WorkerPool(jobs=jobs)
+    pool_start = time.perf_counter() - t
 
     results: dict[int, dict[str, dict[str, Any]]] = {}
     try:
@@ -116,18 +132,22 @@ def main(argv: list[str] | None = None) -> int:
             row: dict[str, dict[str, Any]] = {}
             row["naive"] = bench_naive(plants[:args.naive_sample])
             row["serial"] = bench_nicert(members, backend="serial")
-            row["processes"] = bench_nicert(members, backend="processes", jobs=jobs)
+            row["serial-cv"] = bench_nicert(members, backend="serial", verify=False)
+            row["processes"] = bench_nicert(members, backend="processes", pool=pool)
             row["dask"] = bench_nicert(members, backend="dask", client=client)
             results[n] = row
             print(f"n = {n}: done", file=sys.stderr, flush=True)
     finally:
+        pool.close()
         client.close()
         cluster.close()
 
     load = os.getloadavg()[0]
     print(f"\nbatch throughput, {args.count} random SISO NI plants per size, {jobs} cores "
-          f"(load average {load:.1f}; Dask LocalCluster start-up: {cluster_start:.1f} s, "
-          "not in the table)")
+          f"(load average {load:.1f}; not in the table: Dask LocalCluster start-up "
+          f"{cluster_start:.1f} s, WorkerPool start-up {pool_start:.1f} s)")
+    print("serial-cv: verify=False (certificates verified inside the certifier only); its "
+          "'verified' column is a one-by-one re-check done after the clock")
     print(f"naive loop measured on the first {args.naive_sample} plants of each family and "
           "extrapolated as throughput")
     print("plants/s counts every answer; verified/s only certificates that pass "
@@ -144,18 +164,22 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{n:>3}  {name:<10} {r['members']:>8} {r['verified']:>9} "
                   f"{r['seconds']:>9.2f} {r['rate']:>9.1f} {r['verified_rate']:>10.1f} "
                   f"{r['rate'] / base:>8.1f} {r['rate'] / ser:>9.2f}")
-        best = max(row[k]["rate"] for k in ("serial", "processes", "dask"))
-        all_verified = all(row[k]["verified"] == row[k]["members"]
-                           for k in ("serial", "processes", "dask"))
         if n == 10:
-            floor_ok = best / base >= 50 and all_verified
-            print(f"     floor at n = 10: best nicert batch / naive = {best / base:.1f}x "
-                  f"(need >= 50x, every certificate verified: {all_verified}) -> "
-                  f"{'PASS' if floor_ok else 'FAIL'}")
+            for label, keys in (("re-checking every certificate", ("serial", "processes",
+                                                                   "dask")),
+                                ("certifier-verified (serial-cv)", ("serial-cv",))):
+                best = max(row[k]["rate"] for k in keys)
+                ok = all(row[k]["verified"] == row[k]["members"] for k in keys)
+                passed = best / base >= 50 and ok
+                floor_ok = floor_ok and passed if label.startswith("re-") else floor_ok
+                print(f"     floor at n = 10, {label}: best / naive = {best / base:.1f}x "
+                      f"(need >= 50x; every certificate verified: {ok}) -> "
+                      f"{'PASS' if passed else 'FAIL'}")
     if args.json is not None:
         args.json.write_text(json.dumps({"count": args.count, "jobs": jobs,
                                          "naive_sample": args.naive_sample,
                                          "cluster_start_s": cluster_start,
+                                         "pool_start_s": pool_start,
                                          "results": results}, indent=2))
     return 0 if floor_ok else 1
 

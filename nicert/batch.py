@@ -29,7 +29,11 @@ Back ends
     ``time_limit=None`` the chunks run in the Dask worker threads directly.
 
 Work is sent in chunks (``chunk_size``; by default about four chunks per worker, at most 64
-members each) so that per-task overhead does not dominate small plants.
+members each) so that per-task overhead does not dominate small plants. Each chunk goes first
+to :func:`nicert.certify_many`, which certifies same-size plants on stacked arrays (and the
+plants it cannot settle one by one); if that call raises, hangs past twice the time limit or
+kills its worker, the chunk is certified again member by member with :func:`nicert.certify`,
+so the per-member guarantees above hold either way.
 
 Resuming
 --------
@@ -62,7 +66,7 @@ import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +82,7 @@ __all__ = [
     "Progress",
     "ResultRow",
     "ResultsFileError",
+    "WorkerPool",
     "certify_family",
     "certify_member",
     "read_results",
@@ -99,6 +104,7 @@ SINGLE_THREAD_ENV = {
 }
 
 DEFAULT_FUNC = "nicert:certify"
+DEFAULT_STACKED = "nicert:certify_many"
 
 
 class ResultsFileError(NicertError, ValueError):
@@ -167,7 +173,8 @@ class ResultRow:
     n_states, n_io : int or None
         Size of the plant.
     time_s : float
-        Wall time of certification and verification in the worker, in seconds.
+        Wall time of certification and verification in the worker, in seconds (members
+        certified together by the chunk-level certifier share its time equally).
     params : dict of str to float
         Parameters of a parametric member.
     name : str
@@ -280,6 +287,23 @@ def _finite_dict(d: Mapping[str, Any]) -> dict[str, float]:
     return out
 
 
+@contextlib.contextmanager
+def _alarm(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`_MemberTimeout` after ``seconds`` (main thread with ``setitimer`` only)."""
+    limit = 0.0 if seconds is None else float(seconds)
+    if not (limit > 0 and threading.current_thread() is threading.main_thread()
+            and hasattr(signal, "setitimer")):
+        yield
+        return
+    old = signal.signal(signal.SIGALRM, _on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, limit)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, old)
+
+
 def certify_member(member: Member, *, func: str | Callable[..., Any] = DEFAULT_FUNC,
                    verify: bool = True, time_limit: float | None = None,
                    keep_certificate: bool = False) -> tuple[ResultRow, str | None]:
@@ -309,22 +333,11 @@ def certify_member(member: Member, *, func: str | Callable[..., Any] = DEFAULT_F
     if member.plant is None:
         return _error_row(member, "malformed", member.error or "no plant"), None
     plant = member.plant
-    limit = 0.0 if time_limit is None else float(time_limit)
-    use_alarm = (limit > 0 and threading.current_thread() is threading.main_thread()
-                 and hasattr(signal, "setitimer"))
-    old_handler: Any = None
     t0 = time.perf_counter()
     try:
-        if use_alarm:
-            old_handler = signal.signal(signal.SIGALRM, _on_alarm)
-            signal.setitimer(signal.ITIMER_REAL, limit)
-        try:
+        with _alarm(time_limit):
             cert = _resolve(func)(plant)
             report = cert.verify() if verify and str(cert.status) in ("ni", "not_ni") else None
-        finally:
-            if use_alarm:
-                signal.setitimer(signal.ITIMER_REAL, 0.0)
-                signal.signal(signal.SIGALRM, old_handler)
     except _MemberTimeout:
         elapsed = time.perf_counter() - t0
         return _error_row(member, "timeout", f"no answer within the time limit of "
@@ -333,9 +346,14 @@ def certify_member(member: Member, *, func: str | Callable[..., Any] = DEFAULT_F
         elapsed = time.perf_counter() - t0
         return _error_row(member, "exception", f"{type(exc).__name__}: {exc}", elapsed), None
     elapsed = time.perf_counter() - t0
+    return _finish_row(member, cert, report, elapsed, keep_certificate)
+
+
+def _finish_row(member: Member, cert: Any, report: Any, elapsed: float, keep: bool,
+                G0: Any = None) -> tuple[ResultRow, str | None]:
     try:
-        row = _row_from_certificate(member, cert, report, elapsed)
-        text = cert.to_json() if keep_certificate else None
+        row = _row_from_certificate(member, cert, report, elapsed, G0)
+        text = cert.to_json() if keep else None
     except Exception as exc:  # a certifier that returned something else
         return _error_row(member, "exception",
                           f"{type(exc).__name__} while reading the certificate: {exc}",
@@ -343,7 +361,32 @@ def certify_member(member: Member, *, func: str | Callable[..., Any] = DEFAULT_F
     return row, text
 
 
-def _row_from_certificate(member: Member, cert: Any, report: Any, elapsed: float) -> ResultRow:
+def _dc_gains(plants: Sequence[Any]) -> list[Any]:
+    """``G(0) = D - C A^{-1} B`` of each plant, one stacked solve per size.
+
+    Only for plants whose ``A`` is known to be invertible (certified NI: Lemma 1 includes
+    ``det A != 0``); ``None`` where the stacked solve fails, so the caller falls back to
+    :meth:`nicert.Plant.dc_gain`.
+    """
+    out: list[Any] = [None] * len(plants)
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, p in enumerate(plants):
+        groups.setdefault((p.n_states, p.n_io), []).append(i)
+    for idx in groups.values():
+        try:
+            X = np.linalg.solve(np.stack([plants[i].A for i in idx]),
+                                np.stack([plants[i].B for i in idx]))
+        except np.linalg.LinAlgError:  # some A is singular: one at a time
+            continue
+        for j, i in enumerate(idx):
+            G0 = plants[i].D - plants[i].C @ X[j]
+            if np.all(np.isfinite(G0)):
+                out[i] = G0
+    return out
+
+
+def _row_from_certificate(member: Member, cert: Any, report: Any, elapsed: float,
+                          G0: Any = None) -> ResultRow:
     plant = member.plant
     assert plant is not None
     status = str(cert.status)
@@ -370,9 +413,10 @@ def _row_from_certificate(member: Member, cert: Any, report: Any, elapsed: float
     g0_max: float | None = None
     kh: float | None = None
     try:
-        with warnings.catch_warnings():  # a singular A is reported as g0 = None, not a warning
-            warnings.simplefilter("ignore")
-            G0 = plant.dc_gain()
+        if G0 is None:
+            with warnings.catch_warnings():  # a singular A gives g0 = None, not a warning
+                warnings.simplefilter("ignore")
+                G0 = plant.dc_gain()
         g0 = np.asarray(G0, dtype=float).tolist()
         g0_max = float(np.max(np.linalg.eigvalsh(0.5 * (G0 + G0.T))))
     except (ZeroDivisionError, np.linalg.LinAlgError):
@@ -711,10 +755,86 @@ def _recv_blocking(fh: Any) -> Any:
     return pickle.loads(data)
 
 
-def _worker_main() -> None:
-    """Loop of a worker process: read ``(func, options, members)``, stream rows back.
+@dataclass(frozen=True)
+class _Opts:
+    """What every chunk needs to know (picklable: it travels to workers)."""
 
-    Messages are length-prefixed pickles on the original stdout; the worker's own stdout is
+    func: str | Callable[..., Any] = DEFAULT_FUNC
+    stacked: str | Callable[..., Any] | None = None
+    verify: bool = True
+    time_limit: float | None = None
+    keep: bool = False
+
+    @property
+    def stacked_budget(self) -> float | None:
+        """Seconds the chunk-level certifier may take before the chunk goes one by one."""
+        return None if self.time_limit is None else 2.0 * self.time_limit
+
+
+Results = list[tuple[ResultRow, str | None]]
+
+
+def _stacked_results(members: Sequence[Member], opts: _Opts) -> Results | None:
+    """Certify a chunk with the chunk-level certifier; ``None`` if that fails as a whole.
+
+    The chunk's time is shared equally among its members (plus each one's verification).
+    """
+    assert opts.stacked is not None
+    valid = [m for m in members if m.plant is not None]
+    if not valid:
+        return None
+    t0 = time.perf_counter()
+    try:
+        with _alarm(opts.stacked_budget):
+            certs = list(_resolve(opts.stacked)([m.plant for m in valid]))
+    except (_MemberTimeout, Exception):
+        return None
+    if len(certs) != len(valid):
+        return None
+    share = (time.perf_counter() - t0) / len(valid)
+    ni = [getattr(c, "status", None) is not None and str(c.status) == "ni" for c in certs]
+    gains = _dc_gains([m.plant for m, ok in zip(valid, ni, strict=True) if ok])
+    by_id: dict[str, tuple[ResultRow, str | None]] = {}
+    g_iter = iter(gains)
+    for m, cert, ok in zip(valid, certs, ni, strict=True):
+        G0 = next(g_iter) if ok else None
+        t1 = time.perf_counter()
+        try:
+            with _alarm(opts.time_limit):
+                report = (cert.verify() if opts.verify and str(cert.status) in ("ni", "not_ni")
+                          else None)
+        except _MemberTimeout:
+            by_id[m.id] = (_error_row(m, "timeout", "verification exceeded the time limit of "
+                                                    f"{opts.time_limit:g} s", share), None)
+            continue
+        except Exception as exc:
+            by_id[m.id] = (_error_row(m, "exception", f"{type(exc).__name__}: {exc}", share),
+                           None)
+            continue
+        by_id[m.id] = _finish_row(m, cert, report, share + time.perf_counter() - t1, opts.keep,
+                                  G0)
+    return [by_id[m.id] if m.plant is not None
+            else (_error_row(m, "malformed", m.error or "no plant"), None) for m in members]
+
+
+def _run_chunk_here(members: Sequence[Member], opts: _Opts) -> Results:
+    """A chunk in this process: chunk-level certifier first, then one member at a time."""
+    if opts.stacked is not None:
+        res = _stacked_results(members, opts)
+        if res is not None:
+            return res
+    fn = _resolve(opts.func)
+    return [certify_member(m, func=fn, verify=opts.verify, time_limit=opts.time_limit,
+                           keep_certificate=opts.keep) for m in members]
+
+
+def _worker_main() -> None:
+    """Loop of a worker process: read ``(options, members, allow_stacked)``, send rows back.
+
+    With a chunk-level certifier the worker first announces ``("stacked", budget)`` and
+    answers the whole chunk with one ``("rows", ...)`` message, or announces
+    ``("unstacked",)`` and falls back to one ``("row", i, ...)`` message per member. Messages
+    are length-prefixed pickles on the original stdout; the worker's own stdout is
     redirected to stderr so stray prints cannot corrupt the stream. It exits at end of input
     (its supervisor closed the pipe or died).
     """
@@ -729,10 +849,19 @@ def _worker_main() -> None:
             msg = _recv_blocking(inp)
         except EOFError:
             return
-        func, verify, time_limit, keep, members = msg
+        opts, members, allow_stacked = msg
+        if allow_stacked and opts.stacked is not None:
+            _send(out, ("stacked", opts.stacked_budget))
+            res = _stacked_results(members, opts)
+            if res is not None:
+                _send(out, ("rows", res))
+                _send(out, ("done", len(members)))
+                continue
+            _send(out, ("unstacked",))
+        fn = _resolve(opts.func)
         for i, member in enumerate(members):
-            row, text = certify_member(member, func=func, verify=verify,
-                                       time_limit=time_limit, keep_certificate=keep)
+            row, text = certify_member(member, func=fn, verify=opts.verify,
+                                       time_limit=opts.time_limit, keep_certificate=opts.keep)
             _send(out, ("row", i, row, text))
         _send(out, ("done", len(members)))
 
@@ -831,13 +960,17 @@ class _Supervisor:
             self.buf.extend(chunk)
 
     # -- work
-    def run_chunk(self, members: Sequence[Member], *, func: str | Callable[..., Any],
-                  verify: bool, time_limit: float | None, keep: bool
-                  ) -> list[tuple[ResultRow, str | None]]:
-        """Certify ``members`` in the worker; a hang or crash costs only that member."""
-        results: list[tuple[ResultRow, str | None]] = []
+    def run_chunk(self, members: Sequence[Member], opts: _Opts) -> Results:
+        """Certify ``members`` in the worker; a hang or crash costs only that member.
+
+        If the chunk-level certifier hangs or kills the worker, the chunk is sent again to
+        a fresh worker to be certified one member at a time.
+        """
+        results: Results = []
         todo = list(members)
-        hard = None if time_limit is None else time_limit + max(self.grace, 0.5 * time_limit)
+        limit = opts.time_limit
+        hard = None if limit is None else limit + max(self.grace, 0.5 * limit)
+        allow_stacked = opts.stacked is not None
         while todo:
             if self.aborted:
                 raise _AbortedError
@@ -845,40 +978,63 @@ class _Supervisor:
                 self._start()
             assert self.proc is not None and self.proc.stdin is not None
             try:
-                _send(self.proc.stdin, (func, verify, time_limit, keep, todo))
+                _send(self.proc.stdin, (opts, todo, allow_stacked))
             except (BrokenPipeError, OSError):
                 self.kill()
+                if allow_stacked:
+                    allow_stacked = False
+                    continue
                 results.append((_error_row(todo[0], "worker_crash",
                                            "the worker process died"), None))
                 todo = todo[1:]
                 continue
             got = 0
+            stacked_phase = False
             t_member = time.perf_counter()
             try:
-                while got < len(todo):
-                    msg = self._recv(hard)
-                    if msg is None:  # hard time limit: kill and replace the worker
+                while True:
+                    if stacked_phase:
+                        budget = opts.stacked_budget
+                        wait = None if budget is None else budget + max(self.grace, 0.5 * budget)
+                    else:
+                        wait = hard
+                    msg = self._recv(wait)
+                    if msg is None:  # past the hard limit: kill and replace the worker
                         self.kill()
+                        if stacked_phase:
+                            allow_stacked = False  # again, one member at a time
+                            break
                         elapsed = time.perf_counter() - t_member
                         results.append((_error_row(
                             todo[got], "timeout",
-                            f"no answer within the time limit of {time_limit:g} s "
+                            f"no answer within the time limit of {limit:g} s "
                             "(worker killed)", elapsed), None))
                         got += 1
                         break
-                    if msg[0] == "row":
+                    kind = msg[0]
+                    if kind == "stacked":
+                        stacked_phase = True
+                    elif kind == "unstacked":
+                        stacked_phase = False
+                        allow_stacked = False
+                        t_member = time.perf_counter()
+                    elif kind == "rows":
+                        results.extend(msg[1])
+                        got = len(todo)
+                        stacked_phase = False
+                    elif kind == "row":
                         results.append((msg[2], msg[3]))
                         got += 1
                         t_member = time.perf_counter()
-                else:
-                    done = self._recv(hard)
-                    if done is None or done[0] != "done":  # pragma: no cover - protocol
-                        self.kill()
+                    elif kind == "done":
+                        break
             except _WorkerDiedError:
                 self.kill()
                 if self.aborted:
                     raise _AbortedError from None
-                if got < len(todo):
+                if stacked_phase:
+                    allow_stacked = False
+                elif got < len(todo):
                     results.append((_error_row(todo[got], "worker_crash",
                                                "the worker process died while certifying "
                                                "this member"), None))
@@ -918,20 +1074,84 @@ def _blas_limit(threads: int | None) -> contextlib.AbstractContextManager[Any]:
     return threadpool_limits(limits=threads)
 
 
-def _run_serial(chunks: Iterable[list[Member]], emit: Emit, *, func: str | Callable[..., Any],
-                verify: bool, time_limit: float | None, keep: bool,
+def _run_serial(chunks: Iterable[list[Member]], emit: Emit, *, opts: _Opts,
                 blas_threads: int | None) -> None:
-    fn = _resolve(func)
+    stacked: Callable[..., Any] | None = None
+    if opts.stacked is not None:
+        try:
+            stacked = _resolve(opts.stacked)
+        except (ImportError, AttributeError, FamilySpecError):  # then one member at a time
+            stacked = None
+    opts = replace(opts, func=_resolve(opts.func), stacked=stacked)
     for chunk in chunks:
         with _blas_limit(blas_threads):
-            results = [certify_member(m, func=fn, verify=verify, time_limit=time_limit,
-                                      keep_certificate=keep) for m in chunk]
+            results = _run_chunk_here(chunk, opts)
         emit(results)
 
 
+class WorkerPool:
+    """Worker processes kept alive across :func:`certify_family` calls.
+
+    ``certify_family(..., backend="processes")`` starts its workers and stops them at the
+    end; a pool lets a session that certifies many families pay the start-up (about half a
+    second per worker: a fresh interpreter importing nicert) once::
+
+        with WorkerPool(jobs=4) as pool:
+            for fam in families:
+                certify_family(fam, backend="processes", pool=pool)
+
+    One :func:`certify_family` call may use a pool at a time.
+
+    Parameters
+    ----------
+    jobs : int, optional
+        Number of workers (default: all cores). Each runs with one BLAS / OpenMP thread.
+
+    Raises
+    ------
+    FamilySpecError
+        If ``jobs < 1``.
+    """
+
+    def __init__(self, jobs: int | None = None) -> None:
+        n = jobs or _default_jobs()
+        if n < 1:
+            raise FamilySpecError(f"argument 'jobs': need >= 1, got {jobs!r}")
+        self._sups = [_Supervisor() for _ in range(n)]
+        self._closed = False
+        self._busy = threading.Lock()
+        starters = [threading.Thread(target=self._warm, args=(s,), daemon=True)
+                    for s in self._sups]
+        for t in starters:
+            t.start()
+        for t in starters:
+            t.join()
+
+    @staticmethod
+    def _warm(sup: _Supervisor) -> None:
+        with contextlib.suppress(_WorkerDiedError):
+            sup._start()
+
+    @property
+    def jobs(self) -> int:
+        """Number of workers."""
+        return len(self._sups)
+
+    def close(self) -> None:
+        """Stop every worker."""
+        self._closed = True
+        for sup in self._sups:
+            sup.close()
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 def _run_processes(chunks: Iterable[list[Member]], emit: Emit, *, jobs: int,
-                   func: str | Callable[..., Any], verify: bool, time_limit: float | None,
-                   keep: bool) -> None:
+                   opts: _Opts, pool: WorkerPool | None = None) -> None:
     todo: queue.Queue[list[Member] | None] = queue.Queue()
     done: queue.Queue[tuple[str, Any]] = queue.Queue()
     n_chunks = 0
@@ -939,7 +1159,14 @@ def _run_processes(chunks: Iterable[list[Member]], emit: Emit, *, jobs: int,
         todo.put(c)
         n_chunks += 1
     stop = threading.Event()
-    sups = [_Supervisor() for _ in range(min(jobs, max(n_chunks, 1)))]
+    if pool is not None:
+        if pool._closed:
+            raise FamilySpecError("argument 'pool': the worker pool is closed")
+        if not pool._busy.acquire(blocking=False):
+            raise FamilySpecError("argument 'pool': the worker pool is in use by another call")
+        sups = pool._sups[:max(1, min(pool.jobs, n_chunks))]
+    else:
+        sups = [_Supervisor() for _ in range(min(jobs, max(n_chunks, 1)))]
     for _ in sups:
         todo.put(None)
 
@@ -949,19 +1176,20 @@ def _run_processes(chunks: Iterable[list[Member]], emit: Emit, *, jobs: int,
                 chunk = todo.get()
                 if chunk is None:
                     return
-                done.put(("ok", sup.run_chunk(chunk, func=func, verify=verify,
-                                              time_limit=time_limit, keep=keep)))
+                done.put(("ok", sup.run_chunk(chunk, opts)))
         except _AbortedError:
             return
         except BaseException as exc:  # pragma: no cover - reported in the main thread
             done.put(("fail", exc))
         finally:
-            sup.close()
+            if pool is None:
+                sup.close()
 
     threads = [threading.Thread(target=work, args=(s,), daemon=True, name=f"nicert-sup-{i}")
                for i, s in enumerate(sups)]
     for t in threads:
         t.start()
+    finished = False
     try:
         received = 0
         while received < n_chunks:
@@ -970,12 +1198,18 @@ def _run_processes(chunks: Iterable[list[Member]], emit: Emit, *, jobs: int,
                 raise RuntimeError(f"batch worker supervisor failed: {payload!r}") from payload
             received += 1
             emit(payload)
+        finished = True
     finally:
         stop.set()
-        for sup in sups:
-            sup.abort()
+        if pool is None or not finished:
+            for sup in sups:
+                sup.abort()
         for t in threads:
             t.join(timeout=5)
+        if pool is not None:
+            for sup in sups:  # killed workers restart on the pool's next use
+                sup.aborted = False
+            pool._busy.release()
 
 
 _DASK_POOL: list[_Supervisor] = []
@@ -983,23 +1217,19 @@ _DASK_POOL_LOCK = threading.Lock()
 _DASK_POOL_ATEXIT = False
 
 
-def _dask_task(chunk: list[Member], func: str | Callable[..., Any], verify: bool,
-               time_limit: float | None, keep: bool) -> list[tuple[ResultRow, str | None]]:
+def _dask_task(chunk: list[Member], opts: _Opts) -> Results:
     """One Dask task: a chunk, in a supervised child process when there is a time limit."""
-    if time_limit is None:
-        fn = _resolve(func)
-        with _blas_limit(1):
-            return [certify_member(m, func=fn, verify=verify, keep_certificate=keep)
-                    for m in chunk]
     global _DASK_POOL_ATEXIT
+    if opts.time_limit is None:
+        with _blas_limit(1):
+            return _run_chunk_here(chunk, opts)
     with _DASK_POOL_LOCK:
         sup = _DASK_POOL.pop() if _DASK_POOL else _Supervisor()
         if not _DASK_POOL_ATEXIT:  # idle children must not outlive this process
             atexit.register(_shutdown_dask_pool)
             _DASK_POOL_ATEXIT = True
     try:
-        return sup.run_chunk(chunk, func=func, verify=verify, time_limit=time_limit,
-                             keep=keep)
+        return sup.run_chunk(chunk, opts)
     finally:
         with _DASK_POOL_LOCK:
             _DASK_POOL.append(sup)
@@ -1012,8 +1242,7 @@ def _shutdown_dask_pool() -> None:
 
 
 def _run_dask(chunks: Iterable[list[Member]], emit: Emit, *, jobs: int, scheduler: str | None,
-              client: Any, func: str | Callable[..., Any], verify: bool,
-              time_limit: float | None, keep: bool) -> None:
+              client: Any, opts: _Opts) -> None:
     from distributed import Client, LocalCluster, as_completed  # lazy: only for this back end
 
     own_cluster = None
@@ -1035,7 +1264,7 @@ def _run_dask(chunks: Iterable[list[Member]], emit: Emit, *, jobs: int, schedule
         chunk_of: dict[str, list[Member]] = {}
 
         def submit(chunk: list[Member]) -> Any:
-            fut = client.submit(_dask_task, chunk, func, verify, time_limit, keep, pure=False)
+            fut = client.submit(_dask_task, chunk, opts, pure=False)
             chunk_of[fut.key] = chunk
             return fut
 
@@ -1074,7 +1303,9 @@ def certify_family(members: Iterable[Any], *, backend: str = "processes",
                    progress: Callable[[Progress], None] | None = None,
                    scheduler: str | None = None, client: Any = None,
                    func: str | Callable[..., Any] = DEFAULT_FUNC,
-                   verify: bool = True, blas_threads: int | None = 1) -> BatchResult:
+                   stacked: str | Callable[..., Any] | None = "auto",
+                   verify: bool = True, blas_threads: int | None = 1,
+                   pool: WorkerPool | None = None) -> BatchResult:
     """Certify every member of a family; the family-wide admissible ``k_h``.
 
     Parameters
@@ -1108,12 +1339,21 @@ def certify_family(members: Iterable[Any], *, backend: str = "processes",
     func : callable or str
         The per-member certifier (default :func:`nicert.certify`). Worker processes need it
         importable: a module-level function or a ``"module:qualname"`` string.
+    stacked : callable, str or None
+        A chunk-level certifier ``plants -> list of NICertificate`` tried first on every
+        chunk (``"auto"``: :func:`nicert.certify_many` when ``func`` is the default, else
+        none). If it raises, or takes more than twice ``time_limit``, the chunk is certified
+        again one member at a time with ``func``, so a misbehaving member still costs only
+        its own row.
     verify : bool
         Re-check every certificate independently (:meth:`nicert.NICertificate.verify`).
     blas_threads : int or None
         BLAS / OpenMP threads while the ``serial`` back end certifies a chunk (through
         ``threadpoolctl`` when it is installed; ``None`` leaves them alone). Worker processes
         always run with one thread.
+    pool : WorkerPool, optional
+        Running workers for the ``processes`` back end (``jobs`` is then the pool's size);
+        they stay alive after the call.
 
     Returns
     -------
@@ -1149,7 +1389,8 @@ def certify_family(members: Iterable[Any], *, backend: str = "processes",
         existing = {r.id: r for r in read_results(out_path, repair=True)}
     pending = [m for m in mems if m.id not in existing]
     resumed = len(mems) - len(pending)
-    n_jobs = jobs or _default_jobs()
+    n_jobs = pool.jobs if pool is not None and backend == "processes" else (
+        jobs or _default_jobs())
     workers = 1 if backend == "serial" else n_jobs
     size = chunk_size or max(1, min(64, math.ceil(len(pending) / (4 * workers))))
     new: dict[str, ResultRow] = {}
@@ -1166,19 +1407,20 @@ def certify_family(members: Iterable[Any], *, backend: str = "processes",
             progress(Progress(done=len(new), total=len(pending), resumed=resumed,
                               elapsed_s=time.perf_counter() - t0, counts=dict(counts)))
 
-    keep = certificates is not None
+    if stacked == "auto":
+        stacked = DEFAULT_STACKED if func == DEFAULT_FUNC else None
+    opts = _Opts(func=func, stacked=stacked, verify=verify, time_limit=time_limit,
+                 keep=certificates is not None)
     try:
         if pending:
             chunks = _chunks(pending, size)
             if backend == "serial":
-                _run_serial(chunks, emit, func=func, verify=verify, time_limit=time_limit,
-                            keep=keep, blas_threads=blas_threads)
+                _run_serial(chunks, emit, opts=opts, blas_threads=blas_threads)
             elif backend == "processes":
-                _run_processes(chunks, emit, jobs=n_jobs, func=func, verify=verify,
-                               time_limit=time_limit, keep=keep)
+                _run_processes(chunks, emit, jobs=n_jobs, opts=opts, pool=pool)
             else:
                 _run_dask(chunks, emit, jobs=n_jobs, scheduler=scheduler, client=client,
-                          func=func, verify=verify, time_limit=time_limit, keep=keep)
+                          opts=opts)
     finally:
         recorder.close()
     elapsed = time.perf_counter() - t0

@@ -150,6 +150,22 @@ def test_processes_backend_matches_serial(serial_result) -> None:
     assert par.summary.family_kh == res.summary.family_kh
 
 
+def test_worker_pool_is_reused_across_calls(serial_result) -> None:
+    from nicert.batch import WorkerPool
+
+    res, _ = serial_result
+    with WorkerPool(jobs=2) as pool:
+        pids = [s.proc.pid for s in pool._sups]
+        first = certify_family(mixed_family(), backend="processes", pool=pool, chunk_size=4)
+        second = certify_family(mixed_family()[:5], backend="processes", pool=pool)
+        assert [s.proc.pid for s in pool._sups] == pids  # the same workers, still running
+    assert key(first.rows) == key(res.rows)
+    assert key(second.rows) == key(res.rows[:5])
+    assert all(s.proc is None for s in pool._sups)
+    with pytest.raises(FamilySpecError, match="closed"):
+        certify_family(mixed_family()[:2], backend="processes", pool=pool)
+
+
 def test_dask_local_cluster_over_tcp_matches_serial(serial_result) -> None:
     """A real scheduler and worker on loopback TCP (in this process), addressed by URL."""
     from distributed import LocalCluster
@@ -217,6 +233,46 @@ def test_processes_survive_raise_hang_crash_and_garbage() -> None:
         if r.id.endswith("-ok"):
             assert r.status == "ni" and r.verified
     assert res.summary.errors == {"exception": 2, "timeout": 2, "worker_crash": 1}
+
+
+def flaky_many(plants: list[Plant]):
+    """The real chunk-level certifier, except for chunks holding a misbehaving member."""
+    names = {p.name for p in plants}
+    if "raise" in names:
+        raise RuntimeError("stacked solver exploded")
+    if "stuck" in names:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+        time.sleep(600)
+    if "crash" in names:
+        os.kill(os.getpid(), signal.SIGKILL)
+    if "short" in names:
+        return nicert.certify_many(plants)[:-1]
+    return nicert.certify_many(plants)
+
+
+def test_failing_chunk_certifier_falls_back_to_one_member_at_a_time() -> None:
+    names = ["ok", "raise", "ok", "ok", "stuck", "ok", "ok", "crash", "ok", "short", "ok", "ok"]
+    res = certify_family(flaky_family(names), backend="processes", jobs=2, chunk_size=3,
+                         time_limit=0.5, func=flaky_certify, stacked=flaky_many)
+    errors = {r.id.split("-", 1)[1]: r.error for r in res.rows if not r.id.endswith("-ok")}
+    assert errors == {"raise": "exception", "stuck": "timeout", "crash": "worker_crash",
+                      "short": ""}
+    for r in res.rows:
+        if r.id.endswith(("-ok", "-short")):
+            assert r.status == "ni" and r.verified, r
+    assert [r.id for r in res.rows] == [m.id for m in flaky_family(names)]
+
+
+def test_chunk_certifier_agrees_with_one_member_at_a_time() -> None:
+    fam = mixed_family()
+    together = certify_family(fam, backend="serial")
+    alone = certify_family(fam, backend="serial", stacked=None)
+    for a, b in zip(together.rows, alone.rows, strict=True):
+        assert (a.id, a.status, a.error) == (b.id, b.status, b.error)
+        assert (a.kh_sup is None) == (b.kh_sup is None)
+        if a.kh_sup is not None:
+            assert a.kh_sup == pytest.approx(b.kh_sup, rel=1e-10)
+    assert together.summary.limiting_member == alone.summary.limiting_member
 
 
 def test_serial_interrupts_python_hangs_with_an_alarm() -> None:
