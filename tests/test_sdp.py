@@ -150,11 +150,28 @@ def test_compiled_once_and_reused() -> None:
     assert cache.compilations == 2 and len(cache) == 2
 
 
-def test_cached_problem_is_dpp() -> None:
+@pytest.mark.parametrize("kind", ["congruence", "dense"])
+def test_cached_problem_is_dpp(kind: str) -> None:
     cache = SDPCache()
     prob = reduce_by_hand(NI_CASES["mimo-3-modes-T"][0])
-    form, _lock = cache.get(prob.n, prob.p, prob.q)
+    form, _lock = cache.get(prob.n, prob.p, prob.q, kind)
     assert form.problem.is_dpp()
+
+
+@pytest.mark.parametrize("name", list(NI_CASES))
+def test_dense_form_agrees(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The fallback formulation (dense map of ``Z``) finds the same optimal margin."""
+    from nicert.lemma import sdp
+
+    plant, _ = NI_CASES[name]
+    prob = reduce_by_hand(plant)
+    congruence = solve_reduced(prob, cache=SDPCache())
+    monkeypatch.setattr(sdp, "CONGRUENCE_MAX_COND", 0.0)  # every N counts as ill-conditioned
+    cache = SDPCache()
+    dense = solve_reduced(prob, cache=cache)
+    assert [key[3] for key in cache._entries] == ["dense"]
+    assert dense.ok and check_lemma(plant, dense.Y).report.passed
+    assert dense.margin == pytest.approx(congruence.margin, rel=1e-5)
 
 
 def test_cache_evicts_least_recently_used() -> None:
@@ -222,13 +239,17 @@ def test_not_ni_gives_no_certificate(name: str) -> None:
     assert res.Y is None and res.margin < 0
 
 
+@pytest.mark.filterwarnings("ignore:Solution may be inaccurate")
 def test_iteration_limit_is_reported() -> None:
-    prob = reduce_by_hand(NI_CASES["mimo-5-modes-T"][0])
+    plant = NI_CASES["mimo-5-modes-T"][0]
+    prob = reduce_by_hand(plant)
     res = solve_reduced(prob, max_iter=1, cache=SDPCache())
-    assert res.status in ("max_iterations", "optimal", "inaccurate")
-    assert res.solver_status in ("user_limit", "optimal", "optimal_inaccurate")
+    assert res.status == "max_iterations" and res.solver_status == "user_limit"
+    assert res.Y is None and not res.ok  # one step is far from a positive margin
+    # an iterate with a positive margin is still a valid Y (recomputed, not trusted)
+    res = solve_reduced(prob, max_iter=8, cache=SDPCache())
     if res.Y is not None and res.margin > 0:
-        assert check_lemma(NI_CASES["mimo-5-modes-T"][0], res.Y).report.passed
+        assert check_lemma(plant, res.Y).report.passed
 
 
 @pytest.mark.parametrize(("field", "value", "error"), [
@@ -248,3 +269,53 @@ def test_max_iter_must_be_positive() -> None:
     prob = reduce_by_hand(NI_CASES["lags"][0])
     with pytest.raises(ValueError, match="max_iter"):
         solve_reduced(prob, max_iter=0)
+
+
+@pytest.mark.parametrize(("q", "p"), [(1, 1), (4, 3), (2, 5), (5, 5)])
+def test_half_vectorised_lyapunov_map(q: int, p: int) -> None:
+    from nicert.lemma.sdp import _lyapunov_map, _tril
+
+    rng = np.random.default_rng(q * 10 + p)
+    M, N = rng.standard_normal((q, p)), rng.standard_normal((q, p))
+    Z = rng.standard_normal((p, p))
+    Z = Z + Z.T
+    L = M @ Z @ N.T + N @ Z @ M.T
+    np.testing.assert_allclose(_lyapunov_map(M, N) @ Z[_tril(p)], L[_tril(q)], atol=1e-13)
+
+
+@pytest.mark.parametrize("name", list(NI_CASES))
+def test_with_the_structure_reduction(name: str) -> None:
+    """The contract with :func:`nicert.lemma.structure.reduce_problem` on scaled plants."""
+    from nicert.lemma.structure import reduce_problem
+
+    plant, _ = NI_CASES[name]
+    scaled, _sc = plant.scaled()
+    red = reduce_problem(scaled.A, scaled.C, -np.linalg.solve(scaled.A, scaled.B))
+    res = solve_reduced(ReducedProblem(A=red.A, Y0=red.Y0, U=red.U, W=red.W))
+    assert res.ok, res.message
+    assert check_lemma(scaled, res.Y).report.passed
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_congruence_with_non_orthonormal_N(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``N = W^T U`` with singular values != 1: both formulations give the same optimum.
+
+    The data are synthetic (not from a plant): ``A = -I + 0.3 G``, ``Y0 = I`` and random
+    orthonormal ``U`` (6 x 3) and ``W`` (6 x 4); the SDP is well defined either way.
+    """
+    from nicert.lemma import sdp
+
+    rng = np.random.default_rng(seed)
+    n = 6
+    A = -np.eye(n) + 0.3 * rng.standard_normal((n, n))
+    U, _ = np.linalg.qr(rng.standard_normal((n, 3)))
+    W, _ = np.linalg.qr(rng.standard_normal((n, 4)))
+    sv = np.linalg.svd(W.T @ U, compute_uv=False)
+    assert sv[0] - sv[-1] > 0.05  # genuinely not orthonormal
+    prob = ReducedProblem(A, np.eye(n), U, W)
+    congruence = solve_reduced(prob, cache=SDPCache())
+    monkeypatch.setattr(sdp, "CONGRUENCE_MAX_COND", 0.0)
+    dense = solve_reduced(prob, cache=SDPCache())
+    assert congruence.status == dense.status == "optimal"
+    assert congruence.margin == pytest.approx(dense.margin, rel=1e-6)
+    assert congruence.margin == pytest.approx(prob.margin(congruence.Y))

@@ -26,20 +26,31 @@ about 35 % less Clarabel time with it.
 **Compiled once.** For each size ``(n, p, q)`` one disciplined-parametrized (DPP) cvxpy
 problem is built and kept in an :class:`SDPCache`; a new :class:`ReducedProblem` of the same
 size only sets parameter values, so cvxpy skips canonicalisation. DPP forbids
-``parameter @ variable @ parameter``, so the data enter as follows: in the orthonormal basis
-``Q = [V, U]``, ``Q^T Y(Z) Q`` is the parameter ``Q^T Y0 Q`` plus ``Z`` in its lower-right
-block (a constant embedding), and the LMI uses the half-vectorised map
-``svec(W^T L(Y(Z)) W) = l0 + K svec(Z)`` with ``K`` (``q(q+1)/2 x p(p+1)/2``) the parameter
-of ``Z -> M Z N^T + N Z M^T``, ``M = W^T A U``, ``N = W^T U`` — one parameter times one
-variable. (An auxiliary variable ``X = Z N^T`` would need only ``O(p q (p + q))`` data but,
-measured, gave Clarabel ``NumericalError`` on one in three 40-state problems where the dense
-map gave none.) Each solve builds a new Clarabel solver: cvxpy's default re-use of the last
-solver object (data update, keeping the equilibration of the first problem) turned 5 of 10
-solves of one size into ``NumericalError`` in a measurement.
+``parameter @ variable @ parameter``, which ``W^T A U Z U^T W`` is. Two DPP forms:
+
+* *congruence* (used whenever ``N = W^T U`` has full column rank, ``cond(N) <= 1e6``):
+  with ``N = P S R^T`` and the variable ``Zh = S R^T Z R S``, the congruences by the
+  orthogonal ``[P, P_perp]`` and by ``blkdiag(I, R S)`` (in the basis ``Q = [V, U]``; then
+  ``Y >= t I`` reads ``... >= t blkdiag(I, S^2)``) put every product
+  in the form ``parameter @ Zh @ constant`` (see :class:`_CongruenceForm`). It keeps the
+  sparsity of the map ``Z -> W^T L(U Z U^T) W``. When the forced null space lies in
+  ``span V`` — as the structure step builds it — ``N`` has orthonormal columns, ``S = I``.
+  (For a valid reduction ``N`` always has full column rank, except when ``span U`` is an
+  eigenspace of ``A`` for one real eigenvalue.)
+* *dense* (fallback): ``svec(W^T L(Y(Z)) W) = l0 + K svec(Z)`` with ``K`` the
+  ``q(q+1)/2 x p(p+1)/2`` matrix of ``Z -> M Z N^T + N Z M^T`` as one parameter. Same
+  optimum, but ``K`` is dense: 8 s instead of 2 s for ``n = 40``.
+
+(An auxiliary variable ``X = Z N^T`` would also be DPP, but, measured, gave Clarabel
+``NumericalError`` on one in three 40-state problems.) Each solve builds a new Clarabel
+solver: cvxpy's default re-use of the last solver object (a data update that keeps the
+equilibration of the first problem) turned 5 of 10 solves of one size into
+``NumericalError`` in a measurement.
 
 **Cost.** Clarabel factors a KKT system with a dense block per PSD cone, so a solve grows
-like ``n^6``: about 3 ms for ``n = 10``, 80 ms for ``n = 20``, 8 s for ``n = 40``
-(2 threads). ``benchmarks/bench_sdp.py`` measures the cached re-solve against a fresh build.
+like ``n^5``-``n^6``: about 3 ms for ``n = 6``, 6 ms for ``n = 10``, 90 ms for ``n = 20``,
+2 s for ``n = 40`` (2 threads, congruence form). For ``n >= 20`` the solver is almost all of
+the time and compiling once saves little; ``benchmarks/bench_sdp.py`` measures it.
 
 **Exact affine constraints.** The returned ``Y`` is ``Y0 + U Z U^T`` computed with numpy from
 the symmetrised ``Z`` and then exactly symmetrised, so the linear constraints encoded by
@@ -67,7 +78,7 @@ from numpy.typing import NDArray
 
 from nicert.errors import DimensionError, NonFiniteError
 
-__all__ = ["ReducedProblem", "SDPCache", "SDPResult", "solve_reduced"]
+__all__ = ["ReducedProblem", "SDPCache", "SDPResult", "default_cache", "solve_reduced"]
 
 Array = NDArray[np.float64]
 
@@ -273,38 +284,94 @@ def _duplication(k: int) -> Any:
 
 
 def _lyapunov_map(M: Array, N: Array) -> Array:
-    """The matrix of ``svec(Z) -> svec(M Z N^T + N Z M^T)`` (``q(q+1)/2 x p(p+1)/2``)."""
-    q, p = M.shape
-    full = np.kron(N, M) + np.kron(M, N)  # vec(M Z N^T + N Z M^T) = full @ vec(Z)
-    rq, cq = _tril(q)
-    return np.asarray((_duplication(p).T @ full[rq + q * cq].T).T)
+    """The matrix of ``svec(Z) -> svec(M Z N^T + N Z M^T)`` (``q(q+1)/2 x p(p+1)/2``).
 
-
-class _Formulation:
-    """The cvxpy problem for one size ``(n, p, q)`` (``p >= 1``).
-
-    ``leaf(name, shape)`` makes the data leaves: ``cp.Parameter`` for the cached problem, or
-    ``cp.Constant`` of given values for a one-off build (the benchmark baseline).
-
-    Variables are ``z = svec(Z)`` and ``t``. In the basis ``Q = [V, U]``,
-    ``Q^T Y(Z) Q = Yh0 + E Z E^T`` with the constant embedding ``E = [0; I_p]``, and
-    ``svec(W^T L(Y(Z)) W) = l0 + K z``; every data leaf multiplies a variable at most once,
-    which is DPP.
+    Column ``(a, b)`` is ``svec`` of the image of ``e_a e_b^T + e_b e_a^T`` (of ``e_a e_a^T``
+    when ``a = b``); built entry by entry, so memory is that of the result.
     """
+    q, p = M.shape
+    ri, rj = _tril(q)
+    ca, cb = _tril(p)
+    Mi, Mj, Ni, Nj = M[ri], M[rj], N[ri], N[rj]
+    K = (Mi[:, ca] * Nj[:, cb] + Mi[:, cb] * Nj[:, ca]
+         + Ni[:, ca] * Mj[:, cb] + Ni[:, cb] * Mj[:, ca])
+    K[:, ca == cb] *= 0.5
+    return np.asarray(K)
+
+
+#: The congruence form is used when ``N = W^T U`` has ``cond(N) <= CONGRUENCE_MAX_COND``.
+CONGRUENCE_MAX_COND = 1e6
+
+
+class _CongruenceForm:
+    """The DPP problem when ``N = W^T U`` has full column rank (``p <= q``; the usual case).
+
+    With the thin SVD ``N = P S R^T``, ``P_f = [P, P_perp]`` and the new variable
+    ``Zh = S R^T Z R S`` (a bijection of symmetric matrices), the congruences by ``P_f`` and by
+    ``blkdiag(I, R S)`` (in the basis ``Q = [V, U]``) turn both LMIs into
+    ``parameter + constant @ Zh @ constant`` and ``parameter @ Zh @ constant`` forms::
+
+        Yt0 + E_n Zh E_n^T  >=  t diag(d)                      (d = [1, .., 1, s_1^2, ..])
+        Lt0 + Mt Zh E_q^T + E_q Zh Mt^T  <=  -t I_q            (Mt = P_f^T M R S^-1)
+
+    with ``E_k = [0; I_p]`` or ``[I_p; 0]`` constant, and ``trace Z = sum_i Zh_ii / s_i^2``.
+    The constraint matrix keeps the sparsity of ``Zh -> Mt Zh`` (``O(q p^2)`` entries). When
+    the forced null space lies in ``span V`` (as :mod:`nicert.lemma.structure` builds it),
+    ``N`` has orthonormal columns and ``S = I``.
+    """
+
+    kind = "congruence"
 
     def __init__(self, n: int, p: int, q: int, leaf: Leaf) -> None:
         import cvxpy as cp
         import scipy.sparse as sp
 
-        self.n, self.p, self.q = n, p, q
+        self.Yt0 = leaf("Yt0", (n, n))
+        self.d = leaf("d", (n,))
+        self.w = leaf("w", (p,))
+        self.tau = leaf("tau", ())
+        self.t = cp.Variable(name="t")
+        self.Zh = cp.Variable((p, p), symmetric=True, name="Zh")
+        En = sp.vstack([sp.csr_matrix((n - p, p)), sp.identity(p, format="csr")]).tocsr()
+        cons = [self.Yt0 + En @ self.Zh @ En.T - self.t * cp.diag(self.d) >> 0,
+                self.w @ cp.diag(self.Zh) <= self.tau]
+        if q > 0:
+            self.Lt0 = leaf("Lt0", (q, q))
+            self.Mt = leaf("Mt", (q, p))
+            Eq = sp.vstack([sp.identity(p, format="csr"), sp.csr_matrix((q - p, p))]).tocsr()
+            MZ = self.Mt @ self.Zh @ Eq.T
+            cons.append(-(self.Lt0 + MZ + MZ.T) - self.t * np.eye(q) >> 0)
+        self.problem = cp.Problem(cp.Maximize(self.t), cons)
+
+    def solution(self) -> Array | None:
+        """The solver's ``Zh``, or ``None``."""
+        v = self.Zh.value
+        return None if v is None else _sym(np.asarray(v, dtype=float))
+
+
+class _DenseForm:
+    """The DPP problem for any ``N``: the half-vectorised map as one dense parameter.
+
+    Variables ``z = svec(Z)`` and ``t``; ``Q^T Y(Z) Q = Yh0 + E Z E^T`` and
+    ``svec(W^T L(Y(Z)) W) = l0 + K z`` with ``K`` of :func:`_lyapunov_map`. Used when
+    ``N = W^T U`` is rank deficient or badly conditioned (``p > q``, or a ``ReducedProblem``
+    whose forced null space meets ``span U``).
+    """
+
+    kind = "dense"
+
+    def __init__(self, n: int, p: int, q: int, leaf: Leaf) -> None:
+        import cvxpy as cp
+        import scipy.sparse as sp
+
+        self.p = p
         self.Yh0 = leaf("Yh0", (n, n))
         self.tau = leaf("tau", ())
         self.t = cp.Variable(name="t")
         self.z = cp.Variable(p * (p + 1) // 2, name="z")
         Z = cp.reshape(_duplication(p) @ self.z, (p, p), order="F")
         E = sp.vstack([sp.csr_matrix((n - p, p)), sp.identity(p, format="csr")]).tocsr()
-        Yh = self.Yh0 + E @ Z @ E.T
-        cons = [Yh - self.t * np.eye(n) >> 0, cp.trace(Z) <= self.tau]
+        cons = [self.Yh0 + E @ Z @ E.T - self.t * np.eye(n) >> 0, cp.trace(Z) <= self.tau]
         if q > 0:
             self.l0 = leaf("l0", (q * (q + 1) // 2,))
             self.K = leaf("K", (q * (q + 1) // 2, p * (p + 1) // 2))
@@ -312,34 +379,64 @@ class _Formulation:
             cons.append(-L - self.t * np.eye(q) >> 0)
         self.problem = cp.Problem(cp.Maximize(self.t), cons)
 
-    @staticmethod
-    def data(prob: ReducedProblem, tau: float) -> dict[str, Any]:
-        """Values of the leaves for ``prob`` with the bound ``trace(Z) <= tau``."""
-        U = prob.U
-        V = sla.null_space(U.T) if prob.p < prob.n else np.zeros((prob.n, 0))
-        Q = np.hstack([V, U])
-        values: dict[str, Any] = {"Yh0": _sym(Q.T @ prob.Y0 @ Q), "tau": float(tau)}
-        if prob.q > 0:
-            A, W, Y0 = prob.A, prob.W, prob.Y0
-            L0 = A @ Y0
-            L0 = _sym(W.T @ (L0 + L0.T) @ W)
-            values["l0"] = L0[_tril(prob.q)]
-            values["K"] = _lyapunov_map(W.T @ A @ U, W.T @ U)
-        return values
-
-    def Z(self) -> Array | None:
+    def solution(self) -> Array | None:
         """The solver's ``Z`` (symmetric), or ``None``."""
         z = self.z.value
         if z is None:
             return None
-        Zv = np.asarray(_duplication(self.p) @ np.asarray(z, dtype=float)).reshape(
-            (self.p, self.p), order="F")
-        return _sym(Zv)
+        Zv = np.asarray(_duplication(self.p) @ np.asarray(z, dtype=float))
+        return _sym(Zv.reshape((self.p, self.p), order="F"))
 
-    def set(self, values: dict[str, Any]) -> None:
-        """Set the parameter values (cached problem only)."""
-        for name, value in values.items():
-            getattr(self, name).value = value
+
+_Form = _CongruenceForm | _DenseForm
+_FORMS: dict[str, type[_CongruenceForm] | type[_DenseForm]] = {
+    "congruence": _CongruenceForm, "dense": _DenseForm}
+
+
+@dataclass(frozen=True, eq=False)
+class _Prepared:
+    """Leaf values of one problem, the form they belong to, and the map back to ``Z``."""
+
+    kind: str
+    values: dict[str, Any]
+    to_z: Callable[[Array], Array]
+
+
+def _prepare(prob: ReducedProblem, tau: float) -> _Prepared:
+    """The leaf values of ``prob`` with the bound ``trace Z <= tau``."""
+    n, p, q = prob.n, prob.p, prob.q
+    A, U, W, Y0 = prob.A, prob.U, prob.W, prob.Y0
+    V = sla.null_space(U.T) if p < n else np.zeros((n, 0))
+    Q = np.hstack([V, U])
+    Yh0 = _sym(Q.T @ Y0 @ Q)
+    L0 = A @ Y0
+    L0 = _sym(W.T @ (L0 + L0.T) @ W)
+    M, N = W.T @ A @ U, W.T @ U
+    if q == 0:
+        P, sv, R = np.zeros((0, p)), np.ones(p), np.eye(p)
+    elif p <= q:
+        P, sv, Rt = np.linalg.svd(N, full_matrices=False)
+        R = Rt.T
+    if q == 0 or (p <= q and sv[-1] * CONGRUENCE_MAX_COND > sv[0]):
+        S = np.eye(n)
+        S[n - p:, n - p:] = R * sv[None, :]
+        values: dict[str, Any] = {
+            "Yt0": _sym(S.T @ Yh0 @ S), "d": np.concatenate([np.ones(n - p), sv**2]),
+            "w": 1.0 / sv**2, "tau": float(tau)}
+        if q > 0:
+            Pf = np.hstack([P, sla.null_space(P.T)]) if p < q else P
+            values["Lt0"] = _sym(Pf.T @ L0 @ Pf)
+            values["Mt"] = (Pf.T @ M @ R) / sv[None, :]
+        RSi = R / sv[None, :]
+        return _Prepared("congruence", values, lambda Zh: _sym(RSi @ Zh @ RSi.T))
+    values = {"Yh0": Yh0, "tau": float(tau), "l0": L0[_tril(q)], "K": _lyapunov_map(M, N)}
+    return _Prepared("dense", values, lambda Z: Z)
+
+
+def _set(form: _Form, values: dict[str, Any]) -> None:
+    """Set the parameter values of a cached form."""
+    for name, value in values.items():
+        getattr(form, name).value = value
 
 
 class SDPCache:
@@ -359,21 +456,24 @@ class SDPCache:
     def __init__(self, *, maxsize: int = 32) -> None:
         self.maxsize = int(maxsize)
         self.compilations = 0
-        self._entries: OrderedDict[tuple[int, int, int], tuple[_Formulation, threading.Lock]]
+        self._entries: OrderedDict[tuple[int, int, int, str], tuple[_Form, threading.Lock]]
         self._entries = OrderedDict()
         self._lock = threading.Lock()
 
-    def get(self, n: int, p: int, q: int) -> tuple[_Formulation, threading.Lock]:
+    def get(self, n: int, p: int, q: int, kind: str = "congruence"
+            ) -> tuple[_Form, threading.Lock]:
         """The compiled problem for ``(n, p, q)`` and the lock that guards its parameters.
 
         Parameters
         ----------
         n, p, q : int
             Sizes of ``Y``, ``Z`` and the LMI (``p >= 1``).
+        kind : {"congruence", "dense"}
+            Which formulation (see the module docstring).
         """
         import cvxpy as cp
 
-        key = (n, p, q)
+        key = (n, p, q, kind)
         with self._lock:
             entry = self._entries.get(key)
             if entry is not None:
@@ -383,7 +483,7 @@ class SDPCache:
             def leaf(name: str, shape: tuple[int, ...]) -> Any:
                 return cp.Parameter(shape, name=name)
 
-            form = _Formulation(n, p, q, leaf)
+            form = _FORMS[kind](n, p, q, leaf)
             if not form.problem.is_dpp():  # pragma: no cover - guarded by the tests
                 raise RuntimeError("internal error: the reduced SDP is not DPP")
             self.compilations += 1
@@ -419,18 +519,18 @@ def _solve_once(prob: ReducedProblem, tau: float, max_iter: int, cache: SDPCache
     """One solve with ``trace(Z) <= tau``; returns ``(cvxpy status, Z or None, error)``."""
     import cvxpy as cp
 
-    values = _Formulation.data(prob, tau)
+    prep = _prepare(prob, tau)
     lock: threading.Lock | None = None
     if cache is None:
         def leaf(name: str, shape: tuple[int, ...]) -> Any:
-            return cp.Constant(values[name])
+            return cp.Constant(prep.values[name])
 
-        form = _Formulation(prob.n, prob.p, prob.q, leaf)
+        form: _Form = _FORMS[prep.kind](prob.n, prob.p, prob.q, leaf)
     else:
-        form, lock = cache.get(prob.n, prob.p, prob.q)
+        form, lock = cache.get(prob.n, prob.p, prob.q, prep.kind)
     with lock if lock is not None else contextlib.nullcontext():
         if lock is not None:
-            form.set(values)
+            _set(form, prep.values)
         try:
             # warm_start=False: cvxpy would otherwise re-use the Clarabel solver object and
             # only update its data, keeping the equilibration of the first problem; measured
@@ -439,7 +539,8 @@ def _solve_once(prob: ReducedProblem, tau: float, max_iter: int, cache: SDPCache
         except (cp.error.SolverError, ValueError, ArithmeticError,
                 np.linalg.LinAlgError) as exc:
             return "solver_error", None, f"{type(exc).__name__}: {exc}"
-        return str(form.problem.status), form.Z(), ""
+        sol = form.solution()
+        return str(form.problem.status), (None if sol is None else prep.to_z(sol)), ""
 
 
 def solve_reduced(prob: ReducedProblem, *, max_iter: int = 200,
