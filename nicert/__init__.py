@@ -6,7 +6,7 @@ The public API is re-exported here; the modules behind it are private to the pac
 from __future__ import annotations
 
 from nicert import examples, families
-from nicert.batch import BatchResult, FamilySummary, ResultRow, certify_family
+from nicert.batch import BatchResult, FamilySummary, ResultRow, WorkerPool, certify_family
 from nicert.certificate import (
     NICertificate,
     Status,
@@ -83,6 +83,7 @@ __all__ = [
     "Trajectory",
     "VerificationReport",
     "Witness",
+    "WorkerPool",
     "admissible_kh",
     "certify",
     "certify_family",
