@@ -74,8 +74,8 @@ def _plant(n: int, m: int, seed: int, *, structure: str = "modal") -> nicert.Pla
 def core(count: int, naive_count: int) -> None:
     print("== core: random NI plants in random coordinates (damping 1e-3..1e-1, 1-3 decades)")
     print(f"   {count} plants per row for nicert, the first {naive_count} of them for naive")
-    hdr = (f"{'n':>4} {'m':>2} | {'nicert verified':>16} {'median ms':>10} | "
-           f"{'naive verified':>15} {'median ms':>10} | {'speed-up':>8}")
+    hdr = (f"{'n':>4} {'m':>2} | {'nicert verified':>16} {'median ms':>10} "
+           f"{'stacked ms':>10} | {'naive verified':>15} {'median ms':>10} | {'speed-up':>8}")
     print(hdr)
     print("-" * len(hdr))
     total = ok_total = 0
@@ -85,8 +85,10 @@ def core(count: int, naive_count: int) -> None:
                 continue
             times, ntimes = [], []
             ok = nok = 0
-            for i in range(count):
-                p = _plant(n, m, 1000 * n + 10 * m + i)
+            plants = [_plant(n, m, 1000 * n + 10 * m + i) for i in range(count)]
+            ts, many = _time(partial(nicert.certify_many, plants))
+            ok_many = sum(c.status is nicert.Status.NI and c.verify().passed for c in many)
+            for i, p in enumerate(plants):
                 dt, cert = _time(partial(nicert.certify, p))
                 times.append(dt)
                 good = cert.status is nicert.Status.NI and cert.verify().passed
@@ -95,12 +97,14 @@ def core(count: int, naive_count: int) -> None:
                     res = naive_certify(p)
                     ntimes.append(res.seconds)
                     nok += res.verified
-            total += count
-            ok_total += ok
+            total += 2 * count
+            ok_total += ok + ok_many
             tm, ntm = statistics.median(times), statistics.median(ntimes)
-            print(f"{n:>4} {m:>2} | {ok:>7}/{count:<8} {tm * 1e3:>10.2f} | "
+            print(f"{n:>4} {m:>2} | {ok:>7}/{count:<8} {tm * 1e3:>10.2f} "
+                  f"{ts / count * 1e3:>10.3f} | "
                   f"{nok:>6}/{naive_count:<8} {ntm * 1e3:>10.2f} | {ntm / tm:>7.1f}x")
-    print(f"nicert: {ok_total}/{total} certified and verified ({100 * ok_total / total:.2f} %)")
+    print(f"nicert: {ok_total}/{total} certified and verified ({100 * ok_total / total:.2f} %),"
+          " certify and certify_many counted separately")
     # non-NI set: zero false certificates allowed
     verdicts: Counter[str] = Counter()
     false_certs = 0
@@ -122,22 +126,26 @@ def core(count: int, naive_count: int) -> None:
 
 def scale(count: int, ns: tuple[int, ...]) -> None:
     print("== scale: time of a verified certificate vs one numpy.linalg.eig(A)")
-    hdr = (f"{'n':>4} {'kind':>10} | {'eig ms':>8} {'nicert ms':>10} {'ratio':>7} | "
-           f"{'verified':>9} {'routes':<28} | {'naive ms':>9} {'naive ok':>8}")
+    print("   one = nicert.certify per plant; stacked = nicert.certify_many on the row's plants")
+    hdr = (f"{'n':>4} {'kind':>7} | {'eig ms':>8} {'one ms':>8} {'ratio':>6} "
+           f"{'stacked ms':>10} {'ratio':>6} | {'verified':>9} {'routes':<26} | "
+           f"{'naive ms':>8} {'naive ok':>8}")
     print(hdr)
     print("-" * len(hdr))
     fit: dict[int, list[float]] = {}
+    fit_all: dict[int, list[float]] = {}
     for n in ns:
         for kind, m, structure in (("siso", 1, "modal"), ("mimo-3", 3, "modal"),
                                    ("mech-2", 2, "mechanical")):
             reps = count if n <= 100 else max(2, count // 4)
+            plants = [_plant(n, m, 31 * n + 7 * m + i, structure=structure)
+                      for i in range(reps)]
             eigs, times = [], []
             ok = 0
             routes: Counter[str] = Counter()
             ntimes: list[float] = []
             nok = 0
-            for i in range(reps):
-                p = _plant(n, m, 31 * n + 7 * m + i, structure=structure)
+            for i, p in enumerate(plants):
                 eigs.append(_eig_time(p.A))
                 dt, cert = _time(partial(nicert.certify, p))
                 times.append(dt)
@@ -148,19 +156,27 @@ def scale(count: int, ns: tuple[int, ...]) -> None:
                     res = naive_certify(p)
                     ntimes.append(res.seconds)
                     nok += res.verified
+            ts, many = _time(partial(nicert.certify_many, plants))
+            ok_many = sum(c.status is nicert.Status.NI and c.verify().passed for c in many)
+            ts /= reps
             te, tn = statistics.median(eigs), statistics.median(times)
-            fit.setdefault(n, []).append(tn)
+            fit_all.setdefault(n, []).append(tn)
+            if structure == "modal":
+                fit.setdefault(n, []).append(tn)
             rstr = ",".join(f"{k}:{v}" for k, v in routes.most_common())
-            naive = (f"{statistics.median(ntimes) * 1e3:>9.1f} {nok:>4}/{len(ntimes):<3}"
-                     if ntimes else f"{'-':>9} {'-':>8}")
-            print(f"{n:>4} {kind:>10} | {te * 1e3:>8.3f} {tn * 1e3:>10.2f} {tn / te:>7.1f} | "
-                  f"{ok:>4}/{reps:<4} {rstr:<28} | {naive}")
-    pts = [(n, statistics.median(v)) for n, v in fit.items() if 20 <= n <= 200]
-    if len(pts) >= 2:
-        x = np.log([p[0] for p in pts])
-        y = np.log([p[1] for p in pts])
-        slope = float(np.polyfit(x, y, 1)[0])
-        print(f"fitted exponent of nicert time over n = 20..200: n^{slope:.2f}")
+            naive = (f"{statistics.median(ntimes) * 1e3:>8.1f} {nok:>4}/{len(ntimes):<3}"
+                     if ntimes else f"{'-':>8} {'-':>8}")
+            ver = f"{ok}+{ok_many}/{2 * reps}"
+            print(f"{n:>4} {kind:>7} | {te * 1e3:>8.3f} {tn * 1e3:>8.2f} {tn / te:>6.1f} "
+                  f"{ts * 1e3:>10.3f} {ts / te:>6.1f} | {ver:>9} {rstr:<26} | {naive}")
+    for label, data in (("all kinds", fit_all), ("modal kinds", fit)):
+        pts = [(n, statistics.median(v)) for n, v in data.items() if 20 <= n <= 200]
+        if len(pts) >= 2:
+            x = np.log([p[0] for p in pts])
+            y = np.log([p[1] for p in pts])
+            slope = float(np.polyfit(x, y, 1)[0])
+            print(f"fitted exponent of nicert.certify time over n = 20..200 ({label}): "
+                  f"n^{slope:.2f}")
 
 
 def main() -> None:

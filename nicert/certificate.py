@@ -67,7 +67,10 @@ class Tolerances:
     symmetry : float
         ``||D - D^T|| <= symmetry * max(||D||, ||G(0)||, tiny)``.
     witness : float
-        A frequency witness needs ``lambda_min(j(G - G^*)) < -witness * ||G(jw)||``.
+        A frequency witness needs ``lambda_min(j(G - G^*)) < -witness * max(||G(jw)||,
+        ||G(0)||, ||D||)`` and a violation larger than the rounding bound
+        ``8 (n + m) eps r(w)`` of ``G(jw)``, with ``r(w)`` the sensitivity of ``G(jw)`` to
+        relative perturbations of the data.
     """
 
     equality: float = 1e-9
@@ -241,8 +244,9 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
                         "||S(B + AYC^T)|| / (||SB|| + ||An|| ||Yn|| ||C S^-1||)"))
     # det A != 0 (follows from Y > 0 and the equality only if G has no pole at 0)
     amin = _rcond(An)
-    checks.append(Check("det A != 0", amin, 1e-13, amin > 1e-13,
-                        "LAPACK estimate of 1 / cond_1(An)"))
+    rc_tol = 10 * n * float(np.finfo(float).eps)
+    checks.append(Check("det A != 0", amin, rc_tol, amin > rc_tol,
+                        "LAPACK estimate of 1 / cond_1(An), above 10 n eps"))
     # D = D^T
     dscale = max(float(np.linalg.norm(D)), float(np.linalg.norm(Cn @ Yn @ Cn.T)), 1e-300)
     dasym = float(np.linalg.norm(D - D.T)) / dscale
@@ -275,14 +279,23 @@ def check_witness(plant: Plant, witness: Witness, tol: Tolerances | None = None
         if witness.omega is None or not np.isfinite(witness.omega) or witness.omega <= 0:
             chk = Check("frequency witness", float("nan"), 0.0, False, "omega must be > 0")
             return VerificationReport(False, (chk,))
-        G = plant.freqresp([witness.omega])[0]
+        G, sens = _response_sensitivity(plant, float(witness.omega))
         Phi = 1j * (G - G.conj().T)
         Phi = 0.5 * (Phi + Phi.conj().T)
         lam = float(np.linalg.eigvalsh(Phi)[0])
-        scale = max(float(np.linalg.norm(G, 2)), 1e-300)
+        gnorm = float(np.linalg.norm(G, 2))
+        # the violation must exceed the relative tolerance and the rounding of G(jw):
+        # 8 (n + m) eps r(w), with r the sensitivity of G(jw) to the data
+        n_m = plant.n_states + plant.n_io
+        rounding = 8 * n_m * float(np.finfo(float).eps) * sens
+        from nicert.frequency import static_gain_scale
+
+        scale = max(gnorm, rounding / tol.witness, static_gain_scale(plant), 1e-300)
         rel = lam / scale
         chk = Check("j(G - G*) has a negative eigenvalue", rel, -tol.witness,
-                    rel < -tol.witness, "lambda_min(j(G(jw) - G(jw)^*)) / ||G(jw)||")
+                    rel < -tol.witness,
+                    "lambda_min(j(G(jw) - G(jw)^*)) / max(||G(jw)||, ||G(0)||, ||D||, "
+                    "rounding / tol)")
         return VerificationReport(chk.passed, (chk,))
     if kind == "pole":
         p = witness.pole
@@ -344,6 +357,29 @@ def strictest(a: Tolerances, b: Tolerances) -> Tolerances:
     return Tolerances(equality=min(a.equality, b.equality), psd=min(a.psd, b.psd),
                       pd=max(a.pd, b.pd), symmetry=min(a.symmetry, b.symmetry),
                       witness=max(a.witness, b.witness))
+
+
+def _response_sensitivity(plant: Plant, omega: float) -> tuple[NDArray[Any], float]:
+    """``G(j omega)`` on the balanced realization and its sensitivity ``r``.
+
+    ``r = ||Yr|| ||A|| ||X|| + ||C|| ||X|| + ||Yr|| ||B|| + ||D||`` with
+    ``X = (jwI - A)^{-1} B`` and ``Yr = C (jwI - A)^{-1}`` bounds, to first order, the change
+    of ``G(j omega)`` under relative perturbations of size one of ``A``, ``B``, ``C``, ``D``
+    (so ``eps r`` bounds the rounding of the computation).
+    """
+    t = plant.scaling().t
+    A = plant.A / t[:, None] * t[None, :]
+    B = plant.B / t[:, None]
+    C = plant.C * t[None, :]
+    n = A.shape[0]
+    M = 1j * omega * np.eye(n) - A
+    X = np.linalg.solve(M, B)
+    Yr = np.linalg.solve(M.T, C.T).T
+    G = C @ X + plant.D
+    nrm = np.linalg.norm
+    r = (float(nrm(Yr, 2) * nrm(A, 2) * nrm(X, 2)) + float(nrm(C, 2) * nrm(X, 2))
+         + float(nrm(Yr, 2) * nrm(B, 2)) + float(nrm(plant.D, 2)))
+    return G, r
 
 
 def _array_or_none(v: Any) -> Array | None:

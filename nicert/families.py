@@ -242,7 +242,10 @@ def _similarity(n: int, gen: np.random.Generator, condition: float | None,
         Ti = V.T @ np.diag(1.0 / sig) @ U.T
     if badly_scaled:
         s = np.logspace(-3.0, 8.0, n) if n > 1 else 10.0 ** gen.uniform(-3.0, 8.0, 1)
-        s = gen.permutation(s)
+        # powers of two: the scaling is exact in floating point, so the stored plant is NI
+        # exactly when the unscaled one is (rounding of 1e-3..1e8 factors would otherwise
+        # break relative-degree-two structure such as CB = 0 at the 1e-12 level)
+        s = gen.permutation(np.exp2(np.round(np.log2(s))))
         T = s[:, None] * T
         Ti = Ti / s[None, :]
     return T, Ti

@@ -249,6 +249,22 @@ class _Response:
         return np.asarray(G), np.asarray(nx), np.asarray(ny)
 
 
+def static_gain_scale(plant: Plant) -> float:
+    """``max(||G(0)||, ||D||)``: violations are judged relative to at least this gain.
+
+    A strictly proper plant stored in floating point (after a change of coordinates, say) is
+    usually not exactly NI at very high frequencies, where a rounding-level ``CB`` term
+    dominates ``G(jw)``; measured against ``||G(jw)||`` alone that would be a "witness" of
+    relative size ``1e-9`` at ``1e9`` rad/s. Measured against the static gain it is not.
+    """
+    dn = float(np.linalg.norm(plant.D, 2))
+    try:
+        g0 = float(np.linalg.norm(plant.dc_gain(), 2))
+    except ZeroDivisionError:
+        g0 = 0.0
+    return max(dn, g0) if math.isfinite(g0) else dn
+
+
 def _phi_min(G: CArray) -> Array:
     """``lambda_min(j(G - G^*))`` for each matrix of ``G``, shape (k,)."""
     Phi = 1j * (G - np.conj(np.swapaxes(G, 1, 2)))
@@ -259,9 +275,10 @@ def _phi_min(G: CArray) -> Array:
 class _Sweep:
     """Relative ``lambda_min`` of ``Phi`` with the rounding floor, on the scaled plant."""
 
-    def __init__(self, resp: _Response, witness_tol: float) -> None:
+    def __init__(self, resp: _Response, witness_tol: float, gain_floor: float = 0.0) -> None:
         self.resp = resp
         self.noise = _NOISE * (resp.n + resp.m) * _EPS / max(witness_tol, _EPS)
+        self.gain_floor = gain_floor
         self.best_rel = math.inf
         self.best_omega = math.nan
 
@@ -274,7 +291,8 @@ class _Sweep:
             Gg = G[good]
             lam = _phi_min(Gg)
             gn = np.linalg.norm(Gg, 2, axis=(1, 2))
-            out[good] = lam / np.maximum(np.maximum(gn, self.noise * mag[good]), _TINY)
+            den = np.maximum(np.maximum(gn, self.noise * mag[good]), self.gain_floor)
+            out[good] = lam / np.maximum(den, _TINY)
         w = np.atleast_1d(np.asarray(omega, dtype=float))
         if np.any(np.isfinite(out)):
             k = int(np.nanargmin(out))
@@ -718,7 +736,7 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     skip = np.zeros(pts.size, dtype=bool)
     for w0 in _merge(axis_w):
         skip |= np.abs(pts - w0) <= 1e-13 * w0
-    sweep = _Sweep(resp, tol.witness)
+    sweep = _Sweep(resp, tol.witness, static_gain_scale(ps))
     rel = np.full(pts.size, np.nan)
     rel[~skip] = sweep.rel(pts[~skip])
     cross_out = cross * sc.alpha

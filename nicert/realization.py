@@ -39,7 +39,7 @@ def controllable_basis(A: Array, B: Array, *, rtol: float = 1e-10) -> Array:
         Columns spanning the controllable subspace (``r = n`` when controllable).
     """
     n = A.shape[0]
-    scale = max(float(np.linalg.norm(A, 2)), float(np.linalg.norm(B, 2)), 1e-300)
+    scale = max(float(np.linalg.norm(A)), float(np.linalg.norm(B)), 1e-300)
     tol = rtol * scale
     basis = np.zeros((n, 0))
     block = B.copy()

@@ -19,16 +19,7 @@ import nicert
 #: Public functions whose docstrings (in modules owned by others) do not document every
 #: parameter yet, with the parameters that are missing. Listed to their owners; remove an
 #: entry once fixed (``xfail(strict=False)``: a fix shows up as XPASS, not as a failure).
-KNOWN_UNDOCUMENTED: dict[str, tuple[str, ...]] = {
-    "NICertificate.from_dict": ("data",),
-    "NICertificate.from_json": ("text",),
-    "NICertificate.to_json": ("indent",),
-    "Plant.from_dict": ("data", "name"),
-    "Plant.from_file": ("path",),
-    "Plant.save": ("path",),
-    "Plant.scaled": ("sc",),
-    "StorageMatrix.W": ("x", "xh"),
-}
+KNOWN_UNDOCUMENTED: dict[str, tuple[str, ...]] = {}
 
 _SECTION = re.compile(r"^(?P<title>[A-Z][A-Za-z ]+)\n-{3,}\s*$", re.MULTILINE)
 

@@ -27,6 +27,12 @@ __all__ = ["first_order_blocks", "mode_blocks"]
 
 Array = NDArray[Any]
 
+#: A slightly positive ``M`` (up to this fraction of the block's scale) is taken as the forced
+#: face ``M = 0``: modal data of ill-conditioned plants carry rounding far above ``eps``, and
+#: the assembled ``Y`` is verified independently, so this can cost a fall-through, never a
+#: wrong certificate.
+_FACE_SLACK = 1e-3
+
 
 def first_order_blocks(a: Array, C: Array, b: Array, *, rtol: float = 1e-6
                        ) -> tuple[Array, NDArray[np.bool_]]:
@@ -110,7 +116,8 @@ def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6
     sc = 2.0 * a22
     lam = np.sqrt(np.abs(A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]))  # |lambda|
     scale = lam * (np.abs(y11) + np.abs(y12)) + 1e-300
-    face = np.abs(M) <= rtol * scale
+    # M >= 0 up to the rounding of the modal data: a forced face (see _FACE_SLACK)
+    face = (M >= -rtol * scale) & (M <= _FACE_SLACK * scale)
     qsafe = np.where(np.abs(q) > 1e-300, q, 1.0)
     z_face = -p / qsafe
     z_int = (M * sc - 2.0 * p * q) / (2.0 * qsafe**2)
@@ -146,7 +153,7 @@ def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6
     ydet = Y[:, 0, 0] * Y[:, 1, 1] - Y[:, 0, 1] ** 2
     ok = ok & (lmax <= rtol * lnorm) & (Y[:, 0, 0] > 0) & (ydet > 0) & np.all(
         np.isfinite(Y.reshape(K, -1)), axis=1)
-    infeasible = ~rank2 & cons & (rtol * scale < M)
+    infeasible = ~rank2 & cons & (_FACE_SLACK * scale < M)
     return Y, ok, infeasible
 
 
@@ -177,7 +184,8 @@ def _mode_blocks_siso(A: Array, c: Array, b: Array, *, rtol: float
     sc = 2.0 * t22
     lam = np.sqrt(np.abs(a00 * a11 - a01 * a10))
     scale = lam * (np.abs(y11) + np.abs(y12)) + 1e-300
-    face = np.abs(M) <= rtol * scale
+    # M >= 0 up to the rounding of the modal data: a forced face (see _FACE_SLACK)
+    face = (M >= -rtol * scale) & (M <= _FACE_SLACK * scale)
     qs = np.where(np.abs(q) > 1e-300, q, 1.0)
     z = np.where(face, -p / qs, (M * sc - 2.0 * p * q) / (2.0 * qs**2))
     # Y = y11 u u^T + y12 (u v^T + v u^T) + z v v^T,  v = u_perp
@@ -197,5 +205,5 @@ def _mode_blocks_siso(A: Array, c: Array, b: Array, *, rtol: float
     ok = ((sig > 0) & (np.abs(q) > rtol * lam) & (y11 > 0) & (face | (M < 0))
           & (lmax <= rtol * (lam * ynorm + 1e-300)) & (y00 > 0) & (ydet > 0)
           & np.isfinite(z))
-    infeasible = (sig > 0) & (rtol * scale < M)
+    infeasible = (sig > 0) & (_FACE_SLACK * scale < M)
     return Y, ok, infeasible

@@ -92,9 +92,9 @@ def riccati_Z(red: Reduction) -> Array:
     if p == 0:
         return np.zeros((0, 0))
     Abar, Gfac, Q, _ = riccati_terms(red)
-    gnorm = float(np.linalg.norm(Gfac, 2)) if Gfac.size else 0.0
-    anorm = max(float(np.linalg.norm(Abar, 2)), 1e-300)
-    qnorm = float(np.linalg.norm(Q, 2))
+    gnorm = float(np.linalg.norm(Gfac)) if Gfac.size else 0.0
+    anorm = max(float(np.linalg.norm(Abar)), 1e-300)
+    qnorm = float(np.linalg.norm(Q))
     if gnorm**2 <= 1e-14 * anorm:
         # no quadratic term: a Lyapunov inequality, solvable iff Abar is Hurwitz
         ev = np.linalg.eigvals(Abar)

@@ -228,7 +228,7 @@ def _sdp(w: _Work, mf: ModalForm | None) -> Array:
 
 _BLOCK_RTOL = 1e-6
 #: Largest stable part handed to the SDP fallback.
-SDP_MAX_STATES = 60
+SDP_MAX_STATES = 30
 
 ROUTES: tuple[str, ...] = ("modal", "modal-riccati", "schur-riccati", "sdp")
 

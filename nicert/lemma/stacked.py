@@ -227,7 +227,8 @@ def check_lemma_stack(A: Array, B: Array, C: Array, D: Array, Y: Array,
     pd_tol = max(tol.pd, 20 * n * eps)
     # decide with a small safety factor so that the one-plant check agrees on every pass
     passed = (dpos & (asym <= 1e-12) & (ymin > 2 * pd_tol) & (lmax <= 0.5 * tol.psd)
-              & (eq <= 0.5 * tol.equality) & (arc > 1e-12) & (dasym <= 0.5 * tol.symmetry))
+              & (eq <= 0.5 * tol.equality) & (arc > 100 * n * eps)
+              & (dasym <= 0.5 * tol.symmetry))
     margins = {"y_min_eig": ymin, "lyapunov_max_eig": lmax, "a_rcond": arc}
     residuals = {"equality": eq, "symmetry_Y": asym, "symmetry_D": dasym}
     return passed, margins, residuals

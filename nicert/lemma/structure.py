@@ -122,14 +122,14 @@ def reduce_problem(A: Array, C: Array, b: Array, *, rtol: float = 1e-9) -> Reduc
         positive definite, or ``M`` has a positive eigenvalue.
     """
     n = A.shape[0]
-    scale_a = max(float(np.linalg.norm(A, 2)), 1e-300)
+    scale_a = max(float(np.linalg.norm(A)), 1e-300)
     # --- Y C^T = b
-    Q, s, R = _orth(C.T, rtol * max(float(np.linalg.norm(C, 2)), 1e-300))
+    Q, s, R = _orth(C.T, rtol * max(float(np.linalg.norm(C)), 1e-300))
     if Q.shape[1] == 0:
         raise StructureError("C is zero")
     # Y Q S R_r^T = b  =>  Y Q = b R_r S^-1 ; the columns of R outside the rank must give 0
     Rr, Rn = R[:, : Q.shape[1]], R[:, Q.shape[1]:]
-    scale_b = max(float(np.linalg.norm(b, 2)), 1e-300)
+    scale_b = max(float(np.linalg.norm(b)), 1e-300)
     if Rn.shape[1] and np.linalg.norm(b @ Rn) > 1e3 * rtol * scale_b:
         raise StructureError("Y C^T = -A^{-1} B is inconsistent (C has dependent rows)")
     V = Q
@@ -137,7 +137,7 @@ def reduce_problem(A: Array, C: Array, b: Array, *, rtol: float = 1e-9) -> Reduc
     levels = 0
     while True:
         S11 = V.T @ Phi
-        ysc = max(float(np.linalg.norm(Phi, 2)), 1e-300)
+        ysc = max(float(np.linalg.norm(Phi)), 1e-300)
         if np.linalg.norm(S11 - S11.T) > 1e3 * rtol * ysc:
             raise StructureError("the known block of Y is not symmetric (G(0) - D is not)")
         S11 = 0.5 * (S11 + S11.T)
@@ -157,7 +157,7 @@ def reduce_problem(A: Array, C: Array, b: Array, *, rtol: float = 1e-9) -> Reduc
         inside = V.T @ Dn
         rhs = rhs - Phi @ inside  # Y Dperp = rhs
         Dperp = Dn - V @ inside
-        Qn, sn, Rn2 = _orth(Dperp, 1e-6 * max(float(np.linalg.norm(Dn, 2)), 1e-300))
+        Qn, sn, Rn2 = _orth(Dperp, 1e-6 * max(float(np.linalg.norm(Dn)), 1e-300))
         r = Qn.shape[1]
         # columns of Dperp combinations that vanish: rhs must vanish there too
         Rz = Rn2[:, r:]
