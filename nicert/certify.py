@@ -244,8 +244,9 @@ def certify_many(
 ) -> list[NICertificate]:
     """Certify many plants; same-size plants share stacked linear algebra.
 
-    Plants of equal size go through the *modal* route and the independent check together, on
-    ``(N, n, n)`` arrays (:mod:`nicert.lemma.stacked`); every plant the stacked path does not
+    Plants of equal size go through the *modal* and *modal-riccati* routes and the
+    independent check together, on ``(N, n, n)`` arrays (:mod:`nicert.lemma.stacked`); every
+    plant the stacked path does not
     settle — lossless or repeated poles, coupled modes, a failed check — is certified on its
     own by :func:`certify`. The verdicts are those of :func:`certify`: a stacked ``ni``
     certificate passed the same checks (with a safety factor of two on every tolerance), and
@@ -279,15 +280,16 @@ def certify_many(
         C = np.stack([plants[i].C for i in idx])
         D = np.stack([plants[i].D for i in idx])
         with np.errstate(all="ignore"):
-            Y, ok, _poles = modal_candidates(A, B, C)
+            Y, ok, _poles, riccati = modal_candidates(A, B, C)
             passed, margins, residuals = check_lemma_stack(A, B, C, D, Y, tol)
         for j in np.nonzero(ok & passed)[0]:
             i = idx[j]
+            route = "modal-riccati" if riccati[j] else "modal"
             out[i] = NICertificate(
                 status=Status.NI, plant=plants[i], Y=Y[j],
                 margins={k: float(v[j]) for k, v in margins.items()},
                 residuals={k: float(v[j]) for k, v in residuals.items()},
-                route="modal", message="NI-lemma matrix Y found and verified",
-                tolerances=tol, attempts=("modal (stacked): verified",))
+                route=route, message="NI-lemma matrix Y found and verified",
+                tolerances=tol, attempts=(f"{route} (stacked): verified",))
     return [c if c is not None else certify(plants[i], tolerances=tol, definition=definition)
             for i, c in enumerate(out)]

@@ -22,7 +22,7 @@ def _stack(plants: list[nicert.Plant]) -> tuple[np.ndarray, ...]:
 def test_stacked_candidates_pass_the_scalar_check(n: int, m: int) -> None:
     plants = [random_ni_plant(n, m, rng=100 * n + i, decades=1.0 + i % 3) for i in range(40)]
     A, B, C, D = _stack(plants)
-    Y, ok, poles = modal_candidates(A, B, C)
+    Y, ok, poles, _ric = modal_candidates(A, B, C)
     passed, margins, residuals = check_lemma_stack(A, B, C, D, Y)
     good = ok & passed
     assert good.sum() >= 38  # sums of modes in random coordinates: the closed form applies
@@ -38,7 +38,7 @@ def test_stacked_candidates_pass_the_scalar_check(n: int, m: int) -> None:
 def test_stacked_check_rejects_tampered_Y() -> None:
     plants = [random_ni_plant(6, 1, rng=i) for i in range(10)]
     A, B, C, D = _stack(plants)
-    Y, ok, _ = modal_candidates(A, B, C)
+    Y, ok, _, _ric = modal_candidates(A, B, C)
     assert ok.all()
     bad = Y.copy()
     bad[0] = -bad[0]
@@ -80,3 +80,27 @@ def test_certify_many_matches_certify_on_a_mixed_family() -> None:
 def test_certify_many_rejects_non_plants() -> None:
     with pytest.raises(TypeError, match="item 1"):
         nicert.certify_many([nicert.examples.mems_nanopositioner(), "plant"])  # type: ignore[list-item]
+
+
+@pytest.mark.parametrize(("n", "m"), [(4, 1), (8, 2), (12, 2)], ids=lambda v: str(v))
+def test_stacked_coupled_route_on_non_proportional_damping(n: int, m: int) -> None:
+    plants = [random_ni_plant(n, m, rng=300 + i, structure="mechanical") for i in range(20)]
+    A, B, C, D = _stack(plants)
+    Y, ok, _poles, riccati = modal_candidates(A, B, C)
+    passed, _, _ = check_lemma_stack(A, B, C, D, Y)
+    good = ok & passed
+    assert good.sum() >= 19
+    assert riccati[good].all()  # coupled modes: no block-diagonal Y, the Riccati route
+    for i in np.nonzero(good)[0]:
+        assert check_lemma(plants[i], Y[i]).report.passed
+    certs = nicert.certify_many(plants)
+    assert all(c.status is nicert.Status.NI and c.verify().passed for c in certs)
+    assert {c.route for c in certs} == {"modal-riccati"}
+
+
+def test_coupled_route_refuses_a_non_ni_stack() -> None:
+    plants = [random_non_ni_plant(8, 1, rng=i, reason="phase")[0] for i in range(6)]
+    A, B, C, D = _stack(plants)
+    Y, ok, _poles, _ric = modal_candidates(A, B, C)
+    passed, _, _ = check_lemma_stack(A, B, C, D, Y)
+    assert not (ok & passed).any()

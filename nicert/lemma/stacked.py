@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from nicert.certificate import Tolerances
 from nicert.lemma.blocks import first_order_blocks, mode_blocks
 
-__all__ = ["check_lemma_stack", "modal_candidates"]
+__all__ = ["check_lemma_stack", "coupled_candidates", "modal_candidates"]
 
 Array = NDArray[Any]
 _BLOCK_RTOL = 1e-6
@@ -49,9 +49,13 @@ def _balance(A: Array, B: Array, C: Array, iters: int = 6) -> Array:
     return t
 
 
-def modal_candidates(A: Array, B: Array, C: Array) -> tuple[Array, NDArray[np.bool_],
-                                                            NDArray[np.complex128]]:
-    """Block-diagonal-in-modal-coordinates candidates ``Y`` for a stack of plants.
+def modal_candidates(A: Array, B: Array, C: Array, *, coupled: bool = True
+                     ) -> tuple[Array, NDArray[np.bool_], NDArray[np.complex128],
+                                NDArray[np.bool_]]:
+    """Modal-coordinate candidates ``Y`` for a stack of plants.
+
+    Block-diagonal ``Y`` (closed form per mode) where every mode is NI on its own; with
+    ``coupled``, the coupled Riccati candidate (:func:`coupled_candidates`) for the others.
 
     Parameters
     ----------
@@ -67,6 +71,10 @@ def modal_candidates(A: Array, B: Array, C: Array) -> tuple[Array, NDArray[np.bo
         Whether the stacked route produced a candidate (still to be checked).
     poles : ndarray of complex, shape (N, n)
         Eigenvalues of each ``A``.
+    riccati : ndarray of bool, shape (N,)
+        Whether the candidate is the coupled (Riccati) one.
+    coupled : bool
+        Also try the coupled route on plants whose modes are not NI one by one.
     """
     N, n, _ = A.shape
     t = _balance(A, B, C)
@@ -135,6 +143,7 @@ def modal_candidates(A: Array, B: Array, C: Array) -> tuple[Array, NDArray[np.bo
     Bm = Ti @ Bs
     Cm = Cs @ T
     bz = -np.linalg.solve(np.where(ok[:, None, None], Am, np.eye(n)), Bm)
+    modal_ok = ok.copy()
     Yz = np.zeros((N, n, n))
     # first-order blocks
     pr, pc = np.nonzero(real & ok[:, None])
@@ -160,12 +169,161 @@ def modal_candidates(A: Array, B: Array, C: Array) -> tuple[Array, NDArray[np.bo
         bad = np.zeros(N, dtype=bool)
         np.logical_or.at(bad, qr_[~good], True)
         ok &= ~bad
+    riccati = np.zeros(N, dtype=bool)
+    todo = np.nonzero(modal_ok & ~ok)[0] if coupled else np.zeros(0, dtype=int)
+    if todo.size:
+        Yc, okc = coupled_candidates(Am[todo], Cm[todo], bz[todo])
+        Yz[todo] = Yc
+        ok[todo] = okc
+        riccati[todo] = okc
     Ys = T @ Yz @ np.swapaxes(T, 1, 2)
     # unscale: Y = (beta / gamma) T_bal Ys T_bal^T
     Y = (beta / gamma)[:, None, None] * (t[:, :, None] * Ys * t[:, None, :])
     Y = 0.5 * (Y + np.swapaxes(Y, 1, 2))
     ok &= np.all(np.isfinite(Y.reshape(N, -1)), axis=1)
-    return Y, ok, poles
+    return Y, ok, poles, riccati & ok
+
+
+def _T(X: Array) -> Array:
+    return np.swapaxes(X, 1, 2)
+
+
+def _sym(X: Array) -> Array:
+    return 0.5 * (X + _T(X))
+
+
+def _fro(X: Array) -> Array:
+    return np.sqrt(np.sum(X * X, axis=(1, 2)))
+
+
+def coupled_candidates(A: Array, C: Array, b: Array, *, rtol: float = _BLOCK_RTOL
+                       ) -> tuple[Array, NDArray[np.bool_]]:
+    """The *modal-riccati* route of :mod:`nicert.lemma.routes`, vectorised over plants.
+
+    The structure algorithm of :func:`nicert.lemma.structure.reduce_problem` is run for the
+    two patterns that cover almost all plants: the known block ``M`` of ``A Y + Y A^T`` on
+    ``range C^T`` is negative definite (stop at once), or it vanishes (relative degree two:
+    add ``A^T C^T`` with ``Y A^T C^T = B``, after which the new block must be negative
+    definite). The remaining Riccati inequality is solved by the midpoint of its extremal
+    solutions, from one batched eigen-decomposition of the Hamiltonians. Plants that fit
+    neither pattern, or whose Hamiltonian has eigenvalues on the axis, are reported not ok.
+
+    Parameters
+    ----------
+    A : ndarray, shape (N, n, n)
+        Modal-coordinate state matrices (stable).
+    C : ndarray, shape (N, m, n)
+    b : ndarray, shape (N, n, m)
+        ``-A^{-1} B``.
+    rtol : float
+        Relative tolerance for the face test.
+
+    Returns
+    -------
+    Y : ndarray, shape (N, n, n)
+    ok : ndarray of bool, shape (N,)
+    """
+    N, n, _ = A.shape
+    m = C.shape[1]
+    Y = np.zeros((N, n, n))
+    ok = np.zeros(N, dtype=bool)
+    if 2 * m > n:
+        return Y, ok
+    Q, R = np.linalg.qr(_T(C))  # C^T = Q R
+    rd = np.abs(np.diagonal(R, axis1=1, axis2=2))
+    full = np.all(rd > 1e-10 * rd.max(axis=1, keepdims=True), axis=1)
+    Rs = np.where(full[:, None, None], R, np.eye(m))
+    Phi0 = _T(np.linalg.solve(_T(Rs), _T(b)))  # Y Q = b R^-1
+    scale = np.sqrt(np.sum(A * A, axis=(1, 2))) * np.maximum(_fro(Phi0), 1e-300)
+    M0 = _sym(2.0 * (_T(Q) @ A @ Phi0))
+    ev0 = np.linalg.eigvalsh(M0)
+    regular = full & (ev0[:, -1] < -rtol * scale)
+    face = full & (np.max(np.abs(ev0), axis=1) <= rtol * scale)
+    for mask, two in ((regular, False), (face, True)):
+        idx = np.nonzero(mask)[0]
+        if idx.size == 0:
+            continue
+        Ai, Qi, Pi = A[idx], Q[idx], Phi0[idx]
+        if two:
+            D = _T(Ai) @ Qi
+            rhs = -(Ai @ Pi)
+            inside = _T(Qi) @ D
+            rhs = rhs - Pi @ inside
+            Dp = D - Qi @ inside
+            Q1, R1 = np.linalg.qr(Dp)
+            r1 = np.abs(np.diagonal(R1, axis1=1, axis2=2))
+            good = np.all(r1 > 1e-6 * _fro(D)[:, None], axis=1)
+            R1 = np.where(good[:, None, None], R1, np.eye(m))
+            P1 = _T(np.linalg.solve(_T(R1), _T(rhs)))
+            V = np.concatenate([Qi, Q1], axis=2)
+            Ph = np.concatenate([Pi, P1], axis=2)
+        else:
+            good = np.ones(idx.size, dtype=bool)
+            V, Ph = Qi, Pi
+        Yi, oki = _riccati_stack(Ai, V, Ph, m, rtol)
+        Y[idx] = Yi
+        ok[idx] = oki & good
+    return Y, ok
+
+
+def _riccati_stack(A: Array, V: Array, Phi: Array, r: int, rtol: float
+                   ) -> tuple[Array, NDArray[np.bool_]]:
+    """Central Riccati solution for stacked reductions ``Y V = Phi`` (see riccati.py)."""
+    N, n, k = V.shape
+    p = n - k
+    S11 = _sym(_T(V) @ Phi)
+    M = _sym(2.0 * (_T(V) @ A @ Phi))
+    lam, Ev = np.linalg.eigh(M)
+    mscale = np.maximum(np.max(np.abs(lam), axis=1), 1e-300)
+    # exactly r negative eigenvalues, the rest a forced face
+    ok = (lam[:, r - 1] < -rtol * mscale) if r <= k else np.zeros(N, dtype=bool)
+    if k > r:
+        ok &= np.max(np.abs(lam[:, r:]), axis=1) <= 1e-3 * mscale
+    Qf, _ = np.linalg.qr(V, mode="complete")
+    U = Qf[:, :, k:]
+    Y21 = _T(U) @ Phi
+    Y0 = V @ S11 @ _T(V) + U @ Y21 @ _T(V) + V @ _T(Y21) @ _T(U)
+    Y0 = _sym(Y0)
+    if p == 0:
+        return Y0, ok
+    Y12 = _T(Y21)
+    AV, AU = A @ V, A @ U
+    A11, A12 = _T(V) @ AV, _T(V) @ AU
+    A21, A22 = _T(U) @ AV, _T(U) @ AU
+    E = A11 @ Y12 + S11 @ _T(A21) + Y12 @ _T(A22)
+    F = _sym(2.0 * (A21 @ Y12))
+    neg = np.where(ok[:, None], lam[:, :r], -1.0)
+    Rs = Ev[:, :, :r] / np.sqrt(-neg)[:, None, :]
+    RE = _T(Rs) @ E
+    RA = _T(Rs) @ A12
+    Abar = A22 + _T(RE) @ RA
+    Qm = _sym(F + _T(RE) @ RE)
+    G = _sym(_T(RA) @ RA)
+    c = 1.0 / np.maximum(np.linalg.norm(G, ord=2, axis=(1, 2)), 1e-300)
+    H = np.concatenate([np.concatenate([_T(Abar), c[:, None, None] * G], axis=2),
+                        np.concatenate([-Qm / c[:, None, None], -Abar], axis=2)], axis=1)
+    H = np.where(ok[:, None, None], H, np.diag(np.r_[-np.ones(p), np.ones(p)]))
+    hl, hv = np.linalg.eig(H)
+    order = np.argsort(hl.real, axis=1)
+    hl = np.take_along_axis(hl, order, axis=1)
+    hv = np.take_along_axis(hv, order[:, None, :], axis=2)
+    hs = np.maximum(np.max(np.abs(hl), axis=1), 1e-300)
+    ok &= (hl[:, p - 1].real < -1e-10 * hs) & (hl[:, p].real > 1e-10 * hs)
+    Zs = []
+    for cols in (slice(0, p), slice(p, 2 * p)):
+        U1, U2 = hv[:, :p, cols], hv[:, p:, cols]
+        det_ok = np.abs(np.linalg.det(U1)) > 0
+        ok &= det_ok
+        U1 = np.where(det_ok[:, None, None], U1, np.eye(p))
+        Zc = _T(np.linalg.solve(_T(U1), _T(U2)))
+        zr = np.sqrt(np.sum(np.abs(Zc.real) ** 2, axis=(1, 2)))
+        zi = np.sqrt(np.sum(np.abs(Zc.imag) ** 2, axis=(1, 2)))
+        ok &= zi <= 1e-6 * np.maximum(zr, 1e-300)
+        Zs.append(Zc.real)
+    Z = _sym(0.5 * (Zs[0] + Zs[1])) * c[:, None, None]
+    Yz = _sym(Y0 + U @ Z @ _T(U))
+    ok &= np.all(np.isfinite(Yz.reshape(N, -1)), axis=1)
+    return Yz, ok
 
 
 def check_lemma_stack(A: Array, B: Array, C: Array, D: Array, Y: Array,
