@@ -16,7 +16,7 @@ from nicert.certificate import (
     check_lemma,
     check_witness,
 )
-from nicert.certify import certify, certify_many
+from nicert.certify import certify, certify_many, verify_many
 from nicert.closedloop import StorageMatrix, admissible_kh, storage_matrix
 from nicert.errors import (
     CertificateFormatError,
@@ -101,6 +101,7 @@ __all__ = [
     "step_metrics",
     "step_responses",
     "storage_matrix",
+    "verify_many",
 ]
 
 __version__ = "0.1.0"

@@ -792,17 +792,30 @@ def _stacked_results(members: Sequence[Member], opts: _Opts) -> Results | None:
     if len(certs) != len(valid):
         return None
     share = (time.perf_counter() - t0) / len(valid)
+    reports: list[Any] | None = None
+    if opts.verify:
+        try:
+            with _alarm(opts.stacked_budget):
+                from nicert.certify import verify_many
+
+                reports = list(verify_many(certs))
+        except (_MemberTimeout, Exception):
+            reports = None  # fall back to one verification per member below
     ni = [getattr(c, "status", None) is not None and str(c.status) == "ni" for c in certs]
     gains = _dc_gains([m.plant for m, ok in zip(valid, ni, strict=True) if ok])
     by_id: dict[str, tuple[ResultRow, str | None]] = {}
     g_iter = iter(gains)
-    for m, cert, ok in zip(valid, certs, ni, strict=True):
+    for j, (m, cert, ok) in enumerate(zip(valid, certs, ni, strict=True)):
         G0 = next(g_iter) if ok else None
         t1 = time.perf_counter()
         try:
             with _alarm(opts.time_limit):
-                report = (cert.verify() if opts.verify and str(cert.status) in ("ni", "not_ni")
-                          else None)
+                if not (opts.verify and str(cert.status) in ("ni", "not_ni")):
+                    report = None
+                elif reports is not None:
+                    report = reports[j]
+                else:
+                    report = cert.verify()
         except _MemberTimeout:
             by_id[m.id] = (_error_row(m, "timeout", "verification exceeded the time limit of "
                                                     f"{opts.time_limit:g} s", share), None)

@@ -24,6 +24,7 @@ from nicert.certificate import (
     NICertificate,
     Status,
     Tolerances,
+    VerificationReport,
     Witness,
     axis_pole_is_multiple,
     check_lemma,
@@ -34,7 +35,7 @@ from nicert.lemma.routes import ROUTES, candidates, prepare
 from nicert.plant import Plant
 from nicert.realization import minimal_part
 
-__all__ = ["NotMinimalWarning", "certify", "certify_many", "pole_witness"]
+__all__ = ["NotMinimalWarning", "certify", "certify_many", "pole_witness", "verify_many"]
 
 
 class NotMinimalWarning(UserWarning):
@@ -293,3 +294,52 @@ def certify_many(
                 tolerances=tol, attempts=(f"{route} (stacked): verified",))
     return [c if c is not None else certify(plants[i], tolerances=tol, definition=definition)
             for i, c in enumerate(out)]
+
+
+def verify_many(certs: Sequence[NICertificate]) -> list[VerificationReport]:
+    """:meth:`NICertificate.verify` for many certificates, ``ni`` ones checked in stacks.
+
+    ``ni`` certificates of equal size are re-checked together by
+    :func:`nicert.lemma.stacked.check_lemma_stack` — the conditions of
+    :func:`nicert.check_lemma`, recomputed from each plant and ``Y`` with plain numpy, with
+    every tolerance halved; any certificate that does not pass there, and every other
+    certificate, is re-checked one at a time by its own :meth:`~NICertificate.verify`.
+
+    Parameters
+    ----------
+    certs : sequence of NICertificate
+
+    Returns
+    -------
+    list of VerificationReport
+        In the order of ``certs``.
+    """
+    from nicert.certificate import Check, strictest
+    from nicert.lemma.stacked import check_lemma_stack
+
+    out: list[VerificationReport | None] = [None] * len(certs)
+    groups: dict[tuple[int, int, Tolerances], list[int]] = {}
+    for i, c in enumerate(certs):
+        if c.status is Status.NI and c.Y is not None and c.Y.shape == (c.plant.n_states,) * 2:
+            tol = strictest(c.tolerances, Tolerances())
+            groups.setdefault((c.plant.n_states, c.plant.n_io, tol), []).append(i)
+    for (_n, _m, tol), idx in groups.items():
+        A, B, C, D = (np.stack([getattr(certs[i].plant, k) for i in idx]) for k in "ABCD")
+        Y = np.stack([np.asarray(certs[i].Y, dtype=float) for i in idx])
+        with np.errstate(all="ignore"):
+            passed, margins, residuals = check_lemma_stack(A, B, C, D, Y, tol)
+        for j in np.nonzero(passed)[0]:
+            checks = (
+                Check("Y > 0", float(margins["y_min_eig"][j]), tol.pd, True,
+                      "lambda_min(Yn) / ||Yn|| (stacked re-check)"),
+                Check("AY + YA^T <= 0", float(margins["lyapunov_max_eig"][j]), tol.psd, True,
+                      "lambda_max(Ln) / (||An|| ||Yn||) (stacked re-check)"),
+                Check("B + AYC^T = 0", float(residuals["equality"][j]), tol.equality, True,
+                      "relative residual (stacked re-check)"),
+                Check("det A != 0", float(margins["a_rcond"][j]), 0.0, True,
+                      "1 / cond_1(An) (stacked re-check)"),
+                Check("D = D^T", float(residuals["symmetry_D"][j]), tol.symmetry, True,
+                      "||D - D^T|| relative (stacked re-check)"),
+            )
+            out[idx[j]] = VerificationReport(True, checks)
+    return [r if r is not None else certs[i].verify() for i, r in enumerate(out)]

@@ -104,3 +104,19 @@ def test_coupled_route_refuses_a_non_ni_stack() -> None:
     Y, ok, _poles, _ric = modal_candidates(A, B, C)
     passed, _, _ = check_lemma_stack(A, B, C, D, Y)
     assert not (ok & passed).any()
+
+
+def test_verify_many_agrees_with_verify_and_rejects_tampering() -> None:
+    plants = [random_ni_plant(6, 1, rng=900 + i) for i in range(8)]
+    plants.append(random_non_ni_plant(6, 1, rng=1, reason="rhp_pole")[0])
+    certs = nicert.certify_many(plants)
+    reports = nicert.verify_many(certs)
+    assert [r.passed for r in reports] == [c.verify().passed for c in certs]
+    assert all(r.passed for r in reports)
+    bad = nicert.NICertificate(status=nicert.Status.NI, plant=certs[0].plant,
+                               Y=-np.asarray(certs[0].Y))
+    loose = nicert.NICertificate(status=nicert.Status.NI, plant=certs[1].plant,
+                                 Y=1.001 * np.asarray(certs[1].Y),
+                                 tolerances=nicert.Tolerances(equality=10.0, psd=10.0))
+    out = nicert.verify_many([bad, loose, certs[2]])
+    assert [r.passed for r in out] == [False, False, True]
