@@ -55,8 +55,9 @@ class Tolerances:
     Attributes
     ----------
     equality : float
-        Largest accepted ``||S(B + A Y C^T)|| / (||S B|| + ||S A S^-1|| ||S Y S|| ||C S^-1||)``
-        in the coordinates ``S = diag(Y)^{-1/2}`` that give ``Y`` a unit diagonal.
+        ``||S(B + A Y C^T)||`` may be at most ``equality * ||S B||`` plus the rounding bound
+        ``8 (n + m) eps || |An| |Yn| |Cn|^T ||`` of the product, in the coordinates
+        ``S = diag(Y)^{-1/2}`` that give ``Y`` a unit diagonal (``An = S A S^-1`` etc.).
     psd : float
         ``A Y + Y A^T`` may have eigenvalues up to ``psd * ||An|| ||Yn||`` above zero (forced
         faces make some exactly zero), in the same coordinates; ``||An||`` here is the bound
@@ -74,7 +75,7 @@ class Tolerances:
     """
 
     equality: float = 1e-9
-    psd: float = 1e-9
+    psd: float = 1e-12
     pd: float = 1e-13
     symmetry: float = 1e-12
     witness: float = 1e-9
@@ -238,10 +239,14 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
                         "lambda_max(Ln) / (||An|| ||Yn||)"))
     # B + A Y C^T = 0
     R = Bn + An @ Yn @ Cn.T
-    denom = float(np.linalg.norm(Bn) + nA * nY * np.linalg.norm(Cn)) or 1e-300
+    # relative to ||SB||, plus what rounding of the product A Y C^T explains
+    m = B.shape[1]
+    rounding = 8 * (n + m) * float(np.finfo(float).eps) * float(
+        np.linalg.norm(np.abs(An) @ np.abs(Yn) @ np.abs(Cn).T))
+    denom = float(np.linalg.norm(Bn)) + rounding / tol.equality or 1e-300
     eq = float(np.linalg.norm(R)) / denom
     checks.append(Check("B + AYC^T = 0", eq, tol.equality, eq <= tol.equality,
-                        "||S(B + AYC^T)|| / (||SB|| + ||An|| ||Yn|| ||C S^-1||)"))
+                        "||S(B + AYC^T)|| / (||SB|| + 8 (n+m) eps || |An| |Yn| |Cn|^T || / tol)"))
     # det A != 0 (follows from Y > 0 and the equality only if G has no pole at 0)
     amin = _rcond(An)
     rc_tol = 10 * n * float(np.finfo(float).eps)

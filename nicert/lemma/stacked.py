@@ -371,8 +371,10 @@ def check_lemma_stack(A: Array, B: Array, C: Array, D: Array, Y: Array,
     Ln = Ln + np.swapaxes(Ln, 1, 2)
     lmax = np.linalg.eigvalsh(Ln)[:, -1] / np.maximum(nA * nY, 1e-300)
     R = Bn + An @ Yn @ np.swapaxes(Cn, 1, 2)
-    denom = np.sqrt(np.sum(Bn * Bn, axis=(1, 2))) + nA * nY * np.sqrt(
-        np.sum(Cn * Cn, axis=(1, 2)))
+    m = B.shape[2]
+    prod = np.abs(An) @ np.abs(Yn) @ np.swapaxes(np.abs(Cn), 1, 2)
+    rounding = 8 * (n + m) * eps * np.sqrt(np.sum(prod * prod, axis=(1, 2)))
+    denom = np.sqrt(np.sum(Bn * Bn, axis=(1, 2))) + rounding / tol.equality
     eq = np.sqrt(np.sum(R * R, axis=(1, 2))) / np.maximum(denom, 1e-300)
     # exact reciprocal 1-norm condition number (what LAPACK's gecon estimates)
     Ainv = np.linalg.inv(np.where(np.isfinite(An), An, 0.0))
