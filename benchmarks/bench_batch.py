@@ -57,10 +57,8 @@ warnings.simplefilter("ignore")
 
 
 def _naive():
-    try:
-        from nicert.lemma.naive import naive_certify
-    except ImportError:  # pragma: no cover - the private copy
-        from _naive import naive_certify  # type: ignore[no-redef]
+    from nicert.lemma.naive import naive_certify
+
     return naive_certify
 
 
