@@ -118,6 +118,7 @@ def certify(
     routes: tuple[str, ...] = ROUTES,
     reduce: bool = True,
     definition: Literal["on_failure", "always", "never"] = "on_failure",
+    stacked: bool = True,
 ) -> NICertificate:
     """Certify that ``plant`` is negative imaginary, or show that it is not.
 
@@ -136,6 +137,9 @@ def certify(
         When to run the frequency-domain test of Definition 1: only to look for a witness
         when no lemma candidate verifies (default), also as a cross-check of a verified
         ``Y`` (a disagreement makes the result ``inconclusive``), or never.
+    stacked : bool
+        Try the stacked implementation of the modal routes first (see
+        :func:`nicert.lemma.routes.candidates`).
 
     Returns
     -------
@@ -202,17 +206,18 @@ def certify(
         return result(Status.NOT_NI, work, witness=pw, route="poles", message=pw.detail,
                       reduced_from=reduced_from)
 
-    for cand in candidates(prep, routes=routes):
+    for cand in candidates(prep, routes=routes, stacked=stacked):
+        label = f"{cand.route} ({cand.variant})" if cand.variant else cand.route
         if cand.Y is None:
-            attempts.append(f"{cand.route}: {cand.reason}")
+            attempts.append(f"{label}: {cand.reason}")
             continue
         chk = check_lemma(work, cand.Y, tol)
         if not chk.report.passed:
             failed = "; ".join(f"{c.name} ({c.value:.2e} vs {c.limit:.0e})"
                                for c in chk.report.failures())
-            attempts.append(f"{cand.route}: candidate failed the check: {failed}")
+            attempts.append(f"{label}: candidate failed the check: {failed}")
             continue
-        attempts.append(f"{cand.route}: verified")
+        attempts.append(f"{label}: verified")
         if definition == "always":
             wit, note = _definition_witness(work, tol)
             if wit is not None:
@@ -292,7 +297,9 @@ def certify_many(
                 residuals={k: float(v[j]) for k, v in residuals.items()},
                 route=route, message="NI-lemma matrix Y found and verified",
                 tolerances=tol, attempts=(f"{route} (stacked): verified",))
-    return [c if c is not None else certify(plants[i], tolerances=tol, definition=definition)
+    # plants the stacked pass left over already failed it: go straight to the other routes
+    return [c if c is not None else certify(plants[i], tolerances=tol, definition=definition,
+                                            stacked=definition == "always")
             for i, c in enumerate(out)]
 
 

@@ -48,6 +48,7 @@ class Candidate:
     route: str
     Y: Array | None
     reason: str = ""
+    variant: str = ""
 
 
 @dataclass(frozen=True)
@@ -171,7 +172,8 @@ def _modal(w: _Work, mf: ModalForm) -> Array:
 
 
 def _split_solve(w: _Work, T: Array, Az: Array, Cz: Array, bz: Array, k: int,
-                 lossless_blocks: tuple[tuple[int, int], ...] | None) -> Array:
+                 lossless_blocks: tuple[tuple[int, int], ...] | None,
+                 rtol: float = 1e-9) -> Array:
     n = Az.shape[0]
     Yz = np.zeros((n, n))
     if k:
@@ -182,13 +184,14 @@ def _split_solve(w: _Work, T: Array, Az: Array, Cz: Array, bz: Array, k: int,
         else:
             Yz[:k, :k] = lossless_Y(Az[:k, :k], Cz[:, :k], bz[:k])
     if k < n:
-        Yz[k:, k:] = _stable_Y(Az[k:, k:], Cz[:, k:], bz[k:])[0]
+        Yz[k:, k:] = _stable_Y(Az[k:, k:], Cz[:, k:], bz[k:], rtol)[0]
     return _assemble(T, Yz, w)
 
 
 def _modal_riccati(w: _Work, mf: ModalForm) -> Array:
     bz = np.linalg.solve(mf.T, _b(w))
-    return _split_solve(w, mf.T, mf.Am, mf.Cm, bz, mf.n_lossless, None)
+    # modal data carry the rounding of the eigendecomposition: faces at the modal tolerance
+    return _split_solve(w, mf.T, mf.Am, mf.Cm, bz, mf.n_lossless, None, _BLOCK_RTOL)
 
 
 def _schur_riccati(w: _Work) -> Array:
@@ -233,7 +236,8 @@ SDP_MAX_STATES = 30
 ROUTES: tuple[str, ...] = ("modal", "modal-riccati", "schur-riccati", "sdp")
 
 
-def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES) -> Iterator[Candidate]:
+def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES,
+               stacked: bool = True) -> Iterator[Candidate]:
     """Yield NI-lemma candidates for a prepared plant, cheapest route first.
 
     Parameters
@@ -242,6 +246,11 @@ def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES) -> Iterator[
         From :func:`prepare` of a minimal realization with ``det A != 0``.
     routes : tuple of str
         Subset and order of :data:`ROUTES` to try.
+    stacked : bool
+        When ``"modal"`` is among the routes, first try the stacked implementation of the
+        modal and modal-riccati routes (:mod:`nicert.lemma.stacked`) on this one plant: a
+        second, independently written implementation with its own balancing, which settles
+        some ill-conditioned plants the other does not.
 
     Yields
     ------
@@ -258,6 +267,18 @@ def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES) -> Iterator[
         for route in routes:
             yield Candidate(route, None, "A is singular")
         return
+    if stacked and "modal" in routes:
+        from nicert.lemma.stacked import modal_candidates
+
+        p = prep.plant
+        with np.errstate(all="ignore"):
+            Ys, ok, _poles, ric = modal_candidates(p.A[None], p.B[None], p.C[None])
+        name = "modal-riccati" if ric[0] else "modal"
+        if ok[0]:
+            yield Candidate(name, Ys[0], variant="stacked")
+        else:
+            yield Candidate(name, None, "stacked implementation: no candidate",
+                            variant="stacked")
     for route in routes:
         if route in ("modal", "modal-riccati") and mf is None:
             yield Candidate(route, None, mf_reason)
