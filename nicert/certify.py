@@ -31,7 +31,7 @@ from nicert.certificate import (
     check_witness,
 )
 from nicert.errors import NotMinimalError
-from nicert.lemma.routes import ROUTES, candidates, prepare
+from nicert.lemma.routes import ROUTES, Candidate, candidates, prepare, stacked_candidate
 from nicert.plant import Plant
 from nicert.realization import minimal_part
 
@@ -184,6 +184,40 @@ def certify(
         return result(Status.NOT_NI, plant, witness=w, route="validation",
                       message="D != D^T (NI lemma condition 1)")
 
+    def accept(work: Plant, cand: Candidate, reduced_from: int | None
+               ) -> NICertificate | None:
+        """Verify a candidate; the certificate if it passes, else record why not."""
+        label = f"{cand.route} ({cand.variant})" if cand.variant else cand.route
+        if cand.Y is None:
+            attempts.append(f"{label}: {cand.reason}")
+            return None
+        chk = check_lemma(work, cand.Y, tol)
+        if not chk.report.passed:
+            failed = "; ".join(f"{c.name} ({c.value:.2e} vs {c.limit:.0e})"
+                               for c in chk.report.failures())
+            attempts.append(f"{label}: candidate failed the check: {failed}")
+            return None
+        attempts.append(f"{label}: verified")
+        if definition == "always":
+            wit, note = _definition_witness(work, tol)
+            if wit is not None:
+                attempts.append(f"definition: witness {wit.detail}")
+                return result(Status.INCONCLUSIVE, work, route=cand.route,
+                              message="a verified Y and a verified frequency witness "
+                              "disagree: numerical trouble, no verdict",
+                              reduced_from=reduced_from)
+            attempts.append(f"definition: {note}")
+        return result(Status.NI, work, Y=cand.Y, margins=chk.margins, residuals=chk.residuals,
+                      route=cand.route, message="NI-lemma matrix Y found and verified",
+                      reduced_from=reduced_from)
+
+    if stacked and "modal" in routes:
+        # the stacked modal routes prove minimality (PBH with distinct poles) and stability
+        # themselves, so they can run before the one-plant preparation
+        cert = accept(plant, stacked_candidate(plant), None)
+        if cert is not None:
+            return cert
+
     prep = prepare(plant)
     work = plant
     reduced_from: int | None = None
@@ -206,30 +240,10 @@ def certify(
         return result(Status.NOT_NI, work, witness=pw, route="poles", message=pw.detail,
                       reduced_from=reduced_from)
 
-    for cand in candidates(prep, routes=routes, stacked=stacked):
-        label = f"{cand.route} ({cand.variant})" if cand.variant else cand.route
-        if cand.Y is None:
-            attempts.append(f"{label}: {cand.reason}")
-            continue
-        chk = check_lemma(work, cand.Y, tol)
-        if not chk.report.passed:
-            failed = "; ".join(f"{c.name} ({c.value:.2e} vs {c.limit:.0e})"
-                               for c in chk.report.failures())
-            attempts.append(f"{label}: candidate failed the check: {failed}")
-            continue
-        attempts.append(f"{label}: verified")
-        if definition == "always":
-            wit, note = _definition_witness(work, tol)
-            if wit is not None:
-                attempts.append(f"definition: witness {wit.detail}")
-                return result(Status.INCONCLUSIVE, work, route=cand.route,
-                              message="a verified Y and a verified frequency witness "
-                              "disagree: numerical trouble, no verdict",
-                              reduced_from=reduced_from)
-            attempts.append(f"definition: {note}")
-        return result(Status.NI, work, Y=cand.Y, margins=chk.margins, residuals=chk.residuals,
-                      route=cand.route, message="NI-lemma matrix Y found and verified",
-                      reduced_from=reduced_from)
+    for cand in candidates(prep, routes=routes):
+        cert = accept(work, cand, reduced_from)
+        if cert is not None:
+            return cert
 
     if definition != "never":
         wit, note = _definition_witness(work, tol)

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from nicert.lemma.structure import Reduction
 
-__all__ = ["RiccatiFailure", "riccati_Z"]
+__all__ = ["RiccatiFailure", "riccati_Z", "riccati_extremes"]
 
 Array = NDArray[Any]
 
@@ -69,7 +69,25 @@ def riccati_terms(red: Reduction) -> tuple[Array, Array, Array, Array]:
     return Abar, Gfac, Q, Rs
 
 
-def riccati_Z(red: Reduction) -> Array:
+def riccati_Z(red: Reduction, theta: float = 0.5) -> Array:
+    """``Z = Zmin + theta (Zmax - Zmin)`` between the extremal Riccati solutions.
+
+    Parameters
+    ----------
+    red : Reduction
+    theta : float
+        In ``(0, 1)``; ``0.5`` is the midpoint. Every such ``Z`` satisfies the inequality,
+        strictly where ``(Zmax - Zmin) G (Zmax - Zmin) > 0`` (``f`` is matrix-convex).
+
+    Returns
+    -------
+    ndarray, shape (p, p)
+    """
+    zmin, zmax = riccati_extremes(red)
+    return np.asarray(zmin + theta * (zmax - zmin))
+
+
+def riccati_extremes(red: Reduction) -> tuple[Array, Array]:
     """Central solution ``Zc`` of the Riccati inequality of a reduction.
 
     Parameters
@@ -79,8 +97,9 @@ def riccati_Z(red: Reduction) -> Array:
 
     Returns
     -------
-    ndarray, shape (p, p)
-        The free block; ``red.Y(Zc)`` is the candidate ``Y`` (to be verified).
+    (ndarray, ndarray), each of shape (p, p)
+        The minimal and maximal solutions of ``f(Z) = 0`` (for a pure Lyapunov inequality,
+        both are its central solution).
 
     Raises
     ------
@@ -90,7 +109,7 @@ def riccati_Z(red: Reduction) -> Array:
     """
     p = red.U.shape[1]
     if p == 0:
-        return np.zeros((0, 0))
+        return np.zeros((0, 0)), np.zeros((0, 0))
     Abar, Gfac, Q, _ = riccati_terms(red)
     gnorm = float(np.linalg.norm(Gfac)) if Gfac.size else 0.0
     anorm = max(float(np.linalg.norm(Abar)), 1e-300)
@@ -102,7 +121,8 @@ def riccati_Z(red: Reduction) -> Array:
             raise RiccatiFailure("the reduced Lyapunov inequality has a non-Hurwitz matrix")
         P = np.eye(p) * max(qnorm, anorm * 1e-6)
         Z = sla.solve_continuous_lyapunov(Abar, -(Q + P))
-        return np.asarray(0.5 * (Z + Z.T))
+        Z = np.asarray(0.5 * (Z + Z.T))
+        return Z, Z
     # scale the quadratic term to unit size: Z = c Zt
     c = 1.0 / gnorm**2
     # f(Z) = Abar Z + Z Abar^T + Z G Z + Q with Z = c Zt:
@@ -110,15 +130,15 @@ def riccati_Z(red: Reduction) -> Array:
     Gt = Gfac * np.sqrt(c)
     Qt = Q / c
     try:
-        Zt = _central_from_hamiltonian(Abar, Gt @ Gt.T, Qt)
+        z1, z2 = _extremes_from_hamiltonian(Abar, Gt @ Gt.T, Qt)
     except RiccatiFailure:
-        Zt = _central_from_care(Abar, Gt, Qt)
-    Z = c * 0.5 * (Zt + Zt.T)
-    return np.asarray(Z)
+        z1, z2 = _extremes_from_care(Abar, Gt, Qt)
+    z1, z2 = c * 0.5 * (z1 + z1.T), c * 0.5 * (z2 + z2.T)
+    return (z1, z2) if np.trace(z1) <= np.trace(z2) else (z2, z1)
 
 
-def _central_from_hamiltonian(Abar: Array, G: Array, Q: Array) -> Array:
-    """Midpoint of the extremal solutions of ``Abar Z + Z Abar^T + Z G Z + Q = 0``.
+def _extremes_from_hamiltonian(Abar: Array, G: Array, Q: Array) -> tuple[Array, Array]:
+    """The extremal solutions of ``Abar Z + Z Abar^T + Z G Z + Q = 0``.
 
     Both come from one eigen-decomposition of the Hamiltonian
     ``H = [[Abar^T, G], [-Q, -Abar]]``: the invariant subspace ``[U1; U2]`` of its ``p``
@@ -142,14 +162,13 @@ def _central_from_hamiltonian(Abar: Array, G: Array, Q: Array) -> Array:
         if np.linalg.norm(Zc.imag) > 1e-6 * max(float(np.linalg.norm(Zc.real)), 1e-300):
             raise RiccatiFailure("Riccati solution is not real")
         out.append(Zc.real)
-    Zc = 0.5 * (out[0] + out[1])
-    if not np.all(np.isfinite(Zc)):
+    if not (np.all(np.isfinite(out[0])) and np.all(np.isfinite(out[1]))):
         raise RiccatiFailure("Riccati solution is not finite")
-    return np.asarray(Zc)
+    return np.asarray(out[0]), np.asarray(out[1])
 
 
-def _central_from_care(Abar: Array, Gt: Array, Qt: Array) -> Array:
-    """The same midpoint from two calls of :func:`scipy.linalg.solve_continuous_are`."""
+def _extremes_from_care(Abar: Array, Gt: Array, Qt: Array) -> tuple[Array, Array]:
+    """The same solutions from two calls of :func:`scipy.linalg.solve_continuous_are`."""
     r = Gt.shape[1]
     eye = np.eye(r)
     try:
@@ -160,4 +179,4 @@ def _central_from_care(Abar: Array, Gt: Array, Qt: Array) -> Array:
         raise RiccatiFailure(f"no stabilising Riccati solution: {exc}") from None
     if not (np.all(np.isfinite(Xs)) and np.all(np.isfinite(Xp))):
         raise RiccatiFailure("Riccati solution is not finite")
-    return np.asarray(0.5 * (Xp - Xs))
+    return np.asarray(-Xs), np.asarray(Xp)

@@ -30,11 +30,11 @@ from numpy.typing import NDArray
 from nicert.lemma.blocks import first_order_blocks, mode_blocks
 from nicert.lemma.lossless import LosslessFailure, lossless_Y
 from nicert.lemma.modal import ModalFailure, ModalForm, modal_form
-from nicert.lemma.riccati import RiccatiFailure, riccati_Z
+from nicert.lemma.riccati import RiccatiFailure, riccati_extremes
 from nicert.lemma.structure import Reduction, StructureError, block_split, reduce_problem
 from nicert.plant import Plant, Scaling
 
-__all__ = ["ROUTES", "Candidate", "Prepared", "candidates", "prepare"]
+__all__ = ["ROUTES", "Candidate", "Prepared", "candidates", "prepare", "stacked_candidate"]
 
 Array = NDArray[Any]
 _EXPECTED = (StructureError, RiccatiFailure, LosslessFailure, ModalFailure,
@@ -115,9 +115,26 @@ def prepare(plant: Plant) -> Prepared:
 _Work = Prepared
 
 
+#: Points between the extremal Riccati solutions that are tried, as fractions of the way
+#: from the minimal to the maximal one; the best-conditioned ``Y`` is kept. The maximal
+#: solution of a lightly damped plant can be orders of magnitude larger than the minimal
+#: one, so the midpoint alone can leave ``Y`` too ill-conditioned to verify.
+THETAS = (0.5, 0.05, 0.005, 5e-4, 5e-5)
+
+
+def _conditioning(Y: Array) -> float:
+    d = np.sqrt(np.abs(np.diag(Y))) + 1e-300
+    ev = np.linalg.eigvalsh(Y / d[:, None] / d[None, :])
+    return float(ev[0] / max(ev[-1], 1e-300))
+
+
 def _stable_Y(A: Array, C: Array, b: Array, rtol: float = 1e-9) -> tuple[Array, Reduction]:
     red = reduce_problem(A, C, b, rtol=rtol)
-    return red.Y(riccati_Z(red)), red
+    if red.U.shape[1] == 0:
+        return red.Y(None), red
+    zmin, zmax = riccati_extremes(red)
+    best = max((red.Y(zmin + th * (zmax - zmin)) for th in THETAS), key=_conditioning)
+    return best, red
 
 
 def _b(w: Prepared) -> Array:
@@ -236,8 +253,24 @@ SDP_MAX_STATES = 30
 ROUTES: tuple[str, ...] = ("modal", "modal-riccati", "schur-riccati", "sdp")
 
 
-def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES,
-               stacked: bool = True) -> Iterator[Candidate]:
+def stacked_candidate(plant: Plant) -> Candidate:
+    """The stacked implementation of the modal routes (:mod:`nicert.lemma.stacked`) on one plant.
+
+    A second, independently written implementation with its own balancing, which settles
+    some ill-conditioned plants the one-plant routes do not. It yields a candidate only for
+    a stable plant with distinct poles that passes its PBH minimality test.
+    """
+    from nicert.lemma.stacked import modal_candidates
+
+    with np.errstate(all="ignore"):
+        Ys, ok, _poles, ric = modal_candidates(plant.A[None], plant.B[None], plant.C[None])
+    name = "modal-riccati" if ric[0] else "modal"
+    if ok[0]:
+        return Candidate(name, Ys[0], variant="stacked")
+    return Candidate(name, None, "stacked implementation: no candidate", variant="stacked")
+
+
+def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES) -> Iterator[Candidate]:
     """Yield NI-lemma candidates for a prepared plant, cheapest route first.
 
     Parameters
@@ -246,11 +279,6 @@ def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES,
         From :func:`prepare` of a minimal realization with ``det A != 0``.
     routes : tuple of str
         Subset and order of :data:`ROUTES` to try.
-    stacked : bool
-        When ``"modal"`` is among the routes, first try the stacked implementation of the
-        modal and modal-riccati routes (:mod:`nicert.lemma.stacked`) on this one plant: a
-        second, independently written implementation with its own balancing, which settles
-        some ill-conditioned plants the other does not.
 
     Yields
     ------
@@ -267,18 +295,6 @@ def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES,
         for route in routes:
             yield Candidate(route, None, "A is singular")
         return
-    if stacked and "modal" in routes:
-        from nicert.lemma.stacked import modal_candidates
-
-        p = prep.plant
-        with np.errstate(all="ignore"):
-            Ys, ok, _poles, ric = modal_candidates(p.A[None], p.B[None], p.C[None])
-        name = "modal-riccati" if ric[0] else "modal"
-        if ok[0]:
-            yield Candidate(name, Ys[0], variant="stacked")
-        else:
-            yield Candidate(name, None, "stacked implementation: no candidate",
-                            variant="stacked")
     for route in routes:
         if route in ("modal", "modal-riccati") and mf is None:
             yield Candidate(route, None, mf_reason)

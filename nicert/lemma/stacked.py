@@ -22,6 +22,7 @@ __all__ = ["check_lemma_stack", "coupled_candidates", "modal_candidates"]
 
 Array = NDArray[Any]
 _BLOCK_RTOL = 1e-6
+_THETAS = (0.5, 0.05, 0.005, 5e-4, 5e-5)  # as nicert.lemma.routes.THETAS
 
 
 def _balance(A: Array, B: Array, C: Array, iters: int = 6) -> Array:
@@ -320,8 +321,22 @@ def _riccati_stack(A: Array, V: Array, Phi: Array, r: int, rtol: float
         zi = np.sqrt(np.sum(np.abs(Zc.imag) ** 2, axis=(1, 2)))
         ok &= zi <= 1e-6 * np.maximum(zr, 1e-300)
         Zs.append(Zc.real)
-    Z = _sym(0.5 * (Zs[0] + Zs[1])) * c[:, None, None]
-    Yz = _sym(Y0 + U @ Z @ _T(U))
+    za, zb = _sym(Zs[0]) * c[:, None, None], _sym(Zs[1]) * c[:, None, None]
+    swap = np.trace(za, axis1=1, axis2=2) > np.trace(zb, axis1=1, axis2=2)
+    zmin = np.where(swap[:, None, None], zb, za)
+    zmax = np.where(swap[:, None, None], za, zb)
+    # the best-conditioned Y among the points THETAS between the extremal solutions
+    best = np.full(N, -np.inf)
+    Yz = Y0.copy()
+    for th in _THETAS:
+        Yt = _sym(Y0 + U @ (zmin + th * (zmax - zmin)) @ _T(U))
+        d = np.sqrt(np.abs(np.diagonal(Yt, axis1=1, axis2=2))) + 1e-300
+        ev = np.linalg.eigvalsh(np.where(ok[:, None, None], Yt / d[:, :, None] / d[:, None, :],
+                                         np.eye(n)))
+        score = ev[:, 0] / np.maximum(ev[:, -1], 1e-300)
+        take = score > best
+        Yz = np.where(take[:, None, None], Yt, Yz)
+        best = np.maximum(best, score)
     ok &= np.all(np.isfinite(Yz.reshape(N, -1)), axis=1)
     return Yz, ok
 
