@@ -417,8 +417,10 @@ def _row_from_certificate(member: Member, cert: Any, report: Any, elapsed: float
             with warnings.catch_warnings():  # a singular A gives g0 = None, not a warning
                 warnings.simplefilter("ignore")
                 G0 = plant.dc_gain()
-        g0 = np.asarray(G0, dtype=float).tolist()
-        g0_max = float(np.max(np.linalg.eigvalsh(0.5 * (G0 + G0.T))))
+        G0 = np.asarray(G0, dtype=float)
+        g0 = G0.tolist()
+        g0_max = (float(G0[0, 0]) if G0.shape == (1, 1)
+                  else float(np.max(np.linalg.eigvalsh(0.5 * (G0 + G0.T)))))
     except (ZeroDivisionError, np.linalg.LinAlgError):
         pass
     if status == "ni" and g0_max is not None:
@@ -809,12 +811,12 @@ def _stacked_results(members: Sequence[Member], opts: _Opts) -> Results | None:
         G0 = next(g_iter) if ok else None
         t1 = time.perf_counter()
         try:
-            with _alarm(opts.time_limit):
-                if not (opts.verify and str(cert.status) in ("ni", "not_ni")):
-                    report = None
-                elif reports is not None:
-                    report = reports[j]
-                else:
+            if not (opts.verify and str(cert.status) in ("ni", "not_ni")):
+                report = None
+            elif reports is not None:
+                report = reports[j]  # already re-checked, in a stack
+            else:
+                with _alarm(opts.time_limit):
                     report = cert.verify()
         except _MemberTimeout:
             by_id[m.id] = (_error_row(m, "timeout", "verification exceeded the time limit of "
