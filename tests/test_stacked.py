@@ -120,3 +120,18 @@ def test_verify_many_agrees_with_verify_and_rejects_tampering() -> None:
                                  tolerances=nicert.Tolerances(equality=10.0, psd=10.0))
     out = nicert.verify_many([bad, loose, certs[2]])
     assert [r.passed for r in out] == [False, False, True]
+
+
+@pytest.mark.parametrize("seed", [40055, 40090], ids=["bench-40-1-45", "bench-40-1-80"])
+def test_ill_conditioned_benchmark_plants_are_certified(seed: int) -> None:
+    # two members of the benchmark family (n = 40, 3 decades of modes in random coordinates)
+    # that an earlier version left inconclusive: the midpoint of the extremal Riccati
+    # solutions gave a Y too ill-conditioned to verify
+    rng = np.random.default_rng(seed)
+    decades = float(rng.uniform(1.0, 3.0))
+    plant = random_ni_plant(40, 1, rng=rng, damping=(1e-3, 1e-1), decades=decades,
+                            condition=1e2)
+    cert = nicert.certify(plant)
+    assert cert.status is nicert.Status.NI, cert.attempts
+    assert cert.verify().passed
+    assert nicert.certify_many([plant])[0].status is nicert.Status.NI
