@@ -101,10 +101,8 @@ def pole_witness(plant: Plant, *, axis_rtol: float = 1e-9,
 
 def _definition_witness(plant: Plant, tol: Tolerances) -> tuple[Witness | None, str]:
     """Run the frequency-domain test; return a confirmed witness or a note."""
-    try:
-        from nicert.frequency import definition_test
-    except ImportError:  # pragma: no cover - module always present in releases
-        return None, "frequency test unavailable"
+    from nicert.frequency import definition_test  # imports nicert.certify: import here
+
     res = definition_test(plant, tol=tol)
     if res.witness is not None and check_witness(plant, res.witness, tol).passed:
         return res.witness, res.message

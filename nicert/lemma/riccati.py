@@ -16,7 +16,10 @@ reduction) the Schur complement gives the Riccati inequality
 
 ``f`` is matrix-convex, its solution set lies between the two extremal solutions of
 ``f(Z) = 0``, and the midpoint ``Zc = (Z- + Z+) / 2`` satisfies
-``f(Zc) = -(Z+ - Z-) G (Z+ - Z-) / 4 <= 0``: strictly inside when ``G > 0``. Both extremal
+``f(Zc) = -(Z+ - Z-) G (Z+ - Z-) / 4 <= 0``: strictly inside when ``G > 0``; more generally
+``Z = Z- + theta (Z+ - Z-)`` gives ``f(Z) <= -theta (1 - theta) (Z+ - Z-) G (Z+ - Z-)``, and the
+routes pick ``theta`` for the best-conditioned ``Y`` (the maximal solution of a lightly damped
+plant can be orders of magnitude larger than the minimal one). Both extremal
 solutions come from one eigen-decomposition of the Hamiltonian (stable and anti-stable
 invariant subspaces), with :func:`scipy.linalg.solve_continuous_are` as the fallback.
 Cost: one ``O(n^3)`` eigen-decomposition of size ``2p``.
@@ -32,7 +35,7 @@ from numpy.typing import NDArray
 
 from nicert.lemma.structure import Reduction
 
-__all__ = ["RiccatiFailure", "riccati_Z", "riccati_extremes"]
+__all__ = ["RiccatiFailure", "riccati_extremes"]
 
 Array = NDArray[Any]
 
@@ -67,24 +70,6 @@ def riccati_terms(red: Reduction) -> tuple[Array, Array, Array, Array]:
     Q = 0.5 * (Q + Q.T)
     Gfac = RA.T  # G = Gfac Gfac^T
     return Abar, Gfac, Q, Rs
-
-
-def riccati_Z(red: Reduction, theta: float = 0.5) -> Array:
-    """``Z = Zmin + theta (Zmax - Zmin)`` between the extremal Riccati solutions.
-
-    Parameters
-    ----------
-    red : Reduction
-    theta : float
-        In ``(0, 1)``; ``0.5`` is the midpoint. Every such ``Z`` satisfies the inequality,
-        strictly where ``(Zmax - Zmin) G (Zmax - Zmin) > 0`` (``f`` is matrix-convex).
-
-    Returns
-    -------
-    ndarray, shape (p, p)
-    """
-    zmin, zmax = riccati_extremes(red)
-    return np.asarray(zmin + theta * (zmax - zmin))
 
 
 def riccati_extremes(red: Reduction) -> tuple[Array, Array]:

@@ -112,8 +112,6 @@ def prepare(plant: Plant) -> Prepared:
                     modal_reason=reason)
 
 
-_Work = Prepared
-
 
 #: Points between the extremal Riccati solutions that are tried, as fractions of the way
 #: from the minimal to the maximal one; the best-conditioned ``Y`` is kept. The maximal
@@ -143,12 +141,12 @@ def _b(w: Prepared) -> Array:
     return w.b
 
 
-def _assemble(T: Array, Yz: Array, w: _Work) -> Array:
+def _assemble(T: Array, Yz: Array, w: Prepared) -> Array:
     Ys = T @ Yz @ T.T
     return w.sc.unscale_Y(0.5 * (Ys + Ys.T))
 
 
-def _modal(w: _Work, mf: ModalForm) -> Array:
+def _modal(w: Prepared, mf: ModalForm) -> Array:
     Ti_b = np.linalg.solve(mf.T, _b(w))
     n = mf.Am.shape[0]
     Yz = np.zeros((n, n))
@@ -188,38 +186,33 @@ def _modal(w: _Work, mf: ModalForm) -> Array:
     return _assemble(mf.T, Yz, w)
 
 
-def _split_solve(w: _Work, T: Array, Az: Array, Cz: Array, bz: Array, k: int,
-                 lossless_blocks: tuple[tuple[int, int], ...] | None,
+def _split_solve(w: Prepared, T: Array, Az: Array, Cz: Array, bz: Array, k: int,
                  rtol: float = 1e-9) -> Array:
+    """``Y`` for a realization whose first ``k`` states are the lossless part (jointly)."""
     n = Az.shape[0]
     Yz = np.zeros((n, n))
-    if k:
-        if lossless_blocks:
-            for start, size in lossless_blocks:
-                sl = slice(start, start + size)
-                Yz[sl, sl] = lossless_Y(Az[sl, sl], Cz[:, sl], bz[sl])
-        else:
-            Yz[:k, :k] = lossless_Y(Az[:k, :k], Cz[:, :k], bz[:k])
+    if k:  # jointly: repeated lossless poles (MIMO residues of rank > 1) couple their blocks
+        Yz[:k, :k] = lossless_Y(Az[:k, :k], Cz[:, :k], bz[:k])
     if k < n:
         Yz[k:, k:] = _stable_Y(Az[k:, k:], Cz[:, k:], bz[k:], rtol)[0]
     return _assemble(T, Yz, w)
 
 
-def _modal_riccati(w: _Work, mf: ModalForm) -> Array:
+def _modal_riccati(w: Prepared, mf: ModalForm) -> Array:
     bz = np.linalg.solve(mf.T, _b(w))
     # modal data carry the rounding of the eigendecomposition: faces at the modal tolerance
-    return _split_solve(w, mf.T, mf.Am, mf.Cm, bz, mf.n_lossless, None, _BLOCK_RTOL)
+    return _split_solve(w, mf.T, mf.Am, mf.Cm, bz, mf.n_lossless, _BLOCK_RTOL)
 
 
-def _schur_riccati(w: _Work) -> Array:
+def _schur_riccati(w: Prepared) -> Array:
     A, C = w.scaled.A, w.scaled.C
     T, k = block_split(A)
     Az = np.linalg.solve(T, A @ T)
     bz = np.linalg.solve(T, _b(w))
-    return _split_solve(w, T, Az, C @ T, bz, k, None)
+    return _split_solve(w, T, Az, C @ T, bz, k)
 
 
-def _sdp(w: _Work, mf: ModalForm | None) -> Array:
+def _sdp(w: Prepared, mf: ModalForm | None) -> Array:
     from nicert.lemma.sdp import ReducedProblem, solve_reduced
 
     if mf is not None:
