@@ -212,19 +212,21 @@ def test_verify_tampered_Y(tmp_path: Path, mems_cert: NICertificate,
 def test_verify_does_not_trust_loosened_tolerances(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     # a forged "ni" certificate for -1/(s^2 + 0.1 s + 1), which is not NI, with Y = I and
-    # tolerances that accept anything: verify() alone passes, the CLI must not
+    # tolerances that accept anything: neither verify() nor the CLI may take them on trust
     plant = Plant.from_tf([-1.0], [1.0, 0.1, 1.0])
     forged = NICertificate(status=Status.NI, plant=plant, Y=np.eye(2),
                            tolerances=nicert.Tolerances(equality=10.0, psd=10.0))
+    assert not forged.verify().passed
+    assert forged.verify(tolerances=forged.tolerances).passed  # only when asked explicitly
     path = tmp_path / "forged.json"
     path.write_text(forged.to_json())
     rc, out, _ = _run(capsys, "verify", str(path))
     assert rc == 1
     assert "looser than the defaults: equality = 10" in out
-    assert "with the default tolerances:" in out
+    assert "not used: checked with the defaults" in out
     rc, out, _ = _run(capsys, "verify", "--trust-tolerances", str(path))
-    assert rc == (0 if forged.verify().passed else 1)
-    assert "--trust-tolerances" in out
+    assert rc == 0
+    assert "accepted as stored (--trust-tolerances)" in out
 
 
 def test_verify_not_ni_certificate(tmp_path: Path, files: dict[str, Path],

@@ -14,7 +14,6 @@ any ``Y``) unless ``--trust-tolerances`` is given.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import sys
 import warnings
@@ -242,11 +241,13 @@ def _loosened(tol: Any) -> list[str]:
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
-    from nicert import NICertificate, Tolerances
+    from nicert import NICertificate
 
     text = Path(args.cert_file).read_text()
     cert = NICertificate.from_json(text)
-    report = cert.verify()
+    # verify() never judges by tolerances looser than the defaults, unless asked to
+    report = (cert.verify(tolerances=cert.tolerances) if args.trust_tolerances
+              else cert.verify())
     plant = cert.plant
     print(f"certificate    {args.cert_file}")
     print(f"plant          {plant.name or '--'} (n = {plant.n_states}, m = {plant.n_io})")
@@ -255,13 +256,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         _print_witness(cert.witness)
     _print_checks(report)
     loose = _loosened(cert.tolerances)
-    if not loose:
-        return 0 if report.passed else 1
-    print(f"tolerances     looser than the defaults: {'; '.join(loose)}")
-    if args.trust_tolerances:
-        print("               accepted as stored (--trust-tolerances)")
-        return 0 if report.passed else 1
-    strict = dataclasses.replace(cert, tolerances=Tolerances()).verify()
-    print("with the default tolerances:")
-    _print_checks(strict)
-    return 0 if (report.passed and strict.passed) else 1
+    if loose:
+        print(f"tolerances     looser than the defaults: {'; '.join(loose)}")
+        print("               accepted as stored (--trust-tolerances)" if args.trust_tolerances
+              else "               not used: checked with the defaults")
+    return 0 if report.passed else 1
