@@ -15,6 +15,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from nicert.errors import NotMinimalError
 from nicert.plant import Plant
 
 __all__ = ["MinimalityReport", "controllable_basis", "minimal_part"]
@@ -97,6 +98,11 @@ def minimal_part(plant: Plant, *, rtol: float = 1e-10) -> tuple[Plant, Minimalit
     plant : Plant
     rtol : float
         Rank tolerance relative to the balanced data.
+
+    Raises
+    ------
+    NotMinimalError
+        If no state is both controllable and observable (``G`` is constant).
     """
     scaled, _ = plant.scaled()
     A, B, C = scaled.A, scaled.B, scaled.C
@@ -109,6 +115,11 @@ def minimal_part(plant: Plant, *, rtol: float = 1e-10) -> tuple[Plant, Minimalit
     report = MinimalityReport(n_states=n, n_controllable=nc, n_minimal=no)
     if no == n:
         return plant, report
+    if no == 0:
+        raise NotMinimalError(
+            "argument 'plant': no state is both controllable and observable, so "
+            "G(s) = D is constant; there is no NI-lemma matrix Y to certify (a constant G is "
+            "NI exactly when D = D^T)")
     # map back to the original scale: the scaled plant is G(alpha s)/(beta gamma)
     sc = plant.scaling()
     T = Vc @ Vo  # scaled-state basis of the minimal part

@@ -296,3 +296,9 @@ def test_non_ni_gets_a_verified_witness(seed: int, extra: int, m_extra: int,
     assert cert.status is Status.NOT_NI, (why, cert.message, cert.attempts)
     assert cert.witness is not None
     assert cert.verify().passed, why
+
+
+def test_constant_transfer_function_gets_a_named_error() -> None:
+    plant = nicert.Plant([[-1.0, 0.0], [0.0, -2.0]], [[0.0], [0.0]], [[1.0, 1.0]])
+    with pytest.raises(nicert.NotMinimalError, match="G\\(s\\) = D is constant"):
+        nicert.certify(plant)
