@@ -41,13 +41,15 @@ from nicert.higs import HIGS, Mode, describing_function
 from nicert.plant import Plant
 from nicert.simulate import (
     SimStatus,
-    StepComparison,
-    StepMetrics,
     StorageCheck,
     Trajectory,
     describing_function_numerical,
-    open_loop_step,
     simulate,
+)
+from nicert.steps import (
+    StepComparison,
+    StepMetrics,
+    open_loop_step,
     step_metrics,
     step_responses,
 )

@@ -15,7 +15,8 @@ from numpy.typing import ArrayLike
 
 from nicert.frequency_response import ClosedLoopFRF
 from nicert.higs import HIGS, Mode, describing_function
-from nicert.simulate import StepComparison, Trajectory
+from nicert.simulate import Trajectory
+from nicert.steps import StepComparison
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
