@@ -5,13 +5,23 @@ Keep this file small; fixtures used by a single test module belong in that modul
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 import nicert
 from nicert import NICertificate, Plant, Status
+
+# Property tests draw the same examples on every run (CI included): a failure is reproducible,
+# and a run that passes cannot turn red on the next draw. NICERT_HYPOTHESIS=random draws new
+# examples each run (for exploring).
+settings.register_profile("nicert", derandomize=True, deadline=None)
+settings.register_profile("random", derandomize=False, deadline=None)
+settings.load_profile("random" if os.environ.get("NICERT_HYPOTHESIS") == "random" else "nicert")
+
 
 #: Relative tolerance of the independent check (looser than ``Tolerances()`` = 1e-9, so a
 #: disagreement means a real defect rather than a rounding difference between methods).
