@@ -104,7 +104,7 @@ def minimal_part(plant: Plant, *, rtol: float = 1e-10) -> tuple[Plant, Minimalit
     NotMinimalError
         If no state is both controllable and observable (``G`` is constant).
     """
-    scaled, _ = plant.scaled()
+    scaled, sc = plant.scaled()
     A, B, C = scaled.A, scaled.B, scaled.C
     n = plant.n_states
     Vc = controllable_basis(A, B, rtol=rtol)
@@ -121,7 +121,6 @@ def minimal_part(plant: Plant, *, rtol: float = 1e-10) -> tuple[Plant, Minimalit
             "G(s) = D is constant; there is no NI-lemma matrix Y to certify (a constant G is "
             "NI exactly when D = D^T)")
     # map back to the original scale: the scaled plant is G(alpha s)/(beta gamma)
-    sc = plant.scaling()
     T = Vc @ Vo  # scaled-state basis of the minimal part
     Am = (T.T @ A @ T) * sc.alpha
     Bm = (T.T @ B) * (sc.alpha * sc.beta)
