@@ -104,11 +104,9 @@ def modal_candidates(A: Array, B: Array, C: Array, *, coupled: bool = True
     real = lam.imag == 0
     # build T: the column of a real eigenvalue is its vector; a pair gives [Re v, Im v]
     T = np.where(real[:, None, :], V.real, 0.0)
-    nxt = np.roll(V, -1, axis=2)
     T = np.where(upper[:, None, :], V.real, T)
     pair_second = np.roll(upper, 1, axis=1) & ~real
     T = np.where(pair_second[:, None, :], np.roll(V, 1, axis=2).imag, T)
-    del nxt
     valid = np.all(real | upper | pair_second, axis=1)
     ok &= valid
     det_ok = np.abs(np.linalg.det(T)) > 0
