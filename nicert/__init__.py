@@ -30,6 +30,7 @@ from nicert.errors import (
     NotSquareError,
     ParameterError,
     PlantFileError,
+    ToleranceError,
 )
 from nicert.frequency_response import (
     ClosedLoopFRF,

@@ -2,14 +2,22 @@
 
 Order of work (each step's cost is ``O(n^3)``):
 
-1. validation: ``D = D^T``; minimality (reduce with a warning, or refuse);
-2. pole screen (Definition 1, condition 1): a pole in ``Re s > 0``, at the origin, or a
-   repeated imaginary-axis pole gives ``not_ni`` with the pole as witness;
-3. NI-lemma candidates, cheapest route first (:mod:`nicert.lemma.routes`); the first one that
-   passes the independent check :func:`nicert.check_lemma` gives ``ni``;
-4. otherwise the frequency-domain test of Definition 1 looks for a witness; a witness is
-   reported only if :func:`nicert.check_witness` confirms it;
-5. otherwise ``inconclusive`` with every route's reason — never a certificate.
+1. ``D`` must be exactly symmetric (else a ``feedthrough`` witness); minimality (reduce with
+   a warning, or refuse);
+2. pole screen (Definition 1, condition 1): a pole resolved in ``Re s > 0`` or not resolved
+   away from the origin is proposed as a witness and reported only when
+   :func:`nicert.check.check_witness` proves it;
+3. NI-lemma candidates, cheapest route first (:mod:`nicert.lemma.routes`). A candidate counts
+   only if the trusted checker :func:`nicert.check.check_lemma` accepts it **and** the
+   frequency-domain test of Definition 1 (:func:`nicert.frequency.definition_test`) finds no
+   violation above the witness floor: two independent confirmations. If the frequency test
+   finds a violation that :func:`~nicert.check.check_witness` proves, the verdict is
+   ``not_ni`` (the proof is about the exact data; the ``Y`` only satisfied the lemma within
+   its stated margins); if it cannot decide, ``inconclusive``;
+4. without a candidate, the frequency-domain test looks for a witness;
+5. otherwise ``inconclusive`` with every route's reason, never a certificate.
+
+:func:`certify_many` is :func:`certify` applied to each plant: one pipeline, one verdict.
 """
 
 from __future__ import annotations
@@ -20,93 +28,19 @@ from typing import Any, Literal
 
 import numpy as np
 
-from nicert.certificate import (
-    NICertificate,
-    Status,
-    Tolerances,
-    VerificationReport,
-    Witness,
-    axis_pole_is_multiple,
-    check_lemma,
-    check_witness,
-)
-from nicert.errors import NotMinimalError
+from nicert.certificate import NICertificate, Status, definition_check
+from nicert.check import Tolerances, VerificationReport, Witness, check_lemma, check_witness
+from nicert.errors import NotMinimalError, ParameterError
 from nicert.lemma.routes import ROUTES, Candidate, candidates, prepare, stacked_candidate
 from nicert.plant import Plant
+from nicert.poles import pole_witness
 from nicert.realization import minimal_part
 
-__all__ = ["NotMinimalWarning", "certify", "certify_many", "pole_witness", "verify_many"]
+__all__ = ["NotMinimalWarning", "certify", "certify_many", "verify_many"]
 
 
 class NotMinimalWarning(UserWarning):
     """The realization was not minimal and was reduced before certification."""
-
-
-def pole_witness(plant: Plant, *, axis_rtol: float = 1e-9,
-                 poles: np.ndarray | None = None) -> Witness | None:
-    """Check condition 1 of Definition 1 (and simplicity of imaginary-axis poles).
-
-    Parameters
-    ----------
-    plant : Plant
-        A minimal realization (its eigenvalues are the poles).
-    axis_rtol : float
-        A pole with ``|Re p| <= axis_rtol * max|p|`` counts as on the imaginary axis.
-    poles : ndarray of complex, optional
-        The eigenvalues of ``A`` when the caller already has them.
-
-    Returns
-    -------
-    Witness or None
-        A ``pole`` witness for a pole in ``Re s > 0``, at the origin, or a repeated pole on
-        the imaginary axis; ``None`` if every pole is allowed.
-
-    References
-    ----------
-    Definition 1, conditions 1 and 3 (simple imaginary-axis poles).
-    """
-    ev = plant.poles() if poles is None else np.asarray(poles, dtype=complex)
-    scale = max(float(np.max(np.abs(ev))), 1e-300)
-    tol = axis_rtol * scale
-    origin = np.abs(ev) <= tol
-    if np.any(origin):
-        p = ev[np.argmax(origin)]
-        return Witness("pole", "a pole at the origin (det A = 0)", pole_real=float(p.real),
-                       pole_imag=float(p.imag))
-    # a pole of order k on the axis is split by rounding to ~eps^(1/k) off the axis: look for
-    # near-axis clusters that are not semisimple before calling anything right-half-plane
-    near = np.where(np.abs(ev.real) <= 1e-6 * scale)[0]
-    for i in near:
-        close = np.abs(ev[near] - ev[i]) <= 1e-6 * scale
-        if np.count_nonzero(close) >= 2:
-            p = complex(0.0, float(np.mean(ev[near][close]).imag))
-            if axis_pole_is_multiple(plant.A, p, ev):
-                return Witness(
-                    "pole", f"a repeated pole (order > 1) on the imaginary axis at {p:.6g}",
-                    pole_real=0.0, pole_imag=p.imag)
-    rhp = ev.real > tol
-    if np.any(rhp):
-        p = ev[np.argmax(np.where(rhp, ev.real, -np.inf))]
-        return Witness("pole", f"a pole in the right half plane at {p:.6g}",
-                       pole_real=float(p.real), pole_imag=float(p.imag))
-    axis = np.where(np.abs(ev.real) <= tol)[0]
-    for i in axis:
-        close = np.abs(ev[axis] - ev[i]) <= 1e-6 * scale
-        if np.count_nonzero(close) >= 2 and axis_pole_is_multiple(plant.A, ev[i], ev):
-            p = ev[i]
-            return Witness("pole", f"a repeated pole (order > 1) on the imaginary axis at {p:.6g}",
-                           pole_real=float(p.real), pole_imag=float(p.imag))
-    return None
-
-
-def _definition_witness(plant: Plant, tol: Tolerances) -> tuple[Witness | None, str]:
-    """Run the frequency-domain test; return a confirmed witness or a note."""
-    from nicert.frequency import definition_test  # imports nicert.certify: import here
-
-    res = definition_test(plant, tol=tol)
-    if res.witness is not None and check_witness(plant, res.witness, tol).passed:
-        return res.witness, res.message
-    return None, res.message
 
 
 def certify(
@@ -132,9 +66,9 @@ def certify(
         Reduce a non-minimal realization (with a :class:`NotMinimalWarning`); when False, a
         non-minimal realization raises :class:`NotMinimalError`.
     definition : {"on_failure", "always", "never"}
-        When to run the frequency-domain test of Definition 1: only to look for a witness
-        when no lemma candidate verifies (default), also as a cross-check of a verified
-        ``Y`` (a disagreement makes the result ``inconclusive``), or never.
+        The frequency-domain test of Definition 1 always confirms an ``ni`` verdict. With
+        ``"never"`` it is not run to look for a witness when no candidate passes (the result
+        is then ``inconclusive``); ``"on_failure"`` and ``"always"`` run it.
     stacked : bool
         Try the stacked implementation of the modal routes first (see
         :func:`nicert.lemma.routes.candidates`).
@@ -164,7 +98,7 @@ def certify(
                 f"argument 'plant': expected a nicert.Plant, got {type(plant).__name__}"
             ) from None
     if definition not in ("on_failure", "always", "never"):
-        raise ValueError(
+        raise ParameterError(
             f"argument 'definition': expected 'on_failure', 'always' or 'never', got {definition!r}"
         )
     tol = tolerances or Tolerances()
@@ -175,16 +109,28 @@ def certify(
                              **kw)
 
     D = plant.D
-    dscale = max(float(np.linalg.norm(D)), 1e-300)
-    if float(np.linalg.norm(D - D.T)) > tol.symmetry * dscale:
+    if not np.array_equal(D, D.T):
         w = Witness("feedthrough", "D is not symmetric, so j(G - G^*) -> j(D - D^T) "
-                    "is indefinite at high frequency", eigenvalue=float(np.linalg.norm(D - D.T)))
-        return result(Status.NOT_NI, plant, witness=w, route="validation",
-                      message="D != D^T (NI lemma condition 1)")
+                    "is indefinite at high frequency",
+                    eigenvalue=float(np.max(np.abs(D - D.T))))
+        if check_witness(plant, w, tol).passed:
+            return result(Status.NOT_NI, plant, witness=w, route="validation",
+                          message="D != D^T (NI lemma condition 1)")
+        return result(Status.INCONCLUSIVE, plant, route="validation",
+                      message="D is not exactly symmetric, but its asymmetry is below the "
+                      "witness floor: symmetrize D if it should be symmetric")
+
+    definition_done: dict[int, tuple[Any, Witness | None]] = {}
+
+    def definition(work: Plant) -> tuple[Any, Witness | None]:
+        key = id(work)
+        if key not in definition_done:
+            definition_done[key] = definition_check(work, tol)
+        return definition_done[key]
 
     def accept(work: Plant, cand: Candidate, reduced_from: int | None
                ) -> NICertificate | None:
-        """Verify a candidate; the certificate if it passes, else record why not."""
+        """Adjudicate a candidate: the lemma check and the frequency test must agree."""
         label = f"{cand.route} ({cand.variant})" if cand.variant else cand.route
         if cand.Y is None:
             attempts.append(f"{label}: {cand.reason}")
@@ -195,19 +141,23 @@ def certify(
                                for c in chk.report.failures())
             attempts.append(f"{label}: candidate failed the check: {failed}")
             return None
-        attempts.append(f"{label}: verified")
-        if definition == "always":
-            wit, note = _definition_witness(work, tol)
-            if wit is not None:
-                attempts.append(f"definition: witness {wit.detail}")
-                return result(Status.INCONCLUSIVE, work, route=cand.route,
-                              message="a verified Y and a verified frequency witness "
-                              "disagree: numerical trouble, no verdict",
-                              reduced_from=reduced_from)
-            attempts.append(f"definition: {note}")
-        return result(Status.NI, work, Y=cand.Y, margins=chk.margins, residuals=chk.residuals,
-                      route=cand.route, message="NI-lemma matrix Y found and verified",
-                      reduced_from=reduced_from)
+        attempts.append(f"{label}: passed the lemma check")
+        fchk, wit = definition(work)
+        attempts.append(f"definition: {fchk.meaning}")
+        if wit is not None:
+            return result(Status.NOT_NI, work, witness=wit, route="frequency",
+                          message=f"{wit.detail} (a Y satisfied the NI lemma only within its "
+                          "stated margins)", reduced_from=reduced_from)
+        if not fchk.passed:
+            return result(Status.INCONCLUSIVE, work, route=cand.route,
+                          message="a Y passed the lemma check but the frequency-domain test "
+                          f"of Definition 1 did not confirm it: {fchk.meaning}",
+                          reduced_from=reduced_from)
+        margins = dict(chk.margins)
+        margins["definition_min_eig"] = float(fchk.value)
+        return result(Status.NI, work, Y=cand.Y, margins=margins, residuals=chk.residuals,
+                      route=cand.route, message="NI-lemma matrix Y verified and Definition 1 "
+                      "confirmed in the frequency domain", reduced_from=reduced_from)
 
     if stacked and "modal" in routes:
         # the stacked modal routes prove minimality (PBH with distinct poles) and stability
@@ -233,10 +183,12 @@ def certify(
         reduced_from = report.n_states
         prep = prepare(work)
 
-    pw = pole_witness(work, poles=prep.poles)
-    if pw is not None and check_witness(work, pw, tol).passed:
-        return result(Status.NOT_NI, work, witness=pw, route="poles", message=pw.detail,
-                      reduced_from=reduced_from)
+    pw = pole_witness(work)
+    if pw is not None:
+        if check_witness(work, pw, tol).passed:
+            return result(Status.NOT_NI, work, witness=pw, route="poles", message=pw.detail,
+                          reduced_from=reduced_from)
+        attempts.append(f"poles: {pw.detail}, but the independent proof failed")
 
     for cand in candidates(prep, routes=routes):
         cert = accept(work, cand, reduced_from)
@@ -244,14 +196,14 @@ def certify(
             return cert
 
     if definition != "never":
-        wit, note = _definition_witness(work, tol)
+        fchk, wit = definition(work)
         if wit is not None:
             return result(Status.NOT_NI, work, witness=wit, route="frequency",
                           message=wit.detail, reduced_from=reduced_from)
-        attempts.append(f"definition: {note}")
+        attempts.append(f"definition: {fchk.meaning}")
     return result(Status.INCONCLUSIVE, work, route="",
-                  message="no NI-lemma candidate passed the independent check and no "
-                  "not-NI witness was confirmed", reduced_from=reduced_from)
+                  message="no NI-lemma candidate passed both checks and no not-NI witness "
+                  "was proved", reduced_from=reduced_from)
 
 
 def certify_many(
@@ -260,69 +212,33 @@ def certify_many(
     tolerances: Tolerances | None = None,
     definition: Literal["on_failure", "always", "never"] = "on_failure",
 ) -> list[NICertificate]:
-    """Certify many plants; same-size plants share stacked linear algebra.
-
-    Plants of equal size go through the *modal* and *modal-riccati* routes and the
-    independent check together, on ``(N, n, n)`` arrays (:mod:`nicert.lemma.stacked`); every
-    plant the stacked path does not
-    settle — lossless or repeated poles, coupled modes, a failed check — is certified on its
-    own by :func:`certify`. The verdicts are those of :func:`certify`: a stacked ``ni``
-    certificate passed the same checks (with a safety factor of two on every tolerance), and
-    its :meth:`~NICertificate.verify` recomputes them one plant at a time.
+    """Certify many plants: :func:`certify` on each, so every verdict is the same.
 
     Parameters
     ----------
     plants : sequence of Plant
     tolerances : Tolerances, optional
     definition : {"on_failure", "always", "never"}
-        As for :func:`certify`; with ``"always"`` every plant takes the one-plant path.
+        As for :func:`certify`.
 
     Returns
     -------
     list of NICertificate
         In the order of ``plants``.
-    """
-    from nicert.lemma.stacked import check_lemma_stack, modal_candidates
 
-    tol = tolerances or Tolerances()
-    out: list[NICertificate | None] = [None] * len(plants)
-    groups: dict[tuple[int, int], list[int]] = {}
+    Raises
+    ------
+    TypeError
+        If an item is not a :class:`Plant`.
+    """
     for i, p in enumerate(plants):
         if not isinstance(p, Plant):
             raise TypeError(f"argument 'plants': item {i} is a {type(p).__name__}, not a Plant")
-        if definition != "always":
-            groups.setdefault((p.n_states, p.n_io), []).append(i)
-    for idx in groups.values():
-        A = np.stack([plants[i].A for i in idx])
-        B = np.stack([plants[i].B for i in idx])
-        C = np.stack([plants[i].C for i in idx])
-        D = np.stack([plants[i].D for i in idx])
-        with np.errstate(all="ignore"):
-            Y, ok, _poles, riccati = modal_candidates(A, B, C)
-            passed, margins, residuals = check_lemma_stack(A, B, C, D, Y, tol)
-        for j in np.nonzero(ok & passed)[0]:
-            i = idx[j]
-            route = "modal-riccati" if riccati[j] else "modal"
-            out[i] = NICertificate(
-                status=Status.NI, plant=plants[i], Y=Y[j],
-                margins={k: float(v[j]) for k, v in margins.items()},
-                residuals={k: float(v[j]) for k, v in residuals.items()},
-                route=route, message="NI-lemma matrix Y found and verified",
-                tolerances=tol, attempts=(f"{route} (stacked): verified",))
-    # plants the stacked pass left over already failed it: go straight to the other routes
-    return [c if c is not None else certify(plants[i], tolerances=tol, definition=definition,
-                                            stacked=definition == "always")
-            for i, c in enumerate(out)]
+    return [certify(p, tolerances=tolerances, definition=definition) for p in plants]
 
 
 def verify_many(certs: Sequence[NICertificate]) -> list[VerificationReport]:
-    """:meth:`NICertificate.verify` for many certificates, ``ni`` ones checked in stacks.
-
-    ``ni`` certificates of equal size are re-checked together by
-    :func:`nicert.lemma.stacked.check_lemma_stack` — the conditions of
-    :func:`nicert.check_lemma`, recomputed from each plant and ``Y`` with plain numpy, with
-    every tolerance halved; any certificate that does not pass there, and every other
-    certificate, is re-checked one at a time by its own :meth:`~NICertificate.verify`.
+    """:meth:`NICertificate.verify` for each certificate.
 
     Parameters
     ----------
@@ -333,32 +249,4 @@ def verify_many(certs: Sequence[NICertificate]) -> list[VerificationReport]:
     list of VerificationReport
         In the order of ``certs``.
     """
-    from nicert.certificate import Check, strictest
-    from nicert.lemma.stacked import check_lemma_stack
-
-    out: list[VerificationReport | None] = [None] * len(certs)
-    groups: dict[tuple[int, int, Tolerances], list[int]] = {}
-    for i, c in enumerate(certs):
-        if c.status is Status.NI and c.Y is not None and c.Y.shape == (c.plant.n_states,) * 2:
-            tol = strictest(c.tolerances, Tolerances())
-            groups.setdefault((c.plant.n_states, c.plant.n_io, tol), []).append(i)
-    for (_n, _m, tol), idx in groups.items():
-        A, B, C, D = (np.stack([getattr(certs[i].plant, k) for i in idx]) for k in "ABCD")
-        Y = np.stack([np.asarray(certs[i].Y, dtype=float) for i in idx])
-        with np.errstate(all="ignore"):
-            passed, margins, residuals = check_lemma_stack(A, B, C, D, Y, tol)
-        for j in np.nonzero(passed)[0]:
-            checks = (
-                Check("Y > 0", float(margins["y_min_eig"][j]), tol.pd, True,
-                      "lambda_min(Yn) / ||Yn|| (stacked re-check)"),
-                Check("AY + YA^T <= 0", float(margins["lyapunov_max_eig"][j]), tol.psd, True,
-                      "lambda_max(Ln) / (||An|| ||Yn||) (stacked re-check)"),
-                Check("B + AYC^T = 0", float(residuals["equality"][j]), tol.equality, True,
-                      "relative residual (stacked re-check)"),
-                Check("det A != 0", float(margins["a_rcond"][j]), 0.0, True,
-                      "1 / cond_1(An) (stacked re-check)"),
-                Check("D = D^T", float(residuals["symmetry_D"][j]), tol.symmetry, True,
-                      "||D - D^T|| relative (stacked re-check)"),
-            )
-            out[idx[j]] = VerificationReport(True, checks)
-    return [r if r is not None else certs[i].verify() for i, r in enumerate(out)]
+    return [c.verify() for c in certs]

@@ -18,6 +18,7 @@ __all__ = [
     "NotSquareError",
     "ParameterError",
     "PlantFileError",
+    "ToleranceError",
 ]
 
 
@@ -63,3 +64,7 @@ class FeedthroughError(NicertError, ValueError):
 
 class FamilySpecError(NicertError, ValueError):
     """A plant family, its options, or a batch specification is invalid."""
+
+
+class ToleranceError(CertificateFormatError):
+    """A tolerance is not a finite positive number (or is unknown); also a ``ValueError``."""

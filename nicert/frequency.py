@@ -80,12 +80,19 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
 
-from nicert.certificate import Check, Tolerances, VerificationReport, Witness, check_witness
-from nicert.certify import pole_witness
+from nicert.check import (
+    Tolerances,
+    Witness,
+    check_witness,
+    phi_bounds,
+    residue_check,
+    residue_measures,
+)
+from nicert.poles import PoleScreen, pole_witness
 from nicert.errors import ParameterError
 from nicert.plant import Plant
 
-__all__ = ["DefinitionResult", "definition_test", "recheck_witness"]
+__all__ = ["DefinitionResult", "definition_test", "static_gain_scale"]
 
 Array = NDArray[np.float64]
 CArray = NDArray[np.complex128]
@@ -111,6 +118,8 @@ _BLOCK = 32
 _BATCH_ENTRIES = 1 << 20
 #: Negative intervals refined by the minimizer before giving up on confirmation.
 _MAX_REFINE = 5
+#: Undecided frequencies re-evaluated in ball arithmetic before giving up.
+_MAX_BALL = 24
 
 
 @dataclass(frozen=True, eq=False)
@@ -273,27 +282,43 @@ def _phi_min(G: CArray) -> Array:
 
 
 class _Sweep:
-    """Relative ``lambda_min`` of ``Phi`` with the rounding floor, on the scaled plant."""
+    """Relative ``lambda_min`` of ``Phi`` with its rounding bound, on the scaled plant.
+
+    For each frequency, ``lam`` (computed), ``scale = max(||G(jw)||, gain_floor)`` and the
+    first-order rounding bound ``rnd = 8 (n + m) eps r(w)`` of ``lam``. ``rel`` returns the
+    upper end ``(lam + rnd) / scale``: below ``-witness`` the violation is real (up to first
+    order). Frequencies where the lower end ``(lam - rnd) / scale`` is below ``-witness``
+    while the upper end is not are *undecided* in floating point; they are kept for a
+    re-evaluation in ball arithmetic.
+    """
 
     def __init__(self, resp: _Response, witness_tol: float, gain_floor: float = 0.0) -> None:
         self.resp = resp
-        self.noise = _NOISE * (resp.n + resp.m) * _EPS / max(witness_tol, _EPS)
+        self.noise = _NOISE * (resp.n + resp.m) * _EPS
+        self.tol = witness_tol
         self.gain_floor = gain_floor
         self.best_rel = math.inf
         self.best_omega = math.nan
+        self.undecided: list[tuple[float, float]] = []  # (lower end, omega)
 
     def rel(self, omega: Array) -> Array:
-        """``lambda_min(Phi(w)) / max(||G(jw)||, floor(w))``; NaN where ``G`` is not finite."""
+        """Upper end of ``lambda_min(Phi(w)) / scale(w)``; NaN where ``G`` is not finite."""
         G, mag = self.resp(omega)
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
         out = np.full(G.shape[0], np.nan)
         good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(mag)
         if np.any(good):
             Gg = G[good]
             lam = _phi_min(Gg)
             gn = np.linalg.norm(Gg, 2, axis=(1, 2))
-            den = np.maximum(np.maximum(gn, self.noise * mag[good]), self.gain_floor)
-            out[good] = lam / np.maximum(den, _TINY)
-        w = np.atleast_1d(np.asarray(omega, dtype=float))
+            scale = np.maximum(np.maximum(gn, self.gain_floor), _TINY)
+            rnd = self.noise * mag[good]
+            hi = (lam + rnd) / scale
+            lo = (lam - rnd) / scale
+            out[good] = hi
+            wg = w[good]
+            for k in np.flatnonzero((lo < -self.tol) & (hi >= -self.tol)):
+                self.undecided.append((float(lo[k]), float(wg[k])))
         if np.any(np.isfinite(out)):
             k = int(np.nanargmin(out))
             if out[k] < self.best_rel:
@@ -376,7 +401,7 @@ def _dc_asymmetry(p: Plant) -> tuple[float, float, float, float]:
 
 
 def _dc_limit(noise: float, g0: float, tol: Tolerances) -> float:
-    return max(tol.symmetry * g0, noise, _TINY)
+    return max(tol.witness * g0, noise, _TINY)
 
 
 # ---------------------------------------------------------------------- residues
@@ -423,18 +448,8 @@ def _cluster_residue(ps: Plant, center: complex, radius: float) -> CArray:
     return np.asarray(Ch[:, :k] @ (Bh[:k] + (X / scale) @ Bh[k:]))
 
 
-def _residue_measures(K: CArray) -> tuple[float, float, float]:
-    """``||K||``, ``||K - K^*|| / ||K||`` and ``lambda_min((K + K^*)/2) / ||K||``."""
-    nK = float(np.linalg.norm(K, 2))
-    if nK == 0.0:
-        return 0.0, 0.0, 0.0
-    asym = float(np.linalg.norm(K - K.conj().T, 2)) / nK
-    lmin = float(np.linalg.eigvalsh(0.5 * (K + K.conj().T))[0]) / nK
-    return nK, asym, lmin
-
-
 def _residue_witness(omega0: float, K: CArray, tol: Tolerances) -> Witness | None:
-    nK, asym, lmin = _residue_measures(K)
+    nK, asym, lmin = residue_measures(K)
     if nK == 0.0:
         return None
     if lmin < -tol.witness:
@@ -446,115 +461,6 @@ def _residue_witness(omega0: float, K: CArray, tol: Tolerances) -> Witness | Non
                        f"Hermitian (||K0 - K0^*|| / ||K0|| = {asym:.3g})",
                        omega=omega0, eigenvalue=asym * nK)
     return None
-
-
-def _contour_residue(ps: Plant, s0: complex, radius: float) -> tuple[CArray, float]:
-    """``(1 / 2 pi j) \\oint G(s) ds`` on the circle ``|s - s0| = radius`` (trapezoid rule).
-
-    Returns the residue, shape (m, m), and a bound on its rounding error: the mean over the
-    contour of ``radius * (n + m) eps r(s)`` with ``r(s)`` as in the module docstring.
-    """
-    n, m = ps.n_states, ps.n_io
-    eye = np.eye(n)
-    acc = np.zeros((m, m), dtype=complex)
-    noise = 0.0
-    nA = float(np.linalg.norm(ps.A, 2))
-    nB = float(np.linalg.norm(ps.B, 2))
-    nC = float(np.linalg.norm(ps.C, 2))
-    theta = 2.0 * np.pi * (np.arange(_CONTOUR_POINTS) + 0.5) / _CONTOUR_POINTS
-    for z in radius * np.exp(1j * theta):
-        lu = sla.lu_factor((s0 + z) * eye - ps.A, check_finite=False)
-        X = sla.lu_solve(lu, ps.B.astype(complex), check_finite=False)
-        YH = sla.lu_solve(lu, ps.C.T.astype(complex), trans=2, check_finite=False)
-        acc += (ps.C @ X) * z
-        nx, ny = float(np.linalg.norm(X)), float(np.linalg.norm(YH))
-        noise += ny * nA * nx + nC * nx + ny * nB
-    scale = _NOISE * (n + m) * _EPS * radius / _CONTOUR_POINTS
-    return np.asarray(acc / _CONTOUR_POINTS), scale * noise
-
-
-def _residue_recheck(plant: Plant, omega: float, tol: Tolerances
-                     ) -> tuple[VerificationReport, float]:
-    """The residue re-check of :func:`recheck_witness`, and its rounding limit (relative)."""
-    ps, sc = plant.scaled()
-    ev = np.linalg.eigvals(ps.A)
-    scale = max(float(np.max(np.abs(ev))), _TINY)
-    s0 = 1j * omega / sc.alpha
-    d = np.abs(ev - s0)
-    i = int(np.argmin(d))
-    dist = float(d[i]) / scale
-    on_axis = abs(float(ev[i].real)) <= 1e-9 * scale
-    present = Check("j omega is a pole on the imaginary axis", dist, 1e-6,
-                    dist <= 1e-6 and on_axis,
-                    "min |eig(A) - j omega| / max |eig(A)|, with |Re| <= 1e-9 max |eig(A)|")
-    if not present.passed:
-        return VerificationReport(False, (present,)), math.inf
-    cluster = d <= 1e-6 * scale
-    others = d[~cluster]
-    radius = 0.25 * float(np.min(others)) if others.size else 0.5 * abs(s0)
-    radius = min(radius, 0.5 * abs(s0))
-    R, noise = _contour_residue(ps, s0, radius)
-    nK, asym, lmin = _residue_measures(1j * R * (sc.alpha * sc.beta * sc.gamma))
-    viol = max(asym, -lmin)
-    limit = max(tol.witness, 2.0 * noise / max(float(np.linalg.norm(R, 2)), _TINY))
-    bad = Check("residue K0 is not Hermitian PSD", viol, limit, nK > 0 and viol > limit,
-                "max(||K0 - K0^*||, -lambda_min((K0 + K0^*)/2)) / ||K0|| (contour integral); "
-                "limit: witness tolerance or rounding bound")
-    return VerificationReport(bad.passed, (present, bad)), limit
-
-
-# ---------------------------------------------------------------------- re-check
-def recheck_witness(plant: Plant, witness: Witness, tol: Tolerances | None = None
-                    ) -> VerificationReport:
-    """Re-check a ``"residue"`` or ``"dc_gain"`` witness from the plant alone.
-
-    Parameters
-    ----------
-    plant : Plant
-        The (minimal) realization the witness refers to, shapes ``A (n, n)``, ``B (n, m)``,
-        ``C (m, n)``, ``D (m, m)``.
-    witness : Witness
-        Kind ``"residue"`` (needs ``omega``, the pole frequency in rad/s) or ``"dc_gain"``.
-    tol : Tolerances, optional
-        ``witness`` bounds the residue violation, ``symmetry`` the DC asymmetry.
-
-    Returns
-    -------
-    VerificationReport
-        For ``"residue"``: ``j omega`` is an eigenvalue of ``A`` on the imaginary axis
-        (within ``1e-6`` and ``1e-9`` of ``max |eig(A)|``) and the residue
-        ``K0 = lim (s - j omega) j G(s)``, recomputed as a contour integral of ``G`` (32
-        points on a circle around ``j omega`` that excludes every other pole), is not
-        Hermitian or has an eigenvalue below ``-witness ||K0||``. For ``"dc_gain"``:
-        ``||G(0) - G(0)^T||`` exceeds ``symmetry ||G(0)||`` and the rounding bound of the
-        module docstring. Other kinds give a failed report.
-
-    References
-    ----------
-    Definition 1, condition 3 (residues of imaginary-axis poles) and the limit ``w -> 0``
-    of condition 2 (``G(0) = G(0)^T``).
-    """
-    tol = tol or Tolerances()
-    if witness.kind == "dc_gain":
-        try:
-            asym, noise, g0, dn = _dc_asymmetry(plant)
-        except np.linalg.LinAlgError:
-            chk = Check("G(0) defined", 0.0, 0.0, False, "A is singular: G(0) is undefined")
-            return VerificationReport(False, (chk,))
-        ref = max(g0, dn, _TINY)
-        limit = _dc_limit(noise, g0, tol)
-        chk = Check("G(0) != G(0)^T", asym / ref, limit / ref, asym > limit,
-                    "||G(0) - G(0)^T|| / ||G(0)|| (limit: symmetry tolerance or rounding bound)")
-        return VerificationReport(chk.passed, (chk,))
-    if witness.kind != "residue":
-        chk = Check("witness kind", float("nan"), 0.0, False,
-                    f"recheck_witness handles 'residue' and 'dc_gain', not {witness.kind!r}")
-        return VerificationReport(False, (chk,))
-    w0 = witness.omega
-    if w0 is None or not math.isfinite(w0) or w0 <= 0:
-        chk = Check("residue witness", float("nan"), 0.0, False, "omega must be > 0")
-        return VerificationReport(False, (chk,))
-    return _residue_recheck(plant, float(w0), tol)[0]
 
 
 # ---------------------------------------------------------------------- the test
@@ -637,23 +543,26 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
             raise ParameterError(f"argument {name!r}: need 0 < value < 1, got {val!r}")
     tol = tol or Tolerances()
 
-    # 1. feedthrough (the limit w -> oo of condition 2)
+    # 1. feedthrough (the limit w -> oo of condition 2): D must be exactly symmetric
     D = plant.D
-    dn = float(np.linalg.norm(D))
-    dasym = float(np.linalg.norm(D - D.T))
-    if dasym > tol.symmetry * max(dn, _TINY):
+    if not np.array_equal(D, D.T):
+        dasym = float(np.max(np.abs(D - D.T)))
         w = Witness("feedthrough", "D is not symmetric, so j(G - G^*) -> j(D - D^T) is "
                     "indefinite at high frequency", eigenvalue=dasym)
         if check_witness(plant, w, tol).passed:
-            return _result(False, f"not NI: D != D^T (||D - D^T|| = {dasym:.3g})", witness=w)
-        return _result(None, "D looks asymmetric but the witness was not confirmed")
+            return _result(False, f"not NI: D != D^T (max |D - D^T| = {dasym:.3g})", witness=w)
+        return _result(None, f"D is not exactly symmetric (max |D - D^T| = {dasym:.3g}), but "
+                       "the asymmetry is below the witness floor: symmetrize D if it should be "
+                       "symmetric")
 
-    # 2. poles (condition 1, and simple imaginary-axis poles)
-    pw = pole_witness(plant)
+    # 2. poles (condition 1), each judged against its own error bound
+    screen = PoleScreen(plant)
+    pw = pole_witness(plant, screen)
     if pw is not None:
         if check_witness(plant, pw, tol).passed:
             return _result(False, f"not NI: {pw.detail}", witness=pw)
-        return _result(None, f"pole screen found {pw.detail!r} but its check failed")
+        return _result(None, f"the pole screen found {pw.detail!r} but the independent proof "
+                       "failed: the data do not decide it at working precision")
 
     ps, sc = plant.scaled()
     resp = _Response(ps)
@@ -695,10 +604,10 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
         rw = _residue_witness(omega0, K, tol)
         if rw is None:
             continue
-        report, limit = _residue_recheck(plant, omega0, tol)
+        report, limit = residue_check(plant, omega0, tol)
         if report.passed and check_witness(plant, rw, tol).passed:
             return _result(False, f"not NI: {rw.detail}", witness=rw)
-        _, asym, lmin = _residue_measures(K)
+        _, asym, lmin = residue_measures(K)
         if max(asym, -lmin) > limit:
             return _result(None, f"the residue at j{omega0:.6g} looks indefinite or not "
                            f"Hermitian (relative {max(asym, -lmin):.3g}), but the "
@@ -744,7 +653,7 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
         return _result(None, "no frequency response could be evaluated", crossings=cross_out,
                        n_evaluations=resp.count)
 
-    neg = np.where(np.isfinite(rel) & (rel < -tol.witness))[0]
+    neg = np.where(np.isfinite(rel) & (rel < 0))[0]
     neg = neg[np.argsort(rel[neg])]
     tried: list[int] = []
     for k in neg:
@@ -771,6 +680,36 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
                        f"{omega_min:.6g} rad/s) but no witness passed the independent check",
                        crossings=cross_out, min_eig=min_eig, omega_min=omega_min,
                        n_evaluations=resp.count)
+    # frequencies the floating-point sweep could not decide: re-evaluate in ball arithmetic
+    kscale = sc.beta * sc.gamma
+    g0_orig = static_gain_scale(plant)
+    undecided = sorted(set(sweep.undecided))
+    for lo_rel, w_s in undecided[:_MAX_BALL]:
+        enc = phi_bounds(plant, w_s * sc.alpha)
+        if enc is None:
+            return _result(None, f"at w = {w_s * sc.alpha:.6g} rad/s the rounding bound of "
+                           "G(jw) exceeds the witness floor and ball arithmetic is not "
+                           "available: undecided at working precision", crossings=cross_out,
+                           min_eig=lo_rel, omega_min=w_s * sc.alpha, n_evaluations=resp.count)
+        low, _high, gn = enc
+        if _high < -tol.witness * max(gn, g0_orig):
+            w = _frequency_witness(plant, w_s * sc.alpha, _high / max(gn, g0_orig))
+            if check_witness(plant, w, tol).passed:
+                return _result(False, f"not NI: {w.detail}", witness=w, crossings=cross_out,
+                               min_eig=_high / max(gn, g0_orig), omega_min=w_s * sc.alpha,
+                               n_evaluations=resp.count)
+        if low < -tol.witness * max(gn, g0_orig):
+            return _result(None, f"at w = {w_s * sc.alpha:.6g} rad/s a violation above the "
+                           "witness floor cannot be excluded (ball enclosure "
+                           f"[{low:.3g}, {_high:.3g}]) nor confirmed", crossings=cross_out,
+                           min_eig=low / max(gn, g0_orig), omega_min=w_s * sc.alpha,
+                           n_evaluations=resp.count)
+    if len(undecided) > _MAX_BALL:
+        return _result(None, f"{len(undecided)} frequencies where the rounding bound of G(jw) "
+                       "exceeds the witness floor: undecided at working precision",
+                       crossings=cross_out, min_eig=min(u[0] for u in undecided),
+                       omega_min=undecided[0][1] * sc.alpha, n_evaluations=resp.count)
+    del kscale
     n_axis = int(np.count_nonzero(done))
     poles_note = (f"; {n_axis} imaginary-axis pole(s) w > 0, simple with Hermitian PSD residues"
                   if n_axis else "")

@@ -6,9 +6,9 @@ from the public API. The default plant is the MEMS nanopositioner of Section IV 
 
 Exit status of ``certify``: 0 ``ni``, 1 ``not_ni``, 3 ``inconclusive``, 2 for a usage or file
 error. Exit status of ``verify``: 0 when the independent re-check passes, 1 otherwise, 2 for a
-usage or file error. A certificate file carries the tolerances it is judged with; ``verify``
-does not take looser-than-default tolerances on trust (a forged file could otherwise accept
-any ``Y``) unless ``--trust-tolerances`` is given.
+usage or file error. A certificate file carries the tolerances it was made with; ``verify``
+combines them with the defaults so that a file can only make the check stricter, and rejects
+non-finite, zero, negative or unknown tolerances (exit 2).
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from nicert.errors import CertificateFormatError
 
 __all__ = ["EXIT_CODES", "PAPER_KH", "register"]
 
@@ -66,9 +68,6 @@ def register(subparsers: Any) -> None:
                    help="print the certificate JSON instead of the summary")
     p.add_argument("--out", metavar="CERT.json", default=None,
                    help="write the certificate JSON to this file")
-    p.add_argument("--definition", choices=("on_failure", "always", "never"), default="always",
-                   help="when to run the frequency-domain test of Definition 1 (default: "
-                        "always, as a cross-check of a verified Y)")
     p.add_argument("--kh", type=_positive_float, default=None, metavar="K",
                    help="HIGS gain k_h for the storage-matrix check (default: half the "
                         "supremum; 0.4939, the paper's value, for the built-in MEMS model)")
@@ -80,10 +79,6 @@ def register(subparsers: Any) -> None:
                     "condition from the plant and Y (or the witness) alone and print each "
                     "check. Exit code 0 if it passes, 1 otherwise, 2 for a bad file.")
     q.add_argument("cert_file", metavar="CERT.json", help="certificate file")
-    q.add_argument("--trust-tolerances", action="store_true",
-                   help="judge with the tolerances stored in the file even when they are "
-                        "looser than the defaults (by default such a certificate must also "
-                        "pass with the default tolerances)")
     q.set_defaults(func=_cmd_verify)
 
 
@@ -205,7 +200,7 @@ def _cmd_certify(args: argparse.Namespace) -> int:
         is_paper, source = False, str(args.plant_file)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        cert = certify(plant, definition=args.definition)
+        cert = certify(plant)
     for w in caught:
         print(f"nicert: warning: {w.message}", file=sys.stderr)
     report = cert.verify()
@@ -222,32 +217,26 @@ def _cmd_certify(args: argparse.Namespace) -> int:
     return EXIT_CODES[str(cert.status)]
 
 
-#: For each tolerance, whether a *larger* value accepts more (is looser).
-_LARGER_IS_LOOSER = {"equality": True, "psd": True, "pd": False, "symmetry": True,
-                     "witness": False}
+def _differs(tol: Any) -> list[str]:
+    """Tolerances of a certificate that differ from the defaults."""
+    from dataclasses import fields
 
-
-def _loosened(tol: Any) -> list[str]:
-    """Tolerances of a certificate that accept more than the defaults do."""
     from nicert import Tolerances
 
     default = Tolerances()
-    out = []
-    for name, larger_is_looser in _LARGER_IS_LOOSER.items():
-        mine, ref = getattr(tol, name), getattr(default, name)
-        if (mine > ref) if larger_is_looser else (mine < ref):
-            out.append(f"{name} = {mine:.3g} (default {ref:.3g})")
-    return out
+    return [f"{f.name} = {getattr(tol, f.name):.3g} (default {getattr(default, f.name):.3g})"
+            for f in fields(default) if getattr(tol, f.name) != getattr(default, f.name)]
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
     from nicert import NICertificate
 
-    text = Path(args.cert_file).read_text()
-    cert = NICertificate.from_json(text)
-    # verify() never judges by tolerances looser than the defaults, unless asked to
-    report = (cert.verify(tolerances=cert.tolerances) if args.trust_tolerances
-              else cert.verify())
+    path = Path(args.cert_file)
+    if path.is_dir():
+        raise CertificateFormatError(f"argument 'CERT.json': {path} is a directory, not a file")
+    cert = NICertificate.from_json(path.read_bytes())
+    # verify() combines the file's tolerances with the defaults: a file can only tighten them
+    report = cert.verify()
     plant = cert.plant
     print(f"certificate    {args.cert_file}")
     print(f"plant          {plant.name or '--'} (n = {plant.n_states}, m = {plant.n_io})")
@@ -255,9 +244,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     if cert.witness is not None:
         _print_witness(cert.witness)
     _print_checks(report)
-    loose = _loosened(cert.tolerances)
-    if loose:
-        print(f"tolerances     looser than the defaults: {'; '.join(loose)}")
-        print("               accepted as stored (--trust-tolerances)" if args.trust_tolerances
-              else "               not used: checked with the defaults")
+    other = _differs(cert.tolerances)
+    if other:
+        print(f"tolerances     the file's differ from the defaults: {'; '.join(other)}")
+        print("               judged with the stricter of the two, field by field")
     return 0 if report.passed else 1

@@ -1,0 +1,931 @@
+"""The trusted checker: decides whether an NI-lemma matrix ``Y`` or a not-NI witness holds.
+
+This module is the small kernel that every verdict of nicert goes through, in
+:func:`nicert.certify` and in :meth:`nicert.NICertificate.verify` alike. It imports no solver,
+no route to ``Y`` and no frequency search: only numpy, scipy's dense linear algebra and
+python-flint's ball and rational arithmetic. What it proves, and the bound behind each
+comparison, is written out in ``docs/soundness.md``; the short form:
+
+``check_lemma(plant, Y)``
+    Works in the coordinates ``S = diag(Y)^{-1/2}`` rounded to powers of two, so the change of
+    coordinates is exact. ``Y > 0`` by Rump's floating-point Cholesky test (rigorous).
+    ``A Y + Y A^T <= delta I`` with ``delta`` an upper bound that includes the rounding of the
+    product (ball arithmetic for ``n <= 400``, Higham's ``gamma_k`` bound above) and of the
+    symmetric eigensolver. From it, every pole ``p`` satisfies ``Re p <= mu = delta /
+    (2 lambda_min(Y))`` (exact for the data). The check demands ``delta`` at the rounding
+    level *and*, for every pole not resolved as strictly stable, ``mu <= resolution * u * |p|``
+    (``u = 2^-53``): no pole may hide a damping ratio below ``-resolution * u``, whatever the
+    scale of the other poles. Exactly decoupled blocks of ``(A, Y)`` are judged on their own.
+    ``||B + A Y C^T|| + rounding <= equality ||B||`` (all in the scaled coordinates), and
+    ``D = D^T`` exactly.
+``check_witness(plant, witness)``
+    ``feedthrough``: ``D != D^T`` exactly. ``dc_gain``: ``G(0) != G(0)^T`` in exact rational
+    arithmetic. ``frequency``: ``G(j omega)`` enclosed in ball arithmetic and
+    ``v^* j(G - G^*) v < -witness * scale ||v||^2`` proved for an explicit ``v``. ``pole``
+    (right half plane): a symmetric ``X`` with ``A X + X A^T > 0`` (proved) and
+    ``v^T X v > 0`` (proved) shows an eigenvalue in ``Re s > 0`` by the inertia theorem, and
+    the mode is controllable and observable by a PBH margin; ``pole`` at the origin: ``A`` is
+    singular in exact rational arithmetic and the pole is one of ``G``. ``residue``: the
+    residue is recomputed by a contour integral of ``G`` independent of the eigenvectors.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import flint
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+
+from nicert.errors import ToleranceError
+from nicert.plant import Plant
+
+__all__ = [
+    "Check",
+    "LemmaCheck",
+    "Tolerances",
+    "VerificationReport",
+    "Witness",
+    "check_lemma",
+    "check_witness",
+    "is_spd",
+    "pole_bounds",
+]
+
+Array = NDArray[Any]
+#: Unit roundoff of IEEE double precision.
+U = 2.0 ** -53
+#: Largest order for which products are enclosed in ball arithmetic (above: gamma bounds).
+BALL_MAX = 400
+#: Largest order for which a frequency witness is enclosed in ball arithmetic.
+WITNESS_BALL_MAX = 300
+#: Largest order for exact rational arithmetic (origin poles, G(0) asymmetry).
+EXACT_MAX = 60
+_PREC = 160  # bits of the ball arithmetic
+
+
+def gamma(k: int) -> float:
+    """Higham's ``gamma_k = k u / (1 - k u)``: the relative error of a sum of ``k`` terms."""
+    return k * U / (1.0 - k * U)
+
+
+# ------------------------------------------------------------------------- data types
+@dataclass(frozen=True)
+class Tolerances:
+    """Stated margins of the checker (each is a margin, not a fudge factor).
+
+    Attributes
+    ----------
+    equality : float
+        Largest relative backward error of ``B`` that an ``ni`` certificate may leave:
+        ``||S(B + A Y C^T)|| + rounding <= equality * ||S B||``. The certificate then proves
+        that the plant with ``B`` replaced by ``-A Y C^T`` is NI.
+    witness : float
+        Relative size of a violation of Definition 1 below which it is not reported (and
+        above which ``ni`` is refused): ``lambda_min(j(G(jw) - G(jw)^*))`` against
+        ``witness * max(||G(jw)||, ||G(0)||, ||D||)``.
+    resolution : float
+        Pole resolution in units of the roundoff ``u = 2^-53``: a pole ``p`` that is not
+        resolved as strictly stable must satisfy ``Re p <= resolution * u * |p|`` (a damping
+        ratio of at least ``-resolution * u``).
+    """
+
+    equality: float = 1e-9
+    witness: float = 1e-9
+    resolution: float = 8.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise ToleranceError(
+                    f"tolerance {f.name!r}: expected a number, got {type(v).__name__}")
+            if not math.isfinite(v) or v <= 0:
+                raise ToleranceError(
+                    f"tolerance {f.name!r}: must be finite and > 0, got {v!r}")
+        if self.equality >= 1 or self.witness >= 1:
+            raise ToleranceError("tolerances 'equality' and 'witness' must be < 1")
+        if self.resolution < 1:
+            raise ToleranceError(f"tolerance 'resolution': must be >= 1, got {self.resolution}")
+
+    @classmethod
+    def from_mapping(cls, data: Any) -> Tolerances:
+        """Build from a mapping (a certificate file), rejecting unknown or bad fields.
+
+        Parameters
+        ----------
+        data : mapping
+            Field names to numbers.
+
+        Raises
+        ------
+        ToleranceError
+            If ``data`` is not a mapping, names an unknown field or holds a bad value.
+        """
+        if not isinstance(data, dict):
+            raise ToleranceError(f"tolerances: expected an object, got {type(data).__name__}")
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ToleranceError(f"tolerances: unknown field(s) {unknown}")
+        return cls(**data)
+
+    def for_ni(self, other: Tolerances | None = None) -> Tolerances:
+        """The stricter set for judging an ``ni`` claim (smaller everywhere).
+
+        Parameters
+        ----------
+        other : Tolerances, optional
+            Second set (default: the defaults).
+        """
+        o = other or Tolerances()
+        return Tolerances(min(self.equality, o.equality), min(self.witness, o.witness),
+                          min(self.resolution, o.resolution))
+
+    def for_not_ni(self, other: Tolerances | None = None) -> Tolerances:
+        """The stricter set for judging a witness (a violation must exceed the larger floor).
+
+        Parameters
+        ----------
+        other : Tolerances, optional
+            Second set (default: the defaults).
+        """
+        o = other or Tolerances()
+        return Tolerances(min(self.equality, o.equality), max(self.witness, o.witness),
+                          min(self.resolution, o.resolution))
+
+
+@dataclass(frozen=True)
+class Witness:
+    """Why a plant is not NI, in a form anyone can re-check.
+
+    Attributes
+    ----------
+    kind : str
+        ``"frequency"`` (``j(G(jw) - G(jw)^*)`` has a negative eigenvalue at ``omega``),
+        ``"pole"`` (a pole in the open right half plane or at the origin), ``"residue"``
+        (the residue of a ``jw``-axis pole is not Hermitian PSD), ``"feedthrough"``
+        (``D != D^T``) or ``"dc_gain"`` (``G(0)`` not symmetric).
+    detail : str
+        A sentence for people.
+    omega : float or None
+        Frequency in rad/s (``frequency`` and ``residue`` witnesses).
+    eigenvalue : float or None
+        The negative eigenvalue (``frequency``, ``residue``) or the asymmetry.
+    pole_real, pole_imag : float or None
+        The offending pole (``pole`` witnesses).
+    """
+
+    kind: str
+    detail: str
+    omega: float | None = None
+    eigenvalue: float | None = None
+    pole_real: float | None = None
+    pole_imag: float | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, str) or not isinstance(self.detail, str):
+            raise TypeError("witness: 'kind' and 'detail' must be strings")
+        for name in ("omega", "eigenvalue", "pole_real", "pole_imag"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)):
+                raise TypeError(f"witness field {name!r}: expected a number or null, "
+                                f"got {type(v).__name__}")
+
+    @property
+    def pole(self) -> complex | None:
+        """The offending pole as a complex number, if any."""
+        if self.pole_real is None:
+            return None
+        return complex(self.pole_real, self.pole_imag or 0.0)
+
+
+@dataclass(frozen=True)
+class Check:
+    """One recomputed condition: its value, the limit, and whether it holds."""
+
+    name: str
+    value: float
+    limit: float
+    passed: bool
+    meaning: str = ""
+
+
+@dataclass(frozen=True)
+class VerificationReport:
+    """Result of a check.
+
+    Attributes
+    ----------
+    passed : bool
+        Whether every check holds.
+    checks : tuple of Check
+        The recomputed conditions.
+    """
+
+    passed: bool
+    checks: tuple[Check, ...]
+
+    def __bool__(self) -> bool:
+        return self.passed
+
+    def failures(self) -> list[Check]:
+        """Checks that did not hold."""
+        return [c for c in self.checks if not c.passed]
+
+
+@dataclass(frozen=True)
+class LemmaCheck:
+    """Margins and residuals of a candidate ``Y`` (see :func:`check_lemma`)."""
+
+    report: VerificationReport
+    margins: dict[str, float] = field(default_factory=dict)
+    residuals: dict[str, float] = field(default_factory=dict)
+
+
+def _report(checks: list[Check]) -> VerificationReport:
+    return VerificationReport(all(c.passed for c in checks), tuple(checks))
+
+
+def _fail(name: str, meaning: str) -> VerificationReport:
+    return VerificationReport(False, (Check(name, math.nan, 0.0, False, meaning),))
+
+
+# ---------------------------------------------------------------- rigorous primitives
+def is_spd(M: Array) -> bool:
+    """Whether the symmetric floating-point matrix ``M`` is positive definite (proved).
+
+    Rump's test: if the floating-point Cholesky factorization of ``M - c I`` succeeds with
+    ``c = 2 gamma_{n+2} tr(M)`` (twice the constant of Rump 2006, Theorem 2.4, which also
+    covers the rounding of the shift), then ``M`` is positive definite.
+
+    Parameters
+    ----------
+    M : ndarray, shape (n, n)
+        Exactly symmetric.
+
+    Returns
+    -------
+    bool
+
+    References
+    ----------
+    S. M. Rump, "Verification of positive definiteness", BIT 46 (2006) 433-452.
+    """
+    n = M.shape[0]
+    d = np.diag(M)
+    if not np.all(np.isfinite(M)) or np.any(d <= 0) or not np.array_equal(M, M.T):
+        return False
+    c = 2.0 * gamma(n + 2) * float(np.sum(d)) + 4.0 * n * 2.0 ** -1022
+    try:
+        sla.cholesky(M - c * np.eye(n), lower=True, check_finite=False)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def _pow2_scaling(d: Array) -> Array:
+    """Powers of two ``s`` with ``s^2 d`` close to one (so scaling by ``s`` is exact)."""
+    return np.exp2(-np.round(np.log2(d) / 2.0))
+
+
+def _ball_sym_product(A: Array, Y: Array) -> tuple[Array, Array]:
+    """``A Y + Y A^T`` in ball arithmetic: midpoints (floats) and a radius bound."""
+    old = flint.ctx.prec
+    flint.ctx.prec = _PREC
+    try:
+        fa = flint.arb_mat(A.tolist())
+        fy = flint.arb_mat(Y.tolist())
+        P = fa * fy
+        L = P + P.transpose()
+        n = A.shape[0]
+        mid = np.empty((n, n))
+        rad = np.empty((n, n))
+        for i in range(n):
+            for j in range(n):
+                x = L[i, j]
+                mid[i, j] = float(x.mid())
+                rad[i, j] = float(x.rad())
+    finally:
+        flint.ctx.prec = old
+    # the float midpoint is off the ball's midpoint by at most u |mid|; radius rounded up
+    rad = (rad + U * np.abs(mid)) * (1.0 + 4 * U) + 2.0 ** -1022
+    mid = 0.5 * (mid + mid.T)
+    return mid, np.maximum(rad, rad.T)
+
+
+def _sym_product_bound(A: Array, Y: Array) -> tuple[Array, Array]:
+    """``fl(A Y + Y A^T)`` and Higham's elementwise bound ``gamma_{n+2} (|A||Y| + |Y||A|^T)``."""
+    n = A.shape[0]
+    P = A @ Y
+    L = P + P.T
+    L = 0.5 * (L + L.T)
+    aA, aY = np.abs(A), np.abs(Y)
+    Q = aA @ aY
+    E = 2.0 * gamma(n + 2) * (Q + Q.T)  # factor 2 covers the rounding of the bound itself
+    return L, E
+
+
+def _lambda_max_upper(L: Array, E: Array) -> float:
+    """Upper bound on ``lambda_max`` of every symmetric matrix within ``E`` of ``L``.
+
+    ``lambda_max(L + F) <= lambda~ + ||E||_inf + n u ||L||_2``: Weyl's inequality for the
+    enclosure, and the backward error ``p(n) u ||L||`` of the symmetric eigensolver with
+    ``p(n) = n`` (LAPACK Users' Guide, section 4.7).
+    """
+    n = L.shape[0]
+    ev = np.linalg.eigvalsh(L)
+    nL = float(np.max(np.abs(ev))) if ev.size else 0.0
+    return float(ev[-1]) + float(np.max(np.sum(E, axis=1))) + n * U * nL * (1 + 4 * n * U)
+
+
+def _lambda_min_lower(Y: Array) -> float:
+    """Lower bound on ``lambda_min(Y)`` (same eigensolver bound as above)."""
+    n = Y.shape[0]
+    ev = np.linalg.eigvalsh(Y)
+    return float(ev[0]) - n * U * float(np.max(np.abs(ev))) * (1 + 4 * n * U)
+
+
+def _components(A: Array, Y: Array) -> list[Array]:
+    """Index sets of the exactly decoupled blocks of ``(A, Y)`` (connected components)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    G = (A != 0) | (Y != 0)
+    k, labels = connected_components(csr_matrix(G | G.T), directed=False)
+    return [np.flatnonzero(labels == i) for i in range(k)]
+
+
+def pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array]:
+    """Eigenvalues of ``A`` and a first-order bound on the error of each.
+
+    Exactly decoupled blocks of ``A`` (connected components of its sparsity pattern) are
+    treated one by one, so a slow block is judged by its own norm. Within a block the
+    eigenvalues are computed on the balanced matrix ``A_b`` (exact diagonal similarity by
+    powers of two); the computed ``p~_i`` are exact for ``A_b + F`` with
+    ``||F|| <= n u ||A_b||`` (backward stability of the QR algorithm, ``p(n) = n``), so to first
+    order ``|p_i - p~_i| <= kappa_i n u ||A_b||_F`` with ``kappa_i = ||x_i|| ||y_i|| /
+    |y_i^* x_i|`` the condition number of the eigenvalue (right and left eigenvectors).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+
+    Returns
+    -------
+    poles : ndarray of complex, shape (n,)
+    err : ndarray, shape (n,)
+        ``inf`` where the eigenvectors are numerically dependent (``kappa`` not finite).
+    """
+    n = A.shape[0]
+    poles = np.empty(n, dtype=complex)
+    err = np.empty(n)
+    for idx in _components(A, np.zeros_like(A)):
+        w, e = _block_pole_bounds(A[np.ix_(idx, idx)])
+        poles[idx] = w
+        err[idx] = e
+    return poles, err
+
+
+def _block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array]:
+    n = A.shape[0]
+    Ab, _ = sla.matrix_balance(A, permute=False, separate=True)
+    w, vl, vr = sla.eig(Ab, left=True, right=True, check_finite=False)
+    num = np.linalg.norm(vl, axis=0) * np.linalg.norm(vr, axis=0)
+    den = np.abs(np.sum(vl.conj() * vr, axis=0))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        kappa = np.where(den > 0, num / den, np.inf)
+        nA = float(np.linalg.norm(Ab))
+        err = kappa * n * U * nA * 2.0  # factor 2: rounding of kappa and of the norm
+    err = np.where(np.isfinite(err), err, np.inf)
+    return np.asarray(w, dtype=complex), np.asarray(err)
+
+
+def _equality_bound(A: Array, B: Array, C: Array, Y: Array) -> float:
+    """Upper bound on ``||B + A Y C^T||_F`` for the exact data.
+
+    Ball arithmetic for ``n <= BALL_MAX``; above, the float residual plus Higham's bound
+    ``2 gamma_{2n+2} || |B| + |A| |Y| |C|^T ||``.
+    """
+    n = A.shape[0]
+    if n > BALL_MAX:
+        R = B + A @ (Y @ C.T)
+        rnd = 2.0 * gamma(2 * n + 2) * float(np.linalg.norm(
+            np.abs(B) + np.abs(A) @ (np.abs(Y) @ np.abs(C).T)))
+        return float(np.linalg.norm(R)) + rnd
+    old = flint.ctx.prec
+    flint.ctx.prec = _PREC
+    try:
+        Rb = flint.arb_mat(B.tolist()) + flint.arb_mat(A.tolist()) * (
+            flint.arb_mat(Y.tolist()) * flint.arb_mat(C.T.tolist()))
+        tot = 0.0
+        for i in range(Rb.nrows()):
+            for j in range(Rb.ncols()):
+                x = Rb[i, j]
+                tot += (abs(float(x.mid())) + float(x.rad())) ** 2
+    finally:
+        flint.ctx.prec = old
+    return math.sqrt(tot) * (1 + 4 * U)
+
+
+# ----------------------------------------------------------------------- the NI lemma
+def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaCheck:
+    """Decide whether ``Y`` proves the NI lemma for ``plant`` (see the module docstring).
+
+    Parameters
+    ----------
+    plant : Plant
+        The realization ``(A, B, C, D)``; shapes ``(n, n)``, ``(n, m)``, ``(m, n)``, ``(m, m)``.
+    Y : ndarray, shape (n, n)
+        The candidate; its symmetric part ``(Y + Y^T) / 2`` (exactly symmetric in floating
+        point) is what is judged.
+    tol : Tolerances, optional
+
+    Returns
+    -------
+    LemmaCheck
+        The report (checks ``Y > 0``, ``AY + YA^T <= 0``, ``poles``, ``B + AYC^T = 0``,
+        ``D = D^T``), the margins (``y_min_eig``: smallest eigenvalue of the scaled ``Y``;
+        ``lyapunov_max_eig``: upper bound on ``lambda_max`` of the scaled ``AY + YA^T``
+        relative to ``||An|| ||Yn||``; ``abscissa_bound``: ``mu``, the bound on ``Re p``
+        this ``Y`` implies, in rad/s) and the residuals (``equality``, ``symmetry_Y``).
+
+    References
+    ----------
+    Lemma 1 (NI lemma) of the paper; sufficiency holds without minimality.
+    """
+    tol = tol or Tolerances()
+    A, B, C, D = plant.A, plant.B, plant.C, plant.D
+    n = A.shape[0]
+    Y = np.asarray(Y, dtype=float)
+    if Y.shape != (n, n) or not np.all(np.isfinite(Y)):
+        return LemmaCheck(_fail("shape", f"Y must be a finite {n}x{n} matrix"))
+    checks: list[Check] = []
+    nYraw = max(float(np.linalg.norm(Y)), 1e-300)
+    asym = float(np.linalg.norm(Y - Y.T)) / nYraw
+    Ys = 0.5 * (Y + Y.T)
+    d = np.diag(Ys)
+    if np.any(d <= 0):
+        chk = Check("Y > 0", float(np.min(d)), 0.0, False, "Y has a non-positive diagonal entry")
+        return LemmaCheck(_report([chk]))
+    s = _pow2_scaling(d)
+    Yn = s[:, None] * Ys * s[None, :]
+    An = s[:, None] * A / s[None, :]
+    Bn = s[:, None] * B
+    Cn = C / s[None, :]
+    if not all(np.all(np.isfinite(M)) for M in (Yn, An, Bn, Cn)):
+        return LemmaCheck(_fail("scaling", "the scaling by diag(Y) overflows"))
+    # Y > 0 (Rump)
+    ymin = float(np.linalg.eigvalsh(Yn)[0]) / max(float(np.max(np.abs(Yn))), 1e-300)
+    pd = is_spd(Yn)
+    checks.append(Check("Y > 0", ymin, 0.0, pd,
+                        "Rump's Cholesky test on S Y S (value: lambda_min / max |entry|)"))
+    if not pd:
+        return LemmaCheck(_report(checks), {"y_min_eig": ymin}, {"symmetry_Y": asym})
+    # A Y + Y A^T <= 0 up to its rounding, and the abscissa bound, block by block
+    worst_rel = -math.inf
+    worst_pole = -math.inf
+    lyap_ok = True
+    pole_ok = True
+    mu_max = -math.inf
+    for idx in _components(An, Yn):
+        Ak = An[np.ix_(idx, idx)]
+        Yk = Yn[np.ix_(idx, idx)]
+        k = idx.size
+        # the rounding level of A Y + Y A^T in floating point (what a float Y can reach)
+        Lf, Ef = _sym_product_bound(Ak, Yk)
+        float_level = float(np.max(np.sum(Ef, axis=1)))
+        # a sharp enclosure of the exact A Y + Y A^T for the abscissa bound
+        Lk, Ek = _ball_sym_product(Ak, Yk) if k <= BALL_MAX else (Lf, Ef)
+        ev = np.linalg.eigvalsh(Lk)
+        nL = float(np.max(np.abs(ev)))
+        rounding = float(np.max(np.sum(Ek, axis=1))) + k * U * nL * (1 + 4 * k * U)
+        delta = float(ev[-1]) + rounding
+        scale_k = max(float(np.linalg.norm(Ak, 2)) * float(np.linalg.norm(Yk, 2)), 1e-300)
+        worst_rel = max(worst_rel, float(ev[-1]) / scale_k)
+        # lambda_max(A Y + Y A^T) may exceed 0 by at most the rounding level of its float
+        # evaluation (a backward error of that size in A); stability is decided below
+        if delta > float_level + rounding:
+            lyap_ok = False
+        lam_low = _lambda_min_lower(Yk)
+        if lam_low <= 0:
+            pole_ok = False
+            continue
+        mu = max(delta, 0.0) / (2.0 * lam_low)
+        mu_max = max(mu_max, mu)
+        poles, err = pole_bounds(Ak)
+        stable = poles.real + err < 0
+        need = ~stable
+        if np.any(need):
+            allowed = tol.resolution * U * np.abs(poles[need])
+            ratio = float(np.max(mu / np.maximum(allowed, 1e-300)))
+            worst_pole = max(worst_pole, ratio)
+            if ratio > 1.0:
+                pole_ok = False
+    checks.append(Check("AY + YA^T <= 0", worst_rel, 0.0, lyap_ok,
+                        "lambda_max(S(AY + YA^T)S) / (||An|| ||Yn||), within the rounding "
+                        "bound of its evaluation"))
+    checks.append(Check(
+        "poles", worst_pole if math.isfinite(worst_pole) else 0.0, 1.0, pole_ok,
+        "max over poles not resolved as stable of mu / (resolution u |p|), "
+        "mu = lambda_max^+(AY + YA^T) / (2 lambda_min^-(Y)) >= Re p"))
+    # B + A Y C^T = 0 (relative backward error of B)
+    nB = float(np.linalg.norm(Bn))
+    eq = _equality_bound(An, Bn, Cn, Yn) / max(nB, 1e-300)
+    checks.append(Check("B + AYC^T = 0", eq, tol.equality, eq <= tol.equality,
+                        "(||S(B + AYC^T)|| + rounding bound) / ||SB||"))
+    # det A != 0: every pole resolved away from the origin
+    poles, err = pole_bounds(An)
+    gap = float(np.min(np.abs(poles) / np.maximum(err, 1e-300))) if n else math.inf
+    checks.append(Check("det A != 0", gap, 1.0, gap > 1.0,
+                        "min |p| / (first-order error bound of p) over the poles"))
+    # D = D^T exactly
+    dsym = bool(np.array_equal(D, D.T))
+    checks.append(Check("D = D^T", float(np.max(np.abs(D - D.T))) if D.size else 0.0, 0.0,
+                        dsym, "max |D - D^T| (exact)"))
+    margins = {"y_min_eig": ymin, "lyapunov_max_eig": worst_rel,
+               "abscissa_bound": float(mu_max) if math.isfinite(mu_max) else 0.0}
+    residuals = {"equality": eq, "symmetry_Y": asym}
+    return LemmaCheck(_report(checks), margins, residuals)
+
+
+# --------------------------------------------------------------------------- witnesses
+def _gain_scale(plant: Plant) -> float:
+    """``max(||G(0)||, ||D||)`` in floating point (a threshold, not part of a proof)."""
+    dn = float(np.linalg.norm(plant.D, 2))
+    try:
+        with np.errstate(all="ignore"):
+            g0 = float(np.linalg.norm(plant.D - plant.C @ np.linalg.solve(plant.A, plant.B), 2))
+    except np.linalg.LinAlgError:
+        g0 = 0.0
+    return max(dn, g0) if math.isfinite(g0) else dn
+
+
+def _acb_response(plant: Plant, omega: float) -> flint.acb_mat:
+    """``G(j omega)`` enclosed in complex ball arithmetic (exact data, rigorous balls)."""
+    n, m = plant.n_states, plant.n_io
+    rows = [[flint.acb(-float(plant.A[i, j]), omega if i == j else 0.0) for j in range(n)]
+            for i in range(n)]
+    M = flint.acb_mat(rows)
+    X = M.solve(flint.acb_mat(plant.B.tolist()))
+    return flint.acb_mat(plant.C.tolist()) * X + flint.acb_mat(plant.D.tolist())
+
+
+def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> VerificationReport:
+    w = witness.omega
+    if w is None or not math.isfinite(w) or w <= 0:
+        return _fail("frequency witness", "omega must be a finite number > 0")
+    n, m = plant.n_states, plant.n_io
+    G = plant.freqresp(np.array([w]))[0]
+    Phi = 1j * (G - G.conj().T)
+    Phi = 0.5 * (Phi + Phi.conj().T)
+    lam, V = np.linalg.eigh(Phi)
+    v = V[:, 0]
+    scale = max(float(np.linalg.norm(G, 2)), _gain_scale(plant), 1e-300)
+    floor = tol.witness * scale
+    if n <= WITNESS_BALL_MAX:
+        old = flint.ctx.prec
+        flint.ctx.prec = _PREC
+        try:
+            Gb = _acb_response(plant, float(w))
+        except (ZeroDivisionError, ValueError, ArithmeticError):
+            flint.ctx.prec = old
+            return _fail("frequency witness", "j omega I - A could not be inverted in ball "
+                         "arithmetic (omega at or next to a pole)")
+        try:
+            vb = [flint.acb(complex(x).real, complex(x).imag) for x in v]
+            # v^* Phi v = j (v^* G v - conj(v^* G v)) = -2 Im(v^* G v)
+            q = flint.acb(0)
+            for i in range(m):
+                for j in range(m):
+                    q += vb[i].conjugate() * Gb[i, j] * vb[j]
+            vv = sum((x.conjugate() * x for x in vb), flint.acb(0)).real
+            val = -2 * q.imag / vv
+            upper = float(val.mid()) + float(val.rad())
+            ok = math.isfinite(upper) and upper < -floor
+        finally:
+            flint.ctx.prec = old
+        meaning = ("upper end of v^* j(G - G^*) v / v^* v, G(j omega) in ball arithmetic, "
+                   "below -witness * max(||G(jw)||, ||G(0)||, ||D||)")
+        value = upper
+    else:
+        sens = _response_sensitivity(plant, float(w))
+        rounding = 8 * (n + m) * U * sens
+        value = float(lam[0]) + rounding
+        ok = value < -floor
+        meaning = ("lambda_min + first-order rounding bound of G(jw) (n above the ball limit), "
+                   "below -witness * max(||G(jw)||, ||G(0)||, ||D||)")
+    chk = Check("j(G - G*) has a negative eigenvalue", value / scale, -tol.witness, ok, meaning)
+    return VerificationReport(ok, (chk,))
+
+
+def _response_sensitivity(plant: Plant, omega: float) -> float:
+    """``||Yr|| ||A|| ||X|| + ||C|| ||X|| + ||Yr|| ||B|| + ||D||`` on the balanced plant."""
+    t = plant.scaling().t
+    A = plant.A / t[:, None] * t[None, :]
+    B = plant.B / t[:, None]
+    C = plant.C * t[None, :]
+    M = 1j * omega * np.eye(A.shape[0]) - A
+    X = np.linalg.solve(M, B)
+    Yr = np.linalg.solve(M.T, C.T).T
+    nrm = np.linalg.norm
+    return (float(nrm(Yr, 2) * nrm(A, 2) * nrm(X, 2)) + float(nrm(C, 2) * nrm(X, 2))
+            + float(nrm(Yr, 2) * nrm(B, 2)) + float(nrm(plant.D, 2)))
+
+
+def _sym_enclosure(A: Array, X: Array) -> tuple[Array, Array]:
+    if A.shape[0] <= BALL_MAX:
+        return _ball_sym_product(A, X)
+    return _sym_product_bound(A, X)
+
+
+def _rhp_pole_check(plant: Plant, p: complex) -> VerificationReport:
+    """Inertia proof of an eigenvalue in ``Re s > 0`` plus a PBH margin for the mode."""
+    A = plant.A
+    n = A.shape[0]
+    Ab, (t, _) = sla.matrix_balance(A, permute=False, separate=True)
+    checks: list[Check] = []
+    try:
+        with np.errstate(all="ignore"):
+            X = sla.solve_continuous_lyapunov(Ab, np.eye(n))
+    except (np.linalg.LinAlgError, ValueError):
+        return _fail("A X + X A^T > 0", "the Lyapunov equation A X + X A^T = I has no "
+                     "solution (eigenvalues symmetric about the imaginary axis)")
+    X = 0.5 * (X + X.T)
+    if not np.all(np.isfinite(X)):
+        return _fail("A X + X A^T > 0", "the Lyapunov solution is not finite")
+    Qm, Qr = _sym_enclosure(Ab, X)
+    r = float(np.max(np.sum(Qr, axis=1))) * (1 + 4 * U)
+    q_ok = is_spd(Qm - r * np.eye(n))
+    checks.append(Check("A X + X A^T > 0", r, 0.0, q_ok,
+                        "Rump's test on the enclosure of A X + X A^T (value: its radius)"))
+    ev, V = np.linalg.eigh(X)
+    v = V[:, -1]
+    old = flint.ctx.prec
+    flint.ctx.prec = _PREC
+    try:
+        vb = flint.arb_mat([[float(x)] for x in v])
+        q = (vb.transpose() * flint.arb_mat(X.tolist()) * vb)[0, 0]
+        low = float(q.mid()) - float(q.rad())
+    finally:
+        flint.ctx.prec = old
+    checks.append(Check("X has a positive eigenvalue", low, 0.0, low > 0,
+                        "lower end of v^T X v in ball arithmetic; with A X + X A^T > 0 the "
+                        "inertia theorem gives an eigenvalue of A in Re s > 0"))
+    # the unstable mode is a pole of G: PBH margins at p beyond the first-order error of p
+    poles, err = pole_bounds(A)
+    i = int(np.argmin(np.abs(poles - p)))
+    close = abs(poles[i] - p) <= max(err[i], 1e-300) + 1e-12 * abs(p)
+    checks.append(Check("p is an eigenvalue of A", abs(poles[i] - p), float(err[i]),
+                        bool(close), "|p - eig(A)| within the first-order error bound"))
+    e = float(err[i]) if math.isfinite(err[i]) else math.inf
+    for name, M in (("controllable", np.hstack([A - poles[i] * np.eye(n), plant.B])),
+                    ("observable", np.vstack([A - poles[i] * np.eye(n), plant.C]))):
+        sv = np.linalg.svd(M, compute_uv=False)
+        need = e + 2 * max(M.shape) * U * float(sv[0])
+        checks.append(Check(f"mode {name}", float(sv[-1]), need, float(sv[-1]) > need,
+                            "smallest singular value of the PBH matrix above the error of p "
+                            "and the SVD's rounding"))
+    return _report(checks)
+
+
+def _exact(M: Array) -> flint.fmpq_mat:
+    return flint.fmpq_mat([[flint.fmpq(*float(x).as_integer_ratio()) for x in row]
+                           for row in np.atleast_2d(M)])
+
+
+def _origin_pole_check(plant: Plant) -> VerificationReport:
+    """Exact rational test: the minimal realization of ``G`` has a singular ``A``."""
+    n, m = plant.n_states, plant.n_io
+    if n > EXACT_MAX:
+        return _fail("pole at the origin", f"exact arithmetic is limited to n <= {EXACT_MAX}")
+    A, B, C = _exact(plant.A), _exact(plant.B), _exact(plant.C)
+    # Hankel matrices H0 = [C A^(i+j) B], H1 = [C A^(i+j+1) B]: rank H1 < rank H0 iff the
+    # minimal realization has a singular state matrix, i.e. G has a pole at s = 0
+    pw = [B]
+    for _ in range(2 * n):
+        pw.append(A * pw[-1])
+    blocks = [C * P for P in pw]
+    H0 = flint.fmpq_mat(n * m, n * m)
+    H1 = flint.fmpq_mat(n * m, n * m)
+    for bi in range(n):
+        for bj in range(n):
+            b0, b1 = blocks[bi + bj], blocks[bi + bj + 1]
+            for i in range(m):
+                for j in range(m):
+                    H0[bi * m + i, bj * m + j] = b0[i, j]
+                    H1[bi * m + i, bj * m + j] = b1[i, j]
+    r0, r1 = H0.rank(), H1.rank()
+    chk = Check("G has a pole at s = 0", float(r0 - r1), 0.0, r1 < r0,
+                "rank [C A^(i+j) B] - rank [C A^(i+j+1) B] in exact rational arithmetic")
+    return _report([chk])
+
+
+def _feedthrough_check(plant: Plant, tol: Tolerances) -> VerificationReport:
+    D = plant.D
+    asym = float(np.max(np.abs(D - D.T))) * (1 - 2 * U) if D.size else 0.0
+    scale = max(float(np.linalg.norm(D, 2)), _gain_scale(plant), 1e-300)
+    ok = asym > tol.witness * scale
+    chk = Check("D != D^T", asym / scale, tol.witness, ok,
+                "max |D - D^T| / max(||D||, ||G(0)||): j(G - G^*) -> j(D - D^T) as w -> oo")
+    return VerificationReport(ok, (chk,))
+
+
+def _dc_gain_check(plant: Plant, tol: Tolerances) -> VerificationReport:
+    n = plant.n_states
+    if n > BALL_MAX:
+        return _fail("G(0) != G(0)^T", f"ball arithmetic is limited to n <= {BALL_MAX}")
+    old = flint.ctx.prec
+    flint.ctx.prec = _PREC
+    try:
+        try:
+            X = flint.arb_mat(plant.A.tolist()).solve(flint.arb_mat(plant.B.tolist()))
+        except (ZeroDivisionError, ValueError, ArithmeticError):
+            return _fail("G(0) defined", "A could not be inverted in ball arithmetic")
+        G0 = flint.arb_mat(plant.D.tolist()) - flint.arb_mat(plant.C.tolist()) * X
+        m = plant.n_io
+        low = 0.0
+        for i in range(m):
+            for j in range(m):
+                dlt = G0[i, j] - G0[j, i]
+                low = max(low, abs(float(dlt.mid())) - float(dlt.rad()))
+    finally:
+        flint.ctx.prec = old
+    scale = max(_gain_scale(plant), 1e-300)
+    ok = low > tol.witness * scale
+    chk = Check("G(0) != G(0)^T", low / scale, tol.witness, ok,
+                "lower bound of max |G(0) - G(0)^T| (ball arithmetic) / max(||G(0)||, ||D||)")
+    return VerificationReport(ok, (chk,))
+
+
+_CONTOUR_POINTS = 32
+
+
+def residue_measures(K: NDArray[np.complex128]) -> tuple[float, float, float]:
+    """``||K||``, ``||K - K^*|| / ||K||`` and ``lambda_min((K + K^*)/2) / ||K||``.
+
+    Parameters
+    ----------
+    K : ndarray of complex, shape (m, m)
+    """
+    nK = float(np.linalg.norm(K, 2))
+    if nK == 0.0:
+        return 0.0, 0.0, 0.0
+    asym = float(np.linalg.norm(K - K.conj().T, 2)) / nK
+    lmin = float(np.linalg.eigvalsh(0.5 * (K + K.conj().T))[0]) / nK
+    return nK, asym, lmin
+
+
+def _contour_residue(ps: Plant, s0: complex, radius: float
+                     ) -> tuple[NDArray[np.complex128], float]:
+    """``(1 / 2 pi j) \\oint G(s) ds`` on ``|s - s0| = radius`` and its rounding bound."""
+    n, m = ps.n_states, ps.n_io
+    eye = np.eye(n)
+    acc = np.zeros((m, m), dtype=complex)
+    noise = 0.0
+    nA = float(np.linalg.norm(ps.A, 2))
+    nB = float(np.linalg.norm(ps.B, 2))
+    nC = float(np.linalg.norm(ps.C, 2))
+    theta = 2.0 * np.pi * (np.arange(_CONTOUR_POINTS) + 0.5) / _CONTOUR_POINTS
+    for z in radius * np.exp(1j * theta):
+        lu = sla.lu_factor((s0 + z) * eye - ps.A, check_finite=False)
+        X = sla.lu_solve(lu, ps.B.astype(complex), check_finite=False)
+        YH = sla.lu_solve(lu, ps.C.T.astype(complex), trans=2, check_finite=False)
+        acc += (ps.C @ X) * z
+        nx, ny = float(np.linalg.norm(X)), float(np.linalg.norm(YH))
+        noise += ny * nA * nx + nC * nx + ny * nB
+    scale = 8.0 * (n + m) * U * 2 * radius / _CONTOUR_POINTS
+    return np.asarray(acc / _CONTOUR_POINTS), scale * noise
+
+
+def residue_check(plant: Plant, omega: float, tol: Tolerances
+                  ) -> tuple[VerificationReport, float]:
+    """Re-check a residue witness at ``j omega`` by a contour integral of ``G``.
+
+    Parameters
+    ----------
+    plant : Plant
+    omega : float
+        Pole frequency in rad/s.
+    tol : Tolerances
+
+    Returns
+    -------
+    (VerificationReport, float)
+        The report and the relative limit a violation had to exceed.
+    """
+    ps, sc = plant.scaled()
+    ev = np.linalg.eigvals(ps.A)
+    scale = max(float(np.max(np.abs(ev))), 1e-300)
+    s0 = 1j * omega / sc.alpha
+    d = np.abs(ev - s0)
+    i = int(np.argmin(d))
+    dist = float(d[i]) / scale
+    on_axis = abs(float(ev[i].real)) <= 1e-9 * scale
+    present = Check("j omega is a pole on the imaginary axis", dist, 1e-6,
+                    dist <= 1e-6 and on_axis,
+                    "min |eig(A) - j omega| / max |eig(A)|, with |Re| <= 1e-9 max |eig(A)|")
+    if not present.passed:
+        return VerificationReport(False, (present,)), math.inf
+    cluster = d <= 1e-6 * scale
+    others = d[~cluster]
+    radius = 0.25 * float(np.min(others)) if others.size else 0.5 * abs(s0)
+    radius = min(radius, 0.5 * abs(s0))
+    R, noise = _contour_residue(ps, s0, radius)
+    nK, asym, lmin = residue_measures(1j * R * (sc.alpha * sc.beta * sc.gamma))
+    viol = max(asym, -lmin)
+    limit = max(tol.witness, 2.0 * noise / max(float(np.linalg.norm(R, 2)), 1e-300))
+    bad = Check("residue K0 is not Hermitian PSD", viol, limit, nK > 0 and viol > limit,
+                "max(||K0 - K0^*||, -lambda_min((K0 + K0^*)/2)) / ||K0|| (contour integral, "
+                "first-order rounding bound); limit: witness tolerance or rounding bound")
+    return VerificationReport(bad.passed, (present, bad)), limit
+
+
+def check_witness(plant: Plant, witness: Witness, tol: Tolerances | None = None
+                  ) -> VerificationReport:
+    """Re-check a not-NI witness against the plant, independently of how it was found.
+
+    Parameters
+    ----------
+    plant : Plant
+        The (minimal) realization the witness refers to.
+    witness : Witness
+    tol : Tolerances, optional
+
+    Returns
+    -------
+    VerificationReport
+        See the module docstring for what each kind's check proves.
+    """
+    tol = tol or Tolerances()
+    kind = witness.kind
+    if kind == "frequency":
+        return _frequency_check(plant, witness, tol)
+    if kind == "feedthrough":
+        return _feedthrough_check(plant, tol)
+    if kind == "dc_gain":
+        return _dc_gain_check(plant, tol)
+    if kind == "residue":
+        w0 = witness.omega
+        if w0 is None or not math.isfinite(w0) or w0 <= 0:
+            return _fail("residue witness", "omega must be a finite number > 0")
+        return residue_check(plant, float(w0), tol)[0]
+    if kind == "pole":
+        p = witness.pole
+        if p is None or not (math.isfinite(p.real) and math.isfinite(p.imag)):
+            return _fail("pole witness", "the pole must be a finite complex number")
+        if p.real > 0:
+            return _rhp_pole_check(plant, p)
+        if p == 0:
+            return _origin_pole_check(plant)
+        return _fail("pole witness", "only poles in Re s > 0 or at s = 0 are accepted as "
+                     "witnesses (a repeated imaginary-axis pole cannot be decided at working "
+                     "precision)")
+    return _fail("witness kind", f"unknown witness kind {kind!r}")
+
+
+def phi_bounds(plant: Plant, omega: float) -> tuple[float, float, float] | None:
+    """Enclose ``lambda_min(j(G(jw) - G(jw)^*))`` in ball arithmetic.
+
+    Parameters
+    ----------
+    plant : Plant
+    omega : float
+        Frequency in rad/s, ``> 0``.
+
+    Returns
+    -------
+    (low, high, gain) or None
+        A lower and an upper bound on ``lambda_min``, and ``||G(j omega)||_2`` (float), or
+        ``None`` when ``n`` exceeds the ball limit or the enclosure fails (next to a pole).
+    """
+    n, m = plant.n_states, plant.n_io
+    if n > WITNESS_BALL_MAX or not (math.isfinite(omega) and omega > 0):
+        return None
+    old = flint.ctx.prec
+    flint.ctx.prec = _PREC
+    try:
+        try:
+            Gb = _acb_response(plant, float(omega))
+        except (ZeroDivisionError, ValueError, ArithmeticError):
+            return None
+        mid = np.empty((m, m), dtype=complex)
+        rad = np.empty((m, m))
+        for i in range(m):
+            for j in range(m):
+                x = 1j * (Gb[i, j] - Gb[j, i].conjugate())
+                mid[i, j] = complex(float(x.real.mid()), float(x.imag.mid()))
+                rad[i, j] = float(x.real.rad()) + float(x.imag.rad())
+        gmid = np.array([[complex(float(Gb[i, j].real.mid()), float(Gb[i, j].imag.mid()))
+                          for j in range(m)] for i in range(m)])
+    finally:
+        flint.ctx.prec = old
+    if not (np.all(np.isfinite(mid)) and np.all(np.isfinite(rad))):
+        return None
+    mid = 0.5 * (mid + mid.conj().T)
+    ev = np.linalg.eigvalsh(mid)
+    r = float(np.max(np.sum(rad, axis=1))) + (2 * m + 4) * U * float(np.max(np.abs(ev)))
+    return float(ev[0]) - r, float(ev[0]) + r, float(np.linalg.norm(gmid, 2))

@@ -1,0 +1,67 @@
+"""A truth oracle independent of nicert: mpmath at 60 digits on the plant's exact data.
+
+Nothing here imports nicert's routes, checker or frequency search. The attack tests judge
+nicert's verdicts against these functions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mpmath
+import numpy as np
+
+mp = mpmath.mp
+
+
+def _mat(M: np.ndarray) -> mpmath.matrix:
+    return mpmath.matrix([[mpmath.mpf(float(x)) for x in row] for row in np.atleast_2d(M)])
+
+
+def exact_poles(A: np.ndarray, dps: int = 60) -> list[complex]:
+    """Eigenvalues of ``A`` (the float entries taken as exact) in ``dps``-digit arithmetic."""
+    with mpmath.workdps(dps):
+        ev = mpmath.eig(_mat(A), left=False, right=False)
+        return [complex(e) for e in ev]
+
+
+def max_real_pole(A: np.ndarray) -> float:
+    """Spectral abscissa of ``A`` in 60-digit arithmetic."""
+    return max(p.real for p in exact_poles(A))
+
+
+def phi_min(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, omega: float,
+            dps: int = 50) -> tuple[float, float]:
+    """``lambda_min(j(G - G^*))`` and ``||G(j omega)||_F`` at ``omega``, in ``dps`` digits."""
+    with mpmath.workdps(dps):
+        n = A.shape[0]
+        M = mpmath.matrix(n, n)
+        Am = _mat(A)
+        for i in range(n):
+            for j in range(n):
+                M[i, j] = (1j * mpmath.mpf(omega) if i == j else 0) - Am[i, j]
+        X = mpmath.lu_solve(M, _mat(B))
+        G = _mat(C) * X + _mat(D)
+        m = G.rows
+        Phi = mpmath.matrix(m, m)
+        for i in range(m):
+            for j in range(m):
+                Phi[i, j] = 1j * (G[i, j] - mpmath.conj(G[j, i]))
+        if m == 1:
+            lam = mpmath.re(Phi[0, 0])
+        else:
+            lam = min(mpmath.re(e) for e in mpmath.eighe(Phi, eigvals_only=True))
+        gn = mpmath.sqrt(sum(abs(G[i, j]) ** 2 for i in range(m) for j in range(m)))
+        return float(lam), float(gn)
+
+
+def worst_violation(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+                    omegas: np.ndarray) -> tuple[float, float]:
+    """Most negative ``lambda_min(j(G - G^*)) / ||G||`` over ``omegas`` and where it is."""
+    best, where = math.inf, math.nan
+    for w in omegas:
+        lam, gn = phi_min(A, B, C, D, float(w), dps=30)
+        r = lam / max(gn, 1e-300)
+        if r < best:
+            best, where = r, float(w)
+    return best, where
