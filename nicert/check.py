@@ -62,9 +62,12 @@ U = 2.0 ** -53
 BALL_MAX = 400
 #: Largest order for which a frequency witness is enclosed in ball arithmetic.
 WITNESS_BALL_MAX = 300
+#: Largest order for the (slow) complex ball Gaussian elimination fallback.
+ACB_MAX = 80
 #: Largest order for exact rational arithmetic (origin poles, G(0) asymmetry).
 EXACT_MAX = 60
 _PREC = 160  # bits of the ball arithmetic
+_REFINE = 12  # most steps of iterative refinement with exact residuals
 
 
 def gamma(k: int) -> float:
@@ -401,7 +404,108 @@ def _block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array]:
         nA = float(np.linalg.norm(Ab))
         err = kappa * n * U * nA * 2.0  # factor 2: rounding of kappa and of the norm
     err = np.where(np.isfinite(err), err, np.inf)
-    return np.asarray(w, dtype=complex), np.asarray(err)
+    w = np.asarray(w, dtype=complex)
+    if np.any(np.abs(w.real) <= err) and n <= WITNESS_BALL_MAX:
+        tight = _gershgorin_radii(Ab, w, vr, np.flatnonzero(np.abs(w.real) <= err))
+        if tight is not None:
+            err = np.where(np.isfinite(tight), np.minimum(err, tight), err)
+    return w, np.asarray(err)
+
+
+def _acb_pair(hi: NDArray[np.complex128], lo: NDArray[np.complex128]) -> tuple[Any, Any]:
+    """Real and imaginary arb matrices of the exact sum ``hi + lo``."""
+    return _arb(hi.real) + _arb(lo.real), _arb(hi.imag) + _arb(lo.imag)
+
+
+def _gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex128],
+                      targets: Array) -> Array | None:
+    """Rigorous radii of isolated inclusions of the eigenvalues ``targets`` (else ``inf``).
+
+    The target eigenpairs are refined by two Newton steps on the bordered system with
+    residuals in ball arithmetic, and kept as unevaluated sums ``hi + lo``. With the exact
+    matrix ``V = V_hi + V_lo``, ``E = V^{-1} (A V - V Lambda)`` is enclosed (``Z ~ V_hi^{-1}``,
+    ``F = I - Z V`` in ball arithmetic, ``|E - Z W| <= ||F|| ||Z W|| / (1 - ||F||)``); the
+    eigenvalues of ``A`` are those of ``Lambda + E``. For each target ``i`` a diagonal
+    similarity scales row ``i`` by ``eps`` and column ``i`` by ``1/eps``
+    (``eps = sqrt(max_j |E_ji| / R_i)``); when disc ``i`` is then disjoint from all others it
+    holds exactly one eigenvalue (Gershgorin's theorem), within ``|E_ii| + eps R_i`` of
+    ``lambda_i``.
+    """
+    n = A.shape[0]
+    V = V.astype(complex).copy()
+    Vlo = np.zeros_like(V)
+    lam = w.astype(complex).copy()
+    lam_lo = np.zeros_like(lam)
+    old = flint.ctx.prec
+    flint.ctx.prec = _PREC
+    try:
+        Ab = _arb(A)
+        for i in targets:
+            k = int(np.argmax(np.abs(V[:, i])))
+            V[:, i] = V[:, i] / V[k, i]
+            for _ in range(2):
+                xr, xi = _acb_pair(V[:, i:i + 1], Vlo[:, i:i + 1])
+                lr = float(lam[i].real) + flint.arb(float(lam_lo[i].real))
+                li = float(lam[i].imag) + flint.arb(float(lam_lo[i].imag))
+                rr = Ab * xr - (xr * lr - xi * li)
+                ri = Ab * xi - (xr * li + xi * lr)
+                r = _ball_to_numpy(rr)[0][:, 0] + 1j * _ball_to_numpy(ri)[0][:, 0]
+                J = np.zeros((n + 1, n + 1), dtype=complex)
+                J[:n, :n] = A - lam[i] * np.eye(n)
+                J[:n, n] = -V[:, i]
+                J[n, k] = 1.0
+                try:
+                    sol = np.linalg.solve(J, np.append(-r, 0.0))
+                except np.linalg.LinAlgError:
+                    break
+                Vlo[:, i] += sol[:n]
+                lam_lo[i] += sol[n]
+        Vr, Vi = _acb_pair(V, Vlo)
+        Lr = [float(lam[j].real) + flint.arb(float(lam_lo[j].real)) for j in range(n)]
+        Li = [float(lam[j].imag) + flint.arb(float(lam_lo[j].imag)) for j in range(n)]
+        Dr = flint.arb_mat(n, n)
+        Di = flint.arb_mat(n, n)
+        for j in range(n):
+            Dr[j, j] = Lr[j]
+            Di[j, j] = Li[j]
+        Wr = Ab * Vr - (Vr * Dr - Vi * Di)
+        Wi = Ab * Vi - (Vr * Di + Vi * Dr)
+        try:
+            Z = np.linalg.inv(V)
+        except np.linalg.LinAlgError:
+            return None
+        Zr, Zi = _arb(Z.real), _arb(Z.imag)
+        Fr, Fi = _cmul(Zr, Zi, Vr, Vi)
+        f_m, f_r = _ball_to_numpy(Fr)
+        g_m, g_r = _ball_to_numpy(Fi)
+        F = np.abs(np.eye(n) - f_m) + f_r + np.abs(g_m) + g_r
+        rho = float(np.max(np.sum(F, axis=1)))
+        Pr, Pi = _cmul(Zr, Zi, Wr, Wi)
+        p_m, p_r = _ball_to_numpy(Pr)
+        q_m, q_r = _ball_to_numpy(Pi)
+    finally:
+        flint.ctx.prec = old
+    if not rho < 0.5:
+        return None
+    P = np.abs(p_m + 1j * q_m) + p_r + q_r
+    E = P + rho / (1 - rho) * float(np.max(np.sum(P, axis=1))) * (1 + 8 * U)
+    centers = lam + lam_lo
+    E = E + np.diag(2 * U * np.abs(centers))  # rounding of the centres to complex floats
+    d = np.diag(E).copy()
+    off = E - np.diag(d)
+    R = off.sum(axis=1)
+    out = np.full(n, np.inf)
+    for i in targets:
+        col = off[:, i]
+        c = float(np.max(col)) if n > 1 else 0.0
+        eps = math.sqrt(c / R[i]) if R[i] > 0 and c > 0 else (1e-30 if R[i] > 0 else 1.0)
+        ri = d[i] + eps * R[i]
+        others = d + R - col + col / eps
+        dist = np.abs(centers - centers[i])
+        dist[i] = np.inf
+        if np.all(dist > ri + others):
+            out[i] = ri + abs(centers[i] - w[i])
+    return out
 
 
 def _equality_bound(A: Array, B: Array, C: Array, Y: Array) -> float:
@@ -419,16 +523,11 @@ def _equality_bound(A: Array, B: Array, C: Array, Y: Array) -> float:
     old = flint.ctx.prec
     flint.ctx.prec = _PREC
     try:
-        Rb = flint.arb_mat(B.tolist()) + flint.arb_mat(A.tolist()) * (
-            flint.arb_mat(Y.tolist()) * flint.arb_mat(C.T.tolist()))
-        tot = 0.0
-        for i in range(Rb.nrows()):
-            for j in range(Rb.ncols()):
-                x = Rb[i, j]
-                tot += (abs(float(x.mid())) + float(x.rad())) ** 2
+        Rb = _arb(B) + _arb(A) * (_arb(Y) * _arb(C.T))
+        mid, rad = _ball_to_numpy(Rb)
     finally:
         flint.ctx.prec = old
-    return math.sqrt(tot) * (1 + 4 * U)
+    return float(np.sqrt(np.sum((np.abs(mid) + rad) ** 2))) * (1 + 4 * U)
 
 
 # ----------------------------------------------------------------------- the NI lemma
@@ -534,9 +633,13 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         "mu = lambda_max^+(AY + YA^T) / (2 lambda_min^-(Y)) >= Re p"))
     # B + A Y C^T = 0 (relative backward error of B)
     nB = float(np.linalg.norm(Bn))
-    eq = _equality_bound(An, Bn, Cn, Yn) / max(nB, 1e-300)
+    # what a floating-point Y can reach: the rounding level of A Y C^T (Higham's gamma bound)
+    level = 2.0 * gamma(2 * n + 2) * float(np.linalg.norm(
+        np.abs(An) @ (np.abs(Yn) @ np.abs(Cn).T)))
+    eq = _equality_bound(An, Bn, Cn, Yn) / max(nB + level / tol.equality, 1e-300)
     checks.append(Check("B + AYC^T = 0", eq, tol.equality, eq <= tol.equality,
-                        "(||S(B + AYC^T)|| + rounding bound) / ||SB||"))
+                        "||S(B + AYC^T)|| (exact, enclosed) / (||SB|| + rounding level of "
+                        "AYC^T / equality)"))
     # det A != 0: every pole resolved away from the origin
     poles, err = pole_bounds(An)
     gap = float(np.min(np.abs(poles) / np.maximum(err, 1e-300))) if n else math.inf
@@ -564,14 +667,147 @@ def _gain_scale(plant: Plant) -> float:
     return max(dn, g0) if math.isfinite(g0) else dn
 
 
-def _acb_response(plant: Plant, omega: float) -> flint.acb_mat:
-    """``G(j omega)`` enclosed in complex ball arithmetic (exact data, rigorous balls)."""
+def _arb(M: Array) -> flint.arb_mat:
+    return flint.arb_mat(np.asarray(M, dtype=float).tolist())
+
+
+def _ball_to_numpy(M: flint.arb_mat) -> tuple[Array, Array]:
+    r, c = M.nrows(), M.ncols()
+    mid = np.empty((r, c))
+    rad = np.empty((r, c))
+    for i in range(r):
+        for j in range(c):
+            x = M[i, j]
+            mid[i, j] = float(x.mid())
+            rad[i, j] = float(x.rad())
+    return mid, (rad + U * np.abs(mid)) * (1 + 4 * U)
+
+
+def _cmul(Ar: Any, Ai: Any, Br: Any, Bi: Any) -> tuple[Any, Any]:
+    """Complex product from real parts (works for arb matrices and numpy arrays)."""
+    return Ar * Br - Ai * Bi, Ar * Bi + Ai * Br
+
+
+def verified_solve(M: NDArray[np.complex128], B: Array
+                   ) -> tuple[list[NDArray[np.complex128]], Array] | None:
+    """Enclose ``X = M^{-1} B`` (``M`` complex, exact data) as ``sum(parts) +- rad``.
+
+    With ``Z ~ M^{-1}`` (float) and ``rho >= ||I - Z M||_inf`` (float product plus Higham's
+    ``gamma_{n+1} |Z| |M|`` bound), ``X = X~ + Z R + e`` with ``R = B - M X~`` enclosed in
+    ball arithmetic and ``||e||_inf <= rho ||Z R||_inf / (1 - rho)`` (a Neumann series). The
+    correction ``Z R`` makes the enclosure second-order small; it is repeated ``_REFINE``
+    times (iterative refinement with exact residuals) and the parts are kept as separate
+    float arrays, so no rounding of their sum enters. Returns ``None`` if ``rho >= 1/2``.
+
+    Parameters
+    ----------
+    M : ndarray of complex, shape (n, n)
+    B : ndarray, shape (n, k)
+        Real or complex.
+    """
+    n = M.shape[0]
+    try:
+        Z = np.linalg.inv(M)
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(Z)):
+        return None
+    E = np.eye(n) - Z @ M
+    rho = float(np.max(np.sum(np.abs(E), axis=1))) + 2 * gamma(n + 2) * float(
+        np.max(np.sum(np.abs(Z) @ np.abs(M) + np.eye(n), axis=1)))
+    if not rho < 0.5:  # the a-priori bound is too crude: enclose I - Z M itself
+        old = flint.ctx.prec
+        flint.ctx.prec = _PREC
+        try:
+            Fr, Fi = _cmul(_arb(Z.real), _arb(Z.imag), _arb(M.real), _arb(M.imag))
+            f_m, f_r = _ball_to_numpy(Fr)
+            g_m, g_r = _ball_to_numpy(Fi)
+        finally:
+            flint.ctx.prec = old
+        F = np.abs(np.eye(n) - f_m) + f_r + np.abs(g_m) + g_r
+        rho = float(np.max(np.sum(F, axis=1))) * (1 + 4 * n * U)
+        if not rho < 0.5:
+            return None
+    B = np.asarray(B, dtype=complex)
+    parts = [Z @ B]
+    old = flint.ctx.prec
+    flint.ctx.prec = _PREC
+    try:
+        Mr, Mi = _arb(M.real), _arb(M.imag)
+        Zr, Zi = _arb(Z.real), _arb(Z.imag)
+        x0 = max(float(np.max(np.abs(parts[0]))), 1e-300)
+        for _ in range(_REFINE):
+            if len(parts) > 3 and float(np.max(np.abs(parts[-1]))) < 1e-24 * x0:
+                break
+            Rr, Ri = _arb(B.real), _arb(B.imag)
+            for P in parts:
+                Pr, Pi = _cmul(Mr, Mi, _arb(P.real), _arb(P.imag))
+                Rr, Ri = Rr - Pr, Ri - Pi
+            Dr, Di = _cmul(Zr, Zi, Rr, Ri)
+            dr_m, dr_r = _ball_to_numpy(Dr)
+            di_m, di_r = _ball_to_numpy(Di)
+            parts.append(dr_m + 1j * di_m)
+    finally:
+        flint.ctx.prec = old
+    rad = dr_r + di_r
+    dnorm = float(np.max(np.sum(np.abs(parts[-1]) + rad, axis=0)))
+    tail = rho * dnorm / (1 - rho) * (1 + 8 * U)
+    return parts, rad + tail
+
+
+def _acb_response(plant: Plant, omega: float
+                  ) -> tuple[NDArray[np.complex128], Array] | None:
+    """``G(j omega)`` by Gaussian elimination in complex ball arithmetic (slow, robust)."""
     n, m = plant.n_states, plant.n_io
-    rows = [[flint.acb(-float(plant.A[i, j]), omega if i == j else 0.0) for j in range(n)]
-            for i in range(n)]
-    M = flint.acb_mat(rows)
-    X = M.solve(flint.acb_mat(plant.B.tolist()))
-    return flint.acb_mat(plant.C.tolist()) * X + flint.acb_mat(plant.D.tolist())
+    old = flint.ctx.prec
+    flint.ctx.prec = 2 * _PREC
+    try:
+        rows = [[flint.acb(-float(plant.A[i, j]), omega if i == j else 0.0) for j in range(n)]
+                for i in range(n)]
+        try:
+            X = flint.acb_mat(rows).solve(flint.acb_mat(plant.B.tolist()))
+        except (ZeroDivisionError, ValueError, ArithmeticError):
+            return None
+        Gb = flint.acb_mat(plant.C.tolist()) * X + flint.acb_mat(plant.D.tolist())
+        G = np.empty((m, m), dtype=complex)
+        rad = np.empty((m, m))
+        for i in range(m):
+            for j in range(m):
+                x = Gb[i, j]
+                G[i, j] = complex(float(x.real.mid()), float(x.imag.mid()))
+                rad[i, j] = float(x.real.rad()) + float(x.imag.rad())
+    finally:
+        flint.ctx.prec = old
+    rad = (rad + 2 * U * np.abs(G)) * (1 + 4 * U)
+    if not (np.all(np.isfinite(G)) and np.all(np.isfinite(rad))):
+        return None
+    return G, rad
+
+
+def _verified_response(plant: Plant, omega: float
+                       ) -> tuple[NDArray[np.complex128], Array] | None:
+    """``G(j omega)`` for the exact data: midpoint and entrywise radius, or ``None``."""
+    n = plant.n_states
+    M = 1j * omega * np.eye(n) - plant.A
+    enc = verified_solve(M, plant.B)
+    if enc is None:
+        return _acb_response(plant, omega) if n <= ACB_MAX else None
+    parts, xr = enc
+    C, D = plant.C, plant.D
+    old = flint.ctx.prec
+    flint.ctx.prec = _PREC
+    try:
+        Cb = _arb(C)
+        Gr, Gi = _arb(D), _arb(np.zeros_like(D))
+        for P in parts:
+            Gr, Gi = Gr + Cb * _arb(P.real), Gi + Cb * _arb(P.imag)
+        gr_m, gr_r = _ball_to_numpy(Gr)
+        gi_m, gi_r = _ball_to_numpy(Gi)
+    finally:
+        flint.ctx.prec = old
+    G = gr_m + 1j * gi_m
+    rad = gr_r + gi_r + np.abs(C) @ xr * (1 + 4 * n * U)
+    return G, rad
 
 
 def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> VerificationReport:
@@ -586,30 +822,17 @@ def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> Verific
     v = V[:, 0]
     scale = max(float(np.linalg.norm(G, 2)), _gain_scale(plant), 1e-300)
     floor = tol.witness * scale
-    if n <= WITNESS_BALL_MAX:
-        old = flint.ctx.prec
-        flint.ctx.prec = _PREC
-        try:
-            Gb = _acb_response(plant, float(w))
-        except (ZeroDivisionError, ValueError, ArithmeticError):
-            flint.ctx.prec = old
-            return _fail("frequency witness", "j omega I - A could not be inverted in ball "
-                         "arithmetic (omega at or next to a pole)")
-        try:
-            vb = [flint.acb(complex(x).real, complex(x).imag) for x in v]
-            # v^* Phi v = j (v^* G v - conj(v^* G v)) = -2 Im(v^* G v)
-            q = flint.acb(0)
-            for i in range(m):
-                for j in range(m):
-                    q += vb[i].conjugate() * Gb[i, j] * vb[j]
-            vv = sum((x.conjugate() * x for x in vb), flint.acb(0)).real
-            val = -2 * q.imag / vv
-            upper = float(val.mid()) + float(val.rad())
-            ok = math.isfinite(upper) and upper < -floor
-        finally:
-            flint.ctx.prec = old
-        meaning = ("upper end of v^* j(G - G^*) v / v^* v, G(j omega) in ball arithmetic, "
-                   "below -witness * max(||G(jw)||, ||G(0)||, ||D||)")
+    enc = _verified_response(plant, float(w)) if n <= WITNESS_BALL_MAX else None
+    if enc is not None:
+        Gm, Gr = enc
+        # v^* j(G - G^*) v = -2 Im(v^* G v); |error| <= 2 |v|^T Gr |v|
+        q = complex(v.conj() @ Gm @ v)
+        err = 2.0 * float(np.abs(v) @ Gr @ np.abs(v)) + 8 * m * U * float(
+            np.abs(v) @ np.abs(Gm) @ np.abs(v))
+        upper = (-2.0 * q.imag + err) / max(float(np.vdot(v, v).real) * (1 - 4 * m * U), 1e-300)
+        ok = math.isfinite(upper) and upper < -floor
+        meaning = ("upper end of v^* j(G - G^*) v / v^* v with G(j omega) enclosed for the "
+                   "exact data (verified solve), below -witness * max(||G(jw)||, ||G(0)||, ||D||)")
         value = upper
     else:
         sens = _response_sensitivity(plant, float(w))
@@ -888,7 +1111,7 @@ def check_witness(plant: Plant, witness: Witness, tol: Tolerances | None = None
 
 
 def phi_bounds(plant: Plant, omega: float) -> tuple[float, float, float] | None:
-    """Enclose ``lambda_min(j(G(jw) - G(jw)^*))`` in ball arithmetic.
+    """Enclose ``lambda_min(j(G(jw) - G(jw)^*))`` for the exact data.
 
     Parameters
     ----------
@@ -900,32 +1123,20 @@ def phi_bounds(plant: Plant, omega: float) -> tuple[float, float, float] | None:
     -------
     (low, high, gain) or None
         A lower and an upper bound on ``lambda_min``, and ``||G(j omega)||_2`` (float), or
-        ``None`` when ``n`` exceeds the ball limit or the enclosure fails (next to a pole).
+        ``None`` when ``n`` exceeds the limit or the enclosure fails (next to a pole).
     """
     n, m = plant.n_states, plant.n_io
     if n > WITNESS_BALL_MAX or not (math.isfinite(omega) and omega > 0):
         return None
-    old = flint.ctx.prec
-    flint.ctx.prec = _PREC
-    try:
-        try:
-            Gb = _acb_response(plant, float(omega))
-        except (ZeroDivisionError, ValueError, ArithmeticError):
-            return None
-        mid = np.empty((m, m), dtype=complex)
-        rad = np.empty((m, m))
-        for i in range(m):
-            for j in range(m):
-                x = 1j * (Gb[i, j] - Gb[j, i].conjugate())
-                mid[i, j] = complex(float(x.real.mid()), float(x.imag.mid()))
-                rad[i, j] = float(x.real.rad()) + float(x.imag.rad())
-        gmid = np.array([[complex(float(Gb[i, j].real.mid()), float(Gb[i, j].imag.mid()))
-                          for j in range(m)] for i in range(m)])
-    finally:
-        flint.ctx.prec = old
-    if not (np.all(np.isfinite(mid)) and np.all(np.isfinite(rad))):
+    enc = _verified_response(plant, float(omega))
+    if enc is None:
         return None
-    mid = 0.5 * (mid + mid.conj().T)
-    ev = np.linalg.eigvalsh(mid)
+    Gm, Gr = enc
+    Phi = 1j * (Gm - Gm.conj().T)
+    Phi = 0.5 * (Phi + Phi.conj().T)
+    rad = Gr + Gr.T
+    if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(rad))):
+        return None
+    ev = np.linalg.eigvalsh(Phi)
     r = float(np.max(np.sum(rad, axis=1))) + (2 * m + 4) * U * float(np.max(np.abs(ev)))
-    return float(ev[0]) - r, float(ev[0]) + r, float(np.linalg.norm(gmid, 2))
+    return float(ev[0]) - r, float(ev[0]) + r, float(np.linalg.norm(Gm, 2))

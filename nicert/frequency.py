@@ -119,7 +119,7 @@ _BATCH_ENTRIES = 1 << 20
 #: Negative intervals refined by the minimizer before giving up on confirmation.
 _MAX_REFINE = 5
 #: Undecided frequencies re-evaluated in ball arithmetic before giving up.
-_MAX_BALL = 24
+_MAX_BALL = 200
 
 
 @dataclass(frozen=True, eq=False)
