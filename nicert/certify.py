@@ -122,7 +122,7 @@ def certify(
 
     definition_done: dict[int, tuple[Any, Witness | None]] = {}
 
-    def definition(work: Plant) -> tuple[Any, Witness | None]:
+    def run_definition(work: Plant) -> tuple[Any, Witness | None]:
         key = id(work)
         if key not in definition_done:
             definition_done[key] = definition_check(work, tol)
@@ -142,7 +142,7 @@ def certify(
             attempts.append(f"{label}: candidate failed the check: {failed}")
             return None
         attempts.append(f"{label}: passed the lemma check")
-        fchk, wit = definition(work)
+        fchk, wit = run_definition(work)
         attempts.append(f"definition: {fchk.meaning}")
         if wit is not None:
             return result(Status.NOT_NI, work, witness=wit, route="frequency",
@@ -196,7 +196,7 @@ def certify(
             return cert
 
     if definition != "never":
-        fchk, wit = definition(work)
+        fchk, wit = run_definition(work)
         if wit is not None:
             return result(Status.NOT_NI, work, witness=wit, route="frequency",
                           message=wit.detail, reduced_from=reduced_from)

@@ -98,7 +98,7 @@ class Tolerances:
 
     equality: float = 1e-9
     witness: float = 1e-9
-    resolution: float = 8.0
+    resolution: float = 32.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -1104,9 +1104,10 @@ def check_witness(plant: Plant, witness: Witness, tol: Tolerances | None = None
             return _rhp_pole_check(plant, p)
         if p == 0:
             return _origin_pole_check(plant)
-        return _fail("pole witness", "only poles in Re s > 0 or at s = 0 are accepted as "
-                     "witnesses (a repeated imaginary-axis pole cannot be decided at working "
-                     "precision)")
+        if p.real == 0:
+            return _repeated_axis_check(plant)
+        return _fail("pole witness", "a pole witness must lie in Re s > 0, at s = 0, or "
+                     "on the imaginary axis (repeated)")
     return _fail("witness kind", f"unknown witness kind {kind!r}")
 
 
@@ -1140,3 +1141,38 @@ def phi_bounds(plant: Plant, omega: float) -> tuple[float, float, float] | None:
     ev = np.linalg.eigvalsh(Phi)
     r = float(np.max(np.sum(rad, axis=1))) + (2 * m + 4) * U * float(np.max(np.abs(ev)))
     return float(ev[0]) - r, float(ev[0]) + r, float(np.linalg.norm(Gm, 2))
+
+
+def _repeated_axis_check(plant: Plant) -> VerificationReport:
+    """Exact proof that a SISO minimal realization has a repeated pole with ``Re >= 0``.
+
+    In exact rational arithmetic: the Hankel matrix has rank ``n`` (the realization is
+    minimal, so the poles of ``G`` are the eigenvalues of ``A`` with their multiplicities);
+    ``g = gcd(p, p')`` of the characteristic polynomial ``p`` collects the repeated roots; and
+    ``gcd(g(s), g(-s))`` is not constant, so some repeated root ``r`` has ``-r`` repeated too
+    (an imaginary-axis root does, being paired with its conjugate) -- one of the two lies in
+    ``Re s >= 0``, which Definition 1 forbids (simple imaginary-axis poles only).
+    """
+    n, m = plant.n_states, plant.n_io
+    if m != 1 or n > EXACT_MAX:
+        return _fail("repeated pole", "exact proof available for SISO plants with "
+                     f"n <= {EXACT_MAX} only")
+    A, B, C = _exact(plant.A), _exact(plant.B), _exact(plant.C)
+    pw = [B]
+    for _ in range(2 * n):
+        pw.append(A * pw[-1])
+    H0 = flint.fmpq_mat(n, n)
+    for i in range(n):
+        for j in range(n):
+            H0[i, j] = (C * pw[i + j])[0, 0]
+    minimal = H0.rank() == n
+    p = A.charpoly()
+    g = p.gcd(p.derivative())
+    coeffs = g.coeffs()
+    gm = flint.fmpq_poly([c * (-1) ** k for k, c in enumerate(coeffs)])
+    q = g.gcd(gm)
+    ok = minimal and q.degree() >= 1
+    chk = Check("repeated pole in Re s >= 0", float(q.degree()), 1.0, ok,
+                "exact: rank of the Hankel matrix = n and deg gcd(g(s), g(-s)) >= 1 with "
+                "g = gcd(p, p')")
+    return _report([chk])

@@ -85,4 +85,16 @@ def pole_witness(plant: Plant, screen: PoleScreen | None = None) -> Witness | No
     if np.any(sc.origin):
         return Witness("pole", "a pole at the origin (A is singular)", pole_real=0.0,
                        pole_imag=0.0)
+    # SISO: near-axis poles closer to each other than their error bounds are a repeated axis
+    # pole (a minimal SISO realization has one Jordan block per eigenvalue); a MIMO plant
+    # may repeat a semisimple axis pole legitimately (a residue of rank > 1)
+    if plant.n_io != 1:
+        return None
+    idx = np.flatnonzero(sc.unresolved & (sc.poles.imag > 0))
+    for a in idx:
+        for b in idx:
+            if b > a and abs(sc.poles[a] - sc.poles[b]) <= sc.err[a] + sc.err[b]:
+                w = float(0.5 * (sc.poles[a].imag + sc.poles[b].imag))
+                return Witness("pole", f"a repeated pole (order > 1) on the imaginary axis "
+                               f"at {w:.6g}j", pole_real=0.0, pole_imag=w)
     return None

@@ -28,8 +28,12 @@ CheckNI = Callable[[NICertificate], None]
 
 @pytest.fixture(scope="module")
 def mimo_cert() -> NICertificate:
-    """A certificate of a badly scaled 2x2 plant with a lossless mode (module scope)."""
-    plant = random_ni_plant(8, 2, rng=21, lossless=1, badly_scaled=True)
+    """A certificate of a badly scaled 2x2 plant with a lossless mode (module scope).
+
+    Modal coordinates: an undamped mode in random coordinates sits on the imaginary axis
+    only to rounding, which the checker's pole rule rightly refuses to decide.
+    """
+    plant = random_ni_plant(8, 2, rng=21, lossless=1, badly_scaled=True, condition=None)
     return certify(plant)
 
 
@@ -71,7 +75,7 @@ def test_round_trip_not_ni_witness() -> None:
 
 def test_round_trip_reduced_and_tolerances() -> None:
     plant = Plant(np.diag([-1.0, -2.0]), [[1.0], [0.0]], [[1.0, 1.0]])
-    tol = Tolerances(equality=1e-10, psd=1e-10)
+    tol = Tolerances(equality=1e-10, witness=1e-10)
     with pytest.warns(UserWarning):
         cert = certify(plant, tolerances=tol)
     back = NICertificate.from_json(cert.to_json())
@@ -114,7 +118,12 @@ def test_tampered_Y_fails_verify(which: str, change: Callable[[np.ndarray], np.n
                                  mems_cert: NICertificate, mimo_cert: NICertificate) -> None:
     cert = mems_cert if which == "mems" else mimo_cert
     assert cert.verify().passed
-    bad = _tampered(cert, Y=change(_Y(cert)).tolist())
+    Y = change(_Y(cert))
+    if not np.all(np.isfinite(Y)):  # refused when the file is read
+        with pytest.raises(CertificateFormatError, match="'Y'"):
+            _tampered(cert, Y=Y.tolist())
+        return
+    bad = _tampered(cert, Y=Y.tolist())
     report = bad.verify()
     assert not report.passed
     assert report.failures()
@@ -164,17 +173,17 @@ GARBAGE = {
     "no-format": json.dumps({"status": "ni"}),
     "wrong-format": json.dumps({"format": "something-else", "version": 1}),
     "wrong-version": json.dumps({"format": "nicert-certificate", "version": 99}),
-    "bad-status": json.dumps({"format": "nicert-certificate", "version": 1,
+    "bad-status": json.dumps({"format": "nicert-certificate", "version": 2,
                               "status": "probably", "plant": {"A": [[-1]], "B": [[1]],
                                                               "C": [[1]]}}),
-    "no-plant": json.dumps({"format": "nicert-certificate", "version": 1, "status": "ni"}),
-    "plant-without-C": json.dumps({"format": "nicert-certificate", "version": 1,
+    "no-plant": json.dumps({"format": "nicert-certificate", "version": 2, "status": "ni"}),
+    "plant-without-C": json.dumps({"format": "nicert-certificate", "version": 2,
                                    "status": "ni", "plant": {"A": [[-1]], "B": [[1]]}}),
-    "bad-witness": json.dumps({"format": "nicert-certificate", "version": 1,
+    "bad-witness": json.dumps({"format": "nicert-certificate", "version": 2,
                                "status": "not_ni", "plant": {"A": [[-1]], "B": [[1]],
                                                              "C": [[1]]},
                                "witness": {"colour": "red"}}),
-    "bad-tolerances": json.dumps({"format": "nicert-certificate", "version": 1,
+    "bad-tolerances": json.dumps({"format": "nicert-certificate", "version": 2,
                                   "status": "ni", "plant": {"A": [[-1]], "B": [[1]],
                                                             "C": [[1]]},
                                   "tolerances": {"psd": 1e-9, "trust_me": True}}),

@@ -157,11 +157,10 @@ def test_feedthrough_skips_the_storage_matrix(files: dict[str, Path],
 
 
 def test_large_mimo_plant(files: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
-    rc, out, _ = _run(capsys, "certify", str(files["mimo"]), "--definition", "never")
+    rc, out, _ = _run(capsys, "certify", str(files["mimo"]))
     assert rc == 0
     assert "n = 10 states, m = 2" in out
     assert "Y              10 x 10 (use --json to see it)" in out
-    assert "definition:" not in out  # --definition never
     assert "G(0)           \n" in out  # a 2x2 matrix follows on its own lines
 
 
@@ -212,21 +211,21 @@ def test_verify_tampered_Y(tmp_path: Path, mems_cert: NICertificate,
 def test_verify_does_not_trust_loosened_tolerances(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     # a forged "ni" certificate for -1/(s^2 + 0.1 s + 1), which is not NI, with Y = I and
-    # tolerances that accept anything: neither verify() nor the CLI may take them on trust
+    # tolerances that accept more: a file's tolerances can only tighten the defaults
     plant = Plant.from_tf([-1.0], [1.0, 0.1, 1.0])
     forged = NICertificate(status=Status.NI, plant=plant, Y=np.eye(2),
-                           tolerances=nicert.Tolerances(equality=10.0, psd=10.0))
+                           tolerances=nicert.Tolerances(equality=0.5, witness=0.5,
+                                                        resolution=1e12))
     assert not forged.verify().passed
-    assert forged.verify(tolerances=forged.tolerances).passed  # only when asked explicitly
+    assert not forged.verify(tolerances=forged.tolerances).passed
     path = tmp_path / "forged.json"
     path.write_text(forged.to_json())
     rc, out, _ = _run(capsys, "verify", str(path))
     assert rc == 1
-    assert "looser than the defaults: equality = 10" in out
-    assert "not used: checked with the defaults" in out
-    rc, out, _ = _run(capsys, "verify", "--trust-tolerances", str(path))
-    assert rc == 0
-    assert "accepted as stored (--trust-tolerances)" in out
+    assert "differ from the defaults: equality = 0.5" in out
+    assert "judged with the stricter of the two" in out
+    with pytest.raises(SystemExit):  # the option that trusted a file's tolerances is gone
+        _run(capsys, "verify", "--trust-tolerances", str(path))
 
 
 def test_verify_not_ni_certificate(tmp_path: Path, files: dict[str, Path],
