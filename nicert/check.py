@@ -405,10 +405,13 @@ def _block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array]:
         err = kappa * n * U * nA * 2.0  # factor 2: rounding of kappa and of the norm
     err = np.where(np.isfinite(err), err, np.inf)
     w = np.asarray(w, dtype=complex)
-    if np.any(np.abs(w.real) <= err) and n <= WITNESS_BALL_MAX:
-        tight = _gershgorin_radii(Ab, w, vr, np.flatnonzero(np.abs(w.real) <= err))
+    # where the verdict on a pole rests on a margin of less than 64 first-order error bounds,
+    # replace the first-order bound by a rigorous inclusion when one can be proved
+    close = (np.abs(w.real) <= 64 * err) | (np.abs(w) <= 64 * err)
+    if np.any(close) and n <= WITNESS_BALL_MAX:
+        tight = _gershgorin_radii(Ab, w, vr, np.flatnonzero(close))
         if tight is not None:
-            err = np.where(np.isfinite(tight), np.minimum(err, tight), err)
+            err = np.where(np.isfinite(tight), tight, err)
     return w, np.asarray(err)
 
 

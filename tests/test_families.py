@@ -117,7 +117,7 @@ def test_damping_and_frequency_ranges_are_respected() -> None:
 
 
 def test_lossless_modes_sit_on_the_axis() -> None:
-    plant, Y = random_ni_plant(6, 1, rng=2, lossless=2, return_Y=True)
+    plant, Y = random_ni_plant(6, 1, rng=2, lossless=2, return_Y=True, condition=None)
     ev = plant.poles()
     scale = np.abs(ev).max()
     assert np.count_nonzero(np.abs(ev.real) < 1e-9 * scale) == 4

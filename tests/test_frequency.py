@@ -17,10 +17,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from nicert import Plant, Tolerances, Witness, check_witness, examples
-from nicert.certify import pole_witness
+from nicert.poles import pole_witness
 from nicert.errors import ParameterError
 from nicert.families import NON_NI_REASONS, random_ni_plant, random_non_ni_plant
-from nicert.frequency import DefinitionResult, definition_test, recheck_witness
+from nicert.frequency import DefinitionResult, definition_test
 
 
 # ------------------------------------------------------------------------- helpers
@@ -303,7 +303,9 @@ def test_frequency_and_gain_scaling(a: float, k: float) -> None:
 
 def test_badly_scaled_ni_family() -> None:
     for seed in range(3):
-        plant = random_ni_plant(8, 2, rng=seed, badly_scaled=True, lossless=1)
+        # modal coordinates: in random ones the undamped mode is off the axis by rounding,
+        # and the stored data can violate Definition 1 there by more than the floor
+        plant = random_ni_plant(8, 2, rng=seed, badly_scaled=True, lossless=1, condition=None)
         assert_ni(definition_test(plant))
 
 
@@ -346,7 +348,10 @@ def test_random_non_ni_plants_have_checked_witnesses(n: int, m: int, seed: int,
                                                      reason: str) -> None:
     if reason == "asymmetric_D" and m < 2:
         m = 2
-    plant, why = random_non_ni_plant(n, m, rng=seed, reason=reason)
+    # an integrator in random coordinates is at the origin only to rounding (the stored data
+    # may have a stable pole at -1e-13 and be NI): modal coordinates keep it exactly at 0
+    plant, why = random_non_ni_plant(n, m, rng=seed, reason=reason,
+                                     condition=None if reason == "origin_pole" else 1e2)
     res = definition_test(plant)
     assert res.is_ni is False, f"{why}: {res.message}"
     assert_not_ni(plant, res, WITNESS_KIND[reason])
@@ -360,25 +365,25 @@ def test_witness_kinds_cover_every_reason() -> None:
 def test_recheck_rejects_forged_residue_witnesses() -> None:
     ni = examples.single_mode(1.0, 0.0, 1.0)  # PSD residue at j1
     forged = Witness("residue", "forged", omega=1.0, eigenvalue=-1.0)
-    assert not recheck_witness(ni, forged).passed
+    assert not check_witness(ni, forged).passed
     assert not check_witness(ni, forged).passed
     bad = examples.single_mode(1.0, 0.0, -1.0)
-    assert recheck_witness(bad, forged).passed
+    assert check_witness(bad, forged).passed
     for omega in (1.1, 0.0, -1.0, float("nan"), None):  # not a pole, or not a frequency
-        assert not recheck_witness(bad, dataclasses.replace(forged, omega=omega)).passed
+        assert not check_witness(bad, dataclasses.replace(forged, omega=omega)).passed
     damped = Plant.from_tf([-1.0], [1.0, 1e-3, 1.0])  # a pole, but not on the axis
-    assert not recheck_witness(damped, forged).passed
+    assert not check_witness(damped, forged).passed
 
 
 def test_recheck_rejects_forged_dc_gain_witness() -> None:
     forged = Witness("dc_gain", "forged", eigenvalue=1.0)
-    assert not recheck_witness(examples.mems_nanopositioner(), forged).passed
-    assert not recheck_witness(random_ni_plant(6, 3, rng=1), forged).passed
+    assert not check_witness(examples.mems_nanopositioner(), forged).passed
+    assert not check_witness(random_ni_plant(6, 3, rng=1), forged).passed
 
 
 def test_recheck_refuses_other_kinds() -> None:
     w = Witness("frequency", "handled by check_witness", omega=1.0, eigenvalue=-1.0)
-    assert not recheck_witness(examples.single_mode(), w).passed
+    assert not check_witness(examples.single_mode(), w).passed
 
 
 def test_residue_recheck_is_independent_of_coordinates() -> None:
@@ -389,7 +394,7 @@ def test_residue_recheck_is_independent_of_coordinates() -> None:
     Ti = np.linalg.inv(T)
     moved = Plant(T @ plant.A @ Ti, T @ plant.B, plant.C @ Ti, plant.D)
     w = assert_not_ni(moved, definition_test(moved), "residue")
-    assert recheck_witness(plant, w).passed
+    assert check_witness(plant, w).passed
 
 
 # ------------------------------------------------------------------ API contract
@@ -410,7 +415,7 @@ def test_argument_errors() -> None:
         definition_test(examples.single_mode(), crossing_rtol=2.0)
 
 
-@pytest.mark.parametrize("fn", [definition_test, recheck_witness])
+@pytest.mark.parametrize("fn", [definition_test])
 def test_docstrings_document_every_parameter(fn) -> None:
     doc = inspect.getdoc(fn) or ""
     for name in inspect.signature(fn).parameters:
@@ -423,7 +428,8 @@ def test_docstrings_document_every_parameter(fn) -> None:
 def test_semisimple_repeated_axis_pole_is_ni(seed: int) -> None:
     # a lossless mode with a rank-2 residue repeats the eigenvalue j w0 but is a simple pole
     # of G (Definition 1 allows it); its residue is the spectral projector of the cluster
-    plant = random_ni_plant(4 + 2 * seed, 2, rng=seed, lossless=1, residue_rank=2)
+    plant = random_ni_plant(4 + 2 * seed, 2, rng=seed, lossless=1, residue_rank=2,
+                            condition=None)
     if pole_witness(plant) is not None:
         pytest.xfail("this pole_witness reports every repeated j-axis eigenvalue as a pole "
                      "of order > 1")
