@@ -82,6 +82,7 @@ __all__ = [
     "StepMetrics",
     "StorageCheck",
     "StorageMatrix",
+    "ToleranceError",
     "Tolerances",
     "Trajectory",
     "VerificationReport",

@@ -261,13 +261,13 @@ class NICertificate:
         )
 
     @classmethod
-    def from_json(cls, text: str) -> NICertificate:
+    def from_json(cls, text: str | bytes) -> NICertificate:
         """Parse :meth:`to_json` output.
 
         Parameters
         ----------
-        text : str
-            The JSON text.
+        text : str or bytes
+            The JSON text (bytes must be UTF-8).
 
         Raises
         ------

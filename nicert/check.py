@@ -692,7 +692,7 @@ def _cmul(Ar: Any, Ai: Any, Br: Any, Bi: Any) -> tuple[Any, Any]:
 
 
 def verified_solve(M: NDArray[np.complex128], B: Array
-                   ) -> tuple[list[NDArray[np.complex128]], Array] | None:
+                   ) -> tuple[list[NDArray[Any]], Array] | None:
     """Enclose ``X = M^{-1} B`` (``M`` complex, exact data) as ``sum(parts) +- rad``.
 
     With ``Z ~ M^{-1}`` (float) and ``rho >= ||I - Z M||_inf`` (float product plus Higham's
@@ -872,7 +872,7 @@ def _rhp_pole_check(plant: Plant, p: complex) -> VerificationReport:
     """Inertia proof of an eigenvalue in ``Re s > 0`` plus a PBH margin for the mode."""
     A = plant.A
     n = A.shape[0]
-    Ab, (t, _) = sla.matrix_balance(A, permute=False, separate=True)
+    Ab, _ = sla.matrix_balance(A, permute=False, separate=True)
     checks: list[Check] = []
     try:
         with np.errstate(all="ignore"):
@@ -888,7 +888,7 @@ def _rhp_pole_check(plant: Plant, p: complex) -> VerificationReport:
     q_ok = is_spd(Qm - r * np.eye(n))
     checks.append(Check("A X + X A^T > 0", r, 0.0, q_ok,
                         "Rump's test on the enclosure of A X + X A^T (value: its radius)"))
-    ev, V = np.linalg.eigh(X)
+    V = np.linalg.eigh(X)[1]
     v = V[:, -1]
     old = flint.ctx.prec
     flint.ctx.prec = _PREC

@@ -88,9 +88,9 @@ from nicert.check import (
     residue_check,
     residue_measures,
 )
-from nicert.poles import PoleScreen, pole_witness
 from nicert.errors import ParameterError
 from nicert.plant import Plant
+from nicert.poles import PoleScreen, pole_witness
 
 __all__ = ["DefinitionResult", "definition_test", "static_gain_scale"]
 
@@ -317,8 +317,8 @@ class _Sweep:
             lo = (lam - rnd) / scale
             out[good] = hi
             wg = w[good]
-            for k in np.flatnonzero((lo < -self.tol) & (hi >= -self.tol)):
-                self.undecided.append((float(lo[k]), float(wg[k])))
+            for j in np.flatnonzero((lo < -self.tol) & (hi >= -self.tol)):
+                self.undecided.append((float(lo[j]), float(wg[j])))
         if np.any(np.isfinite(out)):
             k = int(np.nanargmin(out))
             if out[k] < self.best_rel:

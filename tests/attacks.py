@@ -107,7 +107,7 @@ def slow_unstable(seed: int, zeta_slow: float, decades: float, cond: float,
     ws = 1.0
     om = ws * 10 ** (decades + rng.uniform(0, 1, n_fast))
     zeta = 10 ** rng.uniform(-3, -1, n_fast)
-    blocks = [(ws, zeta_slow)] + list(zip(om, zeta, strict=True))
+    blocks = [(ws, zeta_slow), *zip(om, zeta, strict=True)]
     nm = len(blocks)
     Am = np.zeros((2 * nm, 2 * nm))
     Bm = np.zeros((2 * nm, 1))

@@ -17,10 +17,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from nicert import Plant, Tolerances, Witness, check_witness, examples
-from nicert.poles import pole_witness
 from nicert.errors import ParameterError
 from nicert.families import NON_NI_REASONS, random_ni_plant, random_non_ni_plant
 from nicert.frequency import DefinitionResult, definition_test
+from nicert.poles import pole_witness
 
 
 # ------------------------------------------------------------------------- helpers

@@ -22,8 +22,8 @@ from nicert import NICertificate, Plant, Status, Tolerances, Witness, check_witn
 from nicert.errors import CertificateFormatError, ToleranceError
 
 sys.path.insert(0, str(Path(__file__).parent))
-import attacks  # noqa: E402
-import oracle  # noqa: E402
+import attacks
+import oracle
 
 LONG = os.environ.get("NICERT_LONG") == "1"
 U = 2.0 ** -53
