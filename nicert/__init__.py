@@ -18,6 +18,8 @@ from nicert.certificate import (
 )
 from nicert.certify import certify, certify_many, verify_many
 from nicert.closedloop import StorageMatrix, admissible_kh, storage_matrix
+from nicert.dhigs import DiscreteHIGS, DiscreteMode
+from nicert.digital import DigitalStorageCheck, SampledTrajectory, simulate_sampled
 from nicert.errors import (
     CertificateFormatError,
     DimensionError,
@@ -39,6 +41,7 @@ from nicert.frequency_response import (
 )
 from nicert.higs import HIGS, Mode, describing_function
 from nicert.plant import Plant
+from nicert.sampled import SampledPlant, discretize
 from nicert.simulate import (
     SimStatus,
     StorageCheck,
@@ -53,13 +56,19 @@ from nicert.steps import (
     step_metrics,
     step_responses,
 )
+from nicert.zoh import ZohTolerances, check_zoh
+from nicert.zoh_certificate import ZOHCertificate, ZohStatus
+from nicert.zoh_certify import certify_zoh
 
 __all__ = [
     "HIGS",
     "BatchResult",
     "CertificateFormatError",
     "ClosedLoopFRF",
+    "DigitalStorageCheck",
     "DimensionError",
+    "DiscreteHIGS",
+    "DiscreteMode",
     "FamilySpecError",
     "FamilySummary",
     "FeedthroughError",
@@ -75,6 +84,8 @@ __all__ = [
     "PlantFileError",
     "ResonanceDamping",
     "ResultRow",
+    "SampledPlant",
+    "SampledTrajectory",
     "SimStatus",
     "Status",
     "StepComparison",
@@ -86,20 +97,27 @@ __all__ = [
     "VerificationReport",
     "Witness",
     "WorkerPool",
+    "ZOHCertificate",
+    "ZohStatus",
+    "ZohTolerances",
     "admissible_kh",
     "certify",
     "certify_family",
     "certify_many",
+    "certify_zoh",
     "check_lemma",
     "check_witness",
+    "check_zoh",
     "closed_loop_frf",
     "describing_function",
     "describing_function_numerical",
+    "discretize",
     "examples",
     "families",
     "open_loop_step",
     "resonance_damping",
     "simulate",
+    "simulate_sampled",
     "step_metrics",
     "step_responses",
     "storage_matrix",

@@ -1,0 +1,207 @@
+"""ZOH-NI certificates of sampled plants: what was proved, re-checkable without any solver.
+
+A :class:`ZOHCertificate` with status ``zoh_ni`` carries the continuous plant, the sample time
+``ts``, the sampled matrices ``A_d``, ``B_d`` and a storage matrix ``P``;
+:meth:`ZOHCertificate.verify` re-runs :func:`nicert.zoh.check_zoh` on them (recomputing
+``A_d``, ``B_d`` from the plant and ``ts``, so an edited ``ts`` or ``P`` fails). The JSON
+form has its own ``"format": "nicert-zoh-certificate"``.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from nicert.certificate import Check, VerificationReport
+from nicert.errors import CertificateFormatError, NicertError
+from nicert.plant import Plant
+from nicert.zoh import ZohTolerances, check_zoh, strictest_zoh
+
+__all__ = ["ZOH_FORMAT", "ZOHCertificate", "ZohStatus"]
+
+Array = NDArray[Any]
+ZOH_FORMAT = "nicert-zoh-certificate"
+VERSION = 1
+
+
+class ZohStatus(enum.StrEnum):
+    """Verdict of a ZOH-NI certificate."""
+
+    ZOH_NI = "zoh_ni"
+    INCONCLUSIVE = "inconclusive"
+
+
+@dataclass(frozen=True, eq=False)
+class ZOHCertificate:
+    """The answer of :func:`nicert.certify_zoh`.
+
+    Attributes
+    ----------
+    status : ZohStatus
+        ``zoh_ni`` (``P`` proves the sampled plant ZOH-NI) or ``inconclusive``.
+    plant : Plant
+        The continuous-time plant that is sampled.
+    ts : float
+        Sample time in s.
+    A_d, B_d : ndarray
+        The sampled plant (re-checked against ``ZOH(plant, ts)`` by :meth:`verify`).
+    P : ndarray of shape (n, n), or None
+        Storage matrix of ``V = x^T P x / 2``.
+    margins, residuals : dict
+        From :func:`nicert.zoh.check_zoh`.
+    route : str
+        ``"continuous"`` (``P = Y^-1`` of the NI certificate) or ``"sdp"``.
+    message : str
+        A sentence for people.
+    tolerances : ZohTolerances
+        Tolerances ``verify()`` uses (never looser than the defaults).
+    attempts : tuple of str
+        Routes tried, with their outcome.
+    """
+
+    status: ZohStatus
+    plant: Plant
+    ts: float
+    A_d: Array
+    B_d: Array
+    P: Array | None = None
+    margins: dict[str, float] = field(default_factory=dict)
+    residuals: dict[str, float] = field(default_factory=dict)
+    route: str = ""
+    message: str = ""
+    tolerances: ZohTolerances = field(default_factory=ZohTolerances)
+    attempts: tuple[str, ...] = ()
+
+    @property
+    def is_zoh_ni(self) -> bool:
+        """Whether the certificate proves the sampled plant ZOH-NI."""
+        return self.status is ZohStatus.ZOH_NI
+
+    def verify(self, *, tolerances: ZohTolerances | None = None) -> VerificationReport:
+        """Recompute the ZOH-NI test from the plant, ``ts`` and ``P`` alone.
+
+        Parameters
+        ----------
+        tolerances : ZohTolerances, optional
+            Tolerances to judge by. By default the certificate's own, but never looser than
+            :class:`~nicert.zoh.ZohTolerances` ``()`` field by field: an edited file cannot
+            make a bad ``P`` pass by carrying loose tolerances.
+
+        Returns
+        -------
+        VerificationReport
+            The checks of :func:`nicert.zoh.check_zoh` (including that ``A_d``, ``B_d`` are
+            the ZOH sampling of the plant at ``ts``); a failed report for ``inconclusive``.
+        """
+        tol = (tolerances if tolerances is not None
+               else strictest_zoh(self.tolerances, ZohTolerances()))
+        if self.status is not ZohStatus.ZOH_NI:
+            return VerificationReport(False, (Check("conclusive", 0.0, 1.0, False,
+                                                    self.message),))
+        if self.P is None:
+            return VerificationReport(False, (Check("P present", 0.0, 1.0, False),))
+        try:
+            return check_zoh(self.plant, self.ts, self.P, tol, A_d=self.A_d,
+                             B_d=self.B_d).report
+        except NicertError as exc:
+            return VerificationReport(False, (Check("ts valid", math.nan, 0.0, False,
+                                                    str(exc)),))
+
+    # ---------------------------------------------------------------- JSON
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dictionary (floats keep full precision)."""
+        return {
+            "format": ZOH_FORMAT,
+            "version": VERSION,
+            "status": self.status.value,
+            "plant": self.plant.to_dict(),
+            "ts": self.ts,
+            "A_d": np.asarray(self.A_d).tolist(),
+            "B_d": np.asarray(self.B_d).tolist(),
+            "P": None if self.P is None else np.asarray(self.P).tolist(),
+            "margins": dict(self.margins),
+            "residuals": dict(self.residuals),
+            "route": self.route,
+            "message": self.message,
+            "tolerances": self.tolerances.to_dict(),
+            "attempts": list(self.attempts),
+        }
+
+    def to_json(self, *, indent: int | None = None) -> str:
+        """Serialize to JSON; :meth:`from_json` restores an equal certificate.
+
+        Parameters
+        ----------
+        indent : int, optional
+            Indentation passed to :func:`json.dumps`.
+        """
+        return json.dumps(self.to_dict(), indent=indent)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ZOHCertificate:
+        """Rebuild a certificate from :meth:`to_dict` output.
+
+        Parameters
+        ----------
+        data : dict
+            The dictionary.
+
+        Raises
+        ------
+        CertificateFormatError
+            If the data is not a ZOH-NI certificate of a known version, or a field (``ts``,
+            a tolerance, a matrix) is malformed, non-finite or out of range.
+        """
+        if not isinstance(data, dict) or data.get("format") != ZOH_FORMAT:
+            raise CertificateFormatError(f"not a nicert ZOH-NI certificate (need 'format': "
+                                         f"{ZOH_FORMAT!r})")
+        if data.get("version") != VERSION:
+            raise CertificateFormatError(
+                f"unknown ZOH certificate version {data.get('version')!r}")
+        try:
+            ts = data["ts"]
+            if isinstance(ts, bool) or not isinstance(ts, int | float):
+                raise ValueError(f"'ts' must be a number, got {ts!r}")
+            if not (math.isfinite(float(ts)) and float(ts) > 0):
+                raise ValueError(f"'ts' must be positive and finite, got {ts!r}")
+            P = data.get("P")
+            return cls(
+                status=ZohStatus(data["status"]), plant=Plant.from_dict(data["plant"]),
+                ts=float(ts), A_d=np.asarray(data["A_d"], dtype=float),
+                B_d=np.asarray(data["B_d"], dtype=float),
+                P=None if P is None else np.asarray(P, dtype=float),
+                margins={k: float(v) for k, v in data.get("margins", {}).items()},
+                residuals={k: float(v) for k, v in data.get("residuals", {}).items()},
+                route=str(data.get("route", "")), message=str(data.get("message", "")),
+                tolerances=ZohTolerances(**data.get("tolerances", {})),
+                attempts=tuple(str(a) for a in data.get("attempts", ())),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            # ParameterError / NonFiniteError of ZohTolerances are ValueErrors too
+            raise CertificateFormatError(f"malformed ZOH certificate: {exc}") from None
+
+    @classmethod
+    def from_json(cls, text: str) -> ZOHCertificate:
+        """Parse :meth:`to_json` output.
+
+        Parameters
+        ----------
+        text : str
+            The JSON text.
+
+        Raises
+        ------
+        CertificateFormatError
+            If the text is not valid JSON or not a ZOH-NI certificate.
+        """
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise CertificateFormatError(f"certificate is not valid JSON: {exc}") from None
+        return cls.from_dict(data)
