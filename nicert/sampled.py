@@ -135,6 +135,8 @@ def discretize(plant: Plant, ts: float) -> SampledPlant:
         + cond_1(A)]`` relative to ``|| |C| |A^-1 B| ||`` (the error of ``A_d`` from the
         exponential, amplified by the cancellation in ``I - A_d`` for small ``T``, plus the
         error of ``A^{-1} B``); all norms in the balanced coordinates of :meth:`Plant.scaling`.
+        ``||A T||_1 <= 1e4 n eps`` (balanced) is an error: ``A_d = I + A T`` would not
+        resolve ``A T`` in double precision.
 
     Raises
     ------
@@ -154,6 +156,11 @@ def discretize(plant: Plant, ts: float) -> SampledPlant:
         raise ParameterError(f"argument 'plant': expected a nicert.Plant, got "
                              f"{type(plant).__name__}")
     T = check_sample_time(ts)
+    tb = plant.scaling().t
+    nAT = float(np.abs(plant.A / tb[:, None] * tb[None, :]).sum(axis=0).max()) * T
+    if nAT <= 1e4 * plant.n_states * _EPS:
+        raise ParameterError(f"argument 'ts': ts = {T!r} is too small for double precision "
+                             f"(||A ts||_1 = {nAT:.3g}: A_d = I + A ts loses A ts)")
     Ad, Bd = zoh_matrices(plant.A, plant.B, T)
     err: float | None = None
     bound: float | None = None
