@@ -71,6 +71,18 @@ def _channels(name: str, value: object) -> tuple[float, ...]:
     return out
 
 
+def _scalar_update(xp: float, e: float, ep: float, k: float, h: float, tri: bool
+                   ) -> tuple[float, int]:
+    """One channel of :meth:`DiscreteHIGS.update` in Python floats."""
+    xc = xp + h * e
+    ke = k * e
+    if min(0.0, ke) <= xc <= max(0.0, ke):
+        return xc, 1
+    if tri and not e * ep >= 0.0:
+        return 0.0, 3
+    return ke, 2
+
+
 @dataclass(frozen=True)
 class DiscreteHIGS:
     """A discrete-time HIGS (or a decentralized bank of them), sample time ``ts``.
@@ -214,11 +226,20 @@ class DiscreteHIGS:
         ep = ea[0] if e_init is None else np.asarray(e_init, dtype=float).reshape(m)
         X = np.empty_like(ea)
         modes = np.empty(ea.shape, dtype=np.int8)
-        for i in range(ea.shape[0]):
-            xh, md = self.update(xh, ea[i], ep)
-            X[i] = xh
-            modes[i] = md
-            ep = ea[i]
+        tri = self.rule == "trimodal"
+        # channel by channel with Python floats: the same arithmetic as update(), ~50x faster
+        for j, (kj, hj) in enumerate(zip(self.gains.tolist(), self.steps.tolist(),
+                                         strict=True)):
+            col = ea[:, j].tolist()
+            xj, pj = float(xh[j]), float(ep[j])
+            xs = [0.0] * len(col)
+            ms = [0] * len(col)
+            for i, ei in enumerate(col):
+                xj, ms[i] = _scalar_update(xj, ei, pj, kj, hj, tri)
+                xs[i] = xj
+                pj = ei
+            X[:, j] = xs
+            modes[:, j] = ms
         return X, modes
 
     def storage(self, xh: ArrayLike) -> Array:
