@@ -17,7 +17,13 @@ from nicert.certificate import (
     check_witness,
 )
 from nicert.certify import certify, certify_many, verify_many
-from nicert.closedloop import StorageMatrix, admissible_kh, storage_matrix
+from nicert.closedloop import (
+    AdmissibleGains,
+    StorageMatrix,
+    admissible_gains,
+    admissible_kh,
+    storage_matrix,
+)
 from nicert.errors import (
     CertificateFormatError,
     DimensionError,
@@ -56,6 +62,7 @@ from nicert.steps import (
 
 __all__ = [
     "HIGS",
+    "AdmissibleGains",
     "BatchResult",
     "CertificateFormatError",
     "ClosedLoopFRF",
@@ -86,6 +93,7 @@ __all__ = [
     "VerificationReport",
     "Witness",
     "WorkerPool",
+    "admissible_gains",
     "admissible_kh",
     "certify",
     "certify_family",

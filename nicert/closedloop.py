@@ -1,4 +1,12 @@
-"""The HIGS loop of Theorem 2: the admissible gain range and the storage matrix of ``W``."""
+"""The HIGS loop of Theorem 2: admissible gains and the storage matrix of ``W``.
+
+For a bank of HIGS on a square NI plant (channel ``i`` with gain ``k_i``, ``K = diag(k_i)``)
+the storage function is ``W = 1/2 x^T Y^{-1} x + 1/2 x_h^T K^{-1} x_h - x_h^T C x``; it is
+positive definite iff ``K^{-1} - C Y C^T > 0``, and ``C Y C^T = G(0)`` for a certificate of
+the NI lemma, so the condition is ``lambda_max(K^{1/2} G(0) K^{1/2}) < 1``. That bank
+statement is *derived* for this project (``mimo-and-digital-higs.md``, section 1), not taken
+from a paper; the tests check it numerically.
+"""
 
 from __future__ import annotations
 
@@ -7,17 +15,26 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
+from nicert.errors import (
+    DimensionError,
+    FeedthroughError,
+    NonFiniteError,
+    NotSquareError,
+    ParameterError,
+)
 from nicert.plant import Plant
 
-__all__ = ["StorageMatrix", "admissible_kh", "storage_matrix"]
+__all__ = ["AdmissibleGains", "StorageMatrix", "admissible_gains", "admissible_kh",
+           "storage_matrix"]
 
 Array = NDArray[Any]
+_EPS = float(np.finfo(float).eps)
 
 
 def admissible_kh(plant: Plant) -> float:
-    """Supremum of the HIGS gains with ``k_h * lambda_max(G(0)) < 1``.
+    """Supremum of the equal HIGS gains with ``k_h * lambda_max(G(0)) < 1``.
 
     Parameters
     ----------
@@ -44,29 +61,138 @@ def admissible_kh(plant: Plant) -> float:
     return math.inf if lam <= 0.0 else 1.0 / lam
 
 
+def _gain_vector(name: str, k_h: object, m: int) -> Array:
+    """``k_h`` as a float array of shape ``(m,)``: a positive finite scalar or ``m`` of them."""
+    if isinstance(k_h, bool | str | bytes):
+        raise ParameterError(f"argument {name!r}: expected a number or {m} numbers, "
+                             f"got {k_h!r}")
+    try:
+        k = np.asarray(k_h, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"argument {name!r}: expected a number or {m} numbers, "
+                             f"got {k_h!r}") from None
+    if np.asarray(k_h).dtype == bool or (np.asarray(k_h).dtype == object and any(
+            isinstance(v, bool) for v in np.asarray(k_h, dtype=object).reshape(-1))):
+        raise ParameterError(f"argument {name!r}: booleans are not gains")
+    if k.ndim == 0:
+        k = np.full(m, float(k))
+    if k.ndim != 1 or k.size != m:
+        raise DimensionError(f"argument {name!r}: expected a number or {m} gains (one per "
+                             f"channel), got shape {k.shape}")
+    if not np.all(np.isfinite(k)):
+        raise NonFiniteError(f"argument {name!r}: gains must be finite, got {k.tolist()}")
+    if not np.all(k > 0):
+        raise ParameterError(f"argument {name!r}: gains must be > 0, got {k.tolist()}")
+    return k
+
+
+@dataclass(frozen=True)
+class AdmissibleGains:
+    """Whether a vector of HIGS gains keeps ``W`` positive definite (derived condition).
+
+    Attributes
+    ----------
+    k : ndarray, shape (m,)
+        The gains ``k_i``.
+    lambda_max : float
+        ``lambda_max(K^{1/2} G(0) K^{1/2})`` (symmetric part of ``G(0)``).
+    admissible : bool
+        ``lambda_max < 1 - tol``: the bank is inside the region.
+    margin : float
+        ``1 - lambda_max`` (positive inside the region).
+    scale_sup : float
+        ``1 / lambda_max``: every ``c k`` with ``0 < c < scale_sup`` is admissible
+        (``inf`` when ``lambda_max <= 0``).
+    tol : float
+        Rounding bound of ``lambda_max``: ``8 m eps (1 + |lambda_max|)``; a value within it
+        of 1 is not called admissible.
+    """
+
+    k: Array
+    lambda_max: float
+    admissible: bool
+    margin: float
+    scale_sup: float
+    tol: float
+
+
+def admissible_gains(plant: Plant, k: ArrayLike) -> AdmissibleGains:
+    """Decide a vector of HIGS gains: ``lambda_max(K^{1/2} G(0) K^{1/2}) < 1``.
+
+    Parameters
+    ----------
+    plant : Plant
+        A square NI plant with ``m`` inputs (the NI property is not checked here).
+    k : float or array_like, shape (m,)
+        Channel gains, positive and finite (a scalar means equal gains).
+
+    Returns
+    -------
+    AdmissibleGains
+        The verdict, the margin ``1 - lambda_max`` and the largest common scaling.
+
+    Raises
+    ------
+    NotSquareError
+        If the plant is not square.
+    ParameterError, DimensionError, NonFiniteError
+        If ``k`` is not ``m`` positive finite numbers.
+    ZeroDivisionError
+        If the plant has a pole at the origin (``G(0)`` undefined).
+
+    Notes
+    -----
+    Derived for this project (``mimo-and-digital-higs.md``, section 1): with ``Y`` from the
+    NI lemma, ``C Y C^T = G(0)``, so the Schur complement ``K^{-1} - C Y C^T`` of ``P`` is
+    positive definite iff ``lambda_max(K^{1/2} G(0) K^{1/2}) < 1``. Equal gains reduce to
+    :func:`admissible_kh`. The same form as the Lanzon-Petersen DC condition with
+    ``R(0) = K``.
+    """
+    if not isinstance(plant, Plant):
+        raise ParameterError(f"argument 'plant': expected a nicert.Plant, got "
+                             f"{type(plant).__name__}")
+    if plant.B.shape[1] != plant.C.shape[0]:
+        raise NotSquareError(f"argument 'plant': needs as many inputs as outputs, got "
+                             f"{plant.B.shape[1]} inputs and {plant.C.shape[0]} outputs")
+    m = plant.B.shape[1]
+    kv = _gain_vector("k", k, m)
+    g0 = plant.dc_gain()
+    gs = 0.5 * (g0 + g0.T)
+    sk = np.sqrt(kv)
+    lam = float(np.max(np.linalg.eigvalsh(sk[:, None] * gs * sk[None, :])))
+    tol = 8.0 * m * _EPS * (1.0 + abs(lam))
+    return AdmissibleGains(k=kv, lambda_max=lam, admissible=bool(lam < 1.0 - tol),
+                           margin=1.0 - lam, scale_sup=math.inf if lam <= 0 else 1.0 / lam,
+                           tol=tol)
+
+
 @dataclass(frozen=True)
 class StorageMatrix:
-    """``W(x, x_h) = 1/2 [x; x_h]^T P [x; x_h]`` of Theorem 2.
+    """``W(x, x_h) = 1/2 [x; x_h]^T P [x; x_h]`` of Theorem 2 (and its bank form).
 
     Attributes
     ----------
     P : ndarray, shape (n + m, n + m)
-        ``[[Y^{-1}, -C^T], [-C, I / k_h]]``.
-    k_h : float
-        The HIGS gain.
+        ``[[Y^{-1}, -C^T], [-C, K^{-1}]]`` with ``K = diag(k_i)``.
+    k_h : float or ndarray of shape (m,)
+        The HIGS gain (scalar for equal gains given as a number, else the vector).
     is_pd : bool
-        Whether ``P > 0``, decided by the Schur complement ``I/k_h - C Y C^T > 0`` together
-        with ``Y > 0`` (better conditioned than the eigenvalues of ``P`` itself).
+        Whether ``P > 0``, decided by the Schur complement ``K^{-1} - C Y C^T > 0``
+        together with ``Y > 0`` (better conditioned than the eigenvalues of ``P`` itself):
+        its smallest eigenvalue must exceed the rounding bound ``schur_tol``.
     schur_min_eig : float
-        Smallest eigenvalue of ``I/k_h - C Y C^T``.
+        Smallest eigenvalue of ``K^{-1} - C Y C^T``.
+    schur_tol : float
+        ``8 (n + m) eps (||K^{-1}|| + ||C|| ||Y|| ||C||)``: rounding bound of that eigenvalue.
     min_eig_rel : float
         Smallest eigenvalue of ``P`` divided by its largest (informative).
     """
 
     P: Array
-    k_h: float
+    k_h: float | Array
     is_pd: bool
     schur_min_eig: float
+    schur_tol: float
     min_eig_rel: float
 
     def W(self, x: NDArray[np.float64], xh: NDArray[np.float64] | float) -> NDArray[np.float64]:
@@ -89,15 +215,44 @@ class StorageMatrix:
         return np.asarray(0.5 * np.einsum("ki,ij,kj->k", z, self.P, z))
 
 
-def storage_matrix(cert: object, k_h: float) -> StorageMatrix:
+def _storage(plant: Plant, Y: Array, k_h: object) -> StorageMatrix:
+    """``P`` for a plant, a ``Y`` of the NI lemma and the gains (internal, validated)."""
+    if np.any(plant.D != 0):
+        raise FeedthroughError("argument 'cert': Theorem 2 needs D = 0; this plant has a "
+                               "feedthrough")
+    C = plant.C
+    m = C.shape[0]
+    if plant.B.shape[1] != m:
+        raise NotSquareError(f"argument 'cert': the HIGS loop needs a square plant, got "
+                             f"{plant.B.shape[1]} inputs and {m} outputs")
+    scalar = isinstance(k_h, int | float | np.floating | np.integer)
+    kv = _gain_vector("k_h", k_h, m)
+    L = np.linalg.cholesky(Y)  # Y > 0 is part of the certificate
+    Linv = np.linalg.inv(L)
+    Yinv = Linv.T @ Linv
+    P = np.block([[Yinv, -C.T], [-C, np.diag(1.0 / kv)]])
+    P = 0.5 * (P + P.T)
+    cyc = C @ Y @ C.T
+    schur = np.diag(1.0 / kv) - cyc
+    schur_min = float(np.min(np.linalg.eigvalsh(0.5 * (schur + schur.T))))
+    n = Y.shape[0]
+    tol = 8.0 * (n + m) * _EPS * (float(np.max(1.0 / kv))
+                                  + float(np.linalg.norm(C, 2) ** 2 * np.linalg.norm(Y, 2)))
+    ev = np.linalg.eigvalsh(P)
+    return StorageMatrix(P=P, k_h=float(kv[0]) if scalar else kv, is_pd=bool(schur_min > tol),
+                         schur_min_eig=schur_min, schur_tol=tol,
+                         min_eig_rel=float(ev[0] / ev[-1]))
+
+
+def storage_matrix(cert: object, k_h: float | ArrayLike) -> StorageMatrix:
     """Build the closed-loop storage matrix ``P`` from a NI certificate.
 
     Parameters
     ----------
     cert : NICertificate
         A certificate with status ``ni`` (its ``Y`` and plant are used).
-    k_h : float
-        HIGS gain, positive and finite.
+    k_h : float or array_like, shape (m,)
+        HIGS gain(s), positive and finite: a number (equal gains) or one per channel.
 
     Returns
     -------
@@ -105,32 +260,25 @@ def storage_matrix(cert: object, k_h: float) -> StorageMatrix:
 
     Raises
     ------
-    ValueError
-        If ``k_h`` is not positive and finite, the certificate holds no ``Y``, or the plant
-        has a feedthrough (Theorem 2 assumes ``D = 0``).
+    ParameterError
+        If ``k_h`` is not positive and finite, or the certificate holds no ``Y``.
+    DimensionError
+        If ``k_h`` has the wrong number of entries.
+    FeedthroughError
+        If the plant has a feedthrough (Theorem 2 assumes ``D = 0``).
 
     References
     ----------
-    Theorem 2, equation for ``W(x, x_h)``.
+    Theorem 2, equation for ``W(x, x_h)``; the bank form is derived
+    (``mimo-and-digital-higs.md``, section 1).
     """
-    if not (isinstance(k_h, (int, float)) and math.isfinite(k_h) and k_h > 0):
-        raise ValueError(f"argument 'k_h': must be positive and finite, got {k_h!r}")
     Y = getattr(cert, "Y", None)
     plant = getattr(cert, "plant", None)
     if Y is None or not isinstance(plant, Plant):
-        raise ValueError("argument 'cert': needs a certificate with status 'ni' (it has no Y)")
-    if np.any(plant.D != 0):
-        raise ValueError("argument 'cert': Theorem 2 needs D = 0; this plant has a feedthrough")
-    C = plant.C
-    m = plant.n_io
-    L = np.linalg.cholesky(Y)  # Y > 0 is part of the certificate
-    Linv = np.linalg.inv(L)
-    Yinv = Linv.T @ Linv
-    P = np.block([[Yinv, -C.T], [-C, np.eye(m) / k_h]])
-    P = 0.5 * (P + P.T)
-    schur = np.eye(m) / k_h - C @ Y @ C.T
-    schur_min = float(np.min(np.linalg.eigvalsh(0.5 * (schur + schur.T))))
-    ev = np.linalg.eigvalsh(P)
-    tol = 1e-12 / k_h
-    return StorageMatrix(P=P, k_h=float(k_h), is_pd=bool(schur_min > tol),
-                         schur_min_eig=schur_min, min_eig_rel=float(ev[0] / ev[-1]))
+        raise ParameterError("argument 'cert': needs a certificate with status 'ni' (it has "
+                             "no Y)")
+    if isinstance(k_h, bool) or (np.ndim(k_h) == 0 and not (
+            isinstance(k_h, int | float | np.floating | np.integer)
+            and math.isfinite(float(k_h)) and float(k_h) > 0)):
+        raise ParameterError(f"argument 'k_h': must be positive and finite, got {k_h!r}")
+    return _storage(plant, np.asarray(Y, dtype=float), k_h)

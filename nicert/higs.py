@@ -53,37 +53,121 @@ def _check_scalar(name: str, value: object, *, positive: bool) -> float:
     return v
 
 
+def _check_param(name: str, value: object, *, positive: bool) -> float | tuple[float, ...]:
+    """A scalar, or a non-empty sequence of scalars (one per channel), validated entrywise."""
+    if isinstance(value, str | bytes) or not isinstance(value, list | tuple | np.ndarray):
+        return _check_scalar(name, value, positive=positive)
+    arr = np.asarray(value, dtype=object)
+    if arr.ndim != 1 or arr.size == 0:
+        raise ParameterError(f"argument {name!r}: expected a number or a non-empty 1-D "
+                             f"sequence (one entry per channel), got shape {arr.shape}")
+    return tuple(_check_scalar(f"{name}[{i}]", v, positive=positive)
+                 for i, v in enumerate(arr.tolist()))
+
+
 @dataclass(frozen=True)
 class HIGS:
-    """A SISO hybrid integrator-gain system, equation (1) of the paper.
+    """A hybrid integrator-gain system, equation (1) of the paper, or a decentralized bank.
+
+    With scalar parameters this is the SISO element of the paper. With length-``m``
+    sequences it is a bank of ``m`` independent elements: channel ``i`` acts on ``e_i`` with
+    ``(k_h[i], omega_h[i])`` and switches on its own (a scalar paired with a sequence is
+    repeated over the channels).
 
     Parameters
     ----------
-    k_h : float
+    k_h : float or sequence of float
         Gain of the gain mode and slope of the sector ``[0, k_h]``; positive and finite.
-    omega_h : float
-        Integrator frequency in rad/s; non-negative and finite.
+    omega_h : float or sequence of float
+        Integrator frequency in rad/s; non-negative and finite (``0`` is the degenerate
+        element that never leaves ``u = 0``).
 
     Raises
     ------
     ParameterError
-        If ``k_h <= 0``, ``omega_h < 0`` or either is not a real number.
+        If a gain is ``<= 0``, a frequency ``< 0``, an entry is not a real number, or the two
+        sequences differ in length.
     NonFiniteError
-        If either is NaN or infinite.
+        If an entry is NaN or infinite.
 
     References
     ----------
     Equations (1)-(4) of Shi, Nikooienejad, Petersen, Moheimani, "A negative imaginary
-    approach to hybrid integrator-gain system control".
+    approach to hybrid integrator-gain system control". The bank follows section 1 of
+    ``mimo-and-digital-higs.md`` (each channel is the seed's element).
     """
 
-    k_h: float
-    omega_h: float
+    k_h: float | tuple[float, ...]
+    omega_h: float | tuple[float, ...]
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "k_h", _check_scalar("k_h", self.k_h, positive=True))
-        object.__setattr__(self, "omega_h",
-                           _check_scalar("omega_h", self.omega_h, positive=False))
+        k = _check_param("k_h", self.k_h, positive=True)
+        w = _check_param("omega_h", self.omega_h, positive=False)
+        if isinstance(k, tuple) or isinstance(w, tuple):
+            nk = len(k) if isinstance(k, tuple) else None
+            nw = len(w) if isinstance(w, tuple) else None
+            if nk is not None and nw is not None and nk != nw:
+                raise ParameterError(f"arguments 'k_h', 'omega_h': a bank needs one entry per "
+                                     f"channel in both, got {nk} gains and {nw} frequencies")
+            m = nk if nk is not None else nw
+            assert m is not None
+            k = k if isinstance(k, tuple) else (k,) * m
+            w = w if isinstance(w, tuple) else (w,) * m
+        object.__setattr__(self, "k_h", k)
+        object.__setattr__(self, "omega_h", w)
+
+    # ------------------------------------------------------------------ bank
+    @property
+    def is_bank(self) -> bool:
+        """Whether the parameters were given per channel (a decentralized bank)."""
+        return isinstance(self.k_h, tuple)
+
+    @property
+    def n_channels(self) -> int:
+        """Number of channels ``m`` (1 for the scalar element)."""
+        return len(self.k_h) if isinstance(self.k_h, tuple) else 1
+
+    @property
+    def gains(self) -> Array:
+        """Gains ``k_i`` as an array of shape ``(m,)``."""
+        return np.atleast_1d(np.asarray(self.k_h, dtype=float))
+
+    @property
+    def omegas(self) -> Array:
+        """Integrator frequencies ``omega_i`` in rad/s as an array of shape ``(m,)``."""
+        return np.atleast_1d(np.asarray(self.omega_h, dtype=float))
+
+    def channel(self, i: int) -> HIGS:
+        """The scalar element of channel ``i``.
+
+        Parameters
+        ----------
+        i : int
+            Channel index, ``0 <= i < n_channels``.
+
+        Returns
+        -------
+        HIGS
+            ``HIGS(k_h[i], omega_h[i])``.
+
+        Raises
+        ------
+        ParameterError
+            If ``i`` is out of range.
+        """
+        if isinstance(i, bool) or not isinstance(i, int | np.integer) or not (
+                0 <= int(i) < self.n_channels):
+            raise ParameterError(f"argument 'i': channel index must be in "
+                                 f"[0, {self.n_channels}), got {i!r}")
+        return HIGS(float(self.gains[int(i)]), float(self.omegas[int(i)]))
+
+    @property
+    def _k(self) -> float | Array:
+        return self.gains if self.is_bank else float(self.k_h)  # type: ignore[arg-type]
+
+    @property
+    def _w(self) -> float | Array:
+        return self.omegas if self.is_bank else float(self.omega_h)  # type: ignore[arg-type]
 
     # ----------------------------------------------------------------- sector
     def sector_margin(self, e: ArrayLike, u: ArrayLike) -> Array:
@@ -92,7 +176,7 @@ class HIGS:
         Parameters
         ----------
         e, u : array_like, broadcastable shapes
-            HIGS input and output.
+            HIGS input and output (for a bank the last axis is the channel).
 
         Returns
         -------
@@ -101,7 +185,7 @@ class HIGS:
         """
         ea = np.asarray(e, dtype=float)
         ua = np.asarray(u, dtype=float)
-        return np.asarray(ea * ua - ua * ua / self.k_h)
+        return np.asarray(ea * ua - ua * ua / self._k)
 
     def in_sector(self, e: ArrayLike, u: ArrayLike, *, rtol: float = 0.0) -> NDArray[np.bool_]:
         """Whether ``(e, u)`` satisfies ``e u >= u^2 / k_h`` (equation (2)).
@@ -120,7 +204,7 @@ class HIGS:
         """
         ea = np.asarray(e, dtype=float)
         ua = np.asarray(u, dtype=float)
-        scale = np.maximum(np.abs(ua), self.k_h * np.abs(ea)) ** 2 / self.k_h
+        scale = np.maximum(np.abs(ua), self._k * np.abs(ea)) ** 2 / self._k
         return np.asarray(self.sector_margin(ea, ua) >= -rtol * scale)
 
     def sector_distance(self, e: ArrayLike, u: ArrayLike) -> Array:
@@ -138,8 +222,8 @@ class HIGS:
         """
         ea = np.asarray(e, dtype=float)
         ua = np.asarray(u, dtype=float)
-        lo = np.minimum(0.0, self.k_h * ea)
-        hi = np.maximum(0.0, self.k_h * ea)
+        lo = np.minimum(0.0, self._k * ea)
+        hi = np.maximum(0.0, self._k * ea)
         return np.asarray(np.maximum(lo - ua, 0.0) + np.maximum(ua - hi, 0.0))
 
     # ------------------------------------------------------------------ modes
@@ -163,9 +247,9 @@ class HIGS:
         """
         ea, ua, da = np.broadcast_arrays(np.asarray(e, dtype=float), np.asarray(u, dtype=float),
                                          np.asarray(edot, dtype=float))
-        scale = np.maximum(np.abs(ua), self.k_h * np.abs(ea))
-        on_line = np.abs(ua - self.k_h * ea) <= rtol * scale
-        f2 = on_line & (self.omega_h * ea * ea > self.k_h * ea * da)
+        scale = np.maximum(np.abs(ua), self._k * np.abs(ea))
+        on_line = np.abs(ua - self._k * ea) <= rtol * scale
+        f2 = on_line & (self._w * ea * ea > self._k * ea * da)
         in_f = self.in_sector(ea, ua, rtol=rtol)
         out = np.where(f2, Mode.GAIN, np.where(in_f, Mode.INTEGRATOR, Mode.OUTSIDE))
         return np.asarray(out, dtype=np.int8)
@@ -187,8 +271,8 @@ class HIGS:
         """
         ea, da, ma = np.broadcast_arrays(np.asarray(e, dtype=float),
                                          np.asarray(edot, dtype=float), np.asarray(mode))
-        return np.asarray(np.where(ma == Mode.INTEGRATOR, self.omega_h * ea,
-                                   np.where(ma == Mode.GAIN, self.k_h * da, np.nan)))
+        return np.asarray(np.where(ma == Mode.INTEGRATOR, self._w * ea,
+                                   np.where(ma == Mode.GAIN, self._k * da, np.nan)))
 
     def storage(self, xh: ArrayLike) -> Array:
         """``V(x_h) = x_h^2 / (2 k_h)``, the storage function of Theorem 1.
@@ -204,12 +288,20 @@ class HIGS:
             ``V`` with the shape of ``xh``.
         """
         xa = np.asarray(xh, dtype=float)
-        return np.asarray(0.5 * xa * xa / self.k_h)
+        return np.asarray(0.5 * xa * xa / self._k)
 
     @property
     def cutoff_frequency(self) -> float:
-        """``omega_c = omega_h |1 + 4j/pi|`` in rad/s (the corner of the paper's Fig. 2)."""
-        return float(self.omega_h * abs(1.0 + 4.0j / math.pi))
+        """``omega_c = omega_h |1 + 4j/pi|`` in rad/s (the corner of the paper's Fig. 2).
+
+        For a bank, the largest over the channels (see :attr:`cutoff_frequencies`).
+        """
+        return float(np.max(self.omegas) * abs(1.0 + 4.0j / math.pi))
+
+    @property
+    def cutoff_frequencies(self) -> Array:
+        """``omega_c`` of each channel in rad/s, shape ``(m,)``."""
+        return np.asarray(self.omegas * abs(1.0 + 4.0j / math.pi))
 
     def switching_angle(self, omega: ArrayLike) -> Array:
         """``gamma = 2 arctan(k_h omega / omega_h)``: phase of the switch to the gain mode.
@@ -221,13 +313,18 @@ class HIGS:
 
         Returns
         -------
-        ndarray, shape (k,)
+        ndarray, shape (k,), or (k, m) for a bank
             In ``[0, pi]``; ``pi`` for every ``omega > 0`` when ``omega_h = 0``.
         """
         w = np.asarray(omega, dtype=float)
-        if self.omega_h == 0.0:
-            return np.asarray(np.where(w > 0, math.pi, 0.0))
-        return np.asarray(2.0 * np.arctan(self.k_h * w / self.omega_h))
+        if not self.is_bank:
+            if self._w == 0.0:
+                return np.asarray(np.where(w > 0, math.pi, 0.0))
+            return np.asarray(2.0 * np.arctan(self._k * w / self._w))
+        wb = w[..., None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            g = 2.0 * np.arctan(self.gains * wb / self.omegas)
+        return np.asarray(np.where(self.omegas == 0.0, np.where(wb > 0, math.pi, 0.0), g))
 
 
 def _x_minus_sin(x: Array) -> Array:
@@ -249,13 +346,13 @@ def describing_function(higs: HIGS, omega: ArrayLike) -> NDArray[np.complex128]:
     Parameters
     ----------
     higs : HIGS
-        The element.
+        The element, or a bank (then each channel's describing function).
     omega : array_like, shape (k,) or scalar
         Frequencies in rad/s, non-negative and finite.
 
     Returns
     -------
-    ndarray of complex, shape of ``omega``
+    ndarray of complex, shape of ``omega`` (a bank: ``omega.shape + (m,)``)
         ``D(j omega)``; at ``omega = 0`` the limit ``k_h``.
 
     Raises
@@ -281,7 +378,10 @@ def describing_function(higs: HIGS, omega: ArrayLike) -> NDArray[np.complex128]:
         raise NonFiniteError("argument 'omega': frequencies must be finite")
     if np.any(w < 0):
         raise ParameterError("argument 'omega': frequencies must be non-negative")
-    k_h, w_h = higs.k_h, higs.omega_h
+    if higs.is_bank:
+        cols = [describing_function(higs.channel(i), w) for i in range(higs.n_channels)]
+        return np.asarray(np.stack(cols, axis=-1), dtype=complex)
+    k_h, w_h = float(higs.k_h), float(higs.omega_h)  # type: ignore[arg-type]
     out = np.zeros(w.shape, dtype=complex)
     if w_h == 0.0:
         return out  # the integrator never leaves u = 0

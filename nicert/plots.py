@@ -63,7 +63,8 @@ def plot_describing_function(higs: HIGS, *, f_min: float | None = None,
     -------
     matplotlib.figure.Figure
     """
-    fh = max(higs.omega_h, 1e-12) / (2 * math.pi)
+    wh = float(higs.omegas[0])
+    fh = max(wh, 1e-12) / (2 * math.pi)
     lo = f_min if f_min is not None else fh / 100
     hi = f_max if f_max is not None else fh * 100
     f = np.logspace(math.log10(lo), math.log10(hi), n_points)
@@ -72,7 +73,7 @@ def plot_describing_function(higs: HIGS, *, f_min: float | None = None,
     ax_m.semilogx(f, 20 * np.log10(np.abs(D)), label="describing function, eq. (5)")
     ax_p.semilogx(f, np.degrees(np.angle(D)), label="describing function, eq. (5)")
     with np.errstate(divide="ignore"):
-        integ = higs.omega_h / (1j * 2 * math.pi * f)
+        integ = wh / (1j * 2 * math.pi * f)
     ax_m.semilogx(f, 20 * np.log10(np.abs(integ)), ":", color="gray",
                   label=r"linear integrator $\omega_h/(j\omega)$")
     ax_p.semilogx(f, np.full_like(f, -90.0), ":", color="gray",
@@ -92,8 +93,8 @@ def plot_describing_function(higs: HIGS, *, f_min: float | None = None,
     ax_m.set_ylabel("Magnitude (dB)")
     ax_p.set_ylabel("Phase (deg)")
     ax_p.set_xlabel("Frequency (Hz)")
-    ax_m.set_title(f"HIGS describing function, $k_h$ = {higs.k_h:g}, "
-                   rf"$\omega_h$ = {higs.omega_h:.5g} rad/s" "\n"
+    ax_m.set_title(f"HIGS describing function, $k_h$ = {float(higs.gains[0]):g}, "
+                   rf"$\omega_h$ = {wh:.5g} rad/s" "\n"
                    rf"(dashed: cut-off $\omega_c/2\pi$ = {fc:.4g} Hz)", fontsize="medium")
     ax_m.legend(loc="lower left", fontsize="small")
     ax_p.legend(loc="lower left", fontsize="small")
@@ -132,7 +133,7 @@ def plot_closed_loop_bode(frf: ClosedLoopFRF, *, title: str = "") -> Figure:
 def _shade_gain(ax: Axes, traj: Trajectory, scale: float, t_max: float) -> None:
     first = True
     for seg in traj._segments:
-        if seg.mode is Mode.GAIN and seg.t1 > seg.t0 and seg.t0 <= t_max:
+        if seg.modes[0] == Mode.GAIN and seg.t1 > seg.t0 and seg.t0 <= t_max:
             ax.axvspan(seg.t0 * scale, seg.t1 * scale, color="tab:orange", alpha=0.12, lw=0,
                        label="gain mode" if first else None)
             first = False
@@ -165,8 +166,8 @@ def plot_trajectory(traj: Trajectory, *, t_max: float | None = None,
         ax.plot(t, traj.x[keep, i], lw=1.0, label=f"$x_{i + 1}$")
     ax.set_ylabel("plant state")
     ax = axes[1]
-    ax.plot(t, traj.e[keep], lw=1.0, label="$e = y = Cx$")
-    ax.plot(t, traj.u[keep], lw=1.0, label="$u = x_h$")
+    ax.plot(t, traj.e[keep, 0], lw=1.0, label="$e = y = Cx$")
+    ax.plot(t, traj.u[keep, 0], lw=1.0, label="$u = x_h$")
     ax.set_ylabel("HIGS input / output")
     if has_w and traj.W is not None:
         ax = axes[2]
@@ -181,7 +182,7 @@ def plot_trajectory(traj: Trajectory, *, t_max: float | None = None,
         ax.legend(loc="upper right", fontsize="small")
     axes[-1].set_xlabel("Time (ms)")
     axes[0].set_title(title or (
-        f"Plant with HIGS ($k_h$ = {traj.higs.k_h:g}, $\\omega_h$ = {traj.higs.omega_h:.5g} "
+        f"Plant with HIGS ($k_h$ = {traj.higs.gains[0]:g}, $\\omega_h$ = {traj.higs.omegas[0]:.5g} "
         f"rad/s): {traj.n_switches} switches"))
     return fig
 

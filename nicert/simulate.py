@@ -1,49 +1,57 @@
-"""Event-exact simulation of a SISO plant in positive feedback with a HIGS (Fig. 4).
+"""Event-exact simulation of a square plant in positive feedback with a HIGS or a HIGS bank.
 
-The loop is ``dx/dt = A x + B (u + d(t))``, ``e = y = C x``, ``u = x_h`` with the HIGS of
-equation (1). Each mode's flow is integrated with :func:`scipy.integrate.solve_ivp`; the
-switching surfaces are located by the solver's root finding on terminal, *directional* events,
-and the mode at every restart is decided from the flow direction there.
+The loop is ``dx/dt = A x + B (u + d(t))``, ``e = y = C x``, ``u = x_h`` (Fig. 4 of the
+paper); with ``m`` inputs, channel ``i`` of a :class:`~nicert.higs.HIGS` bank acts on ``e_i``
+and switches on its own, so the loop has ``2^m`` mode combinations. Each combination's flow
+is integrated with :func:`scipy.integrate.solve_ivp`; every channel's switching surfaces are
+*events of their own*, terminal and directional, and at every restart the modes of all
+channels are decided from the flow direction there (so several channels may switch at the
+same instant).
 
-Switching conditions (derived from ``F``, ``F1``, ``F2`` of equations (2)-(4))
----------------------------------------------------------------------------
-Write ``s = u - k_h e``. In the sector, ``u`` lies between ``0`` and ``k_h e``.
+Switching conditions (derived from ``F``, ``F1``, ``F2`` of equations (2)-(4), per channel)
+------------------------------------------------------------------------------------------
+Write ``s_i = u_i - k_i e_i``. In the sector, ``u_i`` lies between ``0`` and ``k_i e_i``.
 
-* **Integrator -> gain.** On the boundary ``u = 0`` the integrator pushes inwards
-  (``du/dt = omega_h e`` has the sign of ``e``), so the integrator can leave ``F`` only
-  through ``u = k_h e``, outwards, i.e. with ``e ds/dt > 0``. Since
-  ``e ds/dt = omega_h e^2 - k_h e de/dt``, that is exactly the condition of ``F2``. On an
-  integrator segment ``e`` keeps one sign ``sgn`` (it could change sign only through the
-  corner ``e = u = 0``), so the event function is ``sgn (k_h e - u)`` (>= 0 on ``F``),
-  terminal, direction ``-1``: the switch happens when ``u = k_h e`` is reached *from inside
-  the sector*.
-* **Gain -> integrator.** The gain mode holds while
-  ``g = omega_h e^2 - k_h e de/dt > 0`` (equation (4)) with ``de/dt`` of the gain-mode flow.
-  With ``sgn`` the sign of ``e`` on the segment, ``g = |e| sgn (omega_h e - k_h de/dt)``, so
-  there are two terminal events with direction ``-1``: ``sgn e`` (the zero crossing of
-  ``e``, after which ``e de/dt > 0`` and ``g < 0``: the element returns to the integrator
-  with ``x_h = 0``) and ``sgn (omega_h e - k_h de/dt)``.
-* All event functions are *linear* in the state. The products ``e (k_h e - u)`` or ``g`` would
-  have double roots that a solver step can jump over (e.g. for ``e = sin(w t)`` with
-  ``w >> omega_h`` the integrator leaves the sector only on a short interval before the zero
-  crossing, and a product event misses it).
-* **Mode at a restart (and at ``t = 0``).** Off the line ``u = k_h e`` the point is in
-  ``F1``: integrator. On the line, ``F2`` needs ``g > 0`` on an interval to the right, which is
-  decided from the Taylor coefficients of ``g`` along the gain-mode flow (the first
-  coefficient that is not rounding noise gives the sign; all zero -> integrator). At the
-  corner ``e = u = 0`` this gives the integrator whenever the state is not at rest
-  (``g^(2r-1) = -k_h binom(2r-1, r) (e^(r))^2 < 0`` for the first non-zero derivative
-  ``e^(r)``), so the simulator never chatters there. ``sgn`` is likewise the sign of the first
-  significant Taylor coefficient of ``e`` along the new mode's flow. The integrator's event
-  function carries a bias of ``1e-300`` so that an exactly-zero value at a restart (the
-  corner, or the state at rest) is never read as a crossing.
-* Each located event is re-polished with ``brentq`` at relative tolerance ``4 eps`` in ``t``
-  (``solve_ivp`` stops at an absolute ``4 eps`` seconds, which is ``1e-12`` of relative error
-  in ``u - k_h e`` for a 3.7 kHz resonance).
+* **Integrator -> gain.** On the boundary ``u_i = 0`` the integrator pushes inwards, so the
+  integrator can leave ``F`` only through ``u_i = k_i e_i``, outwards, i.e. with
+  ``e_i ds_i/dt > 0``, which is exactly the condition of ``F2``. On an integrator segment
+  ``e_i`` keeps one sign ``sgn_i`` (it could change sign only through the corner
+  ``e_i = u_i = 0``), so the event function is ``sgn_i (k_i e_i - u_i)``, terminal,
+  direction ``-1``.
+* **Gain -> integrator.** The gain mode holds while ``g_i = omega_i e_i^2 - k_i e_i de_i/dt
+  > 0`` (equation (4)); ``g_i = |e_i| sgn_i (omega_i e_i - k_i de_i/dt)`` gives two terminal
+  events with direction ``-1``: ``sgn_i e_i`` and ``sgn_i (omega_i e_i - k_i de_i/dt)``, with
+  ``de_i/dt = C_i dx/dt`` of the current flow (with ``D = 0`` it does not depend on the
+  modes, only on ``u``).
+* All event functions are *linear* in the state; products such as ``e (k e - u)`` have double
+  roots that a solver step can jump over.
+* **Modes at a restart (and at ``t = 0``).** Off the line ``u_i = k_i e_i`` a channel is in
+  ``F1``. On the line, ``F2`` needs ``g_i > 0`` on an interval to the right, decided from the
+  Taylor coefficients of ``g_i`` along the flow with channel ``i`` in the gain mode and the
+  other channels in their candidate modes (iterated to a fixed point: the first-order term
+  does not depend on the other channels' modes, so this settles at once in practice). At the
+  corner ``e_i = u_i = 0`` this gives the integrator unless the state is at rest.
+* Each located event is re-polished with ``brentq`` at relative tolerance ``4 eps`` in ``t``.
 
-Zero-length switches are counted; ``zeno_count`` switches inside ``zeno_window`` stop the
-simulation with status ``zeno``, and ``max_switches`` bounds the loop, so a call always
-returns. The module is pure: no printing, no files.
+Scale
+-----
+Without a disturbance the loop is homogeneous of degree one: ``lambda z(t)`` is a solution
+whenever ``z(t)`` is. The simulator therefore integrates a *normalized* state (largest entry 1
+at every restart) and keeps the scale apart, with a fixed ``atol = 1e-3 rtol`` in those
+coordinates; nothing underflows however far the state decays, and every decision (mode,
+Zeno, convergence) is made on a scale that does not collapse with the state.
+
+* **Converged.** When ``W`` is positive definite (a certificate covers the loop, Theorem 2)
+  and ``W(t) / W(0)`` has fallen below the smallest normal float64 (``2.2e-308``), ``W``
+  cannot be represented on the scale of ``W(0)`` any more; the run reports ``converged`` with
+  that time and finishes the horizon at the equilibrium ``x = 0, x_h = 0`` (where the exact
+  solution stays), at no further cost.
+* **Diverged.** When the state has grown to ``1/eps`` times its initial size (the initial
+  condition is below rounding of the current state), the run stops with ``diverged``.
+* **Zeno.** ``zeno_count`` switching events inside ``zeno_window`` stop the run with status
+  ``zeno``; ``max_switches`` bounds the loop, so a call always returns.
+
+The module is pure: no printing, no files.
 """
 
 from __future__ import annotations
@@ -63,7 +71,6 @@ from scipy.integrate import solve_ivp
 from nicert.errors import (
     DimensionError,
     FeedthroughError,
-    NicertError,
     NonFiniteError,
     NotSISOError,
     ParameterError,
@@ -80,19 +87,29 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-Disturbance = Callable[[float], float] | float | None
+Disturbance = Callable[[float], Any] | float | ArrayLike | None
 
-_EVENT_BIAS = 1e-300  # breaks exact-zero ties of sigma at a restart (see module docstring)
+_EPS = float(np.finfo(float).eps)
+_EVENT_BIAS = 1e-300  # breaks exact-zero ties of an event function at a restart
 _TAYLOR_RTOL = 1e-8  # Taylor coefficients below this fraction of the local scale are noise
-_LINE_RTOL = 1e-10  # |u - k_h e| below this fraction of the local scale: on the line
-_NOISE = 64.0 * float(np.finfo(float).eps)  # rounding level of a sum, relative to sum(|terms|)
+_LINE_RTOL = 1e-10  # |u - k e| below this fraction of the local scale: on the line
+_NOISE = 64.0 * _EPS  # rounding level of a sum, relative to sum(|terms|)
 _NOISE_DECIDE = 4.0 * _NOISE  # the mode decision treats 4x that level as zero
+_CONVERGED_W = float(np.finfo(float).tiny)  # W / W(0) below this: converged
+_DIVERGED_GROWTH = 1.0 / _EPS  # |z| / |z(0)| above this: diverged
+_MAX_WORK = 1e9  # (fastest rate) * t_final above this is refused (too stiff to simulate)
 
 
 class SimStatus(enum.StrEnum):
-    """How a simulation ended."""
+    """How a simulation ended.
+
+    ``completed`` and ``converged`` reach ``t_final``; ``diverged``, ``zeno``,
+    ``max_switches`` and ``solver_failed`` stop early.
+    """
 
     COMPLETED = "completed"
+    CONVERGED = "converged"
+    DIVERGED = "diverged"
     ZENO = "zeno"
     MAX_SWITCHES = "max_switches"
     SOLVER_FAILED = "solver_failed"
@@ -117,7 +134,7 @@ class StorageCheck:
     nonincreasing : bool
         ``max_increase_rel <= tol``.
     positive_definite : bool
-        Whether ``W`` is positive definite (``k_h`` admissible), so that ``W`` is a Lyapunov
+        Whether ``W`` is positive definite (gains admissible), so that ``W`` is a Lyapunov
         function and not only a non-increasing quadratic form.
     """
 
@@ -133,22 +150,26 @@ class StorageCheck:
 
 @dataclass(frozen=True, eq=False)
 class _Segment:
-    """One interval of constant mode (internal)."""
+    """One interval of constant modes (internal). States are ``scale * (solver state)``."""
 
     t0: float
     t1: float
-    mode: Mode
-    sol: Any  # scipy OdeSolution, or None for zero-length segments
-    z0: Array  # (x, x_h) at t0
-    z1: Array  # (x, x_h) at t1
+    modes: tuple[int, ...]
+    sol: Any  # scipy OdeSolution, or None for zero-length / rest segments
+    z0: Array  # solver state (x, x_h) at t0
+    z1: Array  # solver state at t1
+    scale: float = 1.0
 
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
-    """A sampled solution of the plant-HIGS loop of Fig. 4.
+    """A sampled solution of a plant in feedback with a HIGS (or a bank of them).
 
-    Samples are a uniform grid plus every switching instant, which appears twice: as the last
-    sample of the old mode and the first sample of the new one (same ``t``, same state).
+    The type is shared by the continuous-time simulator and sampled-data simulations: a time
+    grid, the plant state, the HIGS state, input and output per channel, the mode of each
+    channel, the switches, ``W`` and the status. In the continuous simulator the samples are
+    a uniform grid plus every restart instant, which appears twice: as the last sample of the
+    old modes and the first sample of the new ones (same ``t``, same state).
 
     Attributes
     ----------
@@ -156,41 +177,57 @@ class Trajectory:
         Sample times in s, non-decreasing.
     x : ndarray, shape (k, n)
         Plant state.
-    xh : ndarray, shape (k,)
-        HIGS state; ``u = x_h``.
-    e : ndarray, shape (k,)
+    xh : ndarray, shape (k, m)
+        HIGS state per channel; ``u = x_h``.
+    e : ndarray, shape (k, m)
         HIGS input ``e = y = C x``.
-    u : ndarray, shape (k,)
+    u : ndarray, shape (k, m)
         HIGS output (the plant input is ``u + d``).
-    d : ndarray, shape (k,)
+    d : ndarray, shape (k, m)
         Input disturbance.
-    mode : ndarray of int8, shape (k,)
-        :class:`~nicert.higs.Mode` active at each sample (1 integrator, 2 gain).
+    mode : ndarray of int8, shape (k, m)
+        :class:`~nicert.higs.Mode` of each channel at each sample (1 integrator, 2 gain).
     switch_times : ndarray, shape (s,)
-        Switching instants in s, including zero-length ones.
+        Switching instants in s, one entry per channel that switched (several channels
+        switching at one instant give several entries with the same time).
+    switch_channels : ndarray of int, shape (s,)
+        Channel of each switch.
     switch_modes : ndarray of int8, shape (s,)
         Mode entered at each switch.
-    W : ndarray, shape (k,), or None
-        Storage function of Theorem 2 at the samples (None without a certificate).
+    W : ndarray, shape (k,) or (k_W,), or None
+        Storage function at the samples (at ``W_t`` when that is given); None without a
+        certificate.
     status : SimStatus
-        ``completed`` when ``t_final`` was reached.
     message : str
         A sentence for people.
     plant : Plant
-    higs : HIGS
+    higs : object
+        The controller (a :class:`~nicert.higs.HIGS` here).
     storage : StorageMatrix or None
-        The matrix ``P`` of ``W`` (from the certificate), if any.
+        The matrix ``P`` of ``W``, if any.
     certified : bool
-        Whether a NI certificate with ``k_h`` in the admissible range covers this loop
-        (Theorem 2 applies: ``W > 0`` and non-increasing).
+        Whether a NI certificate with admissible gains covers this loop (``W > 0`` and
+        non-increasing by Theorem 2).
     certificate_note : str
         Why the loop is or is not covered.
     n_zero_length : int
-        Switches followed by a segment of zero length.
+        Restarts followed by a segment of zero length.
+    n_events : int
+        Events located (switches and touches that did not change a mode).
     nfev : int
-        Right-hand-side evaluations over all segments.
+        Right-hand-side evaluations.
     t_final : float
         Requested horizon.
+    t_end : float
+        Time the integration stopped (``t_final`` unless stopped early).
+    t_converged : float or None
+        Time at which the run was declared ``converged`` (None otherwise).
+    growth : float
+        Largest ``|z(t)|_inf / |z(0)|_inf`` at the restarts (``z = (x, x_h)``; NaN from rest).
+    gain_time : ndarray, shape (m,)
+        Seconds each channel spent in the gain mode.
+    W_t : ndarray or None
+        Times of ``W`` when they differ from ``t`` (sampled-data loops); None: ``W`` is at ``t``.
     """
 
     t: Array
@@ -201,57 +238,95 @@ class Trajectory:
     d: Array
     mode: NDArray[np.int8]
     switch_times: Array
+    switch_channels: NDArray[np.int64]
     switch_modes: NDArray[np.int8]
     W: Array | None
     status: SimStatus
     message: str
     plant: Plant
-    higs: HIGS
+    higs: Any
     storage: Any
     certified: bool
     certificate_note: str
     n_zero_length: int
+    n_events: int
     nfev: int
     t_final: float
+    t_end: float
+    t_converged: float | None
+    growth: float
+    gain_time: Array
+    W_t: Array | None = None
     _segments: tuple[_Segment, ...] = field(default=(), repr=False)
 
     @property
+    def n_channels(self) -> int:
+        """Number of HIGS channels ``m``."""
+        return int(self.xh.shape[1])
+
+    @property
     def n_switches(self) -> int:
-        """Number of mode switches (including zero-length ones)."""
+        """Number of mode switches over all channels."""
         return int(self.switch_times.size)
 
     @property
     def completed(self) -> bool:
-        """Whether ``t_final`` was reached."""
-        return self.status is SimStatus.COMPLETED
+        """Whether ``t_final`` was reached (status ``completed`` or ``converged``)."""
+        return self.status in (SimStatus.COMPLETED, SimStatus.CONVERGED)
 
-    def signal_scale(self) -> float:
-        """``max(max |u|, k_h max |e|)``: the scale the sector violation is relative to."""
-        s = max(float(np.max(np.abs(self.u), initial=0.0)),
-                self.higs.k_h * float(np.max(np.abs(self.e), initial=0.0)))
-        return s
+    def switches_of(self, channel: int) -> Array:
+        """Switching instants of one channel.
+
+        Parameters
+        ----------
+        channel : int
+            Channel index.
+
+        Returns
+        -------
+        ndarray, shape (s_i,)
+            Times in s.
+        """
+        return np.asarray(self.switch_times[self.switch_channels == channel])
+
+    def _gains(self) -> Array:
+        g = getattr(self.higs, "gains", None)
+        return np.ones(self.n_channels) if g is None else np.asarray(g, dtype=float)
+
+    def signal_scale(self) -> Array:
+        """``max(max |u_i|, k_i max |e_i|)`` per channel, shape ``(m,)``."""
+        k = self._gains()
+        return np.asarray(np.maximum(np.max(np.abs(self.u), axis=0, initial=0.0),
+                                     k * np.max(np.abs(self.e), axis=0, initial=0.0)))
 
     def sector_violation(self) -> float:
-        """Largest distance of ``u`` from ``[0, k_h e]`` over the samples, relative.
+        """Largest distance of ``u_i`` from ``[0, k_i e_i]`` over samples and channels, relative.
 
         Returns
         -------
         float
-            ``max_t dist(u(t), [min(0, k_h e), max(0, k_h e)]) / signal_scale()`` (0 for a
-            trajectory at rest).
+            ``max dist(u_i, [min(0, k_i e_i), max(0, k_i e_i)]) / signal_scale()[i]``
+            (0 for a trajectory at rest).
         """
+        k = self._gains()
+        lo = np.minimum(0.0, k * self.e)
+        hi = np.maximum(0.0, k * self.e)
+        dist = np.maximum(lo - self.u, 0.0) + np.maximum(self.u - hi, 0.0)
         scale = self.signal_scale()
-        if scale == 0.0:
+        ok = scale > 0
+        if not np.any(ok) or dist.size == 0:
             return 0.0
-        return float(np.max(self.higs.sector_distance(self.e, self.u)) / scale)
+        return float(np.max(np.max(dist, axis=0)[ok] / scale[ok]))
 
     def xh_jump(self) -> float:
-        """Largest jump of ``x_h`` across a switch, relative to ``signal_scale()``."""
+        """Largest jump of ``x_h`` across a restart, relative to ``signal_scale()``."""
         scale = self.signal_scale()
         same = np.nonzero(np.diff(self.t) == 0.0)[0]
-        if same.size == 0 or scale == 0.0:
+        ok = scale > 0
+        if same.size == 0 or not np.any(ok):
             return 0.0
-        return float(np.max(np.abs(self.xh[same + 1] - self.xh[same])) / scale)
+        jump = np.max(np.abs(self.xh[same + 1] - self.xh[same]), axis=0)
+        return float(np.max(jump[ok] / scale[ok]))
 
     def check_storage(self, *, tol: float = 1e-9) -> StorageCheck:
         """Whether ``W`` is non-increasing along the samples, within ``tol`` of ``W(0)``.
@@ -288,11 +363,22 @@ class Trajectory:
                             max_increase_rel=rel, index=idx, tol=tol,
                             nonincreasing=bool(rel <= tol), positive_definite=pd)
 
-    def mode_fraction(self) -> float:
-        """Fraction of ``[0, t_end]`` spent in the gain mode."""
-        total = sum(s.t1 - s.t0 for s in self._segments)
-        gain = sum(s.t1 - s.t0 for s in self._segments if s.mode is Mode.GAIN)
-        return gain / total if total > 0 else 0.0
+    def mode_fraction(self, channel: int | None = None) -> float:
+        """Fraction of ``[0, t_end]`` spent in the gain mode.
+
+        Parameters
+        ----------
+        channel : int, optional
+            One channel; default the mean over the channels.
+
+        Returns
+        -------
+        float
+        """
+        if self.t_end <= 0:
+            return 0.0
+        g = self.gain_time if channel is None else self.gain_time[channel:channel + 1]
+        return float(np.mean(g) / self.t_end)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -307,198 +393,296 @@ def _check_time(name: str, value: object) -> float:
     return v
 
 
-def _check_loop_plant(plant: Plant) -> None:
+def _check_loop_plant(plant: Plant, *, siso: bool = False) -> None:
     if not isinstance(plant, Plant):
         raise ParameterError(f"argument 'plant': expected a nicert.Plant, got "
                              f"{type(plant).__name__}")
-    if not plant.is_siso:
+    if siso and not plant.is_siso:
         raise NotSISOError(
-            f"argument 'plant': the HIGS loop is SISO, this plant has {plant.n_io} inputs "
+            f"argument 'plant': this function is SISO, the plant has {plant.n_io} inputs "
             "and outputs")
     if np.any(plant.D != 0):
         raise FeedthroughError(
             "argument 'plant': the HIGS loop of Fig. 4 needs D = 0 (Theorem 2 and the algebraic "
-            f"gain mode x_h = k_h C x); this plant has D = {float(plant.D[0, 0])!r}")
+            f"gain mode x_h = k_h C x); this plant has D = {plant.D.tolist()!r}")
 
 
-def _disturbance_fn(disturbance: Disturbance) -> Callable[[float], float] | None:
+def _vector(name: str, value: object, m: int, *, default: float | None = None) -> Array:
+    """A real vector of ``m`` entries (a scalar is repeated), finite, or a named error."""
+    if value is None and default is not None:
+        return np.full(m, default)
+    if isinstance(value, bool | str | bytes):
+        raise ParameterError(f"argument {name!r}: expected a real number or {m} of them, "
+                             f"got {value!r}")
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"argument {name!r}: cannot be read as real numbers ({exc})"
+                             ) from None
+    if arr.ndim == 0:
+        arr = np.full(m, float(arr))
+    arr = arr.reshape(-1)
+    if arr.size != m:
+        raise DimensionError(f"argument {name!r}: expected {m} entries, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(f"argument {name!r}: entries must be finite")
+    return arr
+
+
+def _disturbance_fn(disturbance: Disturbance, m: int) -> Callable[[float], Array] | None:
     if disturbance is None:
         return None
     if callable(disturbance):
         fn = disturbance
         try:
-            v0 = float(fn(0.0))
+            v0 = np.array(fn(0.0), dtype=float)
         except (TypeError, ValueError) as exc:
-            raise ParameterError(f"argument 'disturbance': d(0) is not a real number ({exc})"
-                                 ) from None
-        if not math.isfinite(v0):
+            raise ParameterError(f"argument 'disturbance': d(0) is not a real number or "
+                                 f"vector ({exc})") from None
+        if v0.size not in (1, m):
+            raise DimensionError(f"argument 'disturbance': d(0) has {v0.size} entries, the "
+                                 f"plant has {m} inputs")
+        if not np.all(np.isfinite(v0)):
             raise NonFiniteError("argument 'disturbance': d(0) is not finite")
-        return lambda t: float(fn(t))
-    if isinstance(disturbance, bool) or not isinstance(disturbance, int | float | np.floating
-                                                       | np.integer):
-        raise ParameterError("argument 'disturbance': expected None, a number (a step) or a "
-                             f"callable d(t), got {type(disturbance).__name__}")
-    c = float(disturbance)
-    if not math.isfinite(c):
-        raise NonFiniteError("argument 'disturbance': must be finite")
-    if c == 0.0:
+
+        def dvec(t: float) -> Array:
+            return np.broadcast_to(np.asarray(fn(t), dtype=float).reshape(-1), (m,))
+
+        return dvec
+    if isinstance(disturbance, bool | str | bytes):
+        raise ParameterError("argument 'disturbance': expected None, a number or a vector (a "
+                             f"step) or a callable d(t), got {type(disturbance).__name__}")
+    try:
+        c = _vector("disturbance", disturbance, m)
+    except (ParameterError, DimensionError):
+        raise
+    if np.all(c == 0.0):
         return None
+    c.setflags(write=False)
     return lambda t: c
 
 
+@dataclass(frozen=True, eq=False)
+class _Flow:
+    """One mode combination: ``dz/dt = M z + bz d`` on ``z = (x, x_h)`` (internal).
+
+    Gain channels' ``x_h`` rows carry ``k_i C_i dx/dt`` (so Taylor series stay consistent);
+    their values are reset to ``k_i e_i`` at every restart and sample.
+    """
+
+    modes: tuple[int, ...]
+    gain: NDArray[np.bool_]
+    M: Array
+    bz: Array
+    Cx: Array  # C @ M[:n]: de/dt = Cx z + CB d
+
+
 class _Loop:
-    """Matrices, flows, events and the mode decision of one plant-HIGS loop (internal)."""
+    """Matrices, flows, events and the mode decision of one plant-HIGS-bank loop (internal)."""
 
-    def __init__(self, plant: Plant, higs: HIGS, dfn: Callable[[float], float] | None):
+    def __init__(self, plant: Plant, higs: HIGS, dfn: Callable[[float], Array] | None):
         self.A = np.ascontiguousarray(plant.A)
-        self.b = np.ascontiguousarray(plant.B[:, 0])
-        self.c = np.ascontiguousarray(plant.C[0, :])
-        self.k_h = higs.k_h
-        self.w_h = higs.omega_h
-        self.Ag = self.A + self.k_h * np.outer(self.b, self.c)
+        self.B = np.ascontiguousarray(plant.B)
+        self.C = np.ascontiguousarray(plant.C)
+        self.absC = np.abs(self.C)
+        self.n, self.m = self.B.shape
+        self.k = higs.gains
+        self.w = higs.omegas
+        self.CB = self.C @ self.B
         self.dfn = dfn
-        self.n = self.A.shape[0]
-        nrm = max(float(np.linalg.norm(self.A, 2)), float(np.linalg.norm(self.Ag, 2)),
-                  self.w_h / self.k_h, 1e-300)
+        self._flows: dict[tuple[int, ...], _Flow] = {}
+        m = self.m
+        f_int = self.flow((int(Mode.INTEGRATOR),) * m)
+        f_gain = self.flow((int(Mode.GAIN),) * m)
+        nrm = max(float(np.linalg.norm(f_int.M, 2)), float(np.linalg.norm(f_gain.M[:self.n], 2)),
+                  float(np.max(self.w / self.k)), 1e-300)
         self.tau = 1.0 / nrm
-        self.order = 2 * self.n + 3
+        self.order = 2 * (self.n + m) + 3
+
+    def d(self, t: float) -> Array:
+        return np.zeros(self.m) if self.dfn is None else self.dfn(t)
+
+    def flow(self, modes: tuple[int, ...]) -> _Flow:
+        fl = self._flows.get(modes)
+        if fl is not None:
+            return fl
+        n, m = self.n, self.m
+        gain = np.array([md == Mode.GAIN for md in modes], dtype=bool)
+        integ = ~gain
+        M = np.zeros((n + m, n + m))
+        M[:n, :n] = self.A + self.B[:, gain] @ (self.k[gain, None] * self.C[gain])
+        M[:n, n:][:, integ] = self.B[:, integ]
+        M[n:, :][integ, :n] = self.w[integ, None] * self.C[integ]
+        bz = np.zeros((n + m, m))
+        bz[:n] = self.B
+        Cx = self.C @ M[:n]
+        rows = np.nonzero(gain)[0]
+        for i in rows:
+            M[n + i] = self.k[i] * Cx[i]
+            bz[n + i] = self.k[i] * self.CB[i]
+        fl = _Flow(modes, gain, M, bz, Cx)
+        self._flows[modes] = fl
+        return fl
+
+    def rhs(self, fl: _Flow) -> Callable[[float, Array], Array]:
+        M, bz = fl.M, fl.bz
+        if self.dfn is None:
+            return lambda t, z: M @ z
+        d = self.dfn
+        return lambda t, z: M @ z + bz @ d(t)
+
+    def consistent(self, z: Array, fl: _Flow) -> Array:
+        """``z`` with ``x_h,i = k_i e_i`` on the gain channels."""
+        z = np.array(z, dtype=float)
         n = self.n
-        # integrator mode: d/dt [x; x_h] = M [x; x_h] + [b; 0] d
-        self.M = np.zeros((n + 1, n + 1))
-        self.M[:n, :n] = self.A
-        self.M[:n, n] = self.b
-        self.M[n, :n] = self.w_h * self.c
-        self.bz = np.concatenate([self.b, [0.0]])
-        self.cAg = self.c @ self.Ag
-        self.cb = float(self.c @ self.b)
-        if dfn is None:
-            self.f_int = self._f_int_free
-            self.f_gain = self._f_gain_free
-        else:
-            self.f_int = self._f_int_forced
-            self.f_gain = self._f_gain_forced
-
-    def d(self, t: float) -> float:
-        return 0.0 if self.dfn is None else self.dfn(t)
-
-    # flows ----------------------------------------------------------------
-    def _f_int_free(self, t: float, z: Array) -> Array:
-        return self.M @ z
-
-    def _f_int_forced(self, t: float, z: Array) -> Array:
-        return self.M @ z + self.bz * self.d(t)
-
-    def _f_gain_free(self, t: float, x: Array) -> Array:
-        return self.Ag @ x
-
-    def _f_gain_forced(self, t: float, x: Array) -> Array:
-        return self.Ag @ x + self.b * self.d(t)
+        if np.any(fl.gain):
+            z[n:][fl.gain] = self.k[fl.gain] * (self.C[fl.gain] @ z[:n])
+        return z
 
     # events ---------------------------------------------------------------
-    # events (linear in the state; the sign of e is fixed on a segment) ----
-    def events_int(self, sgn: float) -> list[Callable[[float, Array], float]]:
-        """Integrator mode: ``u = k_h e`` reached from inside the sector.
+    def events(self, fl: _Flow, sgn: Array) -> list[Callable[[float, Array], float]]:
+        """Terminal, directional (-1) events of every channel in the flow ``fl``.
 
-        On a segment ``e`` keeps the sign ``sgn`` (it can only change sign through the corner
-        ``e = u = 0``, where the event fires and the mode is re-decided), so the sector is
-        ``sgn (k_h e - u) >= 0`` and the exit is a downward zero crossing of that function.
-        The function is shifted up by the rounding level of its terms (``_NOISE`` times the sum
-        of their absolute values), so rounding noise at a restart on the surface is never read
+        Integrator channel: ``sgn_i (k_i e_i - u_i)`` (``u_i = k_i e_i`` reached from inside
+        the sector). Gain channel: ``sgn_i e_i`` and ``sgn_i (omega_i e_i - k_i de_i/dt)``.
+        Each is shifted up by the rounding level of its terms (``_NOISE`` times the sum of
+        their absolute values), so rounding noise at a restart on the surface is never read
         as a crossing; the switch happens that far past the surface (~1e-14 relative).
         """
-        c, k_h, n = self.c, self.k_h, self.n
-        absc = np.abs(c)
-
-        def line(t: float, z: Array) -> float:
-            x = z[:n]
-            u = float(z[n])
-            beta = _NOISE * (k_h * float(absc @ np.abs(x)) + abs(u)) + _EVENT_BIAS
-            return sgn * (k_h * float(c @ x) - u) + beta
-
-        return [_terminal(line)]
-
-    def events_gain(self, sgn: float) -> list[Callable[[float, Array], float]]:
-        """Gain mode: ``g = omega_h e^2 - k_h e de/dt`` turning non-positive.
-
-        With ``e`` of sign ``sgn`` on the segment, ``g = |e| sgn (omega_h e - k_h de/dt)``, so
-        the exits are the downward zero crossings of ``sgn e`` (``e = 0``) and of
-        ``sgn (omega_h e - k_h de/dt)``. Both are linear in the state, so no exit can hide
-        between two solver steps as a double root of the product ``g``. Both carry the same
-        rounding-level shift as :meth:`events_int`.
-        """
-        c, cAg, cb, k_h, w_h, dfn = self.c, self.cAg, self.cb, self.k_h, self.w_h, self.dfn
-        absc, abscAg = np.abs(c), np.abs(cAg)
-
-        def zero(t: float, x: Array) -> float:
-            return sgn * float(c @ x) + _NOISE * float(absc @ np.abs(x)) + _EVENT_BIAS
-
-        def slope(t: float, x: Array) -> float:
-            ax = np.abs(x)
-            dd = cb * dfn(t) if dfn is not None else 0.0
-            edot = float(cAg @ x) + dd
-            beta = _NOISE * (w_h * float(absc @ ax) + k_h * (float(abscAg @ ax) + abs(dd)))
-            return sgn * (w_h * float(c @ x) - k_h * edot) + beta + _EVENT_BIAS
-
-        return [_terminal(zero), _terminal(slope)]
-
-    def _taylor_e(self, t: float, z: Array, mode: Mode) -> Array:
-        """Scaled derivatives ``e^(k) tau^k`` along a mode's flow, ``d`` frozen at ``d(t)``.
-
-        A derivative within the rounding level of its terms (``_NOISE_DECIDE`` times the sum
-        of their absolute values) is set to exactly zero.
-        """
-        tau = self.tau
-        dval = self.d(t)
-        E = np.empty(self.order + 2)
-        absc = np.abs(self.c)
+        evs: list[Callable[[float, Array], float]] = []
         n = self.n
-        if mode is Mode.GAIN:
-            v = np.array(z[:n], dtype=float)
-            G, g0 = self.Ag, self.b * dval
-        else:
-            v = np.array(z, dtype=float)
-            G, g0 = self.M, self.bz * dval
-        for k in range(E.size):
+        for i in range(self.m):
+            s = float(sgn[i])
+            c, ac, k, w = self.C[i], self.absC[i], float(self.k[i]), float(self.w[i])
+            if not fl.gain[i]:
+                evs.append(_terminal(_line_event(n, i, s, c, ac, k)))
+            else:
+                evs.append(_terminal(_zero_event(n, s, c, ac)))
+                cx, acx = fl.Cx[i], np.abs(fl.Cx[i])
+                cb = self.CB[i] if self.dfn is not None else None
+                evs.append(_terminal(_slope_event(n, s, c, ac, cx, acx, k, w, cb, self.dfn)))
+        return evs
+
+    def _taylor_e(self, t: float, z: Array, fl: _Flow) -> Array:
+        """Scaled derivatives ``e^(k) tau^k`` (shape ``(order + 2, m)``) along a flow.
+
+        ``d`` is frozen at ``d(t)``. A derivative within the rounding level of its terms is
+        set to exactly zero.
+        """
+        tau, n = self.tau, self.n
+        dval = self.d(t)
+        E = np.empty((self.order + 2, self.m))
+        v = np.array(z, dtype=float)
+        for k in range(E.shape[0]):
             if k == 1:
-                v = tau * (G @ v + g0)
+                v = tau * (fl.M @ v + fl.bz @ dval)
             elif k > 1:
-                v = tau * (G @ v)
-            val = float(self.c @ v[:n])
-            E[k] = 0.0 if abs(val) <= _NOISE_DECIDE * float(absc @ np.abs(v[:n])) else val
+                v = tau * (fl.M @ v)
+            val = self.C @ v[:n]
+            noise = _NOISE_DECIDE * (self.absC @ np.abs(v[:n]))
+            E[k] = np.where(np.abs(val) <= noise, 0.0, val)
         return E
 
-    def sign_e(self, t: float, z: Array, mode: Mode) -> float:
-        """Sign of ``e`` just after ``t`` along ``mode``'s flow (first significant derivative)."""
-        E = self._taylor_e(t, z, mode)
-        local = float(np.max(np.abs(E)))
-        for v in E:
-            if abs(v) > _TAYLOR_RTOL * local:
-                return 1.0 if v > 0 else -1.0
-        return 1.0  # at rest: any sign
+    def sign_e(self, t: float, z: Array, fl: _Flow) -> Array:
+        """Sign of each ``e_i`` just after ``t`` along the flow (first significant derivative)."""
+        E = self._taylor_e(t, z, fl)
+        out = np.ones(self.m)
+        for i in range(self.m):
+            col = E[:, i]
+            local = float(np.max(np.abs(col)))
+            for v in col:
+                if abs(v) > _TAYLOR_RTOL * local:
+                    out[i] = 1.0 if v > 0 else -1.0
+                    break
+        return out
 
     # mode decision --------------------------------------------------------
-    def decide(self, t: float, x: Array, xh: float) -> Mode:
-        """Mode at ``(t, x, x_h)`` from the flow direction there (see the module docstring)."""
-        tau = self.tau
-        E = self._taylor_e(t, np.concatenate([x, [xh]]), Mode.GAIN)
-        e = E[0]
+    def _decide_channel(self, i: int, t: float, z: Array, fl: _Flow) -> int:
+        """Mode of channel ``i`` at ``z``; ``fl`` has channel ``i`` in the gain mode.
+
+        The line test uses ``z`` as given; the Taylor series of ``g_i`` use ``z`` made
+        consistent with ``fl`` (``x_h,j = k_j e_j`` on its gain channels).
+        """
+        n = self.n
+        k, w = float(self.k[i]), float(self.w[i])
+        x = z[:n]
+        xh = float(z[n + i])
+        local_x = float(self.absC[i] @ np.abs(x))
+        E = self._taylor_e(t, self.consistent(z, fl), fl)[:, i]
+        e = float(E[0])
         local = float(np.max(np.abs(E)))
-        line_scale = max(abs(xh), self.k_h * local)
+        line_scale = max(abs(xh), k * local)
         if line_scale == 0.0:
-            return Mode.INTEGRATOR  # at rest
-        floor = _NOISE_DECIDE * (self.k_h * float(np.abs(self.c) @ np.abs(x)) + abs(xh))
-        if abs(xh - self.k_h * e) > max(_LINE_RTOL * line_scale, floor):
-            return Mode.INTEGRATOR
-        # Taylor coefficients of g = w_h e^2 - k_h e e' along the gain flow (scaled by tau)
-        wt = self.w_h * tau
-        noise = _TAYLOR_RTOL * (self.k_h + wt) * local * local
-        for m in range(self.order + 1):
-            s1 = sum(math.comb(m, j) * E[j] * E[m - j] for j in range(m + 1))
-            s2 = sum(math.comb(m, j) * E[j] * E[m - j + 1] for j in range(m + 1))
-            coef = wt * s1 - self.k_h * s2
+            return int(Mode.INTEGRATOR)  # at rest
+        floor = _NOISE_DECIDE * (k * local_x + abs(xh))
+        if abs(xh - k * e) > max(_LINE_RTOL * line_scale, floor):
+            return int(Mode.INTEGRATOR)
+        if local == 0.0:
+            return int(Mode.INTEGRATOR)
+        En = E / local  # scale-free: the products below never underflow
+        wt = w * self.tau
+        noise = _TAYLOR_RTOL * (k + wt)
+        for mm in range(self.order + 1):
+            s1 = sum(math.comb(mm, j) * En[j] * En[mm - j] for j in range(mm + 1))
+            s2 = sum(math.comb(mm, j) * En[j] * En[mm - j + 1] for j in range(mm + 1))
+            coef = wt * s1 - k * s2
             if abs(coef) > noise:
-                return Mode.GAIN if coef > 0 else Mode.INTEGRATOR
-        return Mode.INTEGRATOR
+                return int(Mode.GAIN) if coef > 0 else int(Mode.INTEGRATOR)
+        return int(Mode.INTEGRATOR)
+
+    def decide(self, t: float, z: Array, prev: tuple[int, ...]) -> tuple[int, ...]:
+        """Modes of all channels at ``(t, z)`` from the flow direction there."""
+        cand = tuple(prev)
+        for _ in range(self.m + 2):
+            new = []
+            for i in range(self.m):
+                trial = tuple(int(Mode.GAIN) if j == i else cand[j] for j in range(self.m))
+                new.append(self._decide_channel(i, t, z, self.flow(trial)))
+            nt = tuple(new)
+            if nt == cand:
+                break
+            cand = nt
+        return cand
+
+
+def _line_event(n: int, i: int, s: float, c: Array, ac: Array,
+                k: float) -> Callable[[float, Array], float]:
+    def line(t: float, z: Array) -> float:
+        x = z[:n]
+        u = float(z[n + i])
+        beta = _NOISE * (k * float(ac @ np.abs(x)) + abs(u)) + _EVENT_BIAS
+        return s * (k * float(c @ x) - u) + beta
+
+    return line
+
+
+def _zero_event(n: int, s: float, c: Array, ac: Array) -> Callable[[float, Array], float]:
+    def zero(t: float, z: Array) -> float:
+        x = z[:n]
+        return s * float(c @ x) + _NOISE * float(ac @ np.abs(x)) + _EVENT_BIAS
+
+    return zero
+
+
+def _slope_event(n: int, s: float, c: Array, ac: Array, cx: Array, acx: Array, k: float,
+                 w: float, cb: Array | None, dfn: Callable[[float], Array] | None
+                 ) -> Callable[[float, Array], float]:
+    def slope(t: float, z: Array) -> float:
+        x = z[:n]
+        az = np.abs(z)
+        dd = float(cb @ dfn(t)) if (cb is not None and dfn is not None) else 0.0
+        edot = float(cx @ z) + dd
+        beta = _NOISE * (w * float(ac @ az[:n]) + k * (float(acx @ az) + abs(dd)))
+        return s * (w * float(c @ x) - k * edot) + beta + _EVENT_BIAS
+
+    return slope
+
+
+def _growth_event(limit: float) -> Callable[[float, Array], float]:
+    def grow(t: float, z: Array) -> float:
+        return limit - float(np.max(np.abs(z)))
+
+    return grow
 
 
 def _disturbance_scale(loop: _Loop, t_final: float) -> float:
@@ -506,13 +690,15 @@ def _disturbance_scale(loop: _Loop, t_final: float) -> float:
     s = 0.0
     if loop.dfn is not None:
         ts = np.linspace(0.0, t_final, 33)
-        dmax = max(abs(loop.d(float(ti))) for ti in ts)
-        for M in (loop.A, loop.Ag):
+        dmax = np.max(np.abs(np.array([loop.d(float(ti)) for ti in ts])), axis=0)
+        for modes in ((int(Mode.INTEGRATOR),) * loop.m, (int(Mode.GAIN),) * loop.m):
+            Mx = loop.flow(modes).M[:loop.n, :loop.n]
             try:
-                xs = np.linalg.solve(M, loop.b) * dmax
+                xs = np.linalg.solve(Mx, loop.B @ dmax)
             except np.linalg.LinAlgError:
                 continue
-            s = max(s, float(np.max(np.abs(xs))), loop.k_h * abs(float(loop.c @ xs)))
+            s = max(s, float(np.max(np.abs(xs))),
+                    float(np.max(loop.k * np.abs(loop.C @ xs))))
     return s
 
 
@@ -520,54 +706,75 @@ def _disturbance_scale(loop: _Loop, t_final: float) -> float:
 class _RunResult:
     segments: list[_Segment]
     switch_times: list[float]
+    switch_channels: list[int]
     switch_modes: list[int]
     status: SimStatus
     message: str
     n_zero_length: int
+    n_events: int
     nfev: int
+    t_converged: float | None
+    growth: float
 
 
 def _run(loop: _Loop, z0: Array, t_final: float, *, rtol: float, atol: float | None,
          dscale: float, method: str, max_switches: int, zeno_count: int, zeno_window: float,
-         max_step: float) -> _RunResult:
-    """The event loop (internal): integrate mode by mode until ``t_final``."""
-    n = loop.n
+         max_step: float, P: Array | None = None) -> _RunResult:
+    """The event loop (internal): integrate mode combination by combination until ``t_final``.
+
+    ``P`` (positive definite) enables the ``converged`` test on ``W = z^T P z / 2``.
+    """
+    n, m = loop.n, loop.m
+    normalize = loop.dfn is None and atol is None
     t = 0.0
-    x = z0[:n].copy()
-    xh = float(z0[n])
-    mode = loop.decide(t, x, xh)
-    if mode is Mode.GAIN:
-        xh = loop.k_h * float(loop.c @ x)
+    ref0 = float(np.max(np.abs(z0), initial=0.0))
+    log_s = 0.0
+    zt = np.array(z0, dtype=float)
+    if normalize and ref0 > 0:
+        log_s = math.log(ref0)
+        zt = zt / ref0
+    modes = loop.decide(t, zt, (int(Mode.INTEGRATOR),) * m)
+    zt = loop.consistent(zt, loop.flow(modes))
+    if atol is not None:
+        atol_s = atol
+    elif normalize:
+        atol_s = 1e-3 * rtol
+    else:
+        atol_s = 1e-3 * rtol * max(ref0, dscale, 1e-290)
+    growth_ref = max(ref0, dscale)
+    logW0 = None
+    if P is not None and normalize and ref0 > 0:
+        w0 = 0.5 * float(zt @ P @ zt)
+        if w0 > 0:
+            logW0 = math.log(w0) + 2.0 * log_s
     segments: list[_Segment] = []
     sw_t: list[float] = []
+    sw_c: list[int] = []
     sw_m: list[int] = []
     recent: deque[float] = deque(maxlen=max(zeno_count, 1))
     n_zero = 0
+    n_events = 0
     nfev = 0
+    growth = 1.0 if growth_ref > 0 else math.nan
+    t_conv: float | None = None
     status, message = SimStatus.COMPLETED, ""
     while True:
-        zs = np.concatenate([x, [xh]])
-        # absolute tolerance relative to the current signal level, so that accuracy stays
-        # relative while the state decays by orders of magnitude
-        if atol is None:
-            atol_s = 1e-3 * rtol * max(float(np.max(np.abs(zs))), dscale, 1e-290)
-        else:
-            atol_s = atol
-        sgn = loop.sign_e(t, zs, mode)
-        if mode is Mode.INTEGRATOR:
-            events = loop.events_int(sgn)
-            sol = solve_ivp(loop.f_int, (t, t_final), zs, method=method, rtol=rtol,
-                            atol=atol_s, events=events, dense_output=True, max_step=max_step)
-        else:
-            events = loop.events_gain(sgn)
-            sol = solve_ivp(loop.f_gain, (t, t_final), x, method=method, rtol=rtol,
-                            atol=atol_s, events=events, dense_output=True, max_step=max_step)
+        fl = loop.flow(modes)
+        sgn = loop.sign_e(t, zt, fl)
+        events = loop.events(fl, sgn)
+        scale = math.exp(log_s) if normalize else 1.0
+        if growth_ref > 0:
+            limit = _DIVERGED_GROWTH * growth_ref / scale if scale > 0 else math.inf
+            events.append(_terminal(_growth_event(min(limit, 1e300))))
+        sol = solve_ivp(loop.rhs(fl), (t, t_final), zt, method=method, rtol=rtol, atol=atol_s,
+                        events=events, dense_output=True, max_step=max_step)
         nfev += int(sol.nfev)
         if sol.status == -1:
             status = SimStatus.SOLVER_FAILED
             message = f"solve_ivp failed at t={t:.6g}: {sol.message}"
             break
         t_end = float(sol.t[-1])
+        i_ev = -1
         if sol.status == 1:
             fired = [i for i, te in enumerate(sol.t_events) if te.size]
             i_ev = min(fired, key=lambda i: float(sol.t_events[i][-1]))
@@ -575,37 +782,41 @@ def _run(loop: _Loop, z0: Array, t_final: float, *, rtol: float, atol: float | N
             y_end = np.asarray(sol.sol.interpolants[-1](t_end), dtype=float)
         else:
             y_end = np.asarray(sol.y[:, -1], dtype=float)
-        if mode is Mode.INTEGRATOR:
-            x_end, xh_end = y_end[:n].copy(), float(y_end[n])
-        else:
-            x_end = y_end.copy()
-            xh_end = loop.k_h * float(loop.c @ x_end)
-        z_end = np.concatenate([x_end, [xh_end]])
-        segments.append(_Segment(t, t_end, mode, sol.sol if t_end > t else None, zs, z_end))
-        t, x, xh = t_end, x_end, xh_end
+        y_end = loop.consistent(y_end, fl)
+        segments.append(_Segment(t, t_end, modes, sol.sol if t_end > t else None, zt, y_end,
+                                 scale))
+        t, zt = t_end, y_end
+        if growth_ref > 0:
+            growth = max(growth, scale * float(np.max(np.abs(zt))) / growth_ref)
         if sol.status != 1:
             break  # reached t_final
-        new_mode = loop.decide(t, x, xh)
-        if new_mode is Mode.GAIN:
-            xh = loop.k_h * float(loop.c @ x)
-        else:
-            # the event fires a rounding level past u = k_h e; never restart the integrator
-            # outside the sector (that jump of x_h is what Trajectory.xh_jump() reports)
-            e_now = float(loop.c @ x)
-            sg = loop.sign_e(t, np.concatenate([x, [xh]]), Mode.INTEGRATOR)
-            if sg * (loop.k_h * e_now - xh) < 0.0:
-                xh = loop.k_h * e_now
+        if growth_ref > 0 and i_ev == len(events) - 1:
+            status = SimStatus.DIVERGED
+            message = (f"diverged: the state grew to {growth:.3g} times its initial size "
+                       f"(1/eps, beyond float64 resolution of the initial condition) by "
+                       f"t={t:.6g} s; stopped")
+            break
+        n_events += 1
+        new_modes = loop.decide(t, zt, modes)
+        nfl = loop.flow(new_modes)
+        zt = loop.consistent(zt, nfl)
+        # the event fires a rounding level past u = k e; never restart an integrator channel
+        # outside its sector (that jump of x_h is what Trajectory.xh_jump() reports)
+        sg = loop.sign_e(t, zt, nfl)
+        for i in range(m):
+            if not nfl.gain[i]:
+                e_now = float(loop.C[i] @ zt[:n])
+                if sg[i] * (loop.k[i] * e_now - zt[n + i]) < 0.0:
+                    zt[n + i] = loop.k[i] * e_now
         if segments[-1].t1 == segments[-1].t0:
             n_zero += 1
-        if new_mode is not mode:
-            sw_t.append(t)
-            sw_m.append(int(new_mode))
-            recent.append(t)
-            mode = new_mode
-        else:
-            # the event fired but the flow continues in the same mode (a touch): count it
-            # as zero progress for the accumulation guard
-            recent.append(t)
+        for i in range(m):
+            if new_modes[i] != modes[i]:
+                sw_t.append(t)
+                sw_c.append(i)
+                sw_m.append(int(new_modes[i]))
+        recent.append(t)
+        modes = new_modes
         if len(sw_t) >= max_switches:
             status = SimStatus.MAX_SWITCHES
             message = f"stopped after max_switches={max_switches} switches at t={t:.9g} s"
@@ -615,11 +826,29 @@ def _run(loop: _Loop, z0: Array, t_final: float, *, rtol: float, atol: float | N
             message = (f"Zeno-like accumulation: {len(recent)} switching events within "
                        f"{recent[-1] - recent[0]:.3g} s at t={t:.9g} s; stopped")
             break
+        if normalize:
+            nr = float(np.max(np.abs(zt)))
+            if nr > 0:
+                log_s += math.log(nr)
+                zt = zt / nr
+            if logW0 is not None and P is not None:
+                wt = 0.5 * float(zt @ P @ zt)
+                if wt <= 0 or math.log(wt) + 2.0 * log_s - logW0 < math.log(_CONVERGED_W):
+                    t_conv = t
+                    rest = (int(Mode.INTEGRATOR),) * m
+                    zero = np.zeros(n + m)
+                    segments.append(_Segment(t, t_final, rest, None, zero, zero, 0.0))
+                    status = SimStatus.CONVERGED
+                    message = (f"converged: W fell below {_CONVERGED_W:.3g} W(0) (the float64 "
+                               f"range) at t={t:.9g} s after {len(sw_t)} switches; the rest "
+                               f"of the horizon is the equilibrium x = 0, x_h = 0")
+                    break
         if t >= t_final:
             break
     if status is SimStatus.COMPLETED:
         message = f"reached t_final={t_final:.6g} s with {len(sw_t)} switches"
-    return _RunResult(segments, sw_t, sw_m, status, message, n_zero, nfev)
+    return _RunResult(segments, sw_t, sw_c, sw_m, status, message, n_zero, n_events, nfev,
+                      t_conv, growth)
 
 
 def _polish(ev: Callable[[float, Array], float], dense: Any, t_start: float,
@@ -639,7 +868,7 @@ def _polish(ev: Callable[[float, Array], float], dense: Any, t_start: float,
     def f(tt: float) -> float:
         return ev(tt, last(tt))
 
-    delta = 8.0 * np.finfo(float).eps * max(abs(t_ev), 1e-300) + 1e-300
+    delta = 8.0 * _EPS * max(abs(t_ev), 1e-300) + 1e-300
     fe = f(t_ev)
     if fe == 0.0:
         return t_ev
@@ -653,7 +882,7 @@ def _polish(ev: Callable[[float, Array], float], dense: Any, t_start: float,
         delta *= 4.0
     else:
         return t_ev
-    root = brentq(f, a, b, xtol=1e-300, rtol=4.0 * np.finfo(float).eps, maxiter=200)
+    root = brentq(f, a, b, xtol=1e-300, rtol=4.0 * _EPS, maxiter=200)
     return float(root)
 
 
@@ -667,17 +896,17 @@ def _terminal(fn: Callable[[float, Array], float]) -> Callable[[float, Array], f
 
 
 def _segment_states(loop: _Loop, seg: _Segment, times: Array) -> Array:
-    """``(x, x_h)`` of a segment at ``times`` (shape ``(k, n + 1)``)."""
+    """``(x, x_h)`` of a segment at ``times`` (shape ``(k, n + m)``), true scale."""
     if seg.sol is None or times.size == 0:
-        return np.tile(seg.z1, (times.size, 1))
+        return np.tile(seg.scale * seg.z1, (times.size, 1))
     Y = np.asarray(seg.sol(times), dtype=float).T
-    if seg.mode is Mode.GAIN:
-        xh = loop.k_h * (Y @ loop.c)
-        Y = np.column_stack([Y, xh])
-    # exact end points
     Y[times == seg.t0] = seg.z0
     Y[times == seg.t1] = seg.z1
-    return Y
+    gain = np.array([md == Mode.GAIN for md in seg.modes], dtype=bool)
+    n = loop.n
+    if np.any(gain):
+        Y[:, n:][:, gain] = (Y[:, :n] @ loop.C[gain].T) * loop.k[gain]
+    return seg.scale * Y
 
 
 def _sample(loop: _Loop, segments: list[_Segment], grid: Array
@@ -692,56 +921,63 @@ def _sample(loop: _Loop, segments: list[_Segment], grid: Array
         times = np.concatenate([[seg.t0], inner, [seg.t1]])
         ts.append(times)
         zs.append(_segment_states(loop, seg, times))
-        ms.append(np.full(times.size, int(seg.mode), dtype=np.int8))
+        ms.append(np.tile(np.array(seg.modes, dtype=np.int8), (times.size, 1)))
     if not ts:
         seg = segments[0]
-        return (np.array([seg.t0]), seg.z0[None, :], np.array([int(seg.mode)], dtype=np.int8))
+        return (np.array([seg.t0]), (seg.scale * seg.z0)[None, :],
+                np.array([seg.modes], dtype=np.int8))
     return np.concatenate(ts), np.vstack(zs), np.concatenate(ms)
 
 
 # --------------------------------------------------------------------------- public API
 def simulate(plant: Plant, higs: HIGS, x0: ArrayLike, t_final: float, *,
-             xh0: float = 0.0, disturbance: Disturbance = None,
-             certificate: Any = None, storage: bool = True, n_samples: int = 3001,
-             rtol: float = 1e-10, atol: float | None = None, method: str = "DOP853",
-             max_step: float = math.inf, max_switches: int = 100_000, zeno_count: int = 100,
+             certificate: Any = None, Y: ArrayLike | None = None,
+             xh0: float | ArrayLike = 0.0, disturbance: Disturbance = None,
+             storage: bool = True, n_samples: int = 3001, rtol: float = 1e-10,
+             atol: float | None = None, method: str = "DOP853", max_step: float = math.inf,
+             max_switches: int = 100_000, zeno_count: int = 100,
              zeno_window: float | None = None) -> Trajectory:
-    """Simulate a SISO plant in positive feedback with a HIGS, exactly as the DAE (1).
+    """Simulate a square plant in positive feedback with a HIGS (bank), exactly as the DAE (1).
 
-    The loop of Fig. 4: ``dx/dt = A x + B (u + d(t))``, ``e = y = C x``, ``u = x_h``, with
-    ``dx_h/dt = omega_h e`` in the integrator mode and ``x_h = k_h e`` in the gain mode
-    (there ``dx/dt = (A + k_h B C) x + B d``). Switches are located by event root finding
-    with directions (see the module docstring for the exact conditions).
+    The loop of Fig. 4: ``dx/dt = A x + B (u + d(t))``, ``e = y = C x``, ``u = x_h``; channel
+    ``i`` has ``dx_h,i/dt = omega_i e_i`` in the integrator mode and ``x_h,i = k_i e_i`` in the
+    gain mode. Switches are located by event root finding with directions, per channel (see
+    the module docstring for the exact conditions and for ``converged`` / ``diverged``).
 
     Parameters
     ----------
     plant : Plant
-        SISO, ``D = 0``.
+        Square (``m`` inputs and outputs), ``D = 0``.
     higs : HIGS
-        The element.
+        The element (SISO plant) or a bank of ``m`` channels.
     x0 : array_like, shape (n,)
         Initial plant state.
     t_final : float
         Horizon in s (positive, finite).
-    xh0 : float, optional
-        Initial HIGS state; ``(C x0, xh0)`` must lie in the sector ``F``. Default 0.
-    disturbance : float or callable, optional
-        Input disturbance ``d(t)`` added to ``u``: a number ``c`` is the step ``c`` for
-        ``t >= 0``; a callable ``d(t) -> float`` must be continuous on ``[0, t_final]`` (the
-        mode is re-decided only at events, with ``d`` frozen there).
     certificate : NICertificate, optional
-        A NI certificate of ``plant`` (same realization); its ``Y`` gives ``W``. When omitted
-        and ``storage`` is true, :func:`nicert.certify` is called.
+        A NI certificate of ``plant`` (same realization); its ``Y`` gives ``W``. The simulator
+        never certifies on its own: without ``certificate`` or ``Y`` there is no ``W``.
+    Y : array_like, shape (n, n), optional
+        A matrix of the NI lemma for ``plant`` instead of a certificate; it is checked with
+        :func:`nicert.check_lemma` before ``W`` is built from it.
+    xh0 : float or array_like, shape (m,), optional
+        Initial HIGS state; each ``(e_i(0), x_h,i(0))`` must lie in the sector ``F``.
+    disturbance : float, array_like of shape (m,) or callable, optional
+        Input disturbance ``d(t)`` added to ``u``: a number or vector is a step for
+        ``t >= 0``; a callable ``d(t)`` (number or ``m``-vector) must be continuous on
+        ``[0, t_final]`` (modes are re-decided only at events, with ``d`` frozen there).
     storage : bool, optional
-        Whether to evaluate ``W`` along the trajectory (default True).
+        Whether to evaluate ``W`` along the trajectory when a certificate is given (default
+        True).
     n_samples : int, optional
         Points of the uniform output grid (switching instants are added). Default 3001.
     rtol : float, optional
         Relative tolerance of :func:`scipy.integrate.solve_ivp` (default ``1e-10``).
     atol : float, optional
-        Fixed absolute tolerance. By default each segment uses ``1e-3 * rtol`` times the
-        larger of the state's magnitude at the segment's start and the static responses to the
-        disturbance, so the accuracy stays relative while the state decays.
+        Fixed absolute tolerance in state units; it turns off the normalization of the
+        state. By default ``atol = 1e-3 rtol`` on the normalized state (no disturbance), or
+        ``1e-3 rtol`` times the larger of ``|z(0)|`` and the static responses to the
+        disturbance, fixed for the whole run.
     method : str, optional
         ``solve_ivp`` method with dense output (default ``"DOP853"``).
     max_step : float, optional
@@ -757,51 +993,53 @@ def simulate(plant: Plant, higs: HIGS, x0: ArrayLike, t_final: float, *,
     Returns
     -------
     Trajectory
-        Samples, switches, ``W`` and the status. ``trajectory.certified`` says whether
-        Theorem 2 covers the loop; a ``k_h`` outside ``(0, 1/G(0))`` is simulated all the
-        same, with ``certified = False``.
+        Samples, switches per channel, ``W`` and the status. ``trajectory.certified`` says
+        whether Theorem 2 covers the loop; gains outside the admissible region are simulated
+        all the same, with ``certified = False``.
 
     Raises
     ------
-    NotSISOError
-        If the plant is not SISO.
     FeedthroughError
         If ``D != 0``.
     DimensionError
-        If ``x0`` does not have ``n`` entries.
+        If ``x0`` does not have ``n`` entries, ``xh0`` not ``m``, or the HIGS has another
+        number of channels than the plant has inputs.
     NonFiniteError
         If ``x0``, ``xh0`` or ``t_final`` is NaN or infinite.
     ParameterError
         If ``t_final <= 0``, an option is out of range, the initial point is outside the
-        sector, or the certificate refers to another realization.
+        sector, ``Y`` fails the NI lemma, the certificate refers to another realization, or
+        the loop is too stiff to simulate over the horizon (``omega_h`` or ``t_final`` too
+        large: more than ``1e9`` times the fastest rate).
 
     References
     ----------
-    Equations (1)-(4), Fig. 4 and Theorem 2 of the paper.
+    Equations (1)-(4), Fig. 4 and Theorem 2 of the paper; the bank is section 1 of
+    ``mimo-and-digital-higs.md`` (derived).
     """
     _check_loop_plant(plant)
     if not isinstance(higs, HIGS):
         raise ParameterError(f"argument 'higs': expected a nicert.HIGS, got "
                              f"{type(higs).__name__}")
+    n, m = plant.n_states, plant.n_io
+    if higs.n_channels != m:
+        raise DimensionError(
+            f"argument 'higs': {higs.n_channels} channel(s) for a plant with {m} inputs; pass "
+            f"k_h and omega_h as sequences of length {m} (a decentralized bank)")
     tf = _check_time("t_final", t_final)
     try:
         x0a = np.array(x0, dtype=float).reshape(-1)
     except (TypeError, ValueError) as exc:
         raise DimensionError(f"argument 'x0': cannot be read as a real vector ({exc})"
                              ) from None
-    n = plant.n_states
     if x0a.size != n:
         raise DimensionError(f"argument 'x0': expected {n} entries, got {x0a.size}")
     if not np.all(np.isfinite(x0a)):
         raise NonFiniteError("argument 'x0': entries must be finite")
-    if isinstance(xh0, bool) or not isinstance(xh0, int | float | np.floating | np.integer):
-        raise ParameterError(f"argument 'xh0': expected a real number, got {xh0!r}")
-    xh0f = float(xh0)
-    if not math.isfinite(xh0f):
-        raise NonFiniteError("argument 'xh0': must be finite")
-    if not isinstance(n_samples, int) or n_samples < 2:
+    xh0a = _vector("xh0", xh0, m)
+    if not isinstance(n_samples, int) or isinstance(n_samples, bool) or n_samples < 2:
         raise ParameterError(f"argument 'n_samples': must be an integer >= 2, got {n_samples!r}")
-    if not (math.isfinite(rtol) and 0 < rtol < 1):
+    if not (isinstance(rtol, int | float) and math.isfinite(rtol) and 0 < rtol < 1):
         raise ParameterError(f"argument 'rtol': must be in (0, 1), got {rtol!r}")
     if not isinstance(max_switches, int) or max_switches < 1:
         raise ParameterError("argument 'max_switches': must be a positive integer")
@@ -809,48 +1047,83 @@ def simulate(plant: Plant, higs: HIGS, x0: ArrayLike, t_final: float, *,
         raise ParameterError("argument 'zeno_count': must be an integer >= 2")
     if not max_step > 0:
         raise ParameterError("argument 'max_step': must be > 0")
-    e0 = float(plant.C[0] @ x0a)
-    if not higs.in_sector(e0, xh0f, rtol=1e-12):
-        raise ParameterError(
-            f"arguments 'x0', 'xh0': the initial point (e, u) = ({e0:.6g}, {xh0f:.6g}) is "
-            f"outside the sector [0, k_h] of the HIGS (need e*u >= u^2/k_h)")
-    dfn = _disturbance_fn(disturbance)
-    loop = _Loop(plant, higs, dfn)
-    z0 = np.concatenate([x0a, [xh0f]])
     if atol is not None and not (math.isfinite(atol) and atol > 0):
         raise ParameterError(f"argument 'atol': must be positive and finite, got {atol!r}")
+    e0 = plant.C @ x0a
+    ok = higs.in_sector(e0 if higs.is_bank else float(e0[0]),
+                        xh0a if higs.is_bank else float(xh0a[0]), rtol=1e-12)
+    if not np.all(ok):
+        bad = int(np.nonzero(~np.atleast_1d(ok))[0][0])
+        raise ParameterError(
+            f"arguments 'x0', 'xh0': the initial point of channel {bad}, (e, u) = "
+            f"({e0[bad]:.6g}, {xh0a[bad]:.6g}), is outside the sector [0, k_h] of the HIGS "
+            "(need e*u >= u^2/k_h)")
+    dfn = _disturbance_fn(disturbance, m)
+    loop = _Loop(plant, higs, dfn)
+    _check_stiffness(loop, tf)
+    z0 = np.concatenate([x0a, xh0a])
     dscale = _disturbance_scale(loop, tf)
     zw = 1e-9 * tf if zeno_window is None else float(zeno_window)
-
-    storage_m, note = _storage_for(plant, higs, certificate, storage)
-
-    res = _run(loop, z0, tf, rtol=rtol, atol=atol, dscale=dscale, method=method,
+    storage_m, note = _storage_for(plant, higs, certificate, Y, storage)
+    P = storage_m.P if (storage_m is not None and storage_m.is_pd) else None
+    res = _run(loop, z0, tf, rtol=float(rtol), atol=atol, dscale=dscale, method=method,
                max_switches=max_switches, zeno_count=zeno_count, zeno_window=zw,
-               max_step=max_step)
+               max_step=max_step, P=P)
     return _assemble(loop, plant, higs, res, tf, n_samples, storage_m, note)
+
+
+def _check_stiffness(loop: _Loop, tf: float) -> None:
+    """Refuse loops whose fastest rate times the horizon exceeds ``_MAX_WORK`` (named)."""
+    rates = []
+    for modes in ((int(Mode.INTEGRATOR),) * loop.m, (int(Mode.GAIN),) * loop.m):
+        M = loop.flow(modes).M
+        if not np.all(np.isfinite(M)):
+            raise ParameterError("argument 'higs': omega_h * C (or k_h * B C) overflows "
+                                 "float64; omega_h or k_h is far too large for this plant")
+        rates.append(float(np.max(np.abs(np.linalg.eigvals(M[:loop.n + loop.m,
+                                                              :loop.n + loop.m])))))
+    rate = max(rates)
+    if rate * tf > _MAX_WORK:
+        who = "'higs' (omega_h)" if rates[0] > 10 * rates[1] else "'t_final'"
+        raise ParameterError(
+            f"argument {who}: the loop's fastest rate is {rate:.3g} 1/s, so t_final = "
+            f"{tf:.3g} s spans {rate * tf:.3g} time constants (more than {_MAX_WORK:.0e} "
+            "solver steps); lower omega_h or shorten t_final")
 
 
 def _assemble(loop: _Loop, plant: Plant, higs: HIGS, res: _RunResult, tf: float,
               n_samples: int, storage_m: Any, note: str) -> Trajectory:
     grid = np.linspace(0.0, tf, n_samples)
     t, Z, modes = _sample(loop, res.segments, grid)
-    x = np.ascontiguousarray(Z[:, :-1])
-    xh = np.ascontiguousarray(Z[:, -1])
-    e = x @ loop.c
-    d = np.array([loop.d(float(ti)) for ti in t]) if loop.dfn is not None else np.zeros_like(t)
+    n = loop.n
+    x = np.ascontiguousarray(Z[:, :n])
+    xh = np.ascontiguousarray(Z[:, n:])
+    e = x @ loop.C.T
+    if loop.dfn is not None:
+        d = np.array([loop.d(float(ti)) for ti in t], dtype=float).reshape(t.size, loop.m)
+    else:
+        d = np.zeros_like(xh)
     W = None if storage_m is None else np.asarray(storage_m.W(x, xh), dtype=float)
     certified = bool(storage_m is not None and storage_m.is_pd)
-    for arr in (t, x, xh, e, d, modes):
+    gain_time = np.zeros(loop.m)
+    for seg in res.segments:
+        g = np.array([md == Mode.GAIN for md in seg.modes], dtype=bool)
+        gain_time[g] += seg.t1 - seg.t0
+    t_end = res.segments[-1].t1 if res.segments else 0.0
+    for arr in (t, x, xh, e, d, modes, gain_time):
         arr.setflags(write=False)
     if W is not None:
         W.setflags(write=False)
     return Trajectory(
         t=t, x=x, xh=xh, e=e, u=xh, d=d, mode=modes,
         switch_times=np.asarray(res.switch_times, dtype=float),
+        switch_channels=np.asarray(res.switch_channels, dtype=np.int64),
         switch_modes=np.asarray(res.switch_modes, dtype=np.int8), W=W,
         status=res.status, message=res.message, plant=plant, higs=higs, storage=storage_m,
         certified=certified, certificate_note=note, n_zero_length=res.n_zero_length,
-        nfev=res.nfev, t_final=tf, _segments=tuple(res.segments))
+        n_events=res.n_events, nfev=res.nfev, t_final=tf, t_end=float(t_end),
+        t_converged=res.t_converged, growth=res.growth, gain_time=gain_time,
+        _segments=tuple(res.segments))
 
 
 def _same_realization(a: Plant, b: Plant) -> bool:
@@ -858,42 +1131,72 @@ def _same_realization(a: Plant, b: Plant) -> bool:
             and np.array_equal(a.C, b.C))
 
 
-def _storage_for(plant: Plant, higs: HIGS, certificate: Any, want: bool) -> tuple[Any, str]:
+def _gain_note(plant: Plant, higs: HIGS, sm: Any) -> str:
+    from nicert.closedloop import admissible_gains
+
+    try:
+        adm = admissible_gains(plant, higs.gains)
+    except ZeroDivisionError:
+        return "no verdict on the gains: G(0) is undefined"
+    lam = adm.lambda_max
+    if higs.n_channels == 1:
+        kmax = adm.scale_sup * float(higs.gains[0])
+        if sm.is_pd:
+            return (f"covered by Theorem 2: plant certified NI and k_h = {higs.gains[0]:.6g} "
+                    f"< 1/G(0) = {kmax:.6g}")
+        return (f"no certificate covers this loop: k_h = {higs.gains[0]:.6g} is outside the "
+                f"admissible range (0, {kmax:.6g}), so W is not positive definite")
+    ks = ", ".join(f"{v:.6g}" for v in higs.gains)
+    if sm.is_pd:
+        return (f"covered by Theorem 2 (bank form, derived): plant certified NI and "
+                f"lambda_max(K^1/2 G(0) K^1/2) = {lam:.6g} < 1 for k = ({ks})")
+    return (f"no certificate covers this loop: lambda_max(K^1/2 G(0) K^1/2) = {lam:.6g} >= 1 "
+            f"for k = ({ks}), so W is not positive definite")
+
+
+def _storage_for(plant: Plant, higs: HIGS, certificate: Any, Y: ArrayLike | None,
+                 want: bool) -> tuple[Any, str]:
     """The storage matrix of ``W`` and a note on whether Theorem 2 covers the loop."""
-    from nicert.closedloop import admissible_kh, storage_matrix
+    from nicert.closedloop import _storage
 
     if not want:
         return None, "W not requested"
-    cert = certificate
-    if cert is None:
-        from nicert.certify import certify
+    if certificate is not None and Y is not None:
+        raise ParameterError("arguments 'certificate', 'Y': give one of them, not both")
+    if Y is not None:
+        from nicert.certificate import check_lemma
 
         try:
-            cert = certify(plant)
-        except NicertError as exc:
-            return None, f"no certificate: certify() raised {type(exc).__name__}: {exc}"
+            Ya = np.array(Y, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"argument 'Y': cannot be read as a real matrix ({exc})"
+                                 ) from None
+        n = plant.n_states
+        if Ya.shape != (n, n):
+            raise DimensionError(f"argument 'Y': expected shape ({n}, {n}), got {Ya.shape}")
+        if not np.all(np.isfinite(Ya)):
+            raise NonFiniteError("argument 'Y': entries must be finite")
+        chk = check_lemma(plant, Ya)
+        if not chk.report.passed:
+            raise ParameterError("argument 'Y': it does not satisfy the NI lemma for this "
+                                 "plant (nicert.check_lemma failed), so W would prove nothing")
+        sm = _storage(plant, Ya, higs.gains if higs.is_bank else float(higs.gains[0]))
+        return sm, _gain_note(plant, higs, sm) + " (Y given and checked)"
+    cert = certificate
+    if cert is None:
+        return None, ("no W: no certificate given (pass certificate=nicert.certify(plant) "
+                      "or Y=...)")
     status = getattr(cert, "status", None)
     if str(status) != "ni" or getattr(cert, "Y", None) is None:
         return None, f"no certificate covers this loop: the plant's certificate says {status}"
     cplant = getattr(cert, "plant", None)
     if not isinstance(cplant, Plant) or not _same_realization(cplant, plant):
-        if certificate is not None:
-            raise ParameterError("argument 'certificate': it refers to a different realization "
-                                 "of the plant (Y must be in the simulated coordinates)")
-        return None, ("no W: the certificate refers to a reduced realization, not the "
-                      "simulated coordinates")
-    sm = storage_matrix(cert, higs.k_h)
-    try:
-        kmax = admissible_kh(plant)
-    except ZeroDivisionError:
-        kmax = math.nan
-    if sm.is_pd:
-        note = (f"covered by Theorem 2: plant certified NI and k_h = {higs.k_h:.6g} < "
-                f"1/G(0) = {kmax:.6g}")
-    else:
-        note = (f"no certificate covers this loop: k_h = {higs.k_h:.6g} is outside the "
-                f"admissible range (0, {kmax:.6g}), so W is not positive definite")
-    return sm, note
+        raise ParameterError("argument 'certificate': it refers to a different realization "
+                             "of the plant (Y must be in the simulated coordinates; certify "
+                             "the simulated realization, e.g. with reduce=False)")
+    sm = _storage(plant, np.asarray(cert.Y, dtype=float),
+                  higs.gains if higs.is_bank else float(higs.gains[0]))
+    return sm, _gain_note(plant, higs, sm)
 
 
 # --------------------------------------------------------------------------- DF from simulation
@@ -929,6 +1232,7 @@ def describing_function_numerical(higs: HIGS, omega: ArrayLike, *, periods: int 
     Parameters
     ----------
     higs : HIGS
+        A scalar element.
     omega : array_like, shape (k,)
         Positive frequencies in rad/s.
     periods : int, optional
@@ -951,6 +1255,8 @@ def describing_function_numerical(higs: HIGS, omega: ArrayLike, *, periods: int 
     --------
     nicert.describing_function : the closed form, equation (5).
     """
+    if not isinstance(higs, HIGS) or higs.is_bank:
+        raise ParameterError("argument 'higs': expected a scalar nicert.HIGS")
     w = np.atleast_1d(np.asarray(omega, dtype=float))
     if not np.all(np.isfinite(w)):
         raise NonFiniteError("argument 'omega': frequencies must be finite")
@@ -965,7 +1271,7 @@ def describing_function_numerical(higs: HIGS, omega: ArrayLike, *, periods: int 
         loop = _Loop(osc, higs, None)
         T = 2 * math.pi / wi
         tf = periods * T
-        res = _run(loop, np.array([0.0, 1.0, 0.0]), tf, rtol=rtol, atol=None,
+        res = _run(loop, np.array([0.0, 1.0, 0.0]), tf, rtol=rtol, atol=1e-3 * rtol,
                    dscale=0.0, method="DOP853", max_switches=100 * periods + 10, zeno_count=100,
                    zeno_window=1e-9 * tf, max_step=T / 8)
         if res.status is not SimStatus.COMPLETED:

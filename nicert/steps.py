@@ -243,19 +243,19 @@ def step_responses(plant: Plant, higs: HIGS, t_final: float, *, amplitude: float
     ParameterError
         If ``amplitude`` is zero or not finite, or ``1 - k_h G(0) = 0``.
     """
-    _check_loop_plant(plant)
+    _check_loop_plant(plant, siso=True)
     if not (math.isfinite(amplitude) and amplitude != 0):
         raise ParameterError("argument 'amplitude': must be finite and non-zero")
     t_o, y_o = open_loop_step(plant, t_final, n_samples=n_samples, amplitude=amplitude)
     g0 = float(plant.dc_gain()[0, 0])
     m_o = step_metrics(t_o, y_o, final_value=g0 * amplitude, band=band)
-    denom = 1.0 - higs.k_h * g0
+    denom = 1.0 - float(higs.gains[0]) * g0
     if denom == 0.0:
         raise ParameterError("k_h G(0) = 1: the loop has no equilibrium under a constant d")
     e_star = g0 * amplitude / denom
     traj = simulate(plant, higs, np.zeros(plant.n_states), t_final, disturbance=amplitude,
                     certificate=certificate, storage=certificate is not None,
                     n_samples=n_samples)
-    m_c = step_metrics(traj.t, traj.e, final_value=e_star, band=band)
-    err = abs(float(traj.e[-1]) - e_star) / abs(e_star)
+    m_c = step_metrics(traj.t, traj.e[:, 0], final_value=e_star, band=band)
+    err = abs(float(traj.e[-1, 0]) - e_star) / abs(e_star)
     return StepComparison(t_o, y_o, m_o, traj, m_c, err)

@@ -92,7 +92,7 @@ def test_simulate_plant_file(capsys, tmp_path):
     f = tmp_path / "mimo.json"
     mimo.save(f)
     code, _, err = run(capsys, ["simulate", "--plant", str(f), "--x0", "1", "1"])
-    assert code == 2 and "SISO" in err
+    assert code == 2 and "channel" in err  # one --kh for a 2-input plant
     lag = nicert.Plant([[-2.0]], [[1.0]], [[1.0]])
     g = tmp_path / "lag.json"
     lag.save(g)

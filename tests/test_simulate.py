@@ -29,7 +29,6 @@ from nicert.errors import (
     DimensionError,
     FeedthroughError,
     NonFiniteError,
-    NotSISOError,
     ParameterError,
 )
 
@@ -109,7 +108,7 @@ def test_sinusoidal_input_against_closed_form(ratio):
     sgn = np.where((w * traj.t) % (2 * math.pi) < math.pi, 1.0, -1.0)
     u_ref = np.where(theta <= gamma, sgn * h.omega_h / w * (1 - np.cos(theta)),
                      h.k_h * np.sin(w * traj.t))
-    assert np.max(np.abs(traj.u - u_ref)) <= 1e-8 * np.max(np.abs(u_ref))
+    assert np.max(np.abs(traj.u[:, 0] - u_ref)) <= 1e-8 * np.max(np.abs(u_ref))
     assert traj.sector_violation() <= 1e-12
 
 
@@ -124,6 +123,7 @@ def test_pure_gain_mode_segment_against_closed_form():
     x_ref = np.exp(-(a - h.k_h * g) * traj.t)
     np.testing.assert_allclose(traj.x[:, 0], x_ref, rtol=1e-8)
     np.testing.assert_array_equal(traj.u, h.k_h * traj.e)
+    assert traj.u.shape == (traj.t.size, 1)
     assert traj.check_storage().nonincreasing
 
 
@@ -144,11 +144,11 @@ def test_pure_integrator_segment_against_closed_form():
     assert traj.switch_modes[0] == Mode.GAIN
     assert traj.switch_times[0] == pytest.approx(t_sw, rel=1e-10)
     seg = np.nonzero(traj.t <= traj.switch_times[0])[0]
-    assert np.all(traj.mode[seg][:-1] == Mode.INTEGRATOR)
+    assert np.all(traj.mode[seg][:-1, 0] == Mode.INTEGRATOR)
     check = seg[:: max(1, seg.size // 60)]
     Z = np.array([z(t) for t in traj.t[check]])
     np.testing.assert_allclose(traj.x[check, 0], Z[:, 0], rtol=1e-8)
-    np.testing.assert_allclose(traj.xh[check], Z[:, 1], rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(traj.xh[check, 0], Z[:, 1], rtol=1e-8, atol=1e-12)
     assert traj.check_storage().nonincreasing
 
 
@@ -186,8 +186,8 @@ def test_mems_switches_sit_on_the_surfaces(mems, mems_traj):
     same = np.nonzero(np.diff(mems_traj.t) == 0.0)[0]
     scale = mems_traj.signal_scale()
     for i in same:
-        x, u, e = mems_traj.x[i], mems_traj.u[i], mems_traj.e[i]
-        if mems_traj.mode[i + 1] == Mode.GAIN:
+        x, u, e = mems_traj.x[i], float(mems_traj.u[i, 0]), float(mems_traj.e[i, 0])
+        if mems_traj.mode[i + 1, 0] == Mode.GAIN:
             assert abs(u - h.k_h * e) <= 1e-12 * scale
         else:
             # g = e (omega_h e - k_h edot) = 0: a zero of e or of the second factor
@@ -206,15 +206,38 @@ def test_mems_hand_certificate_gives_the_same_W(mems, mems_traj):
     assert traj.certified and traj.check_storage().nonincreasing
 
 
-def test_default_certificate_comes_from_certify(mems):
+def test_simulator_never_certifies_on_its_own(mems, mems_cert, monkeypatch):
+    def boom(*args, **kwargs):
+        raise AssertionError("simulate() must not call certify()")
+
+    import sys
+
+    monkeypatch.setattr(nicert, "certify", boom)
+    monkeypatch.setattr(sys.modules["nicert.certify"], "certify", boom)
     traj = simulate(mems, MEMS_HIGS, MEMS_X0, 0.001)
+    assert traj.W is None and not traj.certified
+    assert "no certificate given" in traj.certificate_note
+    traj = simulate(mems, MEMS_HIGS, MEMS_X0, 0.001, certificate=mems_cert)
     assert traj.W is not None and traj.certified
     assert "Theorem 2" in traj.certificate_note
 
 
+def test_Y_instead_of_a_certificate(mems, mems_cert):
+    traj = simulate(mems, MEMS_HIGS, MEMS_X0, 0.002, Y=mems_cert.Y)
+    ref = simulate(mems, MEMS_HIGS, MEMS_X0, 0.002, certificate=mems_cert)
+    assert traj.certified and "Y given and checked" in traj.certificate_note
+    np.testing.assert_array_equal(traj.W, ref.W)
+    with pytest.raises(ParameterError, match="'Y'"):  # -Y fails the NI lemma
+        simulate(mems, MEMS_HIGS, MEMS_X0, 0.002, Y=-mems_cert.Y)
+    with pytest.raises(DimensionError, match="'Y'"):
+        simulate(mems, MEMS_HIGS, MEMS_X0, 0.002, Y=np.eye(3))
+    with pytest.raises(ParameterError, match="not both"):
+        simulate(mems, MEMS_HIGS, MEMS_X0, 0.002, Y=mems_cert.Y, certificate=mems_cert)
+
+
 def test_plant_without_certificate_has_no_W():
     unstable = Plant([[1.0]], [[1.0]], [[1.0]])  # a pole in the right half plane: not NI
-    traj = simulate(unstable, HIGS(0.5, 1.0), [1.0], 1.0)
+    traj = simulate(unstable, HIGS(0.5, 1.0), [1.0], 1.0, certificate=nicert.certify(unstable))
     assert traj.completed and traj.W is None and not traj.certified
     assert "not_ni" in traj.certificate_note
     with pytest.raises(ParameterError):
@@ -227,7 +250,7 @@ def test_start_on_the_corner_does_not_chatter(mems, mems_cert):
     traj = simulate(mems, MEMS_HIGS, [0.003, 0.0], 0.01, certificate=mems_cert)
     assert traj.completed
     assert traj.n_zero_length == 0
-    assert traj.mode[0] == Mode.INTEGRATOR
+    assert traj.mode[0, 0] == Mode.INTEGRATOR
     assert traj.check_storage().nonincreasing
     assert traj.n_switches < 400
 
@@ -243,7 +266,7 @@ def test_start_in_gain_mode(mems, mems_cert):
     e0 = float(mems.C[0] @ [0.0, 0.024])  # edot(0) = C A x0 = 0: omega_h e^2 > 0 -> F2
     traj = simulate(mems, MEMS_HIGS, [0.0, 0.024], 0.002, xh0=MEMS_HIGS.k_h * e0,
                     certificate=mems_cert)
-    assert traj.mode[0] == Mode.GAIN
+    assert traj.mode[0, 0] == Mode.GAIN
     assert traj.check_storage().nonincreasing
 
 
@@ -326,7 +349,7 @@ def test_step_metrics_of_an_exact_second_order_response():
 # ----------------------------------------------------------------------------- bad input
 def test_bad_input_raises_named_errors(mems, mems_cert):
     mimo = Plant(np.diag([-1.0, -2.0]), np.eye(2), np.eye(2))
-    with pytest.raises(NotSISOError):
+    with pytest.raises(DimensionError, match="higs"):  # one channel for two inputs
         simulate(mimo, MEMS_HIGS, [1.0, 1.0], 1.0)
     with pytest.raises(FeedthroughError):
         simulate(Plant([[-1.0]], [[1.0]], [[1.0]], [[0.5]]), MEMS_HIGS, [1.0], 1.0)

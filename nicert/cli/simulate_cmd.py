@@ -193,16 +193,17 @@ def _cmd_df(args: argparse.Namespace) -> int:
         raise ParameterError("arguments '--f-min', '--f-max': need 0 < f_min < f_max")
     plant, _ = _load_plant(args.plant)
     higs = nicert.HIGS(args.kh, args.omega_h)
-    lo_w = higs.omega_h * 1e-6 if higs.omega_h > 0 else 1.0
-    hi_w = higs.omega_h * 1e6 if higs.omega_h > 0 else 1.0
+    w_h = float(higs.omegas[0])
+    lo_w = w_h * 1e-6 if w_h > 0 else 1.0
+    hi_w = w_h * 1e6 if w_h > 0 else 1.0
     d_lo = complex(nicert.describing_function(higs, lo_w))
     d_hi = complex(nicert.describing_function(higs, hi_w))
     summary: dict[str, Any] = {
-        "k_h": higs.k_h, "omega_h": higs.omega_h,
+        "k_h": float(higs.gains[0]), "omega_h": w_h,
         "cutoff_hz": higs.cutoff_frequency / (2 * math.pi),
         "df_low_frequency_gain": abs(d_lo),
         "df_high_frequency_magnitude_times_omega_over_omega_h":
-            abs(d_hi) * hi_w / higs.omega_h if higs.omega_h > 0 else 0.0,
+            abs(d_hi) * hi_w / w_h if w_h > 0 else 0.0,
         "df_high_frequency_phase_deg": math.degrees(math.atan2(d_hi.imag, d_hi.real)),
     }
     w = 2 * math.pi * np.logspace(math.log10(args.f_min), math.log10(args.f_max), args.points)
@@ -217,14 +218,14 @@ def _cmd_df(args: argparse.Namespace) -> int:
     table: list[dict[str, float]] = []
     num = None
     if args.check > 0:
-        if higs.omega_h <= 0:
+        if w_h <= 0:
             raise ParameterError("argument '--check': needs omega_h > 0")
-        wc = higs.omega_h * np.logspace(-2, 2, args.check)
+        wc = w_h * np.logspace(-2, 2, args.check)
         Dn = nicert.describing_function_numerical(higs, wc)
         Df = nicert.describing_function(higs, wc)
         num = (wc, Dn)
         for wi, a, b in zip(wc, Dn, Df, strict=True):
-            table.append({"omega_over_omega_h": float(wi / higs.omega_h),
+            table.append({"omega_over_omega_h": float(wi / w_h),
                           "hz": float(wi / (2 * math.pi)),
                           "abs_formula": float(abs(b)), "abs_simulated": float(abs(a)),
                           "phase_formula_deg": float(np.degrees(np.angle(b))),
