@@ -494,9 +494,13 @@ class _Loop:
         m = self.m
         f_int = self.flow((int(Mode.INTEGRATOR),) * m)
         f_gain = self.flow((int(Mode.GAIN),) * m)
-        nrm = max(float(np.linalg.norm(f_int.M, 2)), float(np.linalg.norm(f_gain.M[:self.n], 2)),
-                  float(np.max(self.w / self.k)), 1e-300)
-        self.tau = 1.0 / nrm
+        # time scale of the Taylor series: the fastest natural rate of the flows (the norm of
+        # badly scaled coordinates, e.g. positions in µm and velocities in µm/s, overstates
+        # it by orders of magnitude); the norm only when the spectrum is degenerate
+        rho = max(float(np.max(np.abs(np.linalg.eigvals(fl.M)))) for fl in (f_int, f_gain))
+        nrm = max(float(np.linalg.norm(fl.M, 2)) for fl in (f_int, f_gain))
+        rate = rho if rho > 1e-6 * nrm else nrm
+        self.tau = 1.0 / max(rate, float(np.max(self.w / self.k)), 1e-300)
         self.order = 2 * (self.n + m) + 3
 
     def d(self, t: float) -> Array:
@@ -567,7 +571,8 @@ class _Loop:
         """Scaled derivatives ``e^(k) tau^k`` (shape ``(order + 2, m)``) along a flow.
 
         ``d`` is frozen at ``d(t)``. A derivative within the rounding level of its terms is
-        set to exactly zero.
+        set to exactly zero, and so is ``e`` itself when it is within the change of ``e``
+        over the rounding of ``t`` (``8 eps |t| |de/dt|``).
         """
         tau, n = self.tau, self.n
         dval = self.d(t)
@@ -581,6 +586,10 @@ class _Loop:
             val = self.C @ v[:n]
             noise = _NOISE_DECIDE * (self.absC @ np.abs(v[:n]))
             E[k] = np.where(np.abs(val) <= noise, 0.0, val)
+        # e(t) itself is known only to the resolution of t: a restart time rounded by
+        # 8 eps |t| moves e by that much times de/dt (E[1] / tau)
+        t_noise = 8.0 * _EPS * abs(t) / tau
+        E[0] = np.where(np.abs(E[0]) <= t_noise * np.abs(E[1]), 0.0, E[0])
         return E
 
     def sign_e(self, t: float, z: Array, fl: _Flow) -> Array:
