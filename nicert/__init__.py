@@ -17,9 +17,15 @@ from nicert.certificate import (
     check_witness,
 )
 from nicert.certify import certify, certify_many, verify_many
-from nicert.closedloop import StorageMatrix, admissible_kh, storage_matrix
+from nicert.closedloop import (
+    AdmissibleGains,
+    StorageMatrix,
+    admissible_gains,
+    admissible_kh,
+    storage_matrix,
+)
 from nicert.dhigs import DiscreteHIGS, DiscreteMode
-from nicert.digital import DigitalStorageCheck, SampledTrajectory, simulate_sampled
+from nicert.digital import DigitalStorageCheck, check_sampled_storage, simulate_sampled
 from nicert.errors import (
     CertificateFormatError,
     DimensionError,
@@ -62,6 +68,7 @@ from nicert.zoh_certify import certify_zoh
 
 __all__ = [
     "HIGS",
+    "AdmissibleGains",
     "BatchResult",
     "CertificateFormatError",
     "ClosedLoopFRF",
@@ -85,7 +92,6 @@ __all__ = [
     "ResonanceDamping",
     "ResultRow",
     "SampledPlant",
-    "SampledTrajectory",
     "SimStatus",
     "Status",
     "StepComparison",
@@ -100,12 +106,14 @@ __all__ = [
     "ZOHCertificate",
     "ZohStatus",
     "ZohTolerances",
+    "admissible_gains",
     "admissible_kh",
     "certify",
     "certify_family",
     "certify_many",
     "certify_zoh",
     "check_lemma",
+    "check_sampled_storage",
     "check_witness",
     "check_zoh",
     "closed_loop_frf",

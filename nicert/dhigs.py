@@ -154,6 +154,11 @@ class DiscreteHIGS:
         return 1 if isinstance(self.k_h, float) else len(self.k_h)
 
     @property
+    def is_bank(self) -> bool:
+        """Whether ``k_h`` / ``omega_h`` were given per channel (a sequence)."""
+        return not isinstance(self.k_h, float)
+
+    @property
     def gains(self) -> Array:
         """``k_h`` per channel, shape ``(m,)``."""
         return np.broadcast_to(np.asarray(self.k_h, dtype=float), (self.n_channels,)).copy()

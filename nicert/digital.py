@@ -10,7 +10,7 @@ Storage [derived]: with ``P = Y^{-1}`` of the NI certificate,
 ``W_k = x_k^T P x_k / 2 + sum_i x_{h,i,k}^2 / (2 k_i) - x_{h,k}^T C x_k`` is non-increasing
 along the loop (the ZOH-NI supply ``u_k^T (y_{k+1} - y_k)`` and the step-advanced supply
 ``e_{k+1}^T (u_{k+1} - u_k)`` cancel), and ``W > 0`` iff ``lambda_max(K^1/2 G(0) K^1/2) < 1``.
-:func:`simulate_sampled` checks every step against the rounding bound
+:func:`check_sampled_storage` judges every step against the rounding bound
 ``dW_k <= 16 (n + m) eps (1 + ||An T||_1) (w_k + w_{k+1})`` with
 ``w_k = |z_k|^T |Pw| |z_k| / 2`` (``z = (x, x_h)``, ``Pw`` the matrix of ``W``, ``An`` the
 balanced ``A``), which is invariant under diagonal scaling of the state. The module is pure.
@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nicert.dhigs import DiscreteHIGS
+from nicert.dhigs import DiscreteHIGS, DiscreteMode
 from nicert.errors import (
     DimensionError,
     FeedthroughError,
@@ -34,9 +34,11 @@ from nicert.errors import (
     ParameterError,
 )
 from nicert.plant import Plant
+from nicert.simulate import SimStatus, Trajectory, _storage_for
 from nicert.zoh import zoh_matrices
 
-__all__ = ["DigitalStorageCheck", "SampledTrajectory", "digital_storage", "simulate_sampled"]
+__all__ = ["DigitalStorageCheck", "check_sampled_storage", "sample_indices",
+           "simulate_sampled"]
 
 Array = NDArray[np.float64]
 _EPS = float(np.finfo(float).eps)
@@ -75,132 +77,9 @@ class DigitalStorageCheck:
     positive_definite: bool
 
 
-@dataclass(frozen=True, eq=False)
-class SampledTrajectory:
-    """A run of the sampled-data loop.
-
-    Attributes
-    ----------
-    t : ndarray, shape (N + 1,)
-        Sample times ``k T``.
-    x : ndarray, shape (N + 1, n)
-        Plant state at the samples.
-    xh : ndarray, shape (N + 1, m)
-        HIGS state ``x_{h,k}`` (= ``u_k``, held on ``[t_k, t_{k+1})``).
-    e : ndarray, shape (N + 1, m)
-        ``e_k = C x_k``.
-    mode : ndarray of int8, shape (N + 1, m)
-        :class:`~nicert.dhigs.DiscreteMode` of each channel at each sample.
-    switch_times : ndarray, shape (s,)
-        Samples at which some channel changed mode.
-    switch_channels : ndarray of int, shape (s,)
-        Channel of each switch (a sample where two channels switch appears twice).
-    W : ndarray, shape (N + 1,), or None
-        ``W_k`` (None without a certificate).
-    storage_check : DigitalStorageCheck or None
-        The monotonicity check of ``W``.
-    t_fine : ndarray, shape (N r + 1,)
-        Intersample grid, ``r`` points per hold interval.
-    x_fine : ndarray, shape (N r + 1, n)
-        Continuous plant state on ``t_fine`` (exact).
-    u_fine : ndarray, shape (N r + 1, m)
-        Held input on ``t_fine``.
-    higs : DiscreteHIGS
-    plant : Plant
-    certified : bool
-        Whether a certificate covers the loop (``W`` positive definite).
-    certificate_note : str
-        Why or why not.
-    t_final : float
-        Requested horizon (the run ends at ``N T <= t_final``).
-    """
-
-    t: Array
-    x: Array
-    xh: Array
-    e: Array
-    mode: NDArray[np.int8]
-    switch_times: Array
-    switch_channels: NDArray[np.int64]
-    W: Array | None
-    storage_check: DigitalStorageCheck | None
-    t_fine: Array
-    x_fine: Array
-    u_fine: Array
-    higs: DiscreteHIGS
-    plant: Plant
-    certified: bool
-    certificate_note: str
-    t_final: float
-
-    @property
-    def n_switches(self) -> int:
-        """Number of channel switches."""
-        return int(self.switch_times.size)
-
-    @property
-    def u(self) -> Array:
-        """The held input ``u_k = x_{h,k}``."""
-        return self.xh
-
-
-def digital_storage(Y: ArrayLike, plant: Plant, higs: DiscreteHIGS) -> tuple[Array, bool, float]:
-    """The matrix ``Pw`` of ``W = z^T Pw z / 2`` and whether it is positive definite.
-
-    Parameters
-    ----------
-    Y : array_like, shape (n, n)
-        NI-lemma matrix of ``plant`` (``P = Y^{-1}``).
-    plant : Plant
-        The plant (its ``C``).
-    higs : DiscreteHIGS
-        The element (its gains ``K``).
-
-    Returns
-    -------
-    (ndarray, bool, float)
-        ``Pw = [[Y^-1, -C^T], [-C, K^-1]]``, whether ``K^-1 - C Y C^T > 0`` (with a margin of
-        ``1e-12 / min k``) and its smallest eigenvalue.
-    """
-    Ya = np.asarray(Y, dtype=float)
-    d = np.sqrt(np.diag(Ya))
-    L = np.linalg.cholesky(Ya / d[:, None] / d[None, :])
-    Li = np.linalg.inv(L)
-    P = (Li.T @ Li) / d[:, None] / d[None, :]
-    C = plant.C
-    k = higs.gains
-    Pw = np.block([[0.5 * (P + P.T), -C.T], [-C, np.diag(1.0 / k)]])
-    S = np.diag(1.0 / k) - C @ Ya @ C.T
-    smin = float(np.min(np.linalg.eigvalsh(0.5 * (S + S.T))))
-    return Pw, bool(smin > 1e-12 / float(np.min(k))), smin
-
-
-def _storage_from(certificate: Any, plant: Plant, higs: DiscreteHIGS
-                  ) -> tuple[Array | None, bool, str]:
-    if certificate is None:
-        return None, False, "no certificate given: W not evaluated"
-    Y = getattr(certificate, "Y", None)
-    cp = getattr(certificate, "plant", None)
-    if Y is None or str(getattr(certificate, "status", "")) != "ni":
-        return None, False, "the certificate is not a NI certificate with Y: W not evaluated"
-    if not (isinstance(cp, Plant) and cp.A.shape == plant.A.shape
-            and np.array_equal(cp.A, plant.A) and np.array_equal(cp.B, plant.B)
-            and np.array_equal(cp.C, plant.C)):
-        raise ParameterError("argument 'certificate': it refers to a different realization "
-                             "of the plant (Y must be in the simulated coordinates)")
-    Pw, pd, smin = digital_storage(Y, plant, higs)
-    if pd:
-        note = ("covered: plant certified NI (so its ZOH sampling is ZOH-NI with P = Y^-1) "
-                f"and lambda_min(K^-1 - G(0)) = {smin:.6g} > 0")
-    else:
-        note = (f"not covered: lambda_min(K^-1 - G(0)) = {smin:.6g} <= 0, so W is not "
-                "positive definite")
-    return Pw, pd, note
-
-
 def simulate_sampled(plant: Plant, higs: DiscreteHIGS, x0: ArrayLike, t_final: float, *,
-                     xh0: ArrayLike | float = 0.0, certificate: Any = None,
-                     substeps: int = 8) -> SampledTrajectory:
+                     certificate: Any = None, Y: ArrayLike | None = None,
+                     xh0: ArrayLike | float = 0.0, substeps: int = 8) -> Trajectory:
     """Simulate a continuous plant with a digital HIGS (sample, update, hold) exactly.
 
     Parameters
@@ -213,17 +92,29 @@ def simulate_sampled(plant: Plant, higs: DiscreteHIGS, x0: ArrayLike, t_final: f
         Plant state at ``t = 0``.
     t_final : float
         Horizon in s; ``N = floor(t_final / ts)`` hold intervals are simulated.
+    certificate : NICertificate, optional
+        A NI certificate of ``plant`` (same realization); ``P = Y^{-1}`` gives ``W``. Without
+        it (or ``Y``) ``W`` is not evaluated: this function never calls :func:`nicert.certify`.
+    Y : array_like, shape (n, n), optional
+        A matrix of the NI lemma instead of a certificate (checked with
+        :func:`nicert.check_lemma` first).
     xh0 : float or array_like, shape (m,), optional
         ``x_{h,-1}``, the HIGS state before the first sample (default 0). ``e_{-1} = e_0``.
-    certificate : NICertificate, optional
-        A NI certificate of ``plant`` (same realization); gives ``W``. Without one, ``W``
-        is not evaluated (this function never calls :func:`nicert.certify`).
     substeps : int, optional
         Points per hold interval of the intersample grid (default 8).
 
     Returns
     -------
-    SampledTrajectory
+    Trajectory
+        The shared type of :func:`nicert.simulate`. ``t``, ``x`` (exact continuous state),
+        ``e = C x``, ``u = xh`` (the held value) and ``mode`` (the
+        :class:`~nicert.dhigs.DiscreteMode` of the current hold interval: 1 integrator,
+        2 gain, 3 zero) are on the intersample grid ``t_k + j ts / substeps``; the sampling
+        instants are every ``substeps``-th point (:func:`sample_indices`) and ``W`` is at
+        them (``W_t`` = the sample times). Switches are the samples at which a channel's
+        mode changed. :func:`check_sampled_storage` judges every step of ``W`` against
+        its rounding bound; ``Trajectory.check_storage`` reports the largest relative
+        increase. Status ``completed``, or ``diverged`` if the state overflowed.
 
     Raises
     ------
@@ -236,8 +127,8 @@ def simulate_sampled(plant: Plant, higs: DiscreteHIGS, x0: ArrayLike, t_final: f
     NonFiniteError
         If ``x0``, ``xh0`` or ``t_final`` is not finite.
     ParameterError
-        If ``t_final < ts``, ``substeps < 1``, or the certificate is for another
-        realization.
+        If ``t_final < ts``, ``substeps < 1``, the certificate is for another realization,
+        ``Y`` fails the NI lemma, or both ``certificate`` and ``Y`` are given.
 
     References
     ----------
@@ -278,52 +169,131 @@ def simulate_sampled(plant: Plant, higs: DiscreteHIGS, x0: ArrayLike, t_final: f
         raise DimensionError(f"argument 'xh0': expected {m} entries, got {xh.size}")
     if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(xh))):
         raise NonFiniteError("arguments 'x0', 'xh0': entries must be finite")
-    Pw, pd, note = _storage_from(certificate, plant, higs)
+    sm, note = _storage_for(plant, higs, certificate, Y, True)  # type: ignore[arg-type]
+    note = "sampled-data loop (W_k non-increasing, derived): " + note
 
     Ad, Bd = zoh_matrices(plant.A, plant.B, T)
     C = plant.C
-    X = np.empty((N + 1, n))
-    XH = np.empty((N + 1, m))
-    E = np.empty((N + 1, m))
-    MODE = np.empty((N + 1, m), dtype=np.int8)
-    x = xa
-    ep = C @ x
-    for k in range(N + 1):
-        ek = C @ x
-        xh, md = higs.update(xh, ek, ep)
-        X[k], XH[k], E[k], MODE[k] = x, xh, ek, md
-        ep = ek
-        if k < N:
-            x = Ad @ x + Bd @ xh
-    t = np.arange(N + 1, dtype=np.float64) * T
-    # switches: a channel's mode differs from the previous sample's
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported as diverged
+        X, XH, MODE, status, message, last = _loop(Ad, Bd, C, higs, xa, xh, N)
+    X, XH, MODE = X[:last + 1], XH[:last + 1], MODE[:last + 1]
+    ts_k = np.arange(last + 1, dtype=np.float64) * T
     ch_k, ch_i = np.nonzero(MODE[1:] != MODE[:-1])
-    switch_times = np.asarray(t[ch_k + 1], dtype=np.float64)
-    # intersample state
+    order = np.lexsort((ch_i, ch_k))
+    ch_k, ch_i = ch_k[order], ch_i[order]
+    # intersample grid: t_k + j T / r, so that the samples are exactly every r-th point
     r = substeps
     mats = [zoh_matrices(plant.A, plant.B, j * T / r) if j else (np.eye(n), np.zeros((n, m)))
             for j in range(r)]
-    xf = np.empty((N * r + 1, n))
-    uf = np.empty((N * r + 1, m))
+    L = last * r + 1
+    tf_grid = np.empty(L)
+    xf = np.empty((L, n))
+    uf = np.empty((L, m))
+    mf = np.empty((L, m), dtype=np.int8)
     for j, (Aj, Bj) in enumerate(mats):
-        xf[j:N * r:r] = X[:N] @ Aj.T + XH[:N] @ Bj.T
-        uf[j:N * r:r] = XH[:N]
-    xf[-1] = X[N]
-    uf[-1] = XH[N]
-    tf_grid = np.asarray(np.arange(N * r + 1) * (T / r), dtype=np.float64)
+        tf_grid[j:L - 1:r] = ts_k[:last] + j * (T / r)
+        xf[j:L - 1:r] = X[:last] @ Aj.T + XH[:last] @ Bj.T
+        uf[j:L - 1:r] = XH[:last]
+        mf[j:L - 1:r] = MODE[:last]
+    tf_grid[-1], xf[-1], uf[-1], mf[-1] = ts_k[-1], X[-1], XH[-1], MODE[-1]
+    ef = xf @ C.T
     W = None
-    chk = None
-    if Pw is not None:
+    if sm is not None:
         Z = np.hstack([X, XH])
-        W = 0.5 * np.einsum("ki,ij,kj->k", Z, Pw, Z)
-        chk = _check_w(W, Z, Pw, plant, T, pd)
-    for arr in (t, X, XH, E, MODE, tf_grid, xf, uf):
+        W = np.asarray(0.5 * np.einsum("ki,ij,kj->k", Z, sm.P, Z), dtype=float)
+    z0 = float(np.max(np.abs(np.concatenate([X[0], XH[0]]))))
+    zmax = float(np.max(np.abs(np.hstack([X, XH]))))
+    growth = zmax / z0 if z0 > 0 else math.nan
+    gain_time = np.count_nonzero(MODE[:last] == DiscreteMode.GAIN, axis=0) * T
+    arrays = [tf_grid, xf, uf, ef, mf, ts_k]
+    for arr in arrays:
         arr.setflags(write=False)
-    return SampledTrajectory(
-        t=t, x=X, xh=XH, e=E, mode=MODE, switch_times=switch_times,
-        switch_channels=np.asarray(ch_i, dtype=np.int64), W=W, storage_check=chk,
-        t_fine=tf_grid, x_fine=xf, u_fine=uf, higs=higs, plant=plant, certified=pd,
-        certificate_note=note, t_final=tf)
+    return Trajectory(
+        t=tf_grid, x=xf, xh=uf, e=ef, u=uf, d=np.zeros_like(uf), mode=mf,
+        switch_times=np.asarray(ts_k[ch_k + 1], dtype=float),
+        switch_channels=np.asarray(ch_i, dtype=np.int64),
+        switch_modes=np.asarray(MODE[ch_k + 1, ch_i], dtype=np.int8), W=W, status=status,
+        message=message, plant=plant, higs=higs, storage=sm,
+        certified=bool(sm is not None and sm.is_pd), certificate_note=note,
+        n_zero_length=0, n_events=int(ch_k.size), nfev=0, t_final=tf,
+        t_end=float(ts_k[-1]), t_converged=None, growth=growth,
+        gain_time=np.asarray(gain_time, dtype=float), W_t=ts_k)
+
+
+def _loop(Ad: Array, Bd: Array, C: Array, higs: DiscreteHIGS, x: Array, xh: Array, N: int
+          ) -> tuple[Array, Array, NDArray[np.int8], SimStatus, str, int]:
+    """Measure, update, hold, propagate: ``N`` hold intervals (stops at an overflow)."""
+    n, m = Ad.shape[0], Bd.shape[1]
+    T = higs.ts
+    X = np.empty((N + 1, n))
+    XH = np.empty((N + 1, m))
+    MODE = np.empty((N + 1, m), dtype=np.int8)
+    ep = C @ x
+    status, message, last = SimStatus.COMPLETED, "reached t_final", N
+    for k in range(N + 1):
+        ek = C @ x
+        xh, md = higs.update(xh, ek, ep)
+        X[k], XH[k], MODE[k] = x, xh, md
+        ep = ek
+        if k < N:
+            x = Ad @ x + Bd @ xh
+            if not np.all(np.isfinite(x)):
+                status = SimStatus.DIVERGED
+                message = f"the state overflowed after sample {k} (t = {k * T:.6g} s)"
+                last = k
+                break
+    return X, XH, MODE, status, message, last
+
+
+def sample_indices(traj: Trajectory) -> NDArray[np.int64]:
+    """Indices of the sampling instants ``t_k`` in ``traj.t`` (a sampled-data trajectory).
+
+    Parameters
+    ----------
+    traj : Trajectory
+        A result of :func:`simulate_sampled` (``traj.W_t`` holds the sample times).
+
+    Returns
+    -------
+    ndarray of int, shape (N + 1,)
+
+    Raises
+    ------
+    ParameterError
+        If the trajectory is not from a sampled-data simulation.
+    """
+    if not isinstance(traj.higs, DiscreteHIGS) or traj.W_t is None:
+        raise ParameterError("argument 'traj': not a sampled-data trajectory")
+    idx = np.searchsorted(traj.t, traj.W_t)
+    if np.any(idx >= traj.t.size) or not np.array_equal(traj.t[np.minimum(
+            idx, traj.t.size - 1)], traj.W_t):
+        raise ParameterError("argument 'traj': its sample times are not on its time grid")
+    return np.asarray(idx, dtype=np.int64)
+
+
+def check_sampled_storage(traj: Trajectory) -> DigitalStorageCheck:
+    """Whether ``W_k`` never increases beyond its rounding bound (module docstring).
+
+    Parameters
+    ----------
+    traj : Trajectory
+        A result of :func:`simulate_sampled` with ``W``.
+
+    Returns
+    -------
+    DigitalStorageCheck
+
+    Raises
+    ------
+    ParameterError
+        If the trajectory carries no ``W`` or is not from a sampled-data simulation.
+    """
+    if traj.W is None or traj.storage is None:
+        raise ParameterError(f"this trajectory has no W ({traj.certificate_note})")
+    idx = sample_indices(traj)
+    Z = np.hstack([traj.x[idx], traj.xh[idx]])
+    return _check_w(np.asarray(traj.W), Z, np.asarray(traj.storage.P), traj.plant,
+                    traj.higs.ts, bool(traj.storage.is_pd))
 
 
 def _check_w(W: Array, Z: Array, Pw: Array, plant: Plant, T: float, pd: bool
