@@ -170,7 +170,8 @@ def simulate_sampled(plant: Plant, higs: DiscreteHIGS, x0: ArrayLike, t_final: f
     if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(xh))):
         raise NonFiniteError("arguments 'x0', 'xh0': entries must be finite")
     sm, note = _storage_for(plant, higs, certificate, Y, True)  # type: ignore[arg-type]
-    note = "sampled-data loop (W_k non-increasing, derived): " + note
+    note = "sampled-data loop (W_k non-increasing, derived): " + note.replace(
+        "Theorem 2", "the sampled analogue of Theorem 2")
 
     Ad, Bd = zoh_matrices(plant.A, plant.B, T)
     C = plant.C

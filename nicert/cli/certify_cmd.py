@@ -72,6 +72,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("--kh", type=_positive_float, default=None, metavar="K",
                    help="HIGS gain k_h for the storage-matrix check (default: half the "
                         "supremum; 0.4939, the paper's value, for the built-in MEMS model)")
+    p.add_argument("--ts", type=_positive_float, default=None, metavar="T",
+                   help="sample time in s: certify the ZOH sampling of the plant ZOH-NI "
+                        "(--json / --out then give the ZOH-NI certificate; exit 0 zoh_ni, "
+                        "3 inconclusive)")
     p.set_defaults(func=_cmd_certify)
 
     q = subparsers.add_parser(
@@ -208,6 +212,10 @@ def _cmd_certify(args: argparse.Namespace) -> int:
         cert = certify(plant, definition=args.definition)
     for w in caught:
         print(f"nicert: warning: {w.message}", file=sys.stderr)
+    if args.ts is not None:  # ZOH-NI certificate of the sampled plant
+        from nicert.cli.digital_cmd import certify_sampled
+
+        return certify_sampled(args, cert)
     report = cert.verify()
     if args.out is not None:
         Path(args.out).write_text(cert.to_json(indent=2) + "\n")
@@ -244,6 +252,10 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from nicert import NICertificate
 
     text = Path(args.cert_file).read_text()
+    from nicert.cli.digital_cmd import is_zoh_file, verify_zoh
+
+    if is_zoh_file(text):  # dispatch on the file's "format" field
+        return verify_zoh(args, text)
     cert = NICertificate.from_json(text)
     # verify() never judges by tolerances looser than the defaults, unless asked to
     report = (cert.verify(tolerances=cert.tolerances) if args.trust_tolerances

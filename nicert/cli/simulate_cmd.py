@@ -53,6 +53,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--rtol", type=float, default=1e-10, help="solver rtol (default 1e-10)")
     p.add_argument("--step", action="store_true",
                    help="also simulate a unit-step input disturbance, open vs closed loop")
+    p.add_argument("--ts", type=float, default=None, metavar="T",
+                   help="sample time in s: simulate the digital HIGS on the ZOH-sampled plant "
+                        "(sample, update, hold) instead of the continuous HIGS")
+    p.add_argument("--rule", choices=("bimodal", "trimodal"), default="bimodal",
+                   help="update rule of the digital HIGS (with --ts; default bimodal)")
     p.set_defaults(func=_cmd_simulate)
 
     q = subparsers.add_parser(
@@ -96,6 +101,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         x0 = np.array(PAPER_X0)
     else:
         x0 = np.array(args.x0, dtype=float)
+    if args.ts is not None:  # digital HIGS on the sampled plant
+        from nicert.cli.digital_cmd import simulate_sampled_cmd
+
+        return simulate_sampled_cmd(args, plant, x0)
     cert = nicert.certify(plant) if plant.is_siso else None
     t0 = time.perf_counter()
     traj = nicert.simulate(plant, higs, x0, args.t_final, xh0=args.xh0, certificate=cert,
