@@ -29,18 +29,19 @@ __all__ = ["describing_function_sampled", "resonance_damping_sampled"]
 CArray = NDArray[np.complex128]
 
 
-def _one(higs: DiscreteHIGS, w: float, periods: int, skip: int) -> complex:
+def _one(higs: DiscreteHIGS, w: float, periods: int, skip: int, tau: float) -> complex:
+    """First harmonic for samples at ``t_k = k T + tau`` (input ``sin(w t)``)."""
     T = higs.ts
     Tp = 2.0 * math.pi / w
     ta = skip * Tp
     tb = (skip + periods) * Tp
     N = math.ceil(tb / T) + 1
-    k = np.arange(N)
-    e = np.sin(w * k * T)
+    tk = np.arange(N) * T + tau
+    e = np.sin(w * tk)
     X, _ = higs.run(e[:, None])
     u = X[:, 0]
-    lo = np.maximum(k * T, ta)
-    hi = np.minimum((k + 1) * T, tb)
+    lo = np.maximum(tk, ta)
+    hi = np.minimum(tk + T, tb)
     ok = hi > lo
     # int_lo^hi e^{-j w t} dt = (e^{-j w lo} - e^{-j w hi}) / (j w)
     seg = (np.exp(-1j * w * lo[ok]) - np.exp(-1j * w * hi[ok])) / (1j * w)
@@ -49,7 +50,7 @@ def _one(higs: DiscreteHIGS, w: float, periods: int, skip: int) -> complex:
 
 
 def describing_function_sampled(higs: DiscreteHIGS, omega: ArrayLike, *, periods: int = 20,
-                                skip: int = 5) -> CArray:
+                                skip: int = 5, phases: int = 8) -> CArray:
     """``D_T(jw)`` of a SISO sampled HIGS, measured from its response to ``sin(w t)``.
 
     Parameters
@@ -63,6 +64,11 @@ def describing_function_sampled(higs: DiscreteHIGS, omega: ArrayLike, *, periods
         is rational, so the harmonic is averaged over several periods.
     skip : int, optional
         Periods discarded first as transient (default 5).
+    phases : int, optional
+        Sampling phases averaged (default 8): the samples are taken at ``k T + j T / phases``,
+        ``j = 0, ..., phases - 1``, and the harmonics averaged. When ``w T / 2 pi`` is a
+        ratio of small integers the samples meet the sine at a few phases only and the
+        response depends on that alignment; the average removes the spikes this causes.
 
     Returns
     -------
@@ -90,12 +96,16 @@ def describing_function_sampled(higs: DiscreteHIGS, omega: ArrayLike, *, periods
         raise ParameterError("argument 'periods': must be a positive integer")
     if not isinstance(skip, int) or skip < 0:
         raise ParameterError("argument 'skip': must be a non-negative integer")
-    return np.array([_one(higs, float(wi), periods, skip) for wi in w], dtype=complex)
+    if not isinstance(phases, int) or phases < 1:
+        raise ParameterError("argument 'phases': must be a positive integer")
+    taus = [j * higs.ts / phases for j in range(phases)]
+    return np.array([np.mean([_one(higs, float(wi), periods, skip, tau) for tau in taus])
+                     for wi in w], dtype=complex)
 
 
 def resonance_damping_sampled(plant: Plant, higs: DiscreteHIGS, *, f_min: float,
-                              f_max: float, n_points: int = 200, periods: int = 20
-                              ) -> ResonanceDamping:
+                              f_max: float, n_points: int = 200, periods: int = 20,
+                              phases: int = 8) -> ResonanceDamping:
     """Peak of ``|G|`` and of ``|G / (1 - G D_T)|`` in a band, with the sampled HIGS.
 
     Parameters
@@ -110,6 +120,8 @@ def resonance_damping_sampled(plant: Plant, higs: DiscreteHIGS, *, f_min: float,
         Grid points (default 200; each costs one short simulation).
     periods : int, optional
         Periods per describing-function measurement (default 20).
+    phases : int, optional
+        Sampling phases averaged per measurement (default 8).
 
     Returns
     -------
@@ -133,11 +145,11 @@ def resonance_damping_sampled(plant: Plant, higs: DiscreteHIGS, *, f_min: float,
 
     def t_abs(wi: float) -> float:
         g = G(np.array([wi]))[0]
-        d = describing_function_sampled(higs, [wi], periods=periods)[0]
+        d = describing_function_sampled(higs, [wi], periods=periods, phases=phases)[0]
         return float(abs(g / (1.0 - g * d)))
 
     Gw = G(w)
-    Dw = describing_function_sampled(higs, w, periods=periods)
+    Dw = describing_function_sampled(higs, w, periods=periods, phases=phases)
     Tw = np.abs(Gw / (1.0 - Gw * Dw))
     Gm = np.abs(Gw)
 
