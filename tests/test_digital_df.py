@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import nicert
-from nicert import DiscreteHIGS, HIGS, NotSISOError, ParameterError
+from nicert import HIGS, DiscreteHIGS, NotSISOError, ParameterError
 from nicert.digital_df import describing_function_sampled, resonance_damping_sampled
 
 KH, WH = 0.4939, 1.1705e4
