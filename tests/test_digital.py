@@ -180,3 +180,23 @@ def test_rejects_bad_arguments(mems: Plant, mems_cert: nicert.NICertificate) -> 
     assert other.Y is not None
     with pytest.raises(ParameterError, match="NI lemma"):
         simulate_sampled(mems, h, MEMS_X0, 1e-3, Y=other.Y)
+
+
+@pytest.mark.parametrize("rule", ["bimodal", "trimodal"])
+def test_two_axis_stage_digital_bank(rule: str) -> None:
+    """A 2-channel digital bank on the MIMO example at 100 kHz: ZOH-NI, W_k non-increasing."""
+    p = nicert.examples.two_axis_stage()
+    cert = nicert.certify(p, reduce=False)
+    assert cert.is_ni
+    z = nicert.certify_zoh(p, 1e-5, certificate=cert)
+    assert z.is_zoh_ni and z.verify().passed
+    adm = nicert.admissible_gains(p, [1.0, 1.0])
+    k = 0.5 * adm.scale_sup * np.array([1.0, 0.7])
+    higs = DiscreteHIGS(k.tolist(), (0.5 * k / 1e-5).tolist(), 1e-5, rule=rule)
+    assert cert.Y is not None
+    x0 = np.sqrt(np.diag(cert.Y)) * np.linspace(1.0, -1.0, p.n_states)
+    tr = nicert.simulate(p, higs, x0, 0.02, certificate=cert)
+    chk = check_sampled_storage(tr)
+    assert tr.certified and chk.positive_definite and chk.nonincreasing
+    assert chk.W_final < 1e-6 * chk.W0
+    assert set(np.unique(tr.switch_channels).tolist()) == {0, 1}
