@@ -3,7 +3,10 @@
 For the positive-feedback loop of Fig. 4 with an input disturbance ``d``
 (``y = G (u + d)``, ``u = D(jw) y``), the quasi-linear response from ``d`` to ``y`` is
 ``T(jw) = G(jw) / (1 - G(jw) D(jw))`` with ``D`` the describing function of equation (5),
-which is how the paper's Fig. 5 is drawn. The module is pure: no printing, no files.
+which is how the paper's Fig. 5 is drawn. For a square plant with a HIGS bank the same
+quasi-linear loop is ``T(jw) = (I - G(jw) D(jw))^{-1} G(jw)`` with
+``D = diag(D_1, ..., D_m)`` the channels' describing functions (a decentralized bank: each
+channel sees only its own ``e_i``). The module is pure: no printing, no files.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize_scalar
 
-from nicert.errors import NonFiniteError, NotSISOError, ParameterError
+from nicert.errors import DimensionError, NonFiniteError, NotSISOError, ParameterError
 from nicert.higs import HIGS, describing_function
 from nicert.plant import Plant
 
@@ -27,18 +30,19 @@ CArray = NDArray[np.complex128]
 
 @dataclass(frozen=True, eq=False)
 class ClosedLoopFRF:
-    """Open- and closed-loop frequency responses of a SISO plant with a HIGS.
+    """Open- and closed-loop frequency responses of a plant with a HIGS (or a bank).
 
     Attributes
     ----------
     omega : ndarray, shape (k,)
         Frequencies in rad/s.
-    G : ndarray of complex, shape (k,)
-        Plant ``G(j omega)``.
-    D : ndarray of complex, shape (k,)
-        HIGS describing function ``D(j omega)``.
-    T : ndarray of complex, shape (k,)
-        ``G / (1 - G D)``, disturbance to output with the HIGS in positive feedback.
+    G : ndarray of complex, shape (k,) or (k, m, m)
+        Plant ``G(j omega)`` (SISO: shape ``(k,)``).
+    D : ndarray of complex, shape (k,) or (k, m)
+        HIGS describing function(s) ``D(j omega)``; for a bank the diagonal of ``D``.
+    T : ndarray of complex, shape (k,) or (k, m, m)
+        ``G / (1 - G D)`` (SISO) or ``(I - G D)^{-1} G`` (bank): disturbance to output with
+        the HIGS in positive feedback.
     """
 
     omega: Array
@@ -51,21 +55,44 @@ class ClosedLoopFRF:
         """Frequencies in Hz."""
         return np.asarray(self.omega / (2.0 * math.pi))
 
+    @property
+    def is_mimo(self) -> bool:
+        """Whether the responses are matrices (a bank on an ``m x m`` plant)."""
+        return self.G.ndim == 3
+
     @staticmethod
     def db(H: CArray) -> Array:
-        """``20 log10 |H|``.
+        """``20 log10 |H|``, elementwise.
 
         Parameters
         ----------
-        H : ndarray of complex, shape (k,)
+        H : ndarray of complex
             A frequency response.
 
         Returns
         -------
-        ndarray, shape (k,)
-            Magnitude in dB.
+        ndarray
+            Magnitude in dB, same shape.
         """
         return np.asarray(20.0 * np.log10(np.abs(H)))
+
+    @staticmethod
+    def sigma(H: CArray) -> Array:
+        """Singular values of a matrix frequency response, largest first.
+
+        Parameters
+        ----------
+        H : ndarray of complex, shape (k, m, m) or (k,)
+            A frequency response.
+
+        Returns
+        -------
+        ndarray, shape (k, m)
+            Singular values (SISO: ``|H|`` as shape ``(k, 1)``).
+        """
+        if H.ndim == 1:
+            return np.asarray(np.abs(H)[:, None])
+        return np.asarray(np.linalg.svd(H, compute_uv=False))
 
 
 @dataclass(frozen=True)
@@ -109,39 +136,63 @@ def _tf(plant: Plant, higs: HIGS, omega: Array) -> tuple[CArray, CArray, CArray]
 
 
 def closed_loop_frf(plant: Plant, higs: HIGS, omega: ArrayLike) -> ClosedLoopFRF:
-    """``G``, ``D`` and ``T = G / (1 - G D)`` on a frequency grid.
+    """``G``, ``D`` and the closed-loop ``T`` on a frequency grid (SISO or a HIGS bank).
 
     Parameters
     ----------
     plant : Plant
-        SISO plant.
+        SISO plant with a scalar HIGS, or an ``m x m`` plant with a bank of ``m`` channels.
     higs : HIGS
+        The element or the bank.
     omega : array_like, shape (k,)
         Non-negative frequencies in rad/s.
 
     Returns
     -------
     ClosedLoopFRF
+        SISO: ``T = G / (1 - G D)``, arrays of shape ``(k,)``. Bank:
+        ``T = (I - G D)^{-1} G`` with ``D = diag(D_i)``, shape ``(k, m, m)``.
 
     Raises
     ------
-    NotSISOError
-        If the plant is not SISO.
+    DimensionError
+        If the HIGS has another number of channels than the plant has inputs.
     NonFiniteError, ParameterError
         If a frequency is not finite or negative.
+
+    Notes
+    -----
+    The bank's describing-function loop is a quasi-linear approximation, as in the SISO
+    case (a first-harmonic balance of each channel with its own input); it is not a bound.
 
     References
     ----------
     Fig. 5 of the paper (there with the measured FRD instead of ``G``).
     """
-    _plant_siso(plant)
+    if not isinstance(plant, Plant):
+        raise ParameterError(f"argument 'plant': expected a nicert.Plant, got "
+                             f"{type(plant).__name__}")
+    if not isinstance(higs, HIGS):
+        raise ParameterError(f"argument 'higs': expected a nicert.HIGS, got "
+                             f"{type(higs).__name__}")
     w = np.atleast_1d(np.asarray(omega, dtype=float))
     if not np.all(np.isfinite(w)):
         raise NonFiniteError("argument 'omega': frequencies must be finite")
     if np.any(w < 0):
         raise ParameterError("argument 'omega': frequencies must be non-negative")
-    G, D, T = _tf(plant, higs, w)
-    return ClosedLoopFRF(omega=w, G=G, D=D, T=T)
+    m = plant.n_io
+    if higs.n_channels != m:
+        raise DimensionError(f"argument 'higs': {higs.n_channels} channel(s) for a plant with "
+                             f"{m} inputs")
+    if plant.is_siso and not higs.is_bank:
+        G, D, T = _tf(plant, higs, w)
+        return ClosedLoopFRF(omega=w, G=G, D=D, T=T)
+    Gm = np.asarray(plant.freqresp(w), dtype=complex).reshape(w.size, m, m)
+    Dm = np.asarray(describing_function(higs, w), dtype=complex).reshape(w.size, m)
+    eye = np.eye(m)
+    # (I - G D)^{-1} G with D diagonal: G D scales the columns of G
+    Tm = np.linalg.solve(eye[None] - Gm * Dm[:, None, :], Gm)
+    return ClosedLoopFRF(omega=w, G=Gm, D=Dm, T=np.asarray(Tm, dtype=complex))
 
 
 def _peak(fun: object, w: Array, mag: Array) -> tuple[float, float]:

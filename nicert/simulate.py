@@ -492,8 +492,12 @@ class _Loop:
         self.dfn = dfn
         self._flows: dict[tuple[int, ...], _Flow] = {}
         m = self.m
-        f_int = self.flow((int(Mode.INTEGRATOR),) * m)
-        f_gain = self.flow((int(Mode.GAIN),) * m)
+        with np.errstate(over="ignore", invalid="ignore"):
+            f_int = self.flow((int(Mode.INTEGRATOR),) * m)
+            f_gain = self.flow((int(Mode.GAIN),) * m)
+        if not (np.all(np.isfinite(f_int.M)) and np.all(np.isfinite(f_gain.M))):
+            raise ParameterError("argument 'higs': omega_h * C (or k_h * B C) overflows "
+                                 "float64; omega_h or k_h is far too large for this plant")
         # time scale of the Taylor series: the fastest natural rate of the flows (the norm of
         # badly scaled coordinates, e.g. positions in µm and velocities in µm/s, overstates
         # it by orders of magnitude); the norm only when the spectrum is degenerate
@@ -801,7 +805,7 @@ def _run(loop: _Loop, z0: Array, t_final: float, *, rtol: float, atol: float | N
             break  # reached t_final
         if growth_ref > 0 and i_ev == len(events) - 1:
             status = SimStatus.DIVERGED
-            message = (f"diverged: the state grew to {growth:.3g} times its initial size "
+            message = (f"the state grew to {growth:.3g} times its initial size "
                        f"(1/eps, beyond float64 resolution of the initial condition) by "
                        f"t={t:.6g} s; stopped")
             break
@@ -848,7 +852,7 @@ def _run(loop: _Loop, z0: Array, t_final: float, *, rtol: float, atol: float | N
                     zero = np.zeros(n + m)
                     segments.append(_Segment(t, t_final, rest, None, zero, zero, 0.0))
                     status = SimStatus.CONVERGED
-                    message = (f"converged: W fell below {_CONVERGED_W:.3g} W(0) (the float64 "
+                    message = (f"W fell below {_CONVERGED_W:.3g} W(0) (the float64 "
                                f"range) at t={t:.9g} s after {len(sw_t)} switches; the rest "
                                f"of the horizon is the equilibrium x = 0, x_h = 0")
                     break
@@ -1086,9 +1090,6 @@ def _check_stiffness(loop: _Loop, tf: float) -> None:
     rates = []
     for modes in ((int(Mode.INTEGRATOR),) * loop.m, (int(Mode.GAIN),) * loop.m):
         M = loop.flow(modes).M
-        if not np.all(np.isfinite(M)):
-            raise ParameterError("argument 'higs': omega_h * C (or k_h * B C) overflows "
-                                 "float64; omega_h or k_h is far too large for this plant")
         rates.append(float(np.max(np.abs(np.linalg.eigvals(M[:loop.n + loop.m,
                                                               :loop.n + loop.m])))))
     rate = max(rates)

@@ -79,6 +79,14 @@ def test_simulate_reports_uncovered_gain(capsys):
         pytest.param(["simulate", "--kh", "0"], "k_h", id="k_h=0"),
         pytest.param(["simulate", "--omega-h", "-1"], "omega_h", id="omega_h<0"),
         pytest.param(["df", "--f-min", "0"], "f_min", id="df-band"),
+        pytest.param(["simulate", "--omega-h", "1e300"], "omega_h", id="omega_h=1e300"),
+        pytest.param(["simulate", "--omega-h", "inf"], "omega_h", id="omega_h=inf"),
+        pytest.param(["simulate", "--omega-h", "1e308"], "omega_h", id="omega_h=1e308"),
+        pytest.param(["simulate", "--kh", "-1", "2", "--example", "two-axis"], "k_h[0]",
+                     id="bank-k_h<0"),
+        pytest.param(["simulate", "--example", "two-axis", "--step"], "--step",
+                     id="step-mimo"),
+        pytest.param(["df", "--example", "two-axis"], "SISO", id="df-mimo"),
     ],
 )
 def test_bad_input_is_a_clean_error(capsys, argv, needle):
@@ -91,8 +99,14 @@ def test_simulate_plant_file(capsys, tmp_path):
     mimo = nicert.Plant(np.diag([-1.0, -2.0]), np.eye(2), np.eye(2))
     f = tmp_path / "mimo.json"
     mimo.save(f)
-    code, _, err = run(capsys, ["simulate", "--plant", str(f), "--x0", "1", "1"])
-    assert code == 2 and "channel" in err  # one --kh for a 2-input plant
+    # one --kh / --omega-h value is repeated over the channels of a MIMO plant (CLI only)
+    code, out, _ = run(capsys, ["simulate", "--plant", str(f), "--x0", "1", "1", "--kh", "0.5",
+                                "--omega-h", "1", "--t-final", "1", "--json"])
+    s = json.loads(out)
+    assert code == 0 and s["k_h"] == [0.5, 0.5] and len(s["switches_per_channel"]) == 2
+    code, _, err = run(capsys, ["simulate", "--plant", str(f), "--x0", "1", "1", "--kh", "1",
+                                "2", "3"])
+    assert code == 2 and "--kh" in err
     lag = nicert.Plant([[-2.0]], [[1.0]], [[1.0]])
     g = tmp_path / "lag.json"
     lag.save(g)
@@ -125,3 +139,32 @@ def test_df_check_and_plots(capsys, tmp_path):
                                                          "fig5_closed_loop_bode.png"]
     for f in s["figures"]:
         assert Path(f).read_bytes()[:8] == PNG
+
+
+def test_kh_outside_the_certified_range_reports_divergence(capsys):
+    code, out, _ = run(capsys, ["simulate", "--kh", "2", "--json"])
+    s = json.loads(out)
+    assert code == 1
+    assert s["status"] == "diverged" and s["certified"] is False
+    assert s["growth"] >= (1 - 1e-9) / np.finfo(float).eps  # the growth event, located
+    assert s["t_end"] < 0.03
+    assert "outside the admissible range" in s["certificate"]
+
+
+def test_two_axis_example_with_a_bank(capsys, tmp_path):
+    code, out, _ = run(capsys, ["simulate", "--example", "two-axis", "--t-final", "0.006",
+                                "--samples", "801", "--plot", str(tmp_path), "--json"])
+    s = json.loads(out)
+    assert code == 0
+    assert s["status"] == "completed" and s["certified"] is True
+    assert s["k_h"] == [25.0, 20.0]
+    assert all(n > 10 for n in s["switches_per_channel"])
+    assert s["W_nonincreasing"] is True and s["W_final"] < 1e-2 * s["W0"]
+    assert s["gains"]["admissible"] is True and 0 < s["gains"]["margin"] < 1
+    names = sorted(Path(f).name for f in s["figures"])
+    assert names == ["fig7_trajectory.png", "fig7_trajectory_zoom.png", "gain_region.png",
+                     "mimo_sigma.png"]
+    for f in s["figures"]:
+        assert Path(f).read_bytes()[:8] == PNG
+    code, out, _ = run(capsys, ["simulate", "--example", "two-axis", "--t-final", "0.001"])
+    assert code == 0 and "= " in out and "per channel" in out and "lambda_max" in out

@@ -3,7 +3,9 @@
 Thin layer over :func:`nicert.simulate`, :func:`nicert.step_responses`,
 :func:`nicert.describing_function`, :func:`nicert.closed_loop_frf` and :mod:`nicert.plots`.
 Defaults reproduce Section IV of the paper: the MEMS nanopositioner, ``k_h = 0.4939``,
-``omega_h = 1.1705e4`` rad/s, ``x0 = [0.003, 0.024]``, 30 ms.
+``omega_h = 1.1705e4`` rad/s, ``x0 = [0.003, 0.024]``, 30 ms. ``--example two-axis`` runs
+the illustrative two-axis stage with a HIGS bank. The CLI certifies the plant (a
+convenience of this layer; :func:`nicert.simulate` never certifies on its own).
 """
 
 from __future__ import annotations
@@ -23,15 +25,27 @@ PAPER_KH = 0.4939
 PAPER_OMEGA_H = 1.1705e4
 PAPER_X0 = (0.003, 0.024)
 PAPER_T_FINAL = 0.03
+# the two-axis stage (illustrative, nicert.examples.two_axis_stage): gains in µN/µm
+TWO_AXIS_KH = (25.0, 20.0)
+TWO_AXIS_OMEGA_H = (1.2e4, 1.0e4)
+TWO_AXIS_X0 = (0.01, -0.005, 0.0, 0.0, 0.0, 0.0)
+EXAMPLES = ("mems", "two-axis")
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--plant", metavar="FILE", default=None,
-                   help="plant file (.json/.npz/.mat with A, B, C[, D]); default: the MEMS "
-                        "nanopositioner of Section IV")
-    p.add_argument("--kh", type=float, default=PAPER_KH, help="HIGS gain k_h (default 0.4939)")
-    p.add_argument("--omega-h", type=float, default=PAPER_OMEGA_H,
-                   help="HIGS integrator frequency omega_h in rad/s (default 1.1705e4)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--plant", metavar="FILE", default=None,
+                     help="plant file (.json/.npz/.mat with A, B, C[, D]); default: the MEMS "
+                          "nanopositioner of Section IV")
+    src.add_argument("--example", choices=EXAMPLES, default=None,
+                     help="a built-in example: 'mems' (default, Section IV) or 'two-axis' "
+                          "(the illustrative 2x2 stage with a HIGS bank)")
+    p.add_argument("--kh", type=float, nargs="+", default=None, metavar="K",
+                   help="HIGS gain k_h, one per channel or one for all (default 0.4939; "
+                        "two-axis: 25 20)")
+    p.add_argument("--omega-h", type=float, nargs="+", default=None, metavar="W",
+                   help="HIGS integrator frequency omega_h in rad/s, one per channel or one "
+                        "for all (default 1.1705e4; two-axis: 1.2e4 1e4)")
     p.add_argument("--plot", metavar="DIR", default=None, help="write PNG figures to DIR")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
@@ -69,12 +83,52 @@ def register(subparsers: Any) -> None:
     q.set_defaults(func=_cmd_df)
 
 
-def _load_plant(path: str | None) -> tuple[Any, bool]:
+def _load_plant(path: str | None, example: str | None = None) -> tuple[Any, str]:
+    """The plant and which example it is (``"mems"``, ``"two-axis"`` or ``""`` for a file)."""
     from nicert import Plant, examples
 
-    if path is None:
-        return examples.mems_nanopositioner(), True
-    return Plant.from_file(path), False
+    if path is not None:
+        return Plant.from_file(path), ""
+    if example == "two-axis":
+        return examples.two_axis_stage(), "two-axis"
+    return examples.mems_nanopositioner(), "mems"
+
+
+def _higs(args: argparse.Namespace, plant: Any, which: str) -> Any:
+    """The HIGS of the command line: one value is repeated over the plant's channels."""
+    import nicert
+
+    m = plant.n_io
+    kh = args.kh if args.kh is not None else (
+        list(TWO_AXIS_KH) if which == "two-axis" else [PAPER_KH])
+    wh = args.omega_h if args.omega_h is not None else (
+        list(TWO_AXIS_OMEGA_H) if which == "two-axis" else [PAPER_OMEGA_H])
+    if m == 1:
+        if len(kh) != 1 or len(wh) != 1:
+            raise nicert.ParameterError("arguments '--kh', '--omega-h': the plant has one "
+                                        "input; give one value each")
+        return nicert.HIGS(kh[0], wh[0])
+    kh = kh * m if len(kh) == 1 else kh
+    wh = wh * m if len(wh) == 1 else wh
+    if len(kh) != m or len(wh) != m:
+        raise nicert.ParameterError(f"arguments '--kh', '--omega-h': the plant has {m} "
+                                    f"inputs; give 1 or {m} values each")
+    return nicert.HIGS(tuple(kh), tuple(wh))
+
+
+def _certificate_for(plant: Any) -> tuple[Any, str]:
+    """CLI convenience: certify the plant; use the certificate only for the same realization."""
+    import nicert
+
+    cert = nicert.certify(plant)
+    cp = getattr(cert, "plant", None)
+    same = cp is not None and cp.A.shape == plant.A.shape and bool(
+        np.array_equal(cp.A, plant.A) and np.array_equal(cp.B, plant.B)
+        and np.array_equal(cp.C, plant.C))
+    if str(cert.status) == "ni" and not same:
+        return None, ("the plant was certified on a reduced realization (it is not minimal), "
+                      "so W is not available in the simulated coordinates")
+    return cert, ""
 
 
 def _savefig(fig: Any, outdir: Path, name: str) -> Path:
@@ -88,31 +142,44 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     import nicert
     from nicert.errors import ParameterError
 
-    plant, is_paper = _load_plant(args.plant)
-    higs = nicert.HIGS(args.kh, args.omega_h)
+    plant, which = _load_plant(args.plant, args.example)
+    higs = _higs(args, plant, which)
     if args.x0 is None:
-        if not is_paper:
+        if not which:
             raise ParameterError("argument '--x0': required for a plant given with --plant")
-        x0 = np.array(PAPER_X0)
+        x0 = np.array(TWO_AXIS_X0 if which == "two-axis" else PAPER_X0)
     else:
         x0 = np.array(args.x0, dtype=float)
-    cert = nicert.certify(plant) if plant.is_siso else None
+    cert, cert_note = _certificate_for(plant)
     t0 = time.perf_counter()
     traj = nicert.simulate(plant, higs, x0, args.t_final, xh0=args.xh0, certificate=cert,
                            n_samples=args.samples, rtol=args.rtol)
     elapsed = time.perf_counter() - t0
+    bank = higs.is_bank
     summary: dict[str, Any] = {
-        "plant": plant.name or str(args.plant), "k_h": higs.k_h, "omega_h": higs.omega_h,
+        "plant": plant.name or str(args.plant),
+        "k_h": higs.gains.tolist() if bank else float(higs.gains[0]),
+        "omega_h": higs.omegas.tolist() if bank else float(higs.omegas[0]),
         "x0": x0.tolist(), "xh0": args.xh0, "t_final": args.t_final,
         "status": str(traj.status), "message": traj.message,
-        "switches": traj.n_switches, "zero_length_switches": traj.n_zero_length,
+        "t_end": traj.t_end, "t_converged": traj.t_converged,
+        "switches": traj.n_switches,
+        "switches_per_channel": [int(traj.switches_of(i).size)
+                                 for i in range(traj.n_channels)],
+        "zero_length_switches": traj.n_zero_length,
         "gain_mode_fraction": traj.mode_fraction(),
         "sector_violation": traj.sector_violation(), "xh_jump": traj.xh_jump(),
         "state_ratio": float(np.linalg.norm(traj.x[-1]) / np.linalg.norm(traj.x[0]))
         if np.linalg.norm(traj.x[0]) > 0 else math.nan,
-        "certified": traj.certified, "certificate": traj.certificate_note,
+        "growth": traj.growth,
+        "certified": traj.certified,
+        "certificate": cert_note or traj.certificate_note,
         "elapsed_s": elapsed,
     }
+    if bank:
+        adm = nicert.admissible_gains(plant, higs.gains)
+        summary["gains"] = {"lambda_max": adm.lambda_max, "margin": adm.margin,
+                            "admissible": adm.admissible, "scale_sup": adm.scale_sup}
     ok = traj.completed
     if traj.W is not None:
         sc = traj.check_storage()
@@ -121,7 +188,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                         "W_nonincreasing": sc.nonincreasing})
         ok = ok and sc.nonincreasing
     cmp = None
-    if args.step or args.plot:
+    if (args.step or args.plot) and plant.is_siso:
         cmp = nicert.step_responses(plant, higs, args.t_final, n_samples=args.samples)
         for key, m in (("step_open", cmp.metrics_open), ("step_closed", cmp.metrics_closed)):
             summary[key] = {"final_value": m.final_value, "overshoot_pct": m.overshoot,
@@ -129,21 +196,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                             "peak_time_s": m.peak_time, "rise_time_s": m.rise_time,
                             "settled": m.settled}
         summary["step_closed"]["switches"] = cmp.closed.n_switches
+    elif args.step:
+        raise ParameterError("argument '--step': the step comparison is SISO")
     figures: list[str] = []
     if args.plot:
-        from nicert import plots
-
-        out = Path(args.plot)
-        figures.append(str(_savefig(plots.plot_trajectory(traj), out, "fig7_trajectory.png")))
-        zoom = 0.1 * args.t_final
-        figures.append(str(_savefig(
-            plots.plot_trajectory(traj, t_max=zoom, title=(
-                f"First {1e3 * zoom:.3g} ms: {int(np.sum(traj.switch_times <= zoom))} "
-                "switches (gain mode shaded)")),
-            out, "fig7_trajectory_zoom.png")))
-        if cmp is not None:
-            figures.append(str(_savefig(plots.plot_step_responses(cmp), out,
-                                        "fig8_step_responses.png")))
+        figures = _simulate_figures(args, plant, higs, traj, cmp, which)
     summary["figures"] = figures
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -152,17 +209,64 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def _simulate_figures(args: argparse.Namespace, plant: Any, higs: Any, traj: Any, cmp: Any,
+                      which: str) -> list[str]:
+    import nicert
+    from nicert import plots
+
+    out = Path(args.plot)
+    units = {"mems": ("V", "model units"), "two-axis": ("µm, µN", "µm, µm/s")}.get(which,
+                                                                                 ("", ""))
+    figures = [str(_savefig(plots.plot_trajectory(traj, signal_unit=units[0],
+                                                  state_unit=units[1]),
+                            out, "fig7_trajectory.png"))]
+    zoom = 0.1 * args.t_final
+    figures.append(str(_savefig(
+        plots.plot_trajectory(traj, t_max=zoom, signal_unit=units[0], state_unit=units[1],
+                              zoom=0.0, title=(
+            f"First {1e3 * zoom:.3g} ms: {int(np.sum(traj.switch_times <= zoom))} switches")),
+        out, "fig7_trajectory_zoom.png")))
+    if cmp is not None:
+        figures.append(str(_savefig(plots.plot_step_responses(cmp), out,
+                                    "fig8_step_responses.png")))
+    if higs.is_bank and plant.n_io == 2:
+        outside = tuple(2.0 * higs.gains * nicert.admissible_gains(plant, higs.gains).scale_sup
+                        / 1.6)
+        figures.append(str(_savefig(plots.plot_gain_region(
+            plant, banks=[tuple(higs.gains), outside],
+            gain_unit="µN/µm" if which == "two-axis" else ""), out, "gain_region.png")))
+    if higs.is_bank:
+        w0 = float(np.min(np.abs(plant.poles())))
+        w = np.logspace(math.log10(w0 / 30), math.log10(w0 * 30), 1500)
+        frf = nicert.closed_loop_frf(plant, higs, w)
+        figures.append(str(_savefig(plots.plot_closed_loop_sigma(
+            frf, unit="µm/µN" if which == "two-axis" else ""), out, "mimo_sigma.png")))
+    return figures
+
+
+def _fmt(v: Any, spec: str) -> str:
+    if isinstance(v, list):
+        return "(" + ", ".join(format(x, spec) for x in v) + ")"
+    return format(v, spec)
+
+
 def _print_simulate(s: dict[str, Any]) -> None:
-    print(f"plant          {s['plant']}   HIGS k_h = {s['k_h']:g}, "
-          f"omega_h = {s['omega_h']:.6g} rad/s")
+    print(f"plant          {s['plant']}   HIGS k_h = {_fmt(s['k_h'], 'g')}, "
+          f"omega_h = {_fmt(s['omega_h'], '.6g')} rad/s")
     print(f"initial state  x0 = {s['x0']}, x_h(0) = {s['xh0']:g};  t_final = "
           f"{s['t_final']:g} s")
     print(f"status         {s['status']}: {s['message']}")
-    print(f"switches       {s['switches']} ({s['zero_length_switches']} of zero length); "
+    per = (" = " + " + ".join(str(v) for v in s["switches_per_channel"]) + " per channel"
+           if len(s["switches_per_channel"]) > 1 else "")
+    print(f"switches       {s['switches']}{per} ({s['zero_length_switches']} of zero length); "
           f"gain mode {100 * s['gain_mode_fraction']:.1f} % of the time")
+    if "gains" in s:
+        g = s["gains"]
+        print(f"gains          lambda_max(K^1/2 G(0) K^1/2) = {g['lambda_max']:.6g}, margin "
+              f"{g['margin']:.3g}; admissible up to {g['scale_sup']:.4g} x these gains")
     if "W0" in s:
         verdict = "non-increasing" if s["W_nonincreasing"] else "INCREASED"
-        print(f"storage W      W(0) = {s['W0']:.6g}, W(t_final) = {s['W_final']:.6g}")
+        print(f"storage W      W(0) = {s['W0']:.6g}, W(t_end) = {s['W_final']:.6g}")
         print(f"               largest increase between samples {s['W_max_increase_rel']:.3g} "
               f"x W(0): {verdict} (tolerance 1e-9)")
     else:
@@ -170,7 +274,8 @@ def _print_simulate(s: dict[str, Any]) -> None:
     print(f"certificate    {s['certificate']}")
     print(f"sector         largest violation {s['sector_violation']:.3g} of the signal scale; "
           f"largest x_h jump at a switch {s['xh_jump']:.3g}")
-    print(f"decay          |x(t_final)| / |x0| = {s['state_ratio']:.3g}")
+    print(f"decay          |x(t_end)| / |x0| = {s['state_ratio']:.3g}; largest growth "
+          f"|z(t)|/|z(0)| = {s['growth']:.3g}")
     print(f"run time       {s['elapsed_s']:.3f} s (simulation only)")
     for key, label in (("step_open", "step, open"), ("step_closed", "step, HIGS")):
         if key in s:
@@ -191,8 +296,12 @@ def _cmd_df(args: argparse.Namespace) -> int:
         raise ParameterError("argument '--points': need at least 2")
     if not (0 < args.f_min < args.f_max):
         raise ParameterError("arguments '--f-min', '--f-max': need 0 < f_min < f_max")
-    plant, _ = _load_plant(args.plant)
-    higs = nicert.HIGS(args.kh, args.omega_h)
+    plant, which = _load_plant(args.plant, args.example)
+    if not plant.is_siso:
+        raise ParameterError("argument '--plant'/'--example': nicert df is SISO; for a bank "
+                             "use nicert simulate --plot (singular values of the "
+                             "describing-function loop)")
+    higs = _higs(args, plant, which)
     w_h = float(higs.omegas[0])
     lo_w = w_h * 1e-6 if w_h > 0 else 1.0
     hi_w = w_h * 1e6 if w_h > 0 else 1.0
