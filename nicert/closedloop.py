@@ -183,7 +183,9 @@ class StorageMatrix:
     schur_min_eig : float
         Smallest eigenvalue of ``K^{-1} - C Y C^T``.
     schur_tol : float
-        ``8 (n + m) eps (||K^{-1}|| + ||C|| ||Y|| ||C||)``: rounding bound of that eigenvalue.
+        ``8 (n + m) eps (||K^{-1}|| + || |C| |Y| |C|^T ||)``: rounding bound of that
+        eigenvalue (componentwise, so badly scaled states that ``C`` does not see do not
+        inflate it).
     min_eig_rel : float
         Smallest eigenvalue of ``P`` divided by its largest (informative).
     """
@@ -236,8 +238,10 @@ def _storage(plant: Plant, Y: Array, k_h: object) -> StorageMatrix:
     schur = np.diag(1.0 / kv) - cyc
     schur_min = float(np.min(np.linalg.eigvalsh(0.5 * (schur + schur.T))))
     n = Y.shape[0]
-    tol = 8.0 * (n + m) * _EPS * (float(np.max(1.0 / kv))
-                                  + float(np.linalg.norm(C, 2) ** 2 * np.linalg.norm(Y, 2)))
+    # rounding bound of the smallest eigenvalue: forming C Y C^T errs by at most
+    # ~n eps |C| |Y| |C|^T entrywise, and eigvalsh adds ~m eps ||S||
+    absprod = np.abs(C) @ np.abs(Y) @ np.abs(C).T
+    tol = 8.0 * (n + m) * _EPS * (float(np.max(1.0 / kv)) + float(np.linalg.norm(absprod, 2)))
     ev = np.linalg.eigvalsh(P)
     return StorageMatrix(P=P, k_h=float(kv[0]) if scalar else kv, is_pd=bool(schur_min > tol),
                          schur_min_eig=schur_min, schur_tol=tol,

@@ -427,3 +427,66 @@ def test_W_never_increases_on_random_ni_loops(loop):
     assert sc.nonincreasing, sc
     assert traj.sector_violation() <= 1e-9
     assert traj.xh_jump() <= 1e-9
+
+
+# ----------------------------------------------------------------------------- long runs (issue 10)
+@pytest.fixture(scope="module")
+def mems_long(mems, mems_cert):
+    """MEMS loop over 0.3 s and 3 s: the state falls below the float64 range of W(0)."""
+    return {tf: simulate(mems, MEMS_HIGS, MEMS_X0, tf, certificate=mems_cert, n_samples=3001)
+            for tf in (0.3, 3.0)}
+
+
+@pytest.mark.parametrize("tf", [0.3, 3.0])
+def test_long_mems_run_converges_instead_of_a_false_zeno(mems_long, tf):
+    tr = mems_long[tf]
+    assert tr.status is SimStatus.CONVERGED, tr.message
+    assert tr.completed and tr.t_end == tf
+    assert tr.t_converged is not None and tr.t_converged < 0.3
+    assert "float64" in tr.message
+    sc = tr.check_storage()
+    assert sc.nonincreasing and sc.positive_definite
+    # at t_converged W / W(0) is below the smallest normal float64, and after it the run is
+    # at the equilibrium
+    Wc = np.interp(tr.t_converged * (1 - 1e-12), tr.t, tr.W)
+    assert Wc / sc.W0 <= 10 * np.finfo(float).tiny
+    after = tr.t > tr.t_converged
+    assert np.all(tr.x[after] == 0) and np.all(tr.xh[after] == 0)
+    assert tr.n_zero_length == 0 and tr.sector_violation() <= 1e-9
+
+
+def test_long_mems_cost_follows_the_work(mems_long):
+    """3 s costs what 0.3 s costs: the same switches, and the solver work within 10 %."""
+    a, b = mems_long[0.3], mems_long[3.0]
+    assert a.t_converged == b.t_converged
+    assert a.n_switches == b.n_switches
+    assert b.nfev <= 1.1 * a.nfev
+
+
+def test_scale_of_the_initial_state_does_not_matter(mems, mems_cert):
+    """The loop is homogeneous: x0 * 1e-200 switches at the same instants (no underflow)."""
+    ref = simulate(mems, MEMS_HIGS, MEMS_X0, 0.01, certificate=mems_cert)
+    tiny = simulate(mems, MEMS_HIGS, MEMS_X0 * 1e-200, 0.01, certificate=mems_cert)
+    assert tiny.status is SimStatus.COMPLETED, tiny.message
+    np.testing.assert_allclose(tiny.switch_times, ref.switch_times, rtol=1e-12)
+    np.testing.assert_allclose(tiny.x, ref.x * 1e-200, rtol=1e-9, atol=1e-12 * 1e-200 * 0.024)
+
+
+def test_gain_outside_the_range_reports_divergence(mems, mems_cert):
+    tr = simulate(mems, HIGS(2.0, 1.1705e4), MEMS_X0, 0.03, certificate=mems_cert)
+    assert tr.status is SimStatus.DIVERGED and not tr.completed
+    assert "grew" in tr.message
+    assert tr.t_end < 0.03 and tr.t[-1] == tr.t_end
+    assert tr.growth >= (1 - 1e-9) / np.finfo(float).eps
+    assert not tr.certified
+
+
+@pytest.mark.parametrize("omega_h", [1e300, 1e200, 1e30])
+def test_huge_omega_h_is_a_named_error(mems, omega_h):
+    with pytest.raises(ParameterError, match="omega_h"):
+        simulate(mems, HIGS(0.4939, omega_h), MEMS_X0, 0.03)
+
+
+def test_long_horizon_is_a_named_error(mems):
+    with pytest.raises(ParameterError, match="t_final"):
+        simulate(mems, MEMS_HIGS, MEMS_X0, 1e6)
