@@ -12,7 +12,11 @@ Measured in this run:
   surface, mode from a sign test) -- bounded at ``--naive-iterations`` restarts, it shows the
   trap of the issue: zero-length events at the corner ``e = u = 0``;
 * the describing-function table: equation (5) against the first harmonic of the simulated
-  HIGS driven by ``sin(w t)``, for the paper's Fig. 2 element and the MEMS element.
+  HIGS driven by ``sin(w t)``, for the paper's Fig. 2 element and the MEMS element;
+* long horizons (issue 10): the MEMS loop for ``t_final = 0.3`` s and ``3`` s -- the ratio of
+  their times must stay <= 2 (the run is declared ``converged`` when ``W / W(0)`` falls
+  below the float64 range, and the rest of the horizon costs nothing);
+* the two-axis stage with a HIGS bank (``--mimo``): switches per channel and the W decay.
 
 Run with ``/work/venv/bin/python benchmarks/bench_simulate.py [--reps N]``.
 """
@@ -109,7 +113,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--reps", type=int, default=7)
     ap.add_argument("--naive-iterations", type=int, default=2000)
+    ap.add_argument("--long-only", action="store_true",
+                    help="only the long-horizon ratio and the two-axis bank")
     args = ap.parse_args()
+    if args.long_only:
+        long_horizons()
+        return
 
     plant = nicert.examples.mems_nanopositioner()
     cert = nicert.certify(plant)
@@ -182,6 +191,44 @@ def main() -> None:
     print(f"limits from the code: |D(w_h 1e-6)| = {lo:.7g}"
           f" (k_h = {higs.k_h}); |D| w/w_h at w = 1e6 w_h: {abs(hi) * 1e6:.5f}, phase "
           f"{math.degrees(math.atan2(hi.imag, hi.real)):.3f} deg")
+    long_horizons()
+
+
+def long_horizons() -> None:
+    """MEMS 0.3 s vs 3 s (the cost must follow the work), and the two-axis bank."""
+    plant = nicert.examples.mems_nanopositioner()
+    cert = nicert.certify(plant)
+    higs = HIGS(K_H, OMEGA_H)
+    rows = {}
+    for tf in (0.3, 3.0):
+        w, c, tr = timed(lambda tf=tf: nicert.simulate(plant, higs, X0, tf, certificate=cert), 1)
+        assert isinstance(tr, nicert.Trajectory)
+        sc = tr.check_storage()
+        rows[tf] = (w, c, tr)
+        print(f"MEMS t_final = {tf:g} s: {tr.status} at t = {tr.t_converged!r} s, "
+              f"{tr.n_switches} switches, nfev {tr.nfev}, W non-increasing "
+              f"{sc.nonincreasing} (largest rel. increase {sc.max_increase_rel:.3g}); "
+              f"wall {w:.2f} s, CPU {c:.2f} s")
+    print(f"  ratio 3 s / 0.3 s: wall {rows[3.0][0] / rows[0.3][0]:.2f}, CPU "
+          f"{rows[3.0][1] / rows[0.3][1]:.2f} (required <= 2)")
+    stage = nicert.examples.two_axis_stage()
+    scert = nicert.certify(stage)
+    bank = HIGS([40.0, 35.0], [5.0e5, 4.0e5])
+    adm = nicert.admissible_gains(stage, bank.gains)
+    x0 = np.array([0.01, -0.005, 0, 0, 0, 0])
+    w, c, tr = timed(lambda: nicert.simulate(stage, bank, x0, 0.03, certificate=scert), 1)
+    assert isinstance(tr, nicert.Trajectory)
+    sc = tr.check_storage()
+    W = np.asarray(tr.W)
+    slope = float(np.polyfit(tr.t, np.log(W), 1)[0])
+    print(f"two-axis stage, k = {bank.gains.tolist()}, omega_h = {bank.omegas.tolist()}: "
+          f"lambda_max = {adm.lambda_max:.6g}, margin {adm.margin:.4g}, scale_sup "
+          f"{adm.scale_sup:.4g}; equal-gain sup {nicert.admissible_kh(stage):.5g}")
+    print(f"  30 ms: {tr.status}, switches {tr.n_switches} "
+          f"({[int(tr.switches_of(i).size) for i in range(2)]} per channel), "
+          f"W {sc.W0:.4g} -> {sc.W_final:.4g} (ratio {sc.W_final / sc.W0:.3g}, log-slope "
+          f"{slope:.4g} 1/s), largest rel. increase {sc.max_increase_rel:.3g}, "
+          f"wall {w:.2f} s")
 
 
 if __name__ == "__main__":

@@ -157,7 +157,7 @@ def test_two_axis_example_with_a_bank(capsys, tmp_path):
     s = json.loads(out)
     assert code == 0
     assert s["status"] == "completed" and s["certified"] is True
-    assert s["k_h"] == [25.0, 20.0]
+    assert s["k_h"] == [40.0, 35.0]
     assert all(n > 10 for n in s["switches_per_channel"])
     assert s["W_nonincreasing"] is True and s["W_final"] < 1e-2 * s["W0"]
     assert s["gains"]["admissible"] is True and 0 < s["gains"]["margin"] < 1

@@ -19,7 +19,6 @@ from nicert import (
     Mode,
     NICertificate,
     Plant,
-    SimStatus,
     Status,
     admissible_gains,
     admissible_kh,
@@ -30,7 +29,7 @@ from nicert import (
 )
 from nicert.errors import DimensionError, NicertError, NonFiniteError, ParameterError
 
-BANK = HIGS([25.0, 20.0], [1.2e4, 1.0e4])  # the CLI's two-axis bank, in µN/µm and rad/s
+BANK = HIGS([40.0, 35.0], [5.0e5, 4.0e5])  # the CLI's two-axis bank, in µN/µm and rad/s
 X0 = np.array([0.01, -0.005, 0.0, 0.0, 0.0, 0.0])  # µm, µm/s
 
 
@@ -229,7 +228,7 @@ def test_bank_switches_sit_on_their_own_surfaces(stage, stage_traj):
 
 
 def test_bank_outside_the_region(stage, stage_cert):
-    k = 1.25 * admissible_gains(stage, [25.0, 20.0]).scale_sup * np.array([25.0, 20.0])
+    k = 1.25 * admissible_gains(stage, BANK.gains).scale_sup * BANK.gains
     assert not admissible_gains(stage, k).admissible
     sm = storage_matrix(stage_cert, k)
     assert not sm.is_pd and sm.schur_min_eig < -sm.schur_tol

@@ -26,8 +26,8 @@ PAPER_OMEGA_H = 1.1705e4
 PAPER_X0 = (0.003, 0.024)
 PAPER_T_FINAL = 0.03
 # the two-axis stage (illustrative, nicert.examples.two_axis_stage): gains in µN/µm
-TWO_AXIS_KH = (25.0, 20.0)
-TWO_AXIS_OMEGA_H = (1.2e4, 1.0e4)
+TWO_AXIS_KH = (40.0, 35.0)
+TWO_AXIS_OMEGA_H = (5.0e5, 4.0e5)
 TWO_AXIS_X0 = (0.01, -0.005, 0.0, 0.0, 0.0, 0.0)
 EXAMPLES = ("mems", "two-axis")
 
@@ -42,10 +42,10 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                           "(the illustrative 2x2 stage with a HIGS bank)")
     p.add_argument("--kh", type=float, nargs="+", default=None, metavar="K",
                    help="HIGS gain k_h, one per channel or one for all (default 0.4939; "
-                        "two-axis: 25 20)")
+                        "two-axis: 40 35)")
     p.add_argument("--omega-h", type=float, nargs="+", default=None, metavar="W",
                    help="HIGS integrator frequency omega_h in rad/s, one per channel or one "
-                        "for all (default 1.1705e4; two-axis: 1.2e4 1e4)")
+                        "for all (default 1.1705e4; two-axis: 5e5 4e5)")
     p.add_argument("--plot", metavar="DIR", default=None, help="write PNG figures to DIR")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
