@@ -27,6 +27,11 @@ _LARGER_IS_LOOSER = {"nsd": True, "equality": True, "pd": False, "symmetry": Tru
                      "sampling": True}
 
 
+def _fmt(v: Any) -> str:
+    """A number or a list of numbers, 6 significant digits."""
+    return ", ".join(f"{x:.6g}" for x in v) if isinstance(v, list) else f"{v:.6g}"
+
+
 def _print_checks(report: Any) -> None:
     verdict = "passed" if report.passed else "FAILED"
     print(f"verification   {verdict} (recomputed from the plant, ts and P alone)")
@@ -138,17 +143,19 @@ def verify_zoh(args: argparse.Namespace, text: str) -> int:
     return 0 if report.passed else 1
 
 
-def simulate_sampled_cmd(args: argparse.Namespace, plant: Any, x0: Any) -> int:
+def simulate_sampled_cmd(args: argparse.Namespace, plant: Any, x0: Any, higs_c: Any) -> int:
     """``nicert simulate --ts T [--rule R]``: the sampled-data loop.
 
     Parameters
     ----------
     args : argparse.Namespace
-        With ``ts``, ``rule``, ``kh``, ``omega_h``, ``xh0``, ``t_final``, ``json``, ``plot``.
+        With ``ts``, ``rule``, ``xh0``, ``t_final``, ``json``, ``plot``.
     plant : Plant
         The continuous plant.
     x0 : ndarray
         Initial plant state.
+    higs_c : HIGS
+        The continuous HIGS of the command line; its gains and frequencies are used.
 
     Returns
     -------
@@ -157,15 +164,19 @@ def simulate_sampled_cmd(args: argparse.Namespace, plant: Any, x0: Any) -> int:
     """
     import nicert
 
-    higs = nicert.DiscreteHIGS(args.kh, args.omega_h, args.ts, rule=args.rule)
+    bank = higs_c.is_bank
+    kh = higs_c.gains.tolist() if bank else float(higs_c.gains[0])
+    wh = higs_c.omegas.tolist() if bank else float(higs_c.omegas[0])
+    higs = nicert.DiscreteHIGS(kh, wh, args.ts, rule=args.rule)
     cert = nicert.certify(plant, reduce=False)  # Y in the simulated coordinates
     t0 = time.perf_counter()
     traj = nicert.simulate(plant, higs, x0, args.t_final, xh0=args.xh0,
                            certificate=cert if cert.is_ni else None)
     elapsed = time.perf_counter() - t0
     s: dict[str, Any] = {
-        "plant": plant.name or str(args.plant), "k_h": args.kh, "omega_h": args.omega_h,
-        "ts": args.ts, "rule": args.rule, "omega_h_ts": args.omega_h * args.ts,
+        "plant": plant.name or str(args.plant), "k_h": kh, "omega_h": wh,
+        "ts": args.ts, "rule": args.rule,
+        "omega_h_ts": (np.asarray(wh) * args.ts).tolist() if bank else wh * args.ts,
         "x0": np.asarray(x0).tolist(), "t_final": args.t_final, "status": str(traj.status),
         "message": traj.message, "samples": int(traj.W_t.size) if traj.W_t is not None else 0,
         "switches": traj.n_switches,
@@ -196,9 +207,9 @@ def simulate_sampled_cmd(args: argparse.Namespace, plant: Any, x0: Any) -> int:
     if args.json:
         print(json.dumps(s, indent=2))
     else:
-        print(f"plant          {s['plant']}   digital HIGS ({s['rule']}) k_h = {s['k_h']:g}, "
-              f"omega_h = {s['omega_h']:.6g} rad/s, ts = {s['ts']:g} s "
-              f"(omega_h ts = {s['omega_h_ts']:.4g})")
+        print(f"plant          {s['plant']}   digital HIGS ({s['rule']}) k_h = "
+              f"{_fmt(s['k_h'])}, omega_h = {_fmt(s['omega_h'])} rad/s, ts = {s['ts']:g} s "
+              f"(omega_h ts = {_fmt(s['omega_h_ts'])})")
         print(f"initial state  x0 = {s['x0']};  t_final = {s['t_final']:g} s, "
               f"{s['samples']} samples")
         print(f"status         {s['status']}: {s['message']}")
