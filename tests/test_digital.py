@@ -68,13 +68,10 @@ def test_w_nonincreasing_on_random_ni_plants(seed: int, rule: str) -> None:
     x0 = rng.standard_normal(n) * np.sqrt(np.diag(cert.Y))  # natural scale of each state
     tr = simulate_sampled(p, higs, x0, 2000 * ts, certificate=cert, substeps=2)
     chk = check_sampled_storage(tr)
-    # W > 0 here: lambda_max(K^1/2 G(0) K^1/2) <= 0.95. (closedloop's is_pd uses the absolute
-    # tolerance 8 (n+m) eps ||C||^2 ||Y||, which for badly scaled plants exceeds the Schur
-    # complement itself: reported, not asserted here.)
+    # W > 0 here: lambda_max(K^1/2 G(0) K^1/2) <= 0.95
     schur = np.diag(1.0 / k) - g0
     assert np.linalg.eigvalsh(schur)[0] > 0
-    if seed % 4 != 1:
-        assert chk.positive_definite
+    assert chk.positive_definite
     assert chk.nonincreasing, chk
     assert chk.W_final <= chk.W0
 
