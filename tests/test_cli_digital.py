@@ -100,3 +100,17 @@ def test_simulate_ts_violating_step_condition_exits_2(capsys: pytest.CaptureFixt
                                                       ) -> None:
     rc, _, err = _run(capsys, "simulate", "--ts", "5e-5")  # omega_h T = 0.585 > k_h
     assert rc == 2 and "omega_h ts <= k_h" in err
+
+
+def test_certify_ts_exit_codes_for_other_plants(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    from nicert import Plant
+
+    bad = tmp_path / "not_ni.json"
+    Plant([[-1.0]], [[1.0]], [[-1.0]], name="negative-lag").save(bad)
+    rc, out, _ = _run(capsys, "certify", str(bad), "--ts", "0.1")
+    assert rc == 3 and "ZOH-NI status  inconclusive" in out
+    fed = tmp_path / "feedthrough.json"
+    Plant([[-1.0]], [[1.0]], [[1.0]], [[0.5]], name="lag-with-D").save(fed)
+    rc, _, err = _run(capsys, "certify", str(fed), "--ts", "0.1")
+    assert rc == 2 and "D = 0" in err
