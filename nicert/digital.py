@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from nicert.closedloop import StorageMatrix
 from nicert.dhigs import DiscreteHIGS, DiscreteMode
 from nicert.errors import (
     DimensionError,
@@ -92,9 +93,12 @@ def simulate_sampled(plant: Plant, higs: DiscreteHIGS, x0: ArrayLike, t_final: f
         Plant state at ``t = 0``.
     t_final : float
         Horizon in s; ``N = floor(t_final / ts)`` hold intervals are simulated.
-    certificate : NICertificate, optional
-        A NI certificate of ``plant`` (same realization); ``P = Y^{-1}`` gives ``W``. Without
-        it (or ``Y``) ``W`` is not evaluated: this function never calls :func:`nicert.certify`.
+    certificate : NICertificate or ZOHCertificate, optional
+        A NI certificate of ``plant`` (same realization; ``P = Y^{-1}`` gives ``W``), or a
+        ZOH-NI certificate of it at the HIGS's ``ts`` (re-verified; its ``P`` gives ``W``:
+        the derivation needs only ZOH-NI, so this covers sampled plants that are ZOH-NI
+        without being NI). Without one (or ``Y``) ``W`` is not evaluated: this function
+        never calls :func:`nicert.certify`.
     Y : array_like, shape (n, n), optional
         A matrix of the NI lemma instead of a certificate (checked with
         :func:`nicert.check_lemma` first).
@@ -127,8 +131,9 @@ def simulate_sampled(plant: Plant, higs: DiscreteHIGS, x0: ArrayLike, t_final: f
     NonFiniteError
         If ``x0``, ``xh0`` or ``t_final`` is not finite.
     ParameterError
-        If ``t_final < ts``, ``substeps < 1``, the certificate is for another realization,
-        ``Y`` fails the NI lemma, or both ``certificate`` and ``Y`` are given.
+        If ``t_final < ts``, ``substeps < 1``, the certificate is for another realization
+        (or, a ZOH-NI one, for another ``ts`` or does not verify), ``Y`` fails the NI lemma,
+        or both ``certificate`` and ``Y`` are given.
 
     References
     ----------
@@ -169,9 +174,16 @@ def simulate_sampled(plant: Plant, higs: DiscreteHIGS, x0: ArrayLike, t_final: f
         raise DimensionError(f"argument 'xh0': expected {m} entries, got {xh.size}")
     if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(xh))):
         raise NonFiniteError("arguments 'x0', 'xh0': entries must be finite")
-    sm, note = _storage_for(plant, higs, certificate, Y, True)  # type: ignore[arg-type]
-    note = "sampled-data loop (W_k non-increasing, derived): " + note.replace(
-        "Theorem 2", "the sampled analogue of Theorem 2")
+    from nicert.zoh_certificate import ZOHCertificate
+
+    if isinstance(certificate, ZOHCertificate):
+        if Y is not None:
+            raise ParameterError("arguments 'certificate', 'Y': give one of them, not both")
+        sm, note = _zoh_storage(certificate, plant, higs)
+    else:
+        sm, note = _storage_for(plant, higs, certificate, Y, True)  # type: ignore[arg-type]
+        note = note.replace("Theorem 2", "the sampled analogue of Theorem 2")
+    note = "sampled-data loop (W_k non-increasing, derived): " + note
 
     Ad, Bd = zoh_matrices(plant.A, plant.B, T)
     C = plant.C
@@ -219,6 +231,41 @@ def simulate_sampled(plant: Plant, higs: DiscreteHIGS, x0: ArrayLike, t_final: f
         n_zero_length=0, n_events=int(ch_k.size), nfev=0, t_final=tf,
         t_end=float(ts_k[-1]), t_converged=None, growth=growth,
         gain_time=np.asarray(gain_time, dtype=float), W_t=ts_k)
+
+
+def _zoh_storage(z: Any, plant: Plant, higs: DiscreteHIGS) -> tuple[StorageMatrix, str]:
+    """``W`` from a verified ZOH-NI certificate at the HIGS's sample time (internal)."""
+    rep = z.verify()
+    if not rep.passed:
+        raise ParameterError("argument 'certificate': the ZOH-NI certificate does not verify "
+                             f"({', '.join(c.name for c in rep.failures())})")
+    zp = z.plant
+    if not (zp.A.shape == plant.A.shape and np.array_equal(zp.A, plant.A)
+            and np.array_equal(zp.B, plant.B) and np.array_equal(zp.C, plant.C)):
+        raise ParameterError("argument 'certificate': it refers to a different realization "
+                             "of the plant (P must be in the simulated coordinates)")
+    if z.ts != higs.ts:
+        raise ParameterError(f"argument 'certificate': it proves ZOH-NI at ts = {z.ts!r}, the "
+                             f"HIGS samples at ts = {higs.ts!r} (the property depends on ts)")
+    P = np.asarray(z.P, dtype=float)
+    P = 0.5 * (P + P.T)
+    C = plant.C
+    n, m = plant.n_states, plant.n_io
+    k = higs.gains
+    Pw = np.block([[P, -C.T], [-C, np.diag(1.0 / k)]])
+    d = np.sqrt(np.diag(P))
+    Li = np.linalg.inv(np.linalg.cholesky(P / d[:, None] / d[None, :]))
+    Yz = (Li.T @ Li) / d[:, None] / d[None, :]  # P^{-1}
+    S = np.diag(1.0 / k) - C @ Yz @ C.T
+    smin = float(np.min(np.linalg.eigvalsh(0.5 * (S + S.T))))
+    tol = 8.0 * (n + m) * _EPS * (float(np.max(1.0 / k)) + float(
+        np.linalg.norm(np.abs(C) @ np.abs(Yz) @ np.abs(C).T, 2)))
+    ev = np.linalg.eigvalsh(Pw)
+    sm = StorageMatrix(P=Pw, k_h=k if higs.is_bank else float(k[0]), is_pd=bool(smin > tol),
+                       schur_min_eig=smin, schur_tol=tol, min_eig_rel=float(ev[0] / ev[-1]))
+    verdict = "> 0" if sm.is_pd else "<= 0: W is not positive definite"
+    return sm, (f"ZOH-NI certificate at ts = {z.ts:g} (P verified): "
+                f"lambda_min(K^-1 - C P^-1 C^T) = {smin:.6g} {verdict}")
 
 
 def _loop(Ad: Array, Bd: Array, C: Array, higs: DiscreteHIGS, x: Array, xh: Array, N: int

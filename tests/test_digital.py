@@ -197,3 +197,22 @@ def test_two_axis_stage_digital_bank(rule: str) -> None:
     assert tr.certified and chk.positive_definite and chk.nonincreasing
     assert chk.W_final < 1e-6 * chk.W0
     assert set(np.unique(tr.switch_channels).tolist()) == {0, 1}
+
+
+def test_zoh_certificate_gives_w_for_a_non_ni_plant() -> None:
+    """[derived] W_k needs only ZOH-NI: a sampled non-NI plant certified ZOH-NI at T = 3
+    (see test_zoh) with a digital HIGS at the same T has W_k > 0 and non-increasing."""
+    p = Plant.from_tf([-1.0, 1.0], [1.0, 2.0, 1.0], name="nmp")
+    z = nicert.certify_zoh(p, 3.0)
+    assert z.is_zoh_ni
+    for rule in ("bimodal", "trimodal"):
+        higs = DiscreteHIGS(0.5, 0.1, 3.0, rule=rule)
+        tr = nicert.simulate(p, higs, [1.0, -2.0], 300.0, certificate=z)
+        chk = check_sampled_storage(tr)
+        assert tr.certified and chk.positive_definite and chk.nonincreasing
+        assert chk.W_final < 1e-6 * chk.W0
+    with pytest.raises(ParameterError, match="ts"):
+        simulate_sampled(p, DiscreteHIGS(0.5, 0.1, 2.0), [1.0, -2.0], 10.0, certificate=z)
+    forged = nicert.ZOHCertificate.from_dict({**z.to_dict(), "P": (1.01 * z.P).tolist()})
+    with pytest.raises(ParameterError, match="does not verify"):
+        simulate_sampled(p, DiscreteHIGS(0.5, 0.1, 3.0), [1.0, -2.0], 10.0, certificate=forged)

@@ -339,3 +339,37 @@ def test_nsd_boundary_flips_the_verdict(mems: Plant, mems_cert: nicert.NICertifi
         assert check_zoh(mems, 1e-5, P, above).report.passed
     else:  # lambda_max <= 0: passes for any positive factor
         assert check_zoh(mems, 1e-5, P, ZohTolerances(nsd=1e-30)).report.passed
+
+
+# --------------------------------------------------------------------------- ZOH-NI but not NI
+def _nmp_plant() -> Plant:
+    """``(1 - s) / (s + 1)^2``: not NI (Im G(jw) > 0 for w > sqrt 3)."""
+    return Plant.from_tf([-1.0, 1.0], [1.0, 2.0, 1.0], name="nmp")
+
+
+def test_sampled_non_ni_plant_can_be_zoh_ni() -> None:
+    """Sampling at T = 3 hides the high-frequency violation: the SDP finds a P, the checker
+    verifies it, an independent random-step test agrees, and the same P fails at T = 2."""
+    p = _nmp_plant()
+    cert = nicert.certify(p)
+    assert cert.status is nicert.Status.NOT_NI
+    z = certify_zoh(p, 3.0, certificate=cert)
+    assert z.is_zoh_ni and z.route == "sdp" and z.verify().passed
+    assert z.P is not None
+    M = _independent_M(p, 3.0, z.P)
+    ev = np.linalg.eigvalsh(M)
+    assert ev[-1] <= 1e-12 * np.abs(ev).max()
+    sp = discretize(p, 3.0)
+    rng = np.random.default_rng(0)
+    X = rng.standard_normal((20000, 2))
+    U = rng.standard_normal((20000, 1))
+    Xp = X @ sp.A_d.T + U @ sp.B_d.T
+    V = lambda Z: 0.5 * np.einsum("ki,ij,kj->k", Z, z.P, Z)  # noqa: E731
+    supply = np.sum(U * ((Xp - X) @ p.C.T), axis=1)
+    slack = supply - (V(Xp) - V(X))
+    assert slack.min() >= -1e-12 * (V(X) + np.sum(U * U, axis=1)).max()
+    # ZOH-NI at T = 3 is not ZOH-NI at T = 2, and at small T the plant is not ZOH-NI at all
+    assert not check_zoh(p, 2.0, z.P).report.passed
+    assert not certify_zoh(p, 0.01, certificate=cert).is_zoh_ni
+    # an edited ts in the file fails too
+    assert not _edited(z, ts=2.0).verify().passed
