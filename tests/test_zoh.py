@@ -373,3 +373,17 @@ def test_sampled_non_ni_plant_can_be_zoh_ni() -> None:
     assert not certify_zoh(p, 0.01, certificate=cert).is_zoh_ni
     # an edited ts in the file fails too
     assert not _edited(z, ts=2.0).verify().passed
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_random_perturbation_of_p_fails(seed: int) -> None:
+    """A random symmetric change of P by 1e-7 of its norm is caught on random NI plants."""
+    rng = np.random.default_rng(900 + seed)
+    p = random_ni_plant(int(rng.integers(2, 7)), int(rng.integers(1, 3)), rng=rng)
+    cert = nicert.certify(p)
+    z = certify_zoh(p, 0.1, certificate=cert, sdp=False)
+    assert z.is_zoh_ni and z.P is not None
+    E = rng.standard_normal(z.P.shape)
+    E = 0.5 * (E + E.T)
+    P2 = z.P + 1e-7 * np.linalg.norm(z.P) / np.linalg.norm(E) * E
+    assert not check_zoh(z.plant, 0.1, P2).report.passed
