@@ -491,6 +491,7 @@ class _Loop:
         self.CB = self.C @ self.B
         self.dfn = dfn
         self._flows: dict[tuple[int, ...], _Flow] = {}
+        self._pw: dict[tuple[int, ...], Array] = {}
         m = self.m
         with np.errstate(over="ignore", invalid="ignore"):
             f_int = self.flow((int(Mode.INTEGRATOR),) * m)
@@ -580,21 +581,31 @@ class _Loop:
         """
         tau, n = self.tau, self.n
         dval = self.d(t)
-        E = np.empty((self.order + 2, self.m))
-        v = np.array(z, dtype=float)
-        for k in range(E.shape[0]):
-            if k == 1:
-                v = tau * (fl.M @ v + fl.bz @ dval)
-            elif k > 1:
-                v = tau * (fl.M @ v)
-            val = self.C @ v[:n]
-            noise = _NOISE_DECIDE * (self.absC @ np.abs(v[:n]))
-            E[k] = np.where(np.abs(val) <= noise, 0.0, val)
+        V = np.empty((self.order + 2, n + self.m))
+        V[0] = z
+        v1 = tau * (fl.M @ V[0] + fl.bz @ dval)
+        V[1:] = self._powers(fl) @ v1  # (tau M)^j v1, j = 0..order
+        Vx = V[:, :n]
+        val = Vx @ self.C.T
+        noise = _NOISE_DECIDE * (np.abs(Vx) @ self.absC.T)
+        E = np.where(np.abs(val) <= noise, 0.0, val)
         # e(t) itself is known only to the resolution of t: a restart time rounded by
         # 8 eps |t| moves e by that much times de/dt (E[1] / tau)
         t_noise = 8.0 * _EPS * abs(t) / tau
         E[0] = np.where(np.abs(E[0]) <= t_noise * np.abs(E[1]), 0.0, E[0])
         return E
+
+    def _powers(self, fl: _Flow) -> Array:
+        """``(tau M)^j`` for ``j = 0..order`` of a flow, shape ``(order + 1, n + m, n + m)``."""
+        pw = self._pw.get(fl.modes)
+        if pw is None:
+            tm = self.tau * fl.M
+            pw = np.empty((self.order + 1, *tm.shape))
+            pw[0] = np.eye(tm.shape[0])
+            for j in range(1, self.order + 1):
+                pw[j] = tm @ pw[j - 1]
+            self._pw[fl.modes] = pw
+        return pw
 
     def sign_e(self, t: float, z: Array, fl: _Flow) -> Array:
         """Sign of each ``e_i`` just after ``t`` along the flow (first significant derivative)."""

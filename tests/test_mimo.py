@@ -19,6 +19,7 @@ from nicert import (
     Mode,
     NICertificate,
     Plant,
+    SimStatus,
     Status,
     admissible_gains,
     admissible_kh,
@@ -325,3 +326,16 @@ def test_mimo_figures(stage, stage_traj):
     assert len(plots.plot_closed_loop_sigma(frf).axes) == 2
     with pytest.raises(DimensionError):
         plots.plot_gain_region(nicert.examples.mems_nanopositioner())
+
+
+def test_bank_run_converges_below_the_float64_range():
+    """A certified bank: W / W(0) falls below 2.2e-308, then the horizon is the equilibrium."""
+    plant, Y = block_modes([(1.0, 0.7, 1.0), (1.7, 0.6, 0.6)])
+    bank = HIGS([0.5, 1.2], [0.8, 2.5])
+    tr = simulate(plant, bank, [1.0, 0.0, -0.5, 0.3], 2000.0, Y=Y)
+    assert tr.status is SimStatus.CONVERGED and tr.completed, tr.message
+    assert tr.t_converged is not None and tr.t_converged < 2000.0
+    assert tr.check_storage().nonincreasing
+    after = tr.t > tr.t_converged
+    assert np.any(after) and np.all(tr.x[after] == 0) and np.all(tr.mode[after] == Mode.INTEGRATOR)
+    assert all(tr.switches_of(i).size > 20 for i in range(2))
