@@ -407,6 +407,14 @@ def _check_loop_plant(plant: Plant, *, siso: bool = False) -> None:
             f"gain mode x_h = k_h C x); this plant has D = {plant.D.tolist()!r}")
 
 
+_METHODS = ("DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA")
+
+
+def _is_real(value: object) -> bool:
+    return not isinstance(value, bool) and isinstance(value, int | float | np.floating
+                                                      | np.integer)
+
+
 def _vector(name: str, value: object, m: int, *, default: float | None = None) -> Array:
     """A real vector of ``m`` entries (a scalar is repeated), finite, or a named error."""
     if value is None and default is not None:
@@ -446,7 +454,14 @@ def _disturbance_fn(disturbance: Disturbance, m: int) -> Callable[[float], Array
             raise NonFiniteError("argument 'disturbance': d(0) is not finite")
 
         def dvec(t: float) -> Array:
-            return np.broadcast_to(np.asarray(fn(t), dtype=float).reshape(-1), (m,))
+            try:
+                v = np.broadcast_to(np.asarray(fn(t), dtype=float).reshape(-1), (m,))
+            except (TypeError, ValueError) as exc:
+                raise ParameterError(f"argument 'disturbance': d({t:.6g}) is not a real number "
+                                     f"or {m}-vector ({exc})") from None
+            if not np.all(np.isfinite(v)):
+                raise NonFiniteError(f"argument 'disturbance': d({t:.6g}) is not finite")
+            return v
 
         return dvec
     if isinstance(disturbance, bool | str | bytes):
@@ -1003,7 +1018,8 @@ def simulate(plant: Plant, higs: HIGS, x0: ArrayLike, t_final: float, *,
         ``1e-3 rtol`` times the larger of ``|z(0)|`` and the static responses to the
         disturbance, fixed for the whole run.
     method : str, optional
-        ``solve_ivp`` method with dense output (default ``"DOP853"``).
+        ``solve_ivp`` method with dense output: ``"DOP853"`` (default), ``"RK45"``,
+        ``"RK23"``, ``"Radau"``, ``"BDF"`` or ``"LSODA"``.
     max_step : float, optional
         Largest solver step in s (default unbounded).
     max_switches : int, optional
@@ -1063,16 +1079,22 @@ def simulate(plant: Plant, higs: HIGS, x0: ArrayLike, t_final: float, *,
     xh0a = _vector("xh0", xh0, m)
     if not isinstance(n_samples, int) or isinstance(n_samples, bool) or n_samples < 2:
         raise ParameterError(f"argument 'n_samples': must be an integer >= 2, got {n_samples!r}")
-    if not (isinstance(rtol, int | float) and math.isfinite(rtol) and 0 < rtol < 1):
+    if not (_is_real(rtol) and math.isfinite(rtol) and 0 < rtol < 1):
         raise ParameterError(f"argument 'rtol': must be in (0, 1), got {rtol!r}")
-    if not isinstance(max_switches, int) or max_switches < 1:
+    if isinstance(max_switches, bool) or not isinstance(max_switches, int) or max_switches < 1:
         raise ParameterError("argument 'max_switches': must be a positive integer")
-    if not isinstance(zeno_count, int) or zeno_count < 2:
+    if isinstance(zeno_count, bool) or not isinstance(zeno_count, int) or zeno_count < 2:
         raise ParameterError("argument 'zeno_count': must be an integer >= 2")
-    if not max_step > 0:
-        raise ParameterError("argument 'max_step': must be > 0")
-    if atol is not None and not (math.isfinite(atol) and atol > 0):
+    if not (_is_real(max_step) and max_step > 0):
+        raise ParameterError(f"argument 'max_step': must be > 0, got {max_step!r}")
+    if atol is not None and not (_is_real(atol) and math.isfinite(atol) and atol > 0):
         raise ParameterError(f"argument 'atol': must be positive and finite, got {atol!r}")
+    if zeno_window is not None and not (_is_real(zeno_window) and math.isfinite(zeno_window)
+                                        and zeno_window >= 0):
+        raise ParameterError(f"argument 'zeno_window': must be >= 0 and finite, got "
+                             f"{zeno_window!r}")
+    if method not in _METHODS:
+        raise ParameterError(f"argument 'method': one of {', '.join(_METHODS)}, got {method!r}")
     e0 = plant.C @ x0a
     ok = higs.in_sector(e0 if higs.is_bank else float(e0[0]),
                         xh0a if higs.is_bank else float(xh0a[0]), rtol=1e-12)

@@ -372,6 +372,18 @@ def test_bad_input_raises_named_errors(mems, mems_cert):
         simulate(mems, (0.5, 1.0), MEMS_X0, 0.01)  # type: ignore[arg-type]
     with pytest.raises(ParameterError):
         simulate(mems, MEMS_HIGS, MEMS_X0, 0.01, n_samples=1)
+    for kw in ({"rtol": "1e-10"}, {"rtol": 1.0}, {"atol": "x"}, {"atol": -1.0},
+               {"max_step": "x"}, {"max_step": 0.0}, {"method": "Euler"},
+               {"zeno_window": -1.0}, {"zeno_window": math.nan}, {"max_switches": True},
+               {"zeno_count": 1}, {"n_samples": 2.5}):
+        name = next(iter(kw))
+        with pytest.raises(ParameterError, match=f"'{name}'"):
+            simulate(mems, MEMS_HIGS, MEMS_X0, 0.01, **kw)  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match="'disturbance'"):  # wrong shape later on
+        simulate(mems, MEMS_HIGS, MEMS_X0, 0.001, disturbance=lambda t: 0.0 if t == 0 else [1, 2])
+    with pytest.raises(NonFiniteError, match="'disturbance'"):
+        simulate(mems, MEMS_HIGS, MEMS_X0, 0.001,
+                 disturbance=lambda t: 0.0 if t == 0 else math.nan)
     # every one of them is also a ValueError
     with pytest.raises(ValueError):
         simulate(mems, MEMS_HIGS, MEMS_X0, -1.0)
