@@ -17,7 +17,15 @@ from nicert.certificate import (
     check_witness,
 )
 from nicert.certify import certify, certify_many, verify_many
-from nicert.closedloop import StorageMatrix, admissible_kh, storage_matrix
+from nicert.closedloop import (
+    AdmissibleGains,
+    StorageMatrix,
+    admissible_gains,
+    admissible_kh,
+    storage_matrix,
+)
+from nicert.dhigs import DiscreteHIGS, DiscreteMode
+from nicert.digital import DigitalStorageCheck, check_sampled_storage, simulate_sampled
 from nicert.errors import (
     CertificateFormatError,
     DimensionError,
@@ -40,6 +48,7 @@ from nicert.frequency_response import (
 )
 from nicert.higs import HIGS, Mode, describing_function
 from nicert.plant import Plant
+from nicert.sampled import SampledPlant, discretize
 from nicert.simulate import (
     SimStatus,
     StorageCheck,
@@ -54,13 +63,20 @@ from nicert.steps import (
     step_metrics,
     step_responses,
 )
+from nicert.zoh import ZohTolerances, check_zoh
+from nicert.zoh_certificate import ZOHCertificate, ZohStatus
+from nicert.zoh_certify import certify_zoh
 
 __all__ = [
     "HIGS",
+    "AdmissibleGains",
     "BatchResult",
     "CertificateFormatError",
     "ClosedLoopFRF",
+    "DigitalStorageCheck",
     "DimensionError",
+    "DiscreteHIGS",
+    "DiscreteMode",
     "FamilySpecError",
     "FamilySummary",
     "FeedthroughError",
@@ -76,6 +92,7 @@ __all__ = [
     "PlantFileError",
     "ResonanceDamping",
     "ResultRow",
+    "SampledPlant",
     "SimStatus",
     "Status",
     "StepComparison",
@@ -88,20 +105,29 @@ __all__ = [
     "VerificationReport",
     "Witness",
     "WorkerPool",
+    "ZOHCertificate",
+    "ZohStatus",
+    "ZohTolerances",
+    "admissible_gains",
     "admissible_kh",
     "certify",
     "certify_family",
     "certify_many",
+    "certify_zoh",
     "check_lemma",
+    "check_sampled_storage",
     "check_witness",
+    "check_zoh",
     "closed_loop_frf",
     "describing_function",
     "describing_function_numerical",
+    "discretize",
     "examples",
     "families",
     "open_loop_step",
     "resonance_damping",
     "simulate",
+    "simulate_sampled",
     "step_metrics",
     "step_responses",
     "storage_matrix",

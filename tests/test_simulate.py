@@ -29,7 +29,6 @@ from nicert.errors import (
     DimensionError,
     FeedthroughError,
     NonFiniteError,
-    NotSISOError,
     ParameterError,
 )
 
@@ -109,7 +108,7 @@ def test_sinusoidal_input_against_closed_form(ratio):
     sgn = np.where((w * traj.t) % (2 * math.pi) < math.pi, 1.0, -1.0)
     u_ref = np.where(theta <= gamma, sgn * h.omega_h / w * (1 - np.cos(theta)),
                      h.k_h * np.sin(w * traj.t))
-    assert np.max(np.abs(traj.u - u_ref)) <= 1e-8 * np.max(np.abs(u_ref))
+    assert np.max(np.abs(traj.u[:, 0] - u_ref)) <= 1e-8 * np.max(np.abs(u_ref))
     assert traj.sector_violation() <= 1e-12
 
 
@@ -124,6 +123,7 @@ def test_pure_gain_mode_segment_against_closed_form():
     x_ref = np.exp(-(a - h.k_h * g) * traj.t)
     np.testing.assert_allclose(traj.x[:, 0], x_ref, rtol=1e-8)
     np.testing.assert_array_equal(traj.u, h.k_h * traj.e)
+    assert traj.u.shape == (traj.t.size, 1)
     assert traj.check_storage().nonincreasing
 
 
@@ -144,11 +144,11 @@ def test_pure_integrator_segment_against_closed_form():
     assert traj.switch_modes[0] == Mode.GAIN
     assert traj.switch_times[0] == pytest.approx(t_sw, rel=1e-10)
     seg = np.nonzero(traj.t <= traj.switch_times[0])[0]
-    assert np.all(traj.mode[seg][:-1] == Mode.INTEGRATOR)
+    assert np.all(traj.mode[seg][:-1, 0] == Mode.INTEGRATOR)
     check = seg[:: max(1, seg.size // 60)]
     Z = np.array([z(t) for t in traj.t[check]])
     np.testing.assert_allclose(traj.x[check, 0], Z[:, 0], rtol=1e-8)
-    np.testing.assert_allclose(traj.xh[check], Z[:, 1], rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(traj.xh[check, 0], Z[:, 1], rtol=1e-8, atol=1e-12)
     assert traj.check_storage().nonincreasing
 
 
@@ -186,8 +186,8 @@ def test_mems_switches_sit_on_the_surfaces(mems, mems_traj):
     same = np.nonzero(np.diff(mems_traj.t) == 0.0)[0]
     scale = mems_traj.signal_scale()
     for i in same:
-        x, u, e = mems_traj.x[i], mems_traj.u[i], mems_traj.e[i]
-        if mems_traj.mode[i + 1] == Mode.GAIN:
+        x, u, e = mems_traj.x[i], float(mems_traj.u[i, 0]), float(mems_traj.e[i, 0])
+        if mems_traj.mode[i + 1, 0] == Mode.GAIN:
             assert abs(u - h.k_h * e) <= 1e-12 * scale
         else:
             # g = e (omega_h e - k_h edot) = 0: a zero of e or of the second factor
@@ -206,15 +206,38 @@ def test_mems_hand_certificate_gives_the_same_W(mems, mems_traj):
     assert traj.certified and traj.check_storage().nonincreasing
 
 
-def test_default_certificate_comes_from_certify(mems):
+def test_simulator_never_certifies_on_its_own(mems, mems_cert, monkeypatch):
+    def boom(*args, **kwargs):
+        raise AssertionError("simulate() must not call certify()")
+
+    import sys
+
+    monkeypatch.setattr(nicert, "certify", boom)
+    monkeypatch.setattr(sys.modules["nicert.certify"], "certify", boom)
     traj = simulate(mems, MEMS_HIGS, MEMS_X0, 0.001)
+    assert traj.W is None and not traj.certified
+    assert "no certificate given" in traj.certificate_note
+    traj = simulate(mems, MEMS_HIGS, MEMS_X0, 0.001, certificate=mems_cert)
     assert traj.W is not None and traj.certified
     assert "Theorem 2" in traj.certificate_note
 
 
+def test_Y_instead_of_a_certificate(mems, mems_cert):
+    traj = simulate(mems, MEMS_HIGS, MEMS_X0, 0.002, Y=mems_cert.Y)
+    ref = simulate(mems, MEMS_HIGS, MEMS_X0, 0.002, certificate=mems_cert)
+    assert traj.certified and "Y given and checked" in traj.certificate_note
+    np.testing.assert_array_equal(traj.W, ref.W)
+    with pytest.raises(ParameterError, match="'Y'"):  # -Y fails the NI lemma
+        simulate(mems, MEMS_HIGS, MEMS_X0, 0.002, Y=-mems_cert.Y)
+    with pytest.raises(DimensionError, match="'Y'"):
+        simulate(mems, MEMS_HIGS, MEMS_X0, 0.002, Y=np.eye(3))
+    with pytest.raises(ParameterError, match="not both"):
+        simulate(mems, MEMS_HIGS, MEMS_X0, 0.002, Y=mems_cert.Y, certificate=mems_cert)
+
+
 def test_plant_without_certificate_has_no_W():
     unstable = Plant([[1.0]], [[1.0]], [[1.0]])  # a pole in the right half plane: not NI
-    traj = simulate(unstable, HIGS(0.5, 1.0), [1.0], 1.0)
+    traj = simulate(unstable, HIGS(0.5, 1.0), [1.0], 1.0, certificate=nicert.certify(unstable))
     assert traj.completed and traj.W is None and not traj.certified
     assert "not_ni" in traj.certificate_note
     with pytest.raises(ParameterError):
@@ -227,7 +250,7 @@ def test_start_on_the_corner_does_not_chatter(mems, mems_cert):
     traj = simulate(mems, MEMS_HIGS, [0.003, 0.0], 0.01, certificate=mems_cert)
     assert traj.completed
     assert traj.n_zero_length == 0
-    assert traj.mode[0] == Mode.INTEGRATOR
+    assert traj.mode[0, 0] == Mode.INTEGRATOR
     assert traj.check_storage().nonincreasing
     assert traj.n_switches < 400
 
@@ -243,7 +266,7 @@ def test_start_in_gain_mode(mems, mems_cert):
     e0 = float(mems.C[0] @ [0.0, 0.024])  # edot(0) = C A x0 = 0: omega_h e^2 > 0 -> F2
     traj = simulate(mems, MEMS_HIGS, [0.0, 0.024], 0.002, xh0=MEMS_HIGS.k_h * e0,
                     certificate=mems_cert)
-    assert traj.mode[0] == Mode.GAIN
+    assert traj.mode[0, 0] == Mode.GAIN
     assert traj.check_storage().nonincreasing
 
 
@@ -326,7 +349,7 @@ def test_step_metrics_of_an_exact_second_order_response():
 # ----------------------------------------------------------------------------- bad input
 def test_bad_input_raises_named_errors(mems, mems_cert):
     mimo = Plant(np.diag([-1.0, -2.0]), np.eye(2), np.eye(2))
-    with pytest.raises(NotSISOError):
+    with pytest.raises(DimensionError, match="higs"):  # one channel for two inputs
         simulate(mimo, MEMS_HIGS, [1.0, 1.0], 1.0)
     with pytest.raises(FeedthroughError):
         simulate(Plant([[-1.0]], [[1.0]], [[1.0]], [[0.5]]), MEMS_HIGS, [1.0], 1.0)
@@ -349,6 +372,18 @@ def test_bad_input_raises_named_errors(mems, mems_cert):
         simulate(mems, (0.5, 1.0), MEMS_X0, 0.01)  # type: ignore[arg-type]
     with pytest.raises(ParameterError):
         simulate(mems, MEMS_HIGS, MEMS_X0, 0.01, n_samples=1)
+    for kw in ({"rtol": "1e-10"}, {"rtol": 1.0}, {"atol": "x"}, {"atol": -1.0},
+               {"max_step": "x"}, {"max_step": 0.0}, {"method": "Euler"},
+               {"zeno_window": -1.0}, {"zeno_window": math.nan}, {"max_switches": True},
+               {"zeno_count": 1}, {"n_samples": 2.5}):
+        name = next(iter(kw))
+        with pytest.raises(ParameterError, match=f"'{name}'"):
+            simulate(mems, MEMS_HIGS, MEMS_X0, 0.01, **kw)  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match="'disturbance'"):  # wrong shape later on
+        simulate(mems, MEMS_HIGS, MEMS_X0, 0.001, disturbance=lambda t: 0.0 if t == 0 else [1, 2])
+    with pytest.raises(NonFiniteError, match="'disturbance'"):
+        simulate(mems, MEMS_HIGS, MEMS_X0, 0.001,
+                 disturbance=lambda t: 0.0 if t == 0 else math.nan)
     # every one of them is also a ValueError
     with pytest.raises(ValueError):
         simulate(mems, MEMS_HIGS, MEMS_X0, -1.0)
@@ -404,3 +439,66 @@ def test_W_never_increases_on_random_ni_loops(loop):
     assert sc.nonincreasing, sc
     assert traj.sector_violation() <= 1e-9
     assert traj.xh_jump() <= 1e-9
+
+
+# ----------------------------------------------------------------------------- long runs (issue 10)
+@pytest.fixture(scope="module")
+def mems_long(mems, mems_cert):
+    """MEMS loop over 0.3 s and 3 s: the state falls below the float64 range of W(0)."""
+    return {tf: simulate(mems, MEMS_HIGS, MEMS_X0, tf, certificate=mems_cert, n_samples=3001)
+            for tf in (0.3, 3.0)}
+
+
+@pytest.mark.parametrize("tf", [0.3, 3.0])
+def test_long_mems_run_converges_instead_of_a_false_zeno(mems_long, tf):
+    tr = mems_long[tf]
+    assert tr.status is SimStatus.CONVERGED, tr.message
+    assert tr.completed and tr.t_end == tf
+    assert tr.t_converged is not None and tr.t_converged < 0.3
+    assert "float64" in tr.message
+    sc = tr.check_storage()
+    assert sc.nonincreasing and sc.positive_definite
+    # at t_converged W / W(0) is below the smallest normal float64, and after it the run is
+    # at the equilibrium
+    Wc = np.interp(tr.t_converged * (1 - 1e-12), tr.t, tr.W)
+    assert Wc / sc.W0 <= 10 * np.finfo(float).tiny
+    after = tr.t > tr.t_converged
+    assert np.all(tr.x[after] == 0) and np.all(tr.xh[after] == 0)
+    assert tr.n_zero_length == 0 and tr.sector_violation() <= 1e-9
+
+
+def test_long_mems_cost_follows_the_work(mems_long):
+    """3 s costs what 0.3 s costs: the same switches, and the solver work within 10 %."""
+    a, b = mems_long[0.3], mems_long[3.0]
+    assert a.t_converged == b.t_converged
+    assert a.n_switches == b.n_switches
+    assert b.nfev <= 1.1 * a.nfev
+
+
+def test_scale_of_the_initial_state_does_not_matter(mems, mems_cert):
+    """The loop is homogeneous: x0 * 1e-200 switches at the same instants (no underflow)."""
+    ref = simulate(mems, MEMS_HIGS, MEMS_X0, 0.01, certificate=mems_cert)
+    tiny = simulate(mems, MEMS_HIGS, MEMS_X0 * 1e-200, 0.01, certificate=mems_cert)
+    assert tiny.status is SimStatus.COMPLETED, tiny.message
+    np.testing.assert_allclose(tiny.switch_times, ref.switch_times, rtol=1e-12)
+    np.testing.assert_allclose(tiny.x, ref.x * 1e-200, rtol=1e-9, atol=1e-12 * 1e-200 * 0.024)
+
+
+def test_gain_outside_the_range_reports_divergence(mems, mems_cert):
+    tr = simulate(mems, HIGS(2.0, 1.1705e4), MEMS_X0, 0.03, certificate=mems_cert)
+    assert tr.status is SimStatus.DIVERGED and not tr.completed
+    assert "grew" in tr.message
+    assert tr.t_end < 0.03 and tr.t[-1] == tr.t_end
+    assert tr.growth >= (1 - 1e-9) / np.finfo(float).eps
+    assert not tr.certified
+
+
+@pytest.mark.parametrize("omega_h", [1e300, 1e200, 1e30])
+def test_huge_omega_h_is_a_named_error(mems, omega_h):
+    with pytest.raises(ParameterError, match="omega_h"):
+        simulate(mems, HIGS(0.4939, omega_h), MEMS_X0, 0.03)
+
+
+def test_long_horizon_is_a_named_error(mems):
+    with pytest.raises(ParameterError, match="t_final"):
+        simulate(mems, MEMS_HIGS, MEMS_X0, 1e6)
