@@ -558,11 +558,13 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     # 2. poles (condition 1), each judged against its own error bound
     screen = PoleScreen(plant)
     pw = pole_witness(plant, screen)
+    pole_note = ""
     if pw is not None:
         if check_witness(plant, pw, tol).passed:
             return _result(False, f"not NI: {pw.detail}", witness=pw)
-        return _result(None, f"the pole screen found {pw.detail!r} but the independent proof "
-                       "failed: the data do not decide it at working precision")
+        # go on: a frequency witness would still settle it; "NI" cannot be concluded
+        pole_note = (f"the pole screen found {pw.detail!r} but the independent proof failed: "
+                     "the data do not decide it at working precision")
 
     ps, sc = plant.scaled()
     resp = _Response(ps)
@@ -710,6 +712,9 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
                        crossings=cross_out, min_eig=min(u[0] for u in undecided),
                        omega_min=undecided[0][1] * sc.alpha, n_evaluations=resp.count)
     del kscale
+    if pole_note:
+        return _result(None, pole_note, crossings=cross_out, min_eig=sweep.best_rel,
+                       omega_min=sweep.best_omega * sc.alpha, n_evaluations=resp.count)
     n_axis = int(np.count_nonzero(done))
     poles_note = (f"; {n_axis} imaginary-axis pole(s) w > 0, simple with Hermitian PSD residues"
                   if n_axis else "")

@@ -410,7 +410,9 @@ def ni_loops(draw):
     n_modes = draw(st.integers(1, 3))
     w1 = draw(st.floats(0.5, 2.0))
     omegas = [w1 * (1 + 0.7 * i) * draw(st.floats(1.0, 1.3)) for i in range(n_modes)]
-    zetas = [draw(st.one_of(st.just(0.0), st.floats(0.01, 0.3))) for _ in range(n_modes)]
+    # damped modes only: an undamped mode in these random coordinates is on the imaginary
+    # axis only to rounding, and the checker rightly refuses the known Y (its pole rule)
+    zetas = [draw(st.floats(0.01, 0.3)) for _ in range(n_modes)]
     gains = [draw(st.floats(0.2, 2.0)) for _ in range(n_modes)]
     seed = draw(st.integers(0, 2**31 - 1))
     rng = np.random.default_rng(seed)
