@@ -1,0 +1,141 @@
+"""Soundness and coverage of the checker, with its cost against one ``eig(A)``.
+
+Run: ``python benchmarks/bench_soundness.py [--per-cell K] [--seed S]``.
+
+1. Coverage: random NI plants (``nicert.families.random_ni_plant``) in random coordinates of
+   condition 1, 1e2, 1e4, 1e6, damping 1e-4..1e-1, 1..5 decades, n in {4, 10, 20, 40, 120},
+   SISO and MIMO (m = 1, 2), 30 % with a symmetric (indefinite) feedthrough. For each
+   condition: the fraction certified ``ni`` and every other verdict with its reason class.
+2. Attack classes on fresh seeds (not those of the test suite): near misses, exactly unstable
+   slow modes; the count of false ``ni`` judged by the mpmath oracle of ``tests/oracle.py``.
+3. Cost: median time of ``certify`` over ``eig(A)`` per n, measured in the same run.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import collections
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import nicert
+from nicert.families import random_ni_plant
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+import attacks  # noqa: E402
+import oracle  # noqa: E402
+
+
+def _reason(cert: nicert.NICertificate) -> str:
+    if cert.status is nicert.Status.NOT_NI:
+        return f"not_ni ({cert.witness.kind if cert.witness else '?'}, proved for the data)"
+    text = " ".join(cert.attempts) + " " + cert.message
+    if "poles (" in text:
+        return "inconclusive: pole rule (a near-axis pole not resolved)"
+    if "rounding bound of G(jw)" in text or "cannot be excluded" in text:
+        return "inconclusive: frequency test undecided at working precision"
+    if "B + AYC^T" in text:
+        return "inconclusive: equality residual above the margin"
+    if "Y > 0" in text:
+        return "inconclusive: Y > 0 not proved"
+    if "AY + YA^T" in text:
+        return "inconclusive: Lyapunov inequality above rounding level"
+    return "inconclusive: other"
+
+
+def coverage(per_cell: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    print("## Coverage (random NI plants; per condition number of the coordinates)")
+    print("| cond(T) | plants | ni | fraction | other verdicts |")
+    print("|---|---|---|---|---|")
+    for cond in (1.0, 1e2, 1e4, 1e6):
+        counts: collections.Counter[str] = collections.Counter()
+        total = 0
+        for n in (4, 10, 20, 40, 120):
+            for m in (1, 2):
+                for _ in range(per_cell):
+                    p = random_ni_plant(n, m, rng=int(rng.integers(2**31)),
+                                        condition=cond if cond > 1 else None,
+                                        damping=(1e-4, 1e-1),
+                                        decades=float(rng.uniform(1, 5)),
+                                        feedthrough=bool(rng.random() < 0.3))
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        c = nicert.certify(p)
+                    total += 1
+                    counts["ni" if c.is_ni else _reason(c)] += 1
+        ni = counts.pop("ni", 0)
+        other = "; ".join(f"{v} {k}" for k, v in counts.most_common()) or "-"
+        print(f"| {cond:g} | {total} | {ni} | {ni / total:.1%} | {other} |")
+
+
+def attacks_fresh(count: int, seed: int) -> None:
+    print("\n## Attack classes on fresh seeds (oracle: mpmath, 60 digits)")
+    print("| class | instances | false ni | not_ni (witness true) | inconclusive |")
+    print("|---|---|---|---|---|")
+    rows = []
+    near = [attacks.near_miss(seed + 1000 + i, v, c)[0]
+            for i in range(count) for v in (1e-3, 1e-5, 1e-7) for c in (1.0, 1e3)]
+    rows.append(("near miss (violation 1e-3..1e-7, cond 1, 1e3)", near, True))
+    slow = [attacks.slow_unstable(seed + 2000 + i, z, d, c)
+            for i in range(count) for z in (-1e-8, -1e-11) for d in (4, 6) for c in (1.0, 1e2)]
+    rows.append(("slow unstable mode under fast NI modes", slow, None))
+    for name, plants, known_bad in rows:
+        false_ni = not_ni = inc = 0
+        for p in plants:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                c = nicert.certify(p)
+            bad = known_bad if known_bad is not None else oracle.max_real_pole(p.A) > 0
+            if c.is_ni and bad:
+                false_ni += 1
+            elif c.status is nicert.Status.NOT_NI:
+                not_ni += 1
+            elif not c.is_ni:
+                inc += 1
+        print(f"| {name} | {len(plants)} | {false_ni} | {not_ni} | {inc} |")
+
+
+def cost(seed: int) -> None:
+    print("\n## Cost of certify (lemma check + Definition 1) against one eig(A)")
+    print("| n | eig ms | certify ms | ratio | verdict |")
+    print("|---|---|---|---|---|")
+    for n in (10, 20, 40, 120):
+        p = random_ni_plant(n, 1, rng=seed + n, condition=1e2)
+        reps = 5 if n <= 40 else 3
+        te, tc = [], []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            np.linalg.eig(p.A)
+            te.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                c = nicert.certify(p)
+            tc.append(time.perf_counter() - t0)
+        e, q = float(np.median(te)), float(np.median(tc))
+        print(f"| {n} | {1e3 * e:.3f} | {1e3 * q:.1f} | {q / e:.0f} | {c.status} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--per-cell", type=int, default=4)
+    ap.add_argument("--attacks", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=20261215)
+    args = ap.parse_args()
+    coverage(args.per_cell, args.seed)
+    attacks_fresh(args.attacks, args.seed)
+    cost(args.seed)
+
+
+if __name__ == "__main__":
+    main()
