@@ -31,8 +31,8 @@ import nicert
 from nicert.families import random_ni_plant
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-import attacks  # noqa: E402
-import oracle  # noqa: E402
+import attacks
+import oracle
 
 
 def _reason(cert: nicert.NICertificate) -> str:
