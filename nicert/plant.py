@@ -12,6 +12,7 @@ import json
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -418,7 +419,27 @@ class Plant:
     # ------------------------------------------------------------- properties
     def poles(self) -> NDArray[np.complex128]:
         """Eigenvalues of ``A`` (the poles of a minimal realization)."""
+        if "_eigen" in self.__dict__:  # the eigen-decomposition is cached: reuse it
+            return np.array(self._eigen[0])
         return np.asarray(np.linalg.eigvals(self.A), dtype=complex)
+
+    def eigen(self) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+        """``numpy.linalg.eig(A)``, computed once per plant and cached.
+
+        Returns
+        -------
+        (ndarray, ndarray)
+            Eigenvalues, shape ``(n,)``, and eigenvectors, shape ``(n, n)`` (read-only).
+        """
+        return self._eigen
+
+    @cached_property
+    def _eigen(self) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+        lam, V = np.linalg.eig(self.A)
+        lam, V = np.asarray(lam, dtype=complex), np.asarray(V, dtype=complex)
+        lam.setflags(write=False)
+        V.setflags(write=False)
+        return lam, V
 
     def dc_gain(self) -> Array:
         """``G(0) = D - C A^{-1} B``.
@@ -428,11 +449,17 @@ class Plant:
         ZeroDivisionError
             If ``A`` is singular (a pole at the origin): ``G(0)`` is not defined.
         """
+        if self._dc_gain is None:
+            raise ZeroDivisionError("G(0) is undefined: A is singular (a pole at the origin)")
+        return self._dc_gain.copy()
+
+    @cached_property
+    def _dc_gain(self) -> Array | None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", sla.LinAlgWarning)
             lu = sla.lu_factor(self.A, check_finite=False)
         if np.min(np.abs(np.diag(lu[0]))) <= 1e-14 * max(np.abs(self.A).max(), 1e-300):
-            raise ZeroDivisionError("G(0) is undefined: A is singular (a pole at the origin)")
+            return None
         return np.asarray(self.D - self.C @ sla.lu_solve(lu, self.B, check_finite=False))
 
     def freqresp(self, omega: ArrayLike) -> NDArray[np.complex128]:
@@ -468,6 +495,8 @@ class Plant:
     def scaling(self) -> Scaling:
         """A diagonal balancing of the realization with frequency, input and output scales.
 
+        Computed once per plant (the plant is immutable) and cached.
+
         Returns
         -------
         Scaling
@@ -475,13 +504,18 @@ class Plant:
             state part is used, so the input/output coordinates are untouched), then
             scalars that bring the Frobenius norms of ``A``, ``B`` and ``C`` to one.
         """
+        return self._scaling
+
+    @cached_property
+    def _scaling(self) -> Scaling:
         n, m = self.n_states, self.n_io
         M = np.zeros((n + m, n + m))
         M[:n, :n] = self.A
         M[:n, n:] = self.B
         M[n:, :n] = self.C
         _, (s, _perm) = sla.matrix_balance(M, permute=False, separate=True)
-        t = np.asarray(s[:n], dtype=float)
+        t = np.array(s[:n], dtype=float)
+        t.setflags(write=False)
         At = self.A / t[:, None] * t[None, :]
 
         def fro(X: Array) -> float:
@@ -507,12 +541,20 @@ class Plant:
         (Plant, Scaling)
             The scaled plant ``G(alpha s) / (beta gamma)`` and the scaling used.
         """
-        sc = sc or self.scaling()
+        if sc is None or sc is self.scaling():
+            return self._scaled, self.scaling()
+        return self._scaled_by(sc), sc
+
+    @cached_property
+    def _scaled(self) -> Plant:
+        return self._scaled_by(self.scaling())
+
+    def _scaled_by(self, sc: Scaling) -> Plant:
         t = sc.t
         At = self.A / t[:, None] * t[None, :] / sc.alpha
         Bt = self.B / t[:, None] / (sc.alpha * sc.beta)
         Ct = self.C * t[None, :] / sc.gamma
-        return Plant(At, Bt, Ct, self.D / (sc.beta * sc.gamma), name=self.name), sc
+        return Plant(At, Bt, Ct, self.D / (sc.beta * sc.gamma), name=self.name)
 
     def __repr__(self) -> str:
         label = f" {self.name!r}" if self.name else ""

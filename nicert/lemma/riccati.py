@@ -21,8 +21,10 @@ reduction) the Schur complement gives the Riccati inequality
 routes pick ``theta`` for the best-conditioned ``Y`` (the maximal solution of a lightly damped
 plant can be orders of magnitude larger than the minimal one). Both extremal
 solutions come from one eigen-decomposition of the Hamiltonian (stable and anti-stable
-invariant subspaces), with :func:`scipy.linalg.solve_continuous_are` as the fallback.
-Cost: one ``O(n^3)`` eigen-decomposition of size ``2p``.
+invariant subspaces); when its eigenvectors are too ill-conditioned, from one real Schur
+decomposition reordered twice (Laub's method). There is no ``solve_continuous_are``
+fall-through (it cost four QZ decompositions, 175 s at ``n = 800``).
+Cost: one ``O(n^3)`` eigen-decomposition of size ``2p`` (the Schur fallback about twice that).
 """
 
 from __future__ import annotations
@@ -32,16 +34,27 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 from nicert.lemma.structure import Reduction
 
-__all__ = ["RiccatiFailure", "riccati_extremes"]
+__all__ = ["THETAS", "RiccatiFailure", "riccati_extremes"]
 
 Array = NDArray[Any]
+
+#: Points between the extremal Riccati solutions that are tried, as fractions of the way
+#: from the minimal to the maximal one; the best-conditioned ``Y`` is kept. The maximal
+#: solution of a lightly damped plant can be orders of magnitude larger than the minimal
+#: one, so the midpoint alone can leave ``Y`` too ill-conditioned to verify.
+THETAS = (0.5, 0.05, 0.005, 5e-4, 5e-5)
 
 
 class RiccatiFailure(RuntimeError):
     """The Riccati route could not produce a candidate (reason in the message)."""
+
+
+class _SpectrumFailure(RiccatiFailure):
+    """The Hamiltonian's spectrum does not split (no other decomposition can help)."""
 
 
 def riccati_terms(red: Reduction) -> tuple[Array, Array, Array, Array]:
@@ -114,10 +127,14 @@ def riccati_extremes(red: Reduction) -> tuple[Array, Array]:
     #   = c [Abar Zt + Zt Abar^T + Zt (c G) Zt + Q / c]
     Gt = Gfac * np.sqrt(c)
     Qt = Q / c
+    G = Gt @ Gt.T
     try:
-        z1, z2 = _extremes_from_hamiltonian(Abar, Gt @ Gt.T, Qt)
+        z1, z2 = _extremes_from_hamiltonian(Abar, G, Qt)
+    except _SpectrumFailure:
+        raise
     except RiccatiFailure:
-        z1, z2 = _extremes_from_care(Abar, Gt, Qt)
+        # eigenvectors of a nearly defective Hamiltonian: orthonormal Schur vectors instead
+        z1, z2 = _extremes_from_schur(Abar, G, Qt)
     z1, z2 = c * 0.5 * (z1 + z1.T), c * 0.5 * (z2 + z2.T)
     return (z1, z2) if np.trace(z1) <= np.trace(z2) else (z2, z1)
 
@@ -134,11 +151,11 @@ def _extremes_from_hamiltonian(Abar: Array, G: Array, Q: Array) -> tuple[Array, 
     lam, V = np.linalg.eig(H)
     hs = max(float(np.max(np.abs(lam))), 1e-300)
     if np.min(np.abs(lam.real)) <= 1e-10 * hs:
-        raise RiccatiFailure("Hamiltonian has eigenvalues on the imaginary axis")
+        raise _SpectrumFailure("Hamiltonian has eigenvalues on the imaginary axis")
     out = []
     for mask in (lam.real < 0, lam.real > 0):
         if int(np.count_nonzero(mask)) != p:
-            raise RiccatiFailure("Hamiltonian eigenvalues do not split evenly")
+            raise _SpectrumFailure("Hamiltonian eigenvalues do not split evenly")
         U1, U2 = V[:p, mask], V[p:, mask]
         try:
             Zc = np.linalg.solve(U1.T, U2.T).T  # U2 U1^{-1}
@@ -152,16 +169,55 @@ def _extremes_from_hamiltonian(Abar: Array, G: Array, Q: Array) -> tuple[Array, 
     return np.asarray(out[0]), np.asarray(out[1])
 
 
-def _extremes_from_care(Abar: Array, Gt: Array, Qt: Array) -> tuple[Array, Array]:
-    """The same solutions from two calls of :func:`scipy.linalg.solve_continuous_are`."""
-    r = Gt.shape[1]
-    eye = np.eye(r)
-    try:
-        # Abar X + X Abar^T - X G X - Q = 0 with X = -Zt  (a = Abar^T, b = Gt, q = -Qt)
-        Xs = sla.solve_continuous_are(Abar.T, Gt, -Qt, eye)
-        Xp = sla.solve_continuous_are(-Abar.T, Gt, -Qt, eye)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise RiccatiFailure(f"no stabilising Riccati solution: {exc}") from None
-    if not (np.all(np.isfinite(Xs)) and np.all(np.isfinite(Xp))):
+def _extremes_from_schur(Abar: Array, G: Array, Q: Array) -> tuple[Array, Array]:
+    """The extremal solutions of ``Abar Z + Z Abar^T + Z G Z + Q = 0``.
+
+    Both come from one real Schur decomposition of the Hamiltonian
+    ``H = [[Abar^T, G], [-Q, -Abar]]``, reordered twice (LAPACK ``dtrsen``): the orthonormal
+    basis ``[U1; U2]`` of its invariant subspace for the ``p`` eigenvalues in the open left
+    (right) half plane gives ``Z = U2 U1^{-1}``. Orthonormal Schur vectors stay accurate where
+    eigenvectors of a nearly defective ``H`` would not (Laub's method).
+    """
+    p = Abar.shape[0]
+    H = np.block([[Abar.T, G], [-Q, -Abar]])
+    Tm, Zm = sla.schur(H, output="real", check_finite=False)
+    # eigenvalues from the diagonal blocks of the quasi-triangular factor
+    lam = _quasi_diag_eigs(Tm)
+    hs = max(float(np.max(np.abs(lam))), 1e-300)
+    if np.min(np.abs(lam.real)) <= 1e-10 * hs:
+        raise _SpectrumFailure("Hamiltonian has eigenvalues on the imaginary axis")
+    out = []
+    for stable in (True, False):
+        select = (lam.real < 0) if stable else (lam.real > 0)
+        if int(np.count_nonzero(select)) != p:
+            raise _SpectrumFailure("Hamiltonian eigenvalues do not split evenly")
+        _ts, qs, _wr, _wi, _m, _s, _sep, info = lapack.dtrsen(
+            select.astype(np.int32), Tm, Zm, job="N")
+        if info != 0:
+            raise RiccatiFailure(f"reordering the Hamiltonian's Schur form failed (info {info})")
+        U1, U2 = qs[:p, :p], qs[p:, :p]
+        if np.linalg.slogdet(U1)[0] == 0:
+            raise RiccatiFailure("invariant subspace is not a graph")
+        out.append(np.linalg.solve(U1.T, U2.T).T)  # U2 U1^{-1}
+    if not (np.all(np.isfinite(out[0])) and np.all(np.isfinite(out[1]))):
         raise RiccatiFailure("Riccati solution is not finite")
-    return np.asarray(-Xs), np.asarray(Xp)
+    return np.asarray(out[0]), np.asarray(out[1])
+
+
+def _quasi_diag_eigs(Tm: Array) -> NDArray[np.complex128]:
+    """Eigenvalues of a real quasi-triangular matrix, read off its 1x1 and 2x2 blocks."""
+    n = Tm.shape[0]
+    sub = np.abs(np.diagonal(Tm, -1)) > 0
+    lam = np.empty(n, dtype=complex)
+    i = 0
+    while i < n:
+        if i + 1 < n and sub[i]:
+            a, b, c, d = Tm[i, i], Tm[i, i + 1], Tm[i + 1, i], Tm[i + 1, i + 1]
+            mid, disc = 0.5 * (a + d), 0.25 * (a - d) ** 2 + b * c
+            root = np.sqrt(complex(disc))
+            lam[i], lam[i + 1] = mid + root, mid - root
+            i += 2
+        else:
+            lam[i] = Tm[i, i]
+            i += 1
+    return lam

@@ -2,8 +2,13 @@
 
 Each route yields a candidate ``Y`` in the *original* coordinates of the plant, or the reason
 it could not; the caller (:func:`nicert.certify`) accepts a candidate only after the
-independent check :func:`nicert.check_lemma`. Routes, in order:
+independent check :func:`nicert.check_lemma`. Routes are entries of a registry
+(:data:`REGISTRY`, one :class:`Route` each: how to build ``Y``, a cost model in units of one
+``eig(A)`` and a size cap), tried in the order of :data:`ROUTES`:
 
+``mechanical``
+    Second-order structure ``A = [[0, I], [-M^-1 K, -M^-1 D]]`` with collocated input and
+    output (:mod:`nicert.lemma.mechanical`): ``Y = blkdiag(K^-1, M^-1)`` directly.
 ``modal``
     Block-diagonal ``Y`` in scaled real modal coordinates, one small lemma per mode — the
     closed form for sums of modes with PSD residues and first-order lags.
@@ -19,8 +24,10 @@ independent check :func:`nicert.check_lemma`. Routes, in order:
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from dataclasses import dataclass
+import time
+import weakref
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -29,15 +36,19 @@ from numpy.typing import NDArray
 
 from nicert.lemma.blocks import first_order_blocks, mode_blocks
 from nicert.lemma.lossless import LosslessFailure, lossless_Y
+from nicert.lemma.mechanical import MechanicalFailure, mechanical_Y
 from nicert.lemma.modal import ModalFailure, ModalForm, modal_form
-from nicert.lemma.riccati import RiccatiFailure, riccati_extremes
+from nicert.lemma.riccati import THETAS, RiccatiFailure, riccati_extremes
+from nicert.lemma.sdp import ReducedProblem, solve_reduced
+from nicert.lemma.stacked import modal_candidates
 from nicert.lemma.structure import Reduction, StructureError, block_split, reduce_problem
 from nicert.plant import Plant, Scaling
 
-__all__ = ["ROUTES", "Candidate", "Prepared", "candidates", "prepare", "stacked_candidate"]
+__all__ = ["REGISTRY", "ROUTES", "Candidate", "Prepared", "Route", "candidates", "prepare",
+           "stacked_candidate"]
 
 Array = NDArray[Any]
-_EXPECTED = (StructureError, RiccatiFailure, LosslessFailure, ModalFailure,
+_EXPECTED = (StructureError, RiccatiFailure, LosslessFailure, ModalFailure, MechanicalFailure,
              np.linalg.LinAlgError, ValueError)
 
 
@@ -71,6 +82,8 @@ class Prepared:
         Scaled real modal coordinates, when the eigenvectors are well conditioned.
     modal_reason : str
         Why ``modal`` is None.
+    eig_seconds : float
+        Wall-clock time of the one ``eig`` (the unit of the routes' cost models).
     """
 
     plant: Plant
@@ -80,10 +93,18 @@ class Prepared:
     poles: NDArray[np.complex128]
     modal: ModalForm | None
     modal_reason: str
+    eig_seconds: float = 0.0
+
+
+#: Plants prepared so far (by identity; a Plant is immutable): certify and stacked_candidate
+#: share one eigen-decomposition and one modal form per plant.
+_PREPARED: weakref.WeakKeyDictionary[Plant, Prepared] = weakref.WeakKeyDictionary()
 
 
 def prepare(plant: Plant) -> Prepared:
     """Scale the plant, compute its eigen-decomposition and modal form once.
+
+    The result is memoized per plant object, so calling this again is free.
 
     Parameters
     ----------
@@ -93,8 +114,13 @@ def prepare(plant: Plant) -> Prepared:
     -------
     Prepared
     """
+    done = _PREPARED.get(plant)
+    if done is not None:
+        return done
     scaled, sc = plant.scaled()
-    eig = np.linalg.eig(scaled.A)
+    t0 = time.perf_counter()
+    eig = scaled.eigen()
+    eig_seconds = time.perf_counter() - t0
     poles = np.asarray(eig[0] * sc.alpha, dtype=complex)
     mf: ModalForm | None = None
     reason = ""
@@ -108,16 +134,10 @@ def prepare(plant: Plant) -> Prepared:
             reason = f"modal form unavailable: {exc}"
     else:
         reason = "A is singular"
-    return Prepared(plant=plant, scaled=scaled, sc=sc, b=b, poles=poles, modal=mf,
-                    modal_reason=reason)
-
-
-
-#: Points between the extremal Riccati solutions that are tried, as fractions of the way
-#: from the minimal to the maximal one; the best-conditioned ``Y`` is kept. The maximal
-#: solution of a lightly damped plant can be orders of magnitude larger than the minimal
-#: one, so the midpoint alone can leave ``Y`` too ill-conditioned to verify.
-THETAS = (0.5, 0.05, 0.005, 5e-4, 5e-5)
+    out = Prepared(plant=plant, scaled=scaled, sc=sc, b=b, poles=poles, modal=mf,
+                   modal_reason=reason, eig_seconds=eig_seconds)
+    _PREPARED[plant] = out
+    return out
 
 
 def _conditioning(Y: Array) -> float:
@@ -146,13 +166,52 @@ def _assemble(T: Array, Yz: Array, w: Prepared) -> Array:
     return w.sc.unscale_Y(0.5 * (Ys + Ys.T))
 
 
-def _modal(w: Prepared, mf: ModalForm) -> Array:
-    Ti_b = np.linalg.solve(mf.T, _b(w))
+def _is_pd(Y: Array) -> bool:
+    return bool(np.all(np.isfinite(Y)) and np.linalg.eigvalsh(0.5 * (Y + Y.T))[0] > 0)
+
+
+@dataclass
+class _Work:
+    """Per-call memo shared by the routes of one :func:`candidates` run (each thing once)."""
+
+    prep: Prepared
+    memo: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def modal(self) -> ModalForm:
+        if self.prep.modal is None:  # pragma: no cover - the registry checks needs_modal
+            raise ModalFailure(self.prep.modal_reason)
+        return self.prep.modal
+
+    def modal_b(self) -> Array:
+        """``T^-1 b`` in modal coordinates."""
+        if "modal_b" not in self.memo:
+            self.memo["modal_b"] = np.linalg.solve(self.modal.T, _b(self.prep))
+        return np.asarray(self.memo["modal_b"])
+
+    def split(self) -> tuple[Array, Array, Array, Array, int]:
+        """``(T, Az, Cz, bz, k)``: an ordered real Schur split of the lossless part."""
+        if "split" not in self.memo:
+            A, C = self.prep.scaled.A, self.prep.scaled.C
+            T, k = block_split(A)
+            self.memo["split"] = (T, np.linalg.solve(T, A @ T), C @ T,
+                                  np.linalg.solve(T, _b(self.prep)), k)
+        return self.memo["split"]
+
+
+def _mechanical(w: _Work) -> Array:
+    sc = w.prep.scaled
+    return w.prep.sc.unscale_Y(mechanical_Y(sc.A, sc.B, sc.C))
+
+
+def _modal(w: _Work) -> Array:
+    mf = w.modal
+    Ti_b = w.modal_b()
     n = mf.Am.shape[0]
     Yz = np.zeros((n, n))
     ones = [st for st, sz in mf.blocks if sz == 1 and st >= mf.n_lossless]
     twos = [st for st, sz in mf.blocks if sz == 2 and st >= mf.n_lossless]
-    rest: list[tuple[int, int]] = []
+    rest: list[tuple[int, int, Array]] = []  # (start, size, closed-form block)
     k = mf.n_lossless
     if k:  # jointly: repeated lossless poles (MIMO residues of rank > 1) couple their blocks
         Yz[:k, :k] = lossless_Y(mf.Am[:k, :k], mf.Cm[:, :k], Ti_b[:k])
@@ -161,7 +220,7 @@ def _modal(w: Prepared, mf: ModalForm) -> Array:
         y, ok = first_order_blocks(mf.Am[idx, idx], mf.Cm[:, idx].T, Ti_b[idx],
                                    rtol=_BLOCK_RTOL)
         Yz[idx[ok], idx[ok]] = y[ok]
-        rest += [(int(st), 1) for st in idx[~ok]]
+        rest += [(int(st), 1, np.array([[yy]])) for st, yy in zip(idx[~ok], y[~ok], strict=True)]
     if twos:
         idx = np.array(twos)
         ii = idx[:, None] + np.arange(2)[None, :]
@@ -176,14 +235,25 @@ def _modal(w: Prepared, mf: ModalForm) -> Array:
         for j in np.nonzero(ok)[0]:
             st = int(idx[j])
             Yz[st:st + 2, st:st + 2] = Yk[j]
-        rest += [(int(st), 2) for st in idx[~ok]]
-    for start, size in rest:
+        rest += [(int(idx[j]), 2, Yk[j]) for j in np.nonzero(~ok)[0]]
+    for start, size, closed in rest:
         sl = slice(start, start + size)
         Ak2, Ck2, bk2 = mf.Am[sl, sl], mf.Cm[:, sl], Ti_b[sl]
-        # a mode's own data carry the rounding of the whole eigendecomposition:
-        # judge its faces with a looser tolerance (the assembled Y is verified anyway)
-        Yz[sl, sl] = _stable_Y(Ak2, Ck2, bk2, _BLOCK_RTOL)[0]
-    return _assemble(mf.T, Yz, w)
+        # a mode's own data carry the rounding of the whole eigendecomposition: judge its
+        # faces with a looser tolerance; when that solve fails or gives an indefinite block,
+        # keep the closed form if it is positive definite (the assembled Y is verified anyway:
+        # lightly damped modes in ill-conditioned coordinates fail the per-block test by
+        # rounding alone)
+        try:
+            Yb: Array | None = _stable_Y(Ak2, Ck2, bk2, _BLOCK_RTOL)[0]
+        except _EXPECTED:
+            Yb = None
+        if Yb is None or not _is_pd(Yb):
+            if not _is_pd(closed):
+                raise StructureError(f"no positive definite block for the mode at state {start}")
+            Yb = closed
+        Yz[sl, sl] = Yb
+    return _assemble(mf.T, Yz, w.prep)
 
 
 def _split_solve(w: Prepared, T: Array, Az: Array, Cz: Array, bz: Array, k: int,
@@ -198,31 +268,23 @@ def _split_solve(w: Prepared, T: Array, Az: Array, Cz: Array, bz: Array, k: int,
     return _assemble(T, Yz, w)
 
 
-def _modal_riccati(w: Prepared, mf: ModalForm) -> Array:
-    bz = np.linalg.solve(mf.T, _b(w))
+def _modal_riccati(w: _Work) -> Array:
+    mf = w.modal
     # modal data carry the rounding of the eigendecomposition: faces at the modal tolerance
-    return _split_solve(w, mf.T, mf.Am, mf.Cm, bz, mf.n_lossless, _BLOCK_RTOL)
+    return _split_solve(w.prep, mf.T, mf.Am, mf.Cm, w.modal_b(), mf.n_lossless, _BLOCK_RTOL)
 
 
-def _schur_riccati(w: Prepared) -> Array:
-    A, C = w.scaled.A, w.scaled.C
-    T, k = block_split(A)
-    Az = np.linalg.solve(T, A @ T)
-    bz = np.linalg.solve(T, _b(w))
-    return _split_solve(w, T, Az, C @ T, bz, k)
+def _schur_riccati(w: _Work) -> Array:
+    T, Az, Cz, bz, k = w.split()
+    return _split_solve(w.prep, T, Az, Cz, bz, k)
 
 
-def _sdp(w: Prepared, mf: ModalForm | None) -> Array:
-    from nicert.lemma.sdp import ReducedProblem, solve_reduced
-
+def _sdp(w: _Work) -> Array:
+    mf = w.prep.modal
     if mf is not None:
-        T, Az, Cz = mf.T, mf.Am, mf.Cm
-        k = mf.n_lossless
+        T, Az, Cz, bz, k = mf.T, mf.Am, mf.Cm, w.modal_b(), mf.n_lossless
     else:
-        T, k = block_split(w.scaled.A)
-        Az = np.linalg.solve(T, w.scaled.A @ T)
-        Cz = w.scaled.C @ T
-    bz = np.linalg.solve(T, _b(w))
+        T, Az, Cz, bz, k = w.split()
     n = Az.shape[0]
     Yz = np.zeros((n, n))
     if k:
@@ -236,34 +298,95 @@ def _sdp(w: Prepared, mf: ModalForm | None) -> Array:
         if res.Y is None:
             raise RiccatiFailure(f"reduced SDP: {res.status}: {res.message}")
         Yz[k:, k:] = res.Y
-    return _assemble(T, Yz, w)
+    return _assemble(T, Yz, w.prep)
 
 
 _BLOCK_RTOL = 1e-6
-#: Largest stable part handed to the SDP fallback.
+#: Largest stable part handed to the SDP fallback (its cost grows like ``n^6``).
 SDP_MAX_STATES = 30
+#: Largest plant handed to the Riccati routes: their Hamiltonian has ``2n`` states, so one
+#: eigen-decomposition of it costs about ten ``eig(A)`` (measured, benchmarks/bench_certify.py).
+RICCATI_MAX_STATES = 1000
+#: Largest plant handed to the stacked implementation (its vectorised temporaries cost
+#: memory; above this size the one-plant modal route does the same work).
+STACKED_MAX_STATES = 400
 
-ROUTES: tuple[str, ...] = ("modal", "modal-riccati", "schur-riccati", "sdp")
+
+@dataclass(frozen=True)
+class Route:
+    """One way to construct an NI-lemma candidate.
+
+    Attributes
+    ----------
+    name : str
+        The route's name (as in :data:`ROUTES` and in certificates).
+    build : callable
+        ``build(work) -> Y`` in the plant's coordinates; raises one of the expected failures
+        with the reason.
+    cost : float
+        Estimated wall-clock time in units of one ``eig(A)`` of the same plant (used with a
+        deadline: a route that would not finish in time is skipped).
+    max_states : int or None
+        Size cap: larger plants are not tried (the reason says so).
+    needs_modal : bool
+        Whether the route needs the modal form.
+    """
+
+    name: str
+    build: Callable[[_Work], Array] = field(repr=False)
+    cost: float
+    max_states: int | None = None
+    needs_modal: bool = False
 
 
-def stacked_candidate(plant: Plant) -> Candidate:
+#: The routes, cheapest first. Costs were measured on random NI plants, n = 200..2000
+#: (route time / eig time; see docs/benchmarks.md), rounded up.
+REGISTRY: dict[str, Route] = {r.name: r for r in (
+    Route("mechanical", _mechanical, cost=0.5),
+    Route("modal", _modal, cost=0.5, needs_modal=True),
+    Route("modal-riccati", _modal_riccati, cost=12.0, max_states=RICCATI_MAX_STATES,
+          needs_modal=True),
+    Route("schur-riccati", _schur_riccati, cost=15.0, max_states=RICCATI_MAX_STATES),
+    Route("sdp", _sdp, cost=50.0),  # capped inside: SDP_MAX_STATES stable states
+)}
+
+ROUTES: tuple[str, ...] = tuple(REGISTRY)
+
+
+def stacked_candidate(plant: Plant, *, prep: Prepared | None = None) -> Candidate:
     """The stacked implementation of the modal routes (:mod:`nicert.lemma.stacked`) on one plant.
 
-    A second, independently written implementation with its own balancing, which settles
-    some ill-conditioned plants the one-plant routes do not. It yields a candidate only for
-    a stable plant with distinct poles that passes its PBH minimality test.
-    """
-    from nicert.lemma.stacked import modal_candidates
+    It runs on the plant's own scaling and eigen-decomposition (from :func:`prepare`, shared
+    with the one-plant routes: one ``eig`` per plant) and yields a candidate only for a stable
+    plant with distinct poles that passes its PBH minimality test.
 
+    Parameters
+    ----------
+    plant : Plant
+    prep : Prepared, optional
+        :func:`prepare` of ``plant`` when the caller has it.
+
+    Returns
+    -------
+    Candidate
+    """
+    if plant.n_states > STACKED_MAX_STATES:
+        return Candidate("modal", None, f"stacked implementation: skipped above "
+                         f"{STACKED_MAX_STATES} states", variant="stacked")
+    prep = prep if prep is not None else prepare(plant)
+    lam, V = prep.scaled.eigen()
     with np.errstate(all="ignore"):
-        Ys, ok, _poles, ric = modal_candidates(plant.A[None], plant.B[None], plant.C[None])
+        Ys, ok, _poles, ric = modal_candidates(
+            plant.A[None], plant.B[None], plant.C[None], t=prep.sc.t[None],
+            eigen=(lam[None], V[None]))
     name = "modal-riccati" if ric[0] else "modal"
     if ok[0]:
         return Candidate(name, Ys[0], variant="stacked")
     return Candidate(name, None, "stacked implementation: no candidate", variant="stacked")
 
 
-def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES) -> Iterator[Candidate]:
+def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES,
+               deadline: float | None = None) -> Iterator[Candidate]:
     """Yield NI-lemma candidates for a prepared plant, cheapest route first.
 
     Parameters
@@ -272,41 +395,52 @@ def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES) -> Iterator[
         From :func:`prepare` of a minimal realization with ``det A != 0``.
     routes : tuple of str
         Subset and order of :data:`ROUTES` to try.
+    deadline : float, optional
+        A :func:`time.monotonic` time. A route whose cost model (its :attr:`Route.cost`
+        times ``prep.eig_seconds``) says it would end after the deadline is skipped with the
+        reason ``"time limit: ..."``; once the deadline has passed, every remaining route is
+        reported with the reason ``"time limit reached"`` and the iteration stops.
 
     Yields
     ------
     Candidate
         ``Y`` in the plant's coordinates (unverified), or ``None`` with the reason.
     """
-    unknown = [r for r in routes if r not in ROUTES]
+    unknown = [r for r in routes if r not in REGISTRY]
     if unknown:
         raise ValueError(f"argument 'routes': unknown route(s) {unknown}; choose from {ROUTES}")
-    work = prep
-    mf = prep.modal
-    mf_reason = prep.modal_reason
     if prep.b is None:
-        for route in routes:
-            yield Candidate(route, None, "A is singular")
+        for name in routes:
+            yield Candidate(name, None, "A is singular")
         return
-    for route in routes:
-        if route in ("modal", "modal-riccati") and mf is None:
-            yield Candidate(route, None, mf_reason)
+    work = _Work(prep)
+    n = prep.plant.n_states
+    for i, name in enumerate(routes):
+        route = REGISTRY[name]
+        if deadline is not None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                for later in routes[i:]:
+                    yield Candidate(later, None, "time limit reached")
+                return
+            estimate = route.cost * prep.eig_seconds
+            if estimate > left:
+                yield Candidate(name, None, f"time limit: estimated {estimate:.3g} s "
+                                f"({route.cost:g} x eig), {left:.3g} s left")
+                continue
+        if route.max_states is not None and n > route.max_states:
+            yield Candidate(name, None, f"{n} states exceed the route's size cap "
+                            f"{route.max_states}")
+            continue
+        if route.needs_modal and prep.modal is None:
+            yield Candidate(name, None, prep.modal_reason)
             continue
         try:
-            if route == "modal":
-                assert mf is not None
-                Y = _modal(work, mf)
-            elif route == "modal-riccati":
-                assert mf is not None
-                Y = _modal_riccati(work, mf)
-            elif route == "schur-riccati":
-                Y = _schur_riccati(work)
-            else:
-                Y = _sdp(work, mf)
+            Y = route.build(work)
         except _EXPECTED as exc:
-            yield Candidate(route, None, f"{type(exc).__name__}: {exc}")
+            yield Candidate(name, None, f"{type(exc).__name__}: {exc}")
             continue
         if not np.all(np.isfinite(Y)):
-            yield Candidate(route, None, "candidate has non-finite entries")
+            yield Candidate(name, None, "candidate has non-finite entries")
             continue
-        yield Candidate(route, Y)
+        yield Candidate(name, Y)

@@ -17,12 +17,12 @@ from numpy.typing import NDArray
 
 from nicert.certificate import Tolerances
 from nicert.lemma.blocks import first_order_blocks, mode_blocks
+from nicert.lemma.riccati import THETAS
 
 __all__ = ["check_lemma_stack", "coupled_candidates", "modal_candidates"]
 
 Array = NDArray[Any]
 _BLOCK_RTOL = 1e-6
-_THETAS = (0.5, 0.05, 0.005, 5e-4, 5e-5)  # as nicert.lemma.routes.THETAS
 
 
 def _balance(A: Array, B: Array, C: Array, iters: int = 6) -> Array:
@@ -50,7 +50,9 @@ def _balance(A: Array, B: Array, C: Array, iters: int = 6) -> Array:
     return t
 
 
-def modal_candidates(A: Array, B: Array, C: Array, *, coupled: bool = True
+def modal_candidates(A: Array, B: Array, C: Array, *, coupled: bool = True,
+                     t: Array | None = None,
+                     eigen: tuple[Array, Array] | None = None
                      ) -> tuple[Array, NDArray[np.bool_], NDArray[np.complex128],
                                 NDArray[np.bool_]]:
     """Modal-coordinate candidates ``Y`` for a stack of plants.
@@ -76,9 +78,16 @@ def modal_candidates(A: Array, B: Array, C: Array, *, coupled: bool = True
         Whether the candidate is the coupled (Riccati) one.
     coupled : bool
         Also try the coupled route on plants whose modes are not NI one by one.
+    t : ndarray, shape (N, n), optional
+        Diagonal state scalings to use instead of this module's balancing (e.g. those of
+        :meth:`nicert.Plant.scaling`).
+    eigen : (ndarray, ndarray), shapes (N, n) and (N, n, n), optional
+        Eigenvalues and eigenvectors of the balanced, normalised ``A`` (``A_t / ||A_t||_F``),
+        when the caller already has them.
     """
     N, n, _ = A.shape
-    t = _balance(A, B, C)
+    if t is None:
+        t = _balance(A, B, C)
     As = A * t[:, None, :] / t[:, :, None]
     Bs = B / t[:, :, None]
     Cs = C * t[:, None, :]
@@ -92,7 +101,7 @@ def modal_candidates(A: Array, B: Array, C: Array, *, coupled: bool = True
     gamma = np.where(gamma > 0, gamma, 1.0)
     Bs = Bs / beta[:, None, None]
     Cs = Cs / gamma[:, None, None]
-    lam, V = np.linalg.eig(As)
+    lam, V = np.linalg.eig(As) if eigen is None else eigen
     poles = lam * alpha[:, None]
     ok = np.ones(N, dtype=bool)
     absl = np.abs(lam)
@@ -109,8 +118,9 @@ def modal_candidates(A: Array, B: Array, C: Array, *, coupled: bool = True
     T = np.where(pair_second[:, None, :], np.roll(V, 1, axis=2).imag, T)
     valid = np.all(real | upper | pair_second, axis=1)
     ok &= valid
-    det_ok = np.abs(np.linalg.det(T)) > 0
-    ok &= det_ok
+    # slogdet, not det: |det T| of an n ~ 400 basis underflows to 0 (log10 |det| ~ -400)
+    sign_T, logdet_T = np.linalg.slogdet(T)
+    ok &= (sign_T != 0) & np.isfinite(logdet_T)
     T = np.where(ok[:, None, None], T, np.eye(n))
     Ti = np.linalg.inv(T)
     Bm = Ti @ Bs
@@ -311,7 +321,8 @@ def _riccati_stack(A: Array, V: Array, Phi: Array, r: int, rtol: float
     Zs = []
     for cols in (slice(0, p), slice(p, 2 * p)):
         U1, U2 = hv[:, :p, cols], hv[:, p:, cols]
-        det_ok = np.abs(np.linalg.det(U1)) > 0
+        sign_U, logdet_U = np.linalg.slogdet(U1)
+        det_ok = (sign_U != 0) & np.isfinite(logdet_U)
         ok &= det_ok
         U1 = np.where(det_ok[:, None, None], U1, np.eye(p))
         Zc = _T(np.linalg.solve(_T(U1), _T(U2)))
@@ -326,7 +337,7 @@ def _riccati_stack(A: Array, V: Array, Phi: Array, r: int, rtol: float
     # the best-conditioned Y among the points THETAS between the extremal solutions
     best = np.full(N, -np.inf)
     Yz = Y0.copy()
-    for th in _THETAS:
+    for th in THETAS:
         Yt = _sym(Y0 + U @ (zmin + th * (zmax - zmin)) @ _T(U))
         d = np.sqrt(np.abs(np.diagonal(Yt, axis1=1, axis2=2))) + 1e-300
         ev = np.linalg.eigvalsh(np.where(ok[:, None, None], Yt / d[:, :, None] / d[:, None, :],
