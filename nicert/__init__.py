@@ -5,8 +5,10 @@ The public API is re-exported here; the modules behind it are private to the pac
 
 from __future__ import annotations
 
-from nicert import examples, families
-from nicert.batch import BatchResult, FamilySummary, ResultRow, WorkerPool, certify_family
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from nicert import examples
 from nicert.certificate import (
     NICertificate,
     Status,
@@ -107,3 +109,30 @@ __all__ = [
 ]
 
 __version__ = "0.1.0"
+
+# Loaded on first use (PEP 562): batch certification pulls in process pools, result files and
+# the plant families, which `import nicert` for one certificate does not need.
+_LAZY = {
+    "families": ("nicert.families", None),
+    "BatchResult": ("nicert.batch", "BatchResult"),
+    "FamilySummary": ("nicert.batch", "FamilySummary"),
+    "ResultRow": ("nicert.batch", "ResultRow"),
+    "WorkerPool": ("nicert.batch", "WorkerPool"),
+    "certify_family": ("nicert.batch", "certify_family"),
+}
+
+if TYPE_CHECKING:
+    from nicert import families
+    from nicert.batch import BatchResult, FamilySummary, ResultRow, WorkerPool, certify_family
+
+
+def __getattr__(name: str) -> Any:
+    """Import the lazily loaded parts of the public API on first access."""
+    try:
+        module, attr = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'nicert' has no attribute {name!r}") from None
+    mod = importlib.import_module(module)
+    value = mod if attr is None else getattr(mod, attr)
+    globals()[name] = value
+    return value

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import minimize_scalar
 
 from nicert.errors import NonFiniteError, NotSISOError, ParameterError
 from nicert.higs import HIGS, describing_function
@@ -146,6 +145,7 @@ def closed_loop_frf(plant: Plant, higs: HIGS, omega: ArrayLike) -> ClosedLoopFRF
 
 def _peak(fun: object, w: Array, mag: Array) -> tuple[float, float]:
     """Refine the grid maximum of ``mag`` by a bounded scalar search in ``log w``."""
+    from scipy.optimize import minimize_scalar  # used only here: keeps `import nicert` light
     i = int(np.argmax(mag))
     lo = w[max(i - 1, 0)]
     hi = w[min(i + 1, w.size - 1)]

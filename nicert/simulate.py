@@ -58,7 +58,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import solve_ivp
 
 from nicert.errors import (
     DimensionError,
@@ -531,6 +530,7 @@ def _run(loop: _Loop, z0: Array, t_final: float, *, rtol: float, atol: float | N
          dscale: float, method: str, max_switches: int, zeno_count: int, zeno_window: float,
          max_step: float) -> _RunResult:
     """The event loop (internal): integrate mode by mode until ``t_final``."""
+    from scipy.integrate import solve_ivp  # used only here: keeps `import nicert` light
     n = loop.n
     t = 0.0
     x = z0[:n].copy()
