@@ -57,7 +57,7 @@ warnings.simplefilter("ignore")
 
 
 def _naive():
-    from nicert.lemma.naive import naive_certify
+    from naive import naive_certify  # benchmarks/naive.py
 
     return naive_certify
 

@@ -39,10 +39,10 @@ from functools import partial
 from typing import Any
 
 import numpy as np
+from naive import naive_certify  # benchmarks/naive.py
 
 import nicert
 from nicert.families import random_ni_plant, random_non_ni_plant
-from nicert.lemma.naive import naive_certify
 
 warnings.simplefilter("ignore")
 

@@ -4,7 +4,7 @@ For each size, ``reps`` different random NI plants of that size (sums of damped 
 random well-conditioned coordinates, as in ``tests/test_sdp.py``) are reduced by hand and
 solved four ways, all in this run:
 
-* ``naive``: :func:`nicert.lemma.naive.naive_certify` on the full plant (the baseline LMI);
+* ``naive``: ``naive_certify`` (benchmarks/naive.py) on the full plant (the baseline LMI);
 * ``fresh-const``: :func:`solve_reduced` with ``compiled=False``: a new cvxpy problem with
   the data as constants, canonicalised every time;
 * ``fresh-param``: a new :class:`SDPCache` per plant: the DPP problem built and compiled
@@ -32,10 +32,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from naive import naive_certify  # benchmarks/naive.py
 from test_sdp import mode_sum, random_T, reduce_by_hand
 
 from nicert import Plant, check_lemma
-from nicert.lemma.naive import naive_certify
 from nicert.lemma.sdp import SDPCache, solve_reduced
 
 SIZES = [(3, 1), (5, 2), (10, 2)]  # (modes, inputs): n = 2 * modes

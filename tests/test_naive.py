@@ -1,4 +1,4 @@
-"""Tests of the naive NI-lemma LMI (:mod:`nicert.lemma.naive`), the benchmark baseline.
+"""Tests of the naive NI-lemma LMI (``benchmarks/naive.py``), the benchmark baseline.
 
 The baseline is allowed to fail on badly scaled data; these tests pin down only what it
 promises: a well-formed result whose ``verified`` flag is exactly the verdict of
@@ -19,7 +19,11 @@ from pathlib import Path
 import pytest
 
 from nicert import Plant, check_lemma, examples
-from nicert.lemma.naive import NaiveResult, naive_certify
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+sys.path.insert(0, str(BENCHMARKS))  # the baseline lives with the benchmarks, not in nicert
+
+from naive import NaiveResult, naive_certify  # noqa: E402
 
 NI_PLANTS = {
     "mems": examples.mems_nanopositioner(),
@@ -92,7 +96,7 @@ def test_eps_is_an_absolute_lower_bound() -> None:
 
 
 def test_importing_does_not_import_cvxpy() -> None:
-    code = ("import sys, nicert.lemma.naive, nicert.lemma.sdp; "
+    code = (f"import sys; sys.path.insert(0, {str(BENCHMARKS)!r}); import naive, nicert.lemma.sdp; "
             "sys.exit(int('cvxpy' in sys.modules))")
     root = Path(__file__).resolve().parents[1]
     assert subprocess.run([sys.executable, "-c", code], cwd=root, check=False).returncode == 0
