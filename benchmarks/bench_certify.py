@@ -1,6 +1,6 @@
 """Benchmark: nicert.certify against the naive cvxpy formulation and against eig(A).
 
-Two suites, both measured in one run on the same plants:
+Three suites, each measured in one run on the same plants:
 
 ``core`` (issue 2)
     Random NI plants from :func:`nicert.families.random_ni_plant` (sums of modes in random
@@ -8,16 +8,25 @@ Two suites, both measured in one run on the same plants:
     fraction certified *and verified*, median time per plant, for nicert and for the naive
     formulation (one fresh cvxpy + Clarabel problem per plant). Plus the non-NI set: every
     verdict there must not be ``ni``.
-``scale`` (issue 5)
+``scale`` (issue 9)
+    The lemma pipeline at n = 200, 400, 800, 2000 on random NI plants (random coordinates,
+    cond(T) = 1e2) and on sums of lightly damped modes in Gaussian coordinates (T with
+    i.i.d. N(0, 1/n) entries), and on spring-mass chains of N = 10..200 masses in physical
+    coordinates ``[q; dq/dt]`` (both ends grounded, or the right end free; no, proportional or
+    non-proportional damping). Per plant: one ``eig(A)`` (the reference), the route time
+    (``prepare`` + the routes until the first candidate that passes — the one ``eig`` is
+    inside it), and the ``check_lemma`` time, separately, as ratios to ``eig(A)``; with
+    ``--memory``, the peak RSS of ``eig(A)`` and of the route in fresh processes.
+``growth`` (issue 5)
     n = 10..500, SISO and MIMO, modal and mechanical (non-proportional damping) plants:
     median time of one ``numpy.linalg.eig(A)`` (the reference cost), of nicert's verified
     certificate, their ratio, the routes used, the fraction verified, the naive formulation
     where it finishes (n <= 40), and the exponent of nicert's time growth fitted over
     n = 20..200.
 
-Run ``python benchmarks/bench_certify.py --suite core`` or ``--suite scale`` (``--quick`` for
-a smoke run). Timings are wall-clock medians on a shared machine: compare ratios, not
-absolute times.
+Run ``python benchmarks/bench_certify.py --suite core``, ``--suite scale`` or ``--suite growth``
+(``--quick`` for a smoke run). Timings are wall-clock medians on a shared machine: compare
+ratios, not absolute times.
 """
 
 from __future__ import annotations
@@ -30,7 +39,11 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse
+import json
+import resource
 import statistics
+import subprocess
+import sys
 import time
 import warnings
 from collections import Counter
@@ -42,7 +55,9 @@ import numpy as np
 from naive import naive_certify  # benchmarks/naive.py
 
 import nicert
+from nicert.certificate import check_lemma
 from nicert.families import random_ni_plant, random_non_ni_plant
+from nicert.lemma.routes import candidates, prepare
 
 warnings.simplefilter("ignore")
 
@@ -124,8 +139,8 @@ def core(count: int, naive_count: int) -> None:
           f"{unverified_witness}")
 
 
-def scale(count: int, ns: tuple[int, ...]) -> None:
-    print("== scale: time of a verified certificate vs one numpy.linalg.eig(A)")
+def growth(count: int, ns: tuple[int, ...]) -> None:
+    print("== growth: time of a verified certificate vs one numpy.linalg.eig(A)")
     print("   one = nicert.certify per plant; stacked = nicert.certify_many on the row's plants")
     hdr = (f"{'n':>4} {'kind':>7} | {'eig ms':>8} {'one ms':>8} {'ratio':>6} "
            f"{'stacked ms':>10} {'ratio':>6} | {'verified':>9} {'routes':<26} | "
@@ -179,20 +194,187 @@ def scale(count: int, ns: tuple[int, ...]) -> None:
                   f"n^{slope:.2f}")
 
 
+# ------------------------------------------------------------------ scale (issue 9)
+def gauss_modes(n: int, seed: int) -> nicert.Plant:
+    """Lightly damped modes (zeta 1e-3..1e-2, 2 decades) in Gaussian coordinates."""
+    rng = np.random.default_rng(seed)
+    p = random_ni_plant(n, 1, rng=rng, damping=(1e-3, 1e-2), decades=2.0, condition=None)
+    T = rng.standard_normal((n, n)) / np.sqrt(n)
+    Ti = np.linalg.inv(T)
+    return nicert.Plant(T @ p.A @ Ti, T @ p.B, p.C @ Ti, p.D, name=f"gauss-modes(n={n})")
+
+
+def random_plant(n: int, seed: int) -> nicert.Plant:
+    """A random NI plant (sums of modes, damping 1e-3..1e-1, 2 decades, cond(T) = 1e2)."""
+    return random_ni_plant(n, 1, rng=seed, damping=(1e-3, 1e-1), decades=2.0, condition=1e2)
+
+
+def spring_mass_chain(N: int, *, ends: str = "grounded", damping: str = "none",
+                      seed: int = 0, inputs: int = 1) -> nicert.Plant:
+    """``N`` masses in a line, collocated force and position, coordinates ``[q; dq/dt]``.
+
+    Masses and springs are 1 +- 10 % (seeded); ``ends``: "grounded" (springs to the ground at
+    both ends) or "free" (the right end free; no rigid-body mode). ``damping``: "none",
+    "proportional" (``1e-3 (M + K)``) or "non-proportional" (dampers on ~30 % of the links).
+    """
+    rng = np.random.default_rng(seed)
+    mass = rng.uniform(0.9, 1.1, N)
+    k = rng.uniform(0.9, 1.1, N + 1)
+    if ends == "free":
+        k[-1] = 0.0
+    K = np.diag(k[:-1] + k[1:]) - np.diag(k[1:-1], 1) - np.diag(k[1:-1], -1)
+    if damping == "none":
+        Dd = np.zeros((N, N))
+    elif damping == "proportional":
+        Dd = 1e-3 * (K + np.diag(mass))
+    else:
+        c = rng.uniform(0.0, 0.05, N + 1) * (rng.random(N + 1) < 0.3)
+        Dd = np.diag(c[:-1] + c[1:]) - np.diag(c[1:-1], 1) - np.diag(c[1:-1], -1)
+    F = np.zeros((N, inputs))
+    F[rng.choice(N, inputs, replace=False), np.arange(inputs)] = 1.0
+    Mi = np.diag(1.0 / mass)
+    A = np.block([[np.zeros((N, N)), np.eye(N)], [-Mi @ K, -Mi @ Dd]])
+    B = np.vstack([np.zeros((N, inputs)), Mi @ F])
+    C = np.hstack([F.T, np.zeros((inputs, N))])
+    return nicert.Plant(A, B, C, name=f"chain(N={N},{ends},{damping})")
+
+
+def _route_run(p: nicert.Plant) -> tuple[float, float, str, bool, str]:
+    """(route s, check s, route name, passed, reason): prepare + routes to the first pass."""
+    route_s = check_s = 0.0
+    t = time.perf_counter()
+    prep = prepare(p)
+    route_s += time.perf_counter() - t
+    it = candidates(prep)
+    reasons = []
+    while True:
+        t = time.perf_counter()
+        cand = next(it, None)
+        route_s += time.perf_counter() - t
+        if cand is None:
+            return route_s, check_s, "-", False, "; ".join(reasons)
+        if cand.Y is None:
+            reasons.append(f"{cand.route}: {cand.reason}")
+            continue
+        t = time.perf_counter()
+        chk = check_lemma(p, cand.Y)
+        check_s += time.perf_counter() - t
+        if chk.report.passed:
+            return route_s, check_s, cand.route, True, ""
+        reasons.append(f"{cand.route}: check failed")
+
+
+def _fresh(p: nicert.Plant) -> nicert.Plant:
+    """The same plant without any cached scaling or eigen-decomposition."""
+    return nicert.Plant(p.A, p.B, p.C, p.D, name=p.name)
+
+
+def _scale_row(label: str, n: int, p: nicert.Plant, *, reps: int,
+               with_certify: bool = False) -> tuple[float, bool]:
+    eig = statistics.median(_time(lambda: np.linalg.eig(p.A))[0] for _ in range(reps))
+    runs = [_route_run(_fresh(p)) for _ in range(reps)]
+    rt = statistics.median(r[0] for r in runs)
+    ct = statistics.median(r[1] for r in runs)
+    _, _, name, ok, why = runs[0]
+    cert = ""
+    if with_certify:
+        dt, c = _time(partial(nicert.certify, _fresh(p)))
+        good = c.status is nicert.Status.NI and c.verify().passed
+        cert = f" {dt * 1e3:>9.1f} {dt / eig:>6.1f} {'ni' if good else c.status.value:>5}"
+    print(f"{label:<28} {n:>5} | {eig * 1e3:>9.1f} {rt * 1e3:>9.1f} {rt / eig:>6.2f} "
+          f"{ct * 1e3:>9.1f} {ct / eig:>6.2f} | {name:<14} {'yes' if ok else 'NO':>4}{cert}"
+          + (f"  ({why[:120]})" if not ok else ""), flush=True)
+    return rt / eig, ok
+
+
+def _peak_rss_child(kind: str, n: int, what: str) -> None:
+    p = (gauss_modes if kind == "gauss" else random_plant)(n, n)
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    if what == "eig":
+        np.linalg.eig(p.A)
+    else:
+        _route_run(p)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(json.dumps({"base_kb": base, "peak_kb": peak}))
+
+
+def _peak_rss(kind: str, n: int, what: str) -> float:
+    """Peak RSS above the plant's own footprint (MB), measured in a fresh process."""
+    out = subprocess.run([sys.executable, __file__, "--child-memory", kind, str(n), what],
+                         check=True, capture_output=True, text=True).stdout
+    data = json.loads(out.strip().splitlines()[-1])
+    return (data["peak_kb"] - data["base_kb"]) / 1024.0
+
+
+def scale(ns: tuple[int, ...], chains: tuple[int, ...], *, memory: bool) -> None:
+    print("== scale: the lemma pipeline vs one numpy.linalg.eig(A) (medians, same run)")
+    print("   route = prepare (scaling, the one eig, modal form) + routes until a candidate "
+          "passes; check = check_lemma")
+    hdr = (f"{'plant':<28} {'n':>5} | {'eig ms':>9} {'route ms':>9} {'ratio':>6} "
+           f"{'check ms':>9} {'ratio':>6} | {'route':<14} {'pass':>4}")
+    print(hdr)
+    print("-" * len(hdr))
+    worst = 0.0
+    fails = 0
+    for n in ns:
+        reps = 3 if n <= 400 else 1
+        for label, make in (("random NI", random_plant), ("gauss lightly damped", gauss_modes)):
+            r, ok = _scale_row(label, n, make(n, n), reps=reps)
+            worst, fails = max(worst, r), fails + (not ok)
+    print(f"worst route ratio {worst:.2f} (target <= 5); candidates failing the check: {fails}")
+    if memory:
+        for kind in ("random", "gauss"):
+            n = max(ns)
+            me, mr = _peak_rss(kind, n, "eig"), _peak_rss(kind, n, "route")
+            print(f"peak RSS above the plant, n = {n}, {kind}: eig {me:.0f} MB, route "
+                  f"{mr:.0f} MB, ratio {mr / max(me, 1e-9):.2f} (target <= 3)")
+    print()
+    print("== spring-mass chains in physical coordinates [q; dq/dt] "
+          "(+ certify: ms, ratio to eig, verdict)")
+    hdr = (f"{'plant':<28} {'n':>5} | {'eig ms':>9} {'route ms':>9} {'ratio':>6} "
+           f"{'check ms':>9} {'ratio':>6} | {'route':<14} {'pass':>4} "
+           f"{'cert ms':>9} {'ratio':>6} {'ok':>5}")
+    print(hdr)
+    print("-" * len(hdr))
+    worst = 0.0
+    fails = 0
+    for N in chains:
+        for ends in ("grounded", "free"):
+            for damping in ("none", "proportional", "non-proportional"):
+                p = spring_mass_chain(N, ends=ends, damping=damping, seed=N)
+                r, ok = _scale_row(f"chain {ends} {damping}", 2 * N, p,
+                                   reps=3 if N <= 100 else 1, with_certify=True)
+                worst, fails = max(worst, r), fails + (not ok)
+    print(f"chains: worst route ratio {worst:.2f} (target <= 10); failing: {fails}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--suite", choices=("core", "scale", "all"), default="all")
+    ap.add_argument("--suite", choices=("core", "scale", "growth", "all"), default="all")
     ap.add_argument("--count", type=int, default=100, help="plants per row (core)")
     ap.add_argument("--naive-count", type=int, default=10, help="naive solves per row (core)")
     ap.add_argument("--quick", action="store_true", help="a small smoke run")
+    ap.add_argument("--sizes", type=int, nargs="*", help="n for --suite scale")
+    ap.add_argument("--memory", action="store_true",
+                    help="scale: also the peak RSS of eig and of the route at the largest n")
+    ap.add_argument("--child-memory", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.child_memory:
+        kind, n, what = args.child_memory
+        _peak_rss_child(kind, int(n), what)
+        return
     if args.quick:
         args.count, args.naive_count = 6, 2
     if args.suite in ("core", "all"):
         core(args.count, args.naive_count)
     if args.suite in ("scale", "all"):
+        ns = tuple(args.sizes) if args.sizes else ((200, 400) if args.quick
+                                                   else (200, 400, 800, 2000))
+        chains = (10, 20, 50) if args.quick else (10, 20, 50, 100, 200)
+        scale(ns, chains, memory=args.memory)
+    if args.suite in ("growth", "all"):
         ns = (10, 20, 40, 100, 200) if args.quick else (10, 20, 40, 100, 200, 500)
-        scale(3 if args.quick else 8, ns)
+        growth(3 if args.quick else 8, ns)
 
 
 if __name__ == "__main__":

@@ -135,3 +135,116 @@ def test_ill_conditioned_benchmark_plants_are_certified(seed: int) -> None:
     assert cert.status is nicert.Status.NI, cert.attempts
     assert cert.verify().passed
     assert nicert.certify_many([plant])[0].status is nicert.Status.NI
+
+
+# ---------------------------------------------------------------- the pipeline (issue 9)
+def test_stacked_path_survives_large_n_determinants() -> None:
+    """|det T| underflowed to 0 for n ~ 400 and the stacked path quietly declined."""
+    p = random_ni_plant(400, 1, rng=5)
+    T = np.linalg.eig(p.A)[1]
+    assert np.abs(np.linalg.det(T)) == 0.0  # the old test would decline this plant
+    Y, ok, _poles, _ric = modal_candidates(p.A[None], p.B[None], p.C[None])
+    assert ok[0]
+    assert check_lemma(p, Y[0]).report.passed
+
+
+def test_one_eig_per_plant(monkeypatch: pytest.MonkeyPatch) -> None:
+    from nicert.lemma import routes
+
+    calls = []
+    real = np.linalg.eig
+
+    def counting(a: np.ndarray) -> object:
+        calls.append(a.shape)
+        return real(a)
+
+    monkeypatch.setattr(np.linalg, "eig", counting)
+    p = random_ni_plant(12, 1, rng=8)
+    prep = routes.prepare(p)
+    assert routes.prepare(p) is prep  # memoized per plant
+    cand = routes.stacked_candidate(p)
+    assert cand.Y is not None and check_lemma(p, cand.Y).report.passed
+    for c in routes.candidates(prep):
+        if c.Y is not None:
+            assert check_lemma(p, c.Y).report.passed
+            break
+    assert calls == [(12, 12)]
+    assert p.scaling() is p.scaling()  # cached on the plant
+    assert not p.scaling().t.flags.writeable
+
+
+def test_deadline_stops_with_a_reason() -> None:
+    import time
+
+    from nicert.lemma.routes import ROUTES, candidates, prepare
+
+    prep = prepare(random_ni_plant(10, 1, rng=9))
+    out = list(candidates(prep, deadline=time.monotonic() - 1.0))
+    assert [c.route for c in out] == list(ROUTES)
+    assert all(c.Y is None and c.reason == "time limit reached" for c in out)
+    # a deadline that the cost model says only the cheap routes fit: the others are skipped
+    budget = 3.0 * prep.eig_seconds
+    out = list(candidates(prep, routes=("modal-riccati", "modal"),
+                          deadline=time.monotonic() + budget))
+    assert out[0].Y is None and out[0].reason.startswith("time limit:")
+    assert out[1].route == "modal" and out[1].Y is not None
+
+
+def test_size_caps_are_reported(monkeypatch: pytest.MonkeyPatch) -> None:
+    import dataclasses
+
+    from nicert.lemma import routes
+
+    capped = dataclasses.replace(routes.REGISTRY["schur-riccati"], max_states=4)
+    monkeypatch.setitem(routes.REGISTRY, "schur-riccati", capped)
+    prep = routes.prepare(random_ni_plant(6, 1, rng=10))
+    (c,) = routes.candidates(prep, routes=("schur-riccati",))
+    assert c.Y is None and "size cap 4" in c.reason
+    for r in routes.REGISTRY.values():
+        assert r.cost > 0
+
+
+def test_riccati_schur_fallback_agrees_with_the_eigenvector_solution() -> None:
+    from nicert.lemma import riccati
+
+    rng = np.random.default_rng(11)
+    p = 8
+    Abar = rng.standard_normal((p, p)) - 4 * np.eye(p)
+    Gf = rng.standard_normal((p, 2))
+    G = Gf @ Gf.T
+    Q = -np.eye(p)  # f(Z) = Abar Z + Z Abar^T + Z G Z - I
+    z1, z2 = riccati._extremes_from_hamiltonian(Abar, G, Q)
+    s1, s2 = riccati._extremes_from_schur(Abar, G, Q)
+    for Z in (s1, s2):
+        res = Abar @ Z + Z @ Abar.T + Z @ G @ Z + Q
+        assert np.linalg.norm(res) <= 1e-9 * max(np.linalg.norm(Z), 1.0)
+    np.testing.assert_allclose(s1, z1, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(s2, z2, rtol=1e-7, atol=1e-9)
+
+
+def test_gaussian_coordinates_lightly_damped() -> None:
+    """Lightly damped modes in Gaussian coordinates (n = 300): the modal route's Y is right.
+
+    Before, modes whose per-block test failed by rounding were re-solved by the Riccati
+    route and came back indefinite (``y_min_eig`` -4e-7 at n = 800). Relative degree two puts
+    half of ``A Y + Y A^T``'s eigenvalues exactly at zero, so its computed largest eigenvalue
+    is rounding (~1e-12 relative, next to the check's tolerance): asserted at 1e-11 here.
+    """
+    from nicert.lemma.routes import candidates, prepare
+
+    passed = 0
+    for seed in (12, 13, 14):
+        rng = np.random.default_rng(seed)
+        n = 300
+        p0 = random_ni_plant(n, 1, rng=rng, damping=(1e-3, 1e-2), decades=2.0, condition=None)
+        T = rng.standard_normal((n, n)) / np.sqrt(n)
+        Ti = np.linalg.inv(T)
+        p = nicert.Plant(T @ p0.A @ Ti, T @ p0.B, p0.C @ Ti)
+        (c,) = candidates(prepare(p), routes=("modal",))
+        assert c.Y is not None, c.reason
+        chk = check_lemma(p, c.Y)
+        assert chk.margins["y_min_eig"] > 0
+        assert chk.margins["lyapunov_max_eig"] <= 1e-11
+        assert chk.residuals["equality"] <= 1e-12
+        passed += chk.report.passed
+    assert passed >= 2

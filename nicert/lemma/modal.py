@@ -142,7 +142,7 @@ def modal_form(A: Array, B: Array, C: Array, *, axis_rtol: float = 1e-9,
     if not np.isfinite(cond) or cond > max_cond:
         raise ModalFailure(f"modal coordinates are ill-conditioned (cond {cond:.2e})")
     Am = Ti @ A @ T
-    blocks = tuple((int(a), int(b)) for a, b in zip(starts, blk_sizes, strict=True))
+    blocks = tuple(zip(starts.astype(int).tolist(), blk_sizes.astype(int).tolist(), strict=True))
     n_loss = int(np.sum(blk_sizes[lossv[order]]))
     srt = np.sort_complex(lam_all)
     gaps = np.abs(np.diff(srt)) if n > 1 else np.array([np.inf])

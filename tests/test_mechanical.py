@@ -1,0 +1,139 @@
+"""The second-order (mechanical) route: ``Y = blkdiag(K^-1, M^-1)`` from the realization alone."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import nicert
+from nicert import check_lemma, examples
+from nicert.lemma.mechanical import MechanicalFailure, mechanical_Y
+from nicert.lemma.routes import ROUTES, candidates, prepare
+
+
+def chain(N: int, *, ends: str = "grounded", damping: str = "none", seed: int = 0,
+          inputs: int = 1, sensor_shift: int = 0) -> nicert.Plant:
+    """``N`` masses in a line (1 +- 10 %), force and position at the same mass(es)."""
+    rng = np.random.default_rng(seed)
+    mass = rng.uniform(0.9, 1.1, N)
+    k = rng.uniform(0.9, 1.1, N + 1)
+    if ends in ("free", "free-free"):
+        k[-1] = 0.0
+    if ends == "free-free":
+        k[0] = 0.0
+    K = np.diag(k[:-1] + k[1:]) - np.diag(k[1:-1], 1) - np.diag(k[1:-1], -1)
+    if damping == "none":
+        Dd = np.zeros((N, N))
+    elif damping == "proportional":
+        Dd = 1e-3 * (K + np.diag(mass))
+    elif damping == "negative":
+        Dd = -1e-3 * np.eye(N)
+    else:
+        c = rng.uniform(0.0, 0.05, N + 1) * (rng.random(N + 1) < 0.3)
+        c[N // 2] = 0.02  # at least one damper
+        Dd = np.diag(c[:-1] + c[1:]) - np.diag(c[1:-1], 1) - np.diag(c[1:-1], -1)
+    F = np.zeros((N, inputs))
+    rows = rng.choice(N, inputs, replace=False)
+    F[rows, np.arange(inputs)] = 1.0
+    S = np.roll(F, sensor_shift, axis=0)  # sensors elsewhere: not collocated
+    Mi = np.diag(1.0 / mass)
+    A = np.block([[np.zeros((N, N)), np.eye(N)], [-Mi @ K, -Mi @ Dd]])
+    B = np.vstack([np.zeros((N, inputs)), Mi @ F])
+    C = np.hstack([S.T, np.zeros((inputs, N))])
+    return nicert.Plant(A, B, C)
+
+
+def _Y(p: nicert.Plant) -> np.ndarray:
+    return mechanical_Y(p.A, p.B, p.C)
+
+
+@pytest.mark.parametrize("N", [10, 20, 50, 120])
+@pytest.mark.parametrize("ends", ["grounded", "free"])
+@pytest.mark.parametrize("damping", ["none", "proportional", "non-proportional"])
+def test_chains_in_physical_coordinates(N: int, ends: str, damping: str) -> None:
+    p = chain(N, ends=ends, damping=damping, seed=N, inputs=1 + N % 3)
+    chk = check_lemma(p, _Y(p))
+    assert chk.report.passed, chk.report.failures()
+
+
+def test_matches_the_physical_matrices() -> None:
+    rng = np.random.default_rng(3)
+    N = 6
+    G = rng.standard_normal((N, N))
+    M = G @ G.T + N * np.eye(N)
+    H = rng.standard_normal((N, N))
+    K = H @ H.T + np.eye(N)
+    L = rng.standard_normal((N, 2))
+    D = L @ L.T  # rank two: semidefinite, non-proportional
+    F = rng.standard_normal((N, 2))
+    Mi = np.linalg.inv(M)
+    A = np.block([[np.zeros((N, N)), np.eye(N)], [-Mi @ K, -Mi @ D]])
+    p = nicert.Plant(A, np.vstack([np.zeros((N, 2)), Mi @ F]), np.hstack([F.T, np.zeros((2, N))]))
+    Y = _Y(p)
+    np.testing.assert_allclose(Y[:N, :N], np.linalg.inv(K), rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(Y[N:, N:], Mi, rtol=1e-8, atol=1e-10)
+    assert np.all(Y[:N, N:] == 0)
+    assert check_lemma(p, Y).report.passed
+
+
+def test_block_diagonal_change_of_coordinates_and_orderings() -> None:
+    p = chain(30, damping="non-proportional", seed=1, inputs=2)
+    n, N = p.n_states, 30
+    rng = np.random.default_rng(0)
+    T = np.zeros((n, n))
+    T[:N, :N] = rng.standard_normal((N, N)) + 3 * np.eye(N)
+    T[N:, N:] = rng.standard_normal((N, N)) + 3 * np.eye(N)
+    Ti = np.linalg.inv(T)
+    q = nicert.Plant(Ti @ p.A @ T, Ti @ p.B, p.C @ T)
+    assert check_lemma(q, _Y(q)).report.passed
+    # velocities first, and pairs (q_i, v_i)
+    for perm in (np.r_[np.arange(N, n), np.arange(N)],
+                 np.ravel(np.column_stack([np.arange(N), np.arange(N, n)]))):
+        r = nicert.Plant(p.A[np.ix_(perm, perm)], p.B[perm], p.C[:, perm])
+        assert check_lemma(r, _Y(r)).report.passed
+    m = examples.mode_sum([1.0, 5.0, 9.0], [0.05, 0.0, 0.01], [1.0, 2.0, 0.5])
+    assert check_lemma(m, _Y(m)).report.passed
+
+
+def test_other_realizations_are_declined() -> None:
+    p = nicert.families.random_ni_plant(10, 1, rng=0)
+    with pytest.raises(MechanicalFailure, match="pattern"):
+        _Y(p)
+    with pytest.raises(MechanicalFailure, match="odd"):
+        _Y(examples.first_order_lag())
+
+
+def test_rigid_body_mode_is_declined() -> None:
+    with pytest.raises(MechanicalFailure, match="positive definite"):
+        _Y(chain(8, ends="free-free"))
+
+
+@pytest.mark.parametrize("case", ["negative damping", "not collocated"])
+def test_non_ni_plants_do_not_pass(case: str) -> None:
+    p = (chain(12, damping="negative", seed=2) if case == "negative damping"
+         else chain(12, damping="non-proportional", seed=2, sensor_shift=3))
+    try:
+        Y = _Y(p)
+    except MechanicalFailure:
+        return
+    assert not check_lemma(p, Y).report.passed
+
+
+def test_mechanical_is_the_first_route() -> None:
+    assert ROUTES[0] == "mechanical"
+    p = chain(40, damping="non-proportional", seed=4)
+    first = next(candidates(prepare(p)))
+    assert first.route == "mechanical" and first.Y is not None
+    assert check_lemma(p, first.Y).report.passed
+
+
+@pytest.mark.parametrize("N", [20, 30, 60])
+def test_certify_chains(N: int) -> None:
+    """N >= 20 chains came out inconclusive before the mechanical route (issue 9)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        cert = nicert.certify(chain(N, damping="non-proportional", seed=N))
+    assert cert.status is nicert.Status.NI
+    assert cert.verify().passed
