@@ -16,7 +16,7 @@ Three suites, each measured in one run on the same plants:
     non-proportional damping). Per plant: one ``eig(A)`` (the reference), the route time
     (``prepare`` + the routes until the first candidate that passes — the one ``eig`` is
     inside it), and the ``check_lemma`` time, separately, as ratios to ``eig(A)``; with
-    ``--memory``, the peak RSS of ``eig(A)`` and of the route in fresh processes.
+    ``--memory``, the peak resident memory of ``eig(A)`` and of the route (fresh processes).
 ``growth`` (issue 5)
     n = 10..500, SISO and MIMO, modal and mechanical (non-proportional damping) plants:
     median time of one ``numpy.linalg.eig(A)`` (the reference cost), of nicert's verified
@@ -287,21 +287,49 @@ def _scale_row(label: str, n: int, p: nicert.Plant, *, reps: int,
     return rt / eig, ok
 
 
-def _peak_rss_child(kind: str, n: int, what: str) -> None:
-    p = (gauss_modes if kind == "gauss" else random_plant)(n, n)
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+def _rss_kb() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * (resource.getpagesize() // 1024)
+
+
+def _peak_rss_child(path: str, what: str) -> None:
+    import threading
+
+    with np.load(path) as data:
+        p = nicert.Plant(data["A"], data["B"], data["C"], data["D"])
+    base = _rss_kb()
+    peak = [base]
+    done = threading.Event()
+
+    def sample() -> None:  # resident set size, sampled every 0.2 ms
+        while not done.is_set():
+            peak[0] = max(peak[0], _rss_kb())
+            time.sleep(2e-4)
+
+    th = threading.Thread(target=sample)
+    th.start()
     if what == "eig":
         np.linalg.eig(p.A)
-    else:
-        _route_run(p)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(json.dumps({"base_kb": base, "peak_kb": peak}))
+    else:  # the route: prepare + routes up to the first candidate (the check not counted)
+        next(c for c in candidates(prepare(p)) if c.Y is not None)
+    done.set()
+    th.join()
+    print(json.dumps({"base_kb": base, "peak_kb": peak[0]}))
 
 
-def _peak_rss(kind: str, n: int, what: str) -> float:
-    """Peak RSS above the plant's own footprint (MB), measured in a fresh process."""
-    out = subprocess.run([sys.executable, __file__, "--child-memory", kind, str(n), what],
-                         check=True, capture_output=True, text=True).stdout
+def _peak_rss(p: nicert.Plant, what: str) -> float:
+    """Peak resident memory above the loaded plant's footprint (MB), in a fresh process.
+
+    Sampled from ``/proc/self/statm`` (so LAPACK's workspace counts too, which tracemalloc
+    does not see); large arrays are mmap-ed and returned on free, so the peak is the work's.
+    """
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = f"{tmp}/plant.npz"
+        np.savez(path, A=p.A, B=p.B, C=p.C, D=p.D)
+        out = subprocess.run([sys.executable, __file__, "--child-memory", path, what],
+                             check=True, capture_output=True, text=True).stdout
     data = json.loads(out.strip().splitlines()[-1])
     return (data["peak_kb"] - data["base_kb"]) / 1024.0
 
@@ -323,9 +351,10 @@ def scale(ns: tuple[int, ...], chains: tuple[int, ...], *, memory: bool) -> None
             worst, fails = max(worst, r), fails + (not ok)
     print(f"worst route ratio {worst:.2f} (target <= 5); candidates failing the check: {fails}")
     if memory:
-        for kind in ("random", "gauss"):
+        for kind, make in (("random", random_plant), ("gauss", gauss_modes)):
             n = max(ns)
-            me, mr = _peak_rss(kind, n, "eig"), _peak_rss(kind, n, "route")
+            p = make(n, n)
+            me, mr = _peak_rss(p, "eig"), _peak_rss(p, "route")
             print(f"peak RSS above the plant, n = {n}, {kind}: eig {me:.0f} MB, route "
                   f"{mr:.0f} MB, ratio {mr / max(me, 1e-9):.2f} (target <= 3)")
     print()
@@ -342,7 +371,7 @@ def scale(ns: tuple[int, ...], chains: tuple[int, ...], *, memory: bool) -> None
         for ends in ("grounded", "free"):
             for damping in ("none", "proportional", "non-proportional"):
                 p = spring_mass_chain(N, ends=ends, damping=damping, seed=N)
-                r, ok = _scale_row(f"chain {ends} {damping}", 2 * N, p,
+                r, ok = _scale_row(f"N={N} {ends} {damping}", 2 * N, p,
                                    reps=3 if N <= 100 else 1, with_certify=True)
                 worst, fails = max(worst, r), fails + (not ok)
     print(f"chains: worst route ratio {worst:.2f} (target <= 10); failing: {fails}")
@@ -357,11 +386,10 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="*", help="n for --suite scale")
     ap.add_argument("--memory", action="store_true",
                     help="scale: also the peak RSS of eig and of the route at the largest n")
-    ap.add_argument("--child-memory", nargs=3, help=argparse.SUPPRESS)
+    ap.add_argument("--child-memory", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child_memory:
-        kind, n, what = args.child_memory
-        _peak_rss_child(kind, int(n), what)
+        _peak_rss_child(*args.child_memory)
         return
     if args.quick:
         args.count, args.naive_count = 6, 2

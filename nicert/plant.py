@@ -421,6 +421,9 @@ class Plant:
         """Eigenvalues of ``A`` (the poles of a minimal realization)."""
         if "_eigen" in self.__dict__:  # the eigen-decomposition is cached: reuse it
             return np.array(self._eigen[0])
+        scaled = self.__dict__.get("_scaled")
+        if scaled is not None and "_eigen" in scaled.__dict__:  # that of the scaled plant
+            return np.asarray(scaled._eigen[0] * self.scaling().alpha, dtype=complex)
         return np.asarray(np.linalg.eigvals(self.A), dtype=complex)
 
     def eigen(self) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
