@@ -305,7 +305,7 @@ _BLOCK_RTOL = 1e-6
 #: Largest stable part handed to the SDP fallback (its cost grows like ``n^6``).
 SDP_MAX_STATES = 30
 #: Largest plant handed to the Riccati routes: their Hamiltonian has ``2n`` states, so one
-#: eigen-decomposition of it costs about ten ``eig(A)`` (measured, benchmarks/bench_certify.py).
+#: eigen-decomposition of it costs about ten ``eig(A)`` (see the costs in REGISTRY).
 RICCATI_MAX_STATES = 1000
 #: Largest plant handed to the stacked implementation (its vectorised temporaries cost
 #: memory; above this size the one-plant modal route does the same work).
@@ -339,8 +339,9 @@ class Route:
     needs_modal: bool = False
 
 
-#: The routes, cheapest first. Costs were measured on random NI plants, n = 200..2000
-#: (route time / eig time; see docs/benchmarks.md), rounded up.
+#: The routes, cheapest first. Costs: the route's own time over one eig(A), measured on
+#: random NI plants (mechanical, modal: n = 200..2000, <= 0.25; modal-riccati 8-11 and
+#: schur-riccati 7-12 at n = 200..800), rounded up.
 REGISTRY: dict[str, Route] = {r.name: r for r in (
     Route("mechanical", _mechanical, cost=0.5),
     Route("modal", _modal, cost=0.5, needs_modal=True),
