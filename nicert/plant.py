@@ -559,6 +559,23 @@ class Plant:
         Ct = self.C * t[None, :] / sc.gamma
         return Plant(At, Bt, Ct, self.D / (sc.beta * sc.gamma), name=self.name)
 
+    @cached_property
+    def memo(self) -> dict[str, Any]:
+        """Per-plant store for derived data (the plant is immutable), e.g. ``prepare``'s."""
+        return {}
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle the matrices and the name only: caches are recomputed where needed."""
+        return {k: self.__dict__[k] for k in ("A", "B", "C", "D", "name")}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Restore the matrices read-only (the caches rely on it)."""
+        for k in ("A", "B", "C", "D"):
+            arr = np.array(state[k], dtype=float)
+            arr.setflags(write=False)
+            state[k] = arr
+        self.__dict__.update(state)
+
     def __repr__(self) -> str:
         label = f" {self.name!r}" if self.name else ""
         return f"Plant{label}(n={self.n_states}, m={self.n_io})"

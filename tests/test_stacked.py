@@ -248,3 +248,23 @@ def test_gaussian_coordinates_lightly_damped() -> None:
         assert chk.residuals["equality"] <= 1e-12
         passed += chk.report.passed
     assert passed >= 2
+
+
+def test_plant_caches_are_not_pickled_and_do_not_leak() -> None:
+    import gc
+    import pickle
+    import weakref
+
+    from nicert.lemma.routes import prepare
+
+    p = random_ni_plant(8, 1, rng=13)
+    prep = prepare(p)
+    q = pickle.loads(pickle.dumps(p))
+    assert sorted(q.__dict__) == ["A", "B", "C", "D", "name"]
+    assert not q.A.flags.writeable
+    np.testing.assert_array_equal(q.A, p.A)
+    assert prepare(q) is not prep
+    ref = weakref.ref(p)
+    del p, prep
+    gc.collect()
+    assert ref() is None  # the memo (plant -> Prepared -> plant) is an ordinary cycle

@@ -25,7 +25,6 @@ independent check :func:`nicert.check_lemma`. Routes are entries of a registry
 from __future__ import annotations
 
 import time
-import weakref
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -96,15 +95,11 @@ class Prepared:
     eig_seconds: float = 0.0
 
 
-#: Plants prepared so far (by identity; a Plant is immutable): certify and stacked_candidate
-#: share one eigen-decomposition and one modal form per plant.
-_PREPARED: weakref.WeakKeyDictionary[Plant, Prepared] = weakref.WeakKeyDictionary()
-
-
 def prepare(plant: Plant) -> Prepared:
     """Scale the plant, compute its eigen-decomposition and modal form once.
 
-    The result is memoized per plant object, so calling this again is free.
+    The result is memoized in :attr:`Plant.memo` (a plant is immutable), so certify and
+    :func:`stacked_candidate` share one eigen-decomposition and one modal form per plant.
 
     Parameters
     ----------
@@ -114,8 +109,8 @@ def prepare(plant: Plant) -> Prepared:
     -------
     Prepared
     """
-    done = _PREPARED.get(plant)
-    if done is not None:
+    done = plant.memo.get("prepared")
+    if isinstance(done, Prepared):
         return done
     scaled, sc = plant.scaled()
     t0 = time.perf_counter()
@@ -136,7 +131,7 @@ def prepare(plant: Plant) -> Prepared:
         reason = "A is singular"
     out = Prepared(plant=plant, scaled=scaled, sc=sc, b=b, poles=poles, modal=mf,
                    modal_reason=reason, eig_seconds=eig_seconds)
-    _PREPARED[plant] = out
+    plant.memo["prepared"] = out
     return out
 
 
