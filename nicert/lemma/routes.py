@@ -322,7 +322,8 @@ class Route:
         Estimated wall-clock time in units of one ``eig(A)`` of the same plant (used with a
         deadline: a route that would not finish in time is skipped).
     max_states : int or None
-        Size cap: larger plants are not tried (the reason says so).
+        Size cap: larger plants are not tried (the reason says so). ``None`` for the routes
+        whose cost stays below one ``eig(A)`` at every size (they scale like it).
     needs_modal : bool
         Whether the route needs the modal form.
     """
