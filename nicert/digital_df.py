@@ -17,7 +17,6 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import minimize_scalar
 
 from nicert.dhigs import DiscreteHIGS
 from nicert.errors import NonFiniteError, NotSISOError, ParameterError
@@ -158,6 +157,8 @@ def resonance_damping_sampled(plant: Plant, higs: DiscreteHIGS, *, f_min: float,
         lo, hi = w[max(i - 1, 0)], w[min(i + 1, w.size - 1)]
         if hi <= lo:
             return float(w[i]), float(mag[i])
+        from scipy.optimize import minimize_scalar  # only here: keeps `import nicert` light
+
         res = minimize_scalar(lambda lw: -fun(math.exp(lw)),  # type: ignore[operator]
                               bounds=(math.log(lo), math.log(hi)), method="bounded",
                               options={"xatol": 1e-8})

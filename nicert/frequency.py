@@ -78,7 +78,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
-from scipy.optimize import minimize_scalar
 
 from nicert.check import (
     Tolerances,
@@ -667,6 +666,8 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
         lo = pts[k - 1] if k > 0 else pts[k]  # the end points are the far probes
         hi = pts[k + 1] if k + 1 < pts.size else pts[k]
         best_w, best_rel = float(pts[k]), float(rel[k])
+        from scipy.optimize import minimize_scalar  # only here: keeps `import nicert` light
+
         opt = minimize_scalar(sweep.scalar, bounds=(math.log(lo), math.log(hi)),
                               method="bounded", options={"xatol": 1e-12, "maxiter": 200})
         if opt.success and float(opt.fun) < best_rel:

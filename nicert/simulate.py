@@ -66,7 +66,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import solve_ivp
 
 from nicert.dhigs import DiscreteHIGS
 from nicert.errors import (
@@ -764,6 +763,7 @@ def _run(loop: _Loop, z0: Array, t_final: float, *, rtol: float, atol: float | N
 
     ``P`` (positive definite) enables the ``converged`` test on ``W = z^T P z / 2``.
     """
+    from scipy.integrate import solve_ivp  # used only here: keeps `import nicert` light
     n, m = loop.n, loop.m
     normalize = loop.dfn is None and atol is None
     t = 0.0

@@ -10,45 +10,45 @@ import pytest
 import nicert
 from nicert.certificate import check_lemma
 from nicert.families import random_ni_plant, random_non_ni_plant
-from nicert.lemma.stacked import check_lemma_stack, modal_candidates
+from nicert.lemma.stacked import modal_candidates
 
 
 def _stack(plants: list[nicert.Plant]) -> tuple[np.ndarray, ...]:
     return tuple(np.stack([getattr(p, k) for p in plants]) for k in "ABCD")
 
 
+def _checked(plants: list[nicert.Plant], Y: np.ndarray) -> np.ndarray:
+    """The trusted checker on each stacked candidate (there is one checker, not a stacked one)."""
+    return np.array([check_lemma(p, y).report.passed if np.all(np.isfinite(y)) else False
+                     for p, y in zip(plants, Y, strict=True)])
+
+
 @pytest.mark.parametrize(("n", "m"), [(2, 1), (4, 1), (6, 2), (10, 1), (12, 3)],
                          ids=lambda v: str(v))
 def test_stacked_candidates_pass_the_scalar_check(n: int, m: int) -> None:
     plants = [random_ni_plant(n, m, rng=100 * n + i, decades=1.0 + i % 3) for i in range(40)]
-    A, B, C, D = _stack(plants)
+    A, B, C, _ = _stack(plants)
     Y, ok, poles, _ric = modal_candidates(A, B, C)
-    passed, margins, residuals = check_lemma_stack(A, B, C, D, Y)
-    good = ok & passed
+    good = ok & _checked(plants, Y)
     assert good.sum() >= 38  # sums of modes in random coordinates: the closed form applies
     for i in np.nonzero(good)[0]:
-        chk = check_lemma(plants[i], Y[i])
-        assert chk.report.passed
-        assert chk.margins["y_min_eig"] == pytest.approx(margins["y_min_eig"][i], rel=1e-6)
-        assert residuals["equality"][i] <= 1e-9
+        assert check_lemma(plants[i], Y[i]).residuals["equality"] <= 1e-9
     np.testing.assert_allclose(np.sort_complex(poles[0]), np.sort_complex(plants[0].poles()),
                                rtol=1e-8)
 
 
-def test_stacked_check_rejects_tampered_Y() -> None:
+def test_tampered_stacked_candidates_fail_the_checker() -> None:
     plants = [random_ni_plant(6, 1, rng=i) for i in range(10)]
-    A, B, C, D = _stack(plants)
+    A, B, C, _ = _stack(plants)
     Y, ok, _, _ric = modal_candidates(A, B, C)
     assert ok.all()
     bad = Y.copy()
     bad[0] = -bad[0]
     bad[1] = bad[1] * 1.01  # breaks B + AYC^T = 0
     bad[2] = bad[2] + 10 * np.linalg.norm(bad[2]) * np.eye(6)  # breaks the equality too
-    passed, _, _ = check_lemma_stack(A, B, C, D, bad)
+    passed = _checked(plants, bad)
     assert not passed[:3].any()
     assert passed[3:].all()
-    for i in range(3):
-        assert not check_lemma(plants[i], bad[i]).report.passed
 
 
 def test_certify_many_matches_certify_on_a_mixed_family() -> None:
@@ -57,11 +57,14 @@ def test_certify_many_matches_certify_on_a_mixed_family() -> None:
     for i in range(30):
         n = int(rng.choice([2, 4, 8]))
         m = int(rng.choice([1, 2]))
+        lossless = int(i % 7 == 0)  # undamped modes in exact coordinates only
         plants.append(random_ni_plant(n, m, rng=i, structure=str(rng.choice(
-            ["modal", "mechanical"])), lossless=int(i % 7 == 0),
-            badly_scaled=bool(i % 3 == 0)))
+            ["modal", "mechanical"])), lossless=lossless,
+            badly_scaled=bool(i % 3 == 0), condition=None if lossless else 1e2))
     reasons = ("negative_residue", "phase", "rhp_pole", "origin_pole")
-    plants += [random_non_ni_plant(6, 1, rng=i, reason=r)[0] for i, r in enumerate(reasons)]
+    plants += [random_non_ni_plant(6, 1, rng=i, reason=r,
+                                   condition=None if r == "origin_pole" else 1e2)[0]
+               for i, r in enumerate(reasons)]
     plants.append(nicert.examples.mems_nanopositioner())
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -85,10 +88,9 @@ def test_certify_many_rejects_non_plants() -> None:
 @pytest.mark.parametrize(("n", "m"), [(4, 1), (8, 2), (12, 2)], ids=lambda v: str(v))
 def test_stacked_coupled_route_on_non_proportional_damping(n: int, m: int) -> None:
     plants = [random_ni_plant(n, m, rng=300 + i, structure="mechanical") for i in range(20)]
-    A, B, C, D = _stack(plants)
+    A, B, C, _ = _stack(plants)
     Y, ok, _poles, riccati = modal_candidates(A, B, C)
-    passed, _, _ = check_lemma_stack(A, B, C, D, Y)
-    good = ok & passed
+    good = ok & _checked(plants, Y)
     assert good.sum() >= 19
     assert riccati[good].all()  # coupled modes: no block-diagonal Y, the Riccati route
     for i in np.nonzero(good)[0]:
@@ -100,10 +102,9 @@ def test_stacked_coupled_route_on_non_proportional_damping(n: int, m: int) -> No
 
 def test_coupled_route_refuses_a_non_ni_stack() -> None:
     plants = [random_non_ni_plant(8, 1, rng=i, reason="phase")[0] for i in range(6)]
-    A, B, C, D = _stack(plants)
+    A, B, C, _ = _stack(plants)
     Y, ok, _poles, _ric = modal_candidates(A, B, C)
-    passed, _, _ = check_lemma_stack(A, B, C, D, Y)
-    assert not (ok & passed).any()
+    assert not (ok & _checked(plants, Y)).any()
 
 
 def test_verify_many_agrees_with_verify_and_rejects_tampering() -> None:
@@ -117,7 +118,7 @@ def test_verify_many_agrees_with_verify_and_rejects_tampering() -> None:
                                Y=-np.asarray(certs[0].Y))
     loose = nicert.NICertificate(status=nicert.Status.NI, plant=certs[1].plant,
                                  Y=1.001 * np.asarray(certs[1].Y),
-                                 tolerances=nicert.Tolerances(equality=10.0, psd=10.0))
+                                 tolerances=nicert.Tolerances(equality=0.5, witness=0.5))
     out = nicert.verify_many([bad, loose, certs[2]])
     assert [r.passed for r in out] == [False, False, True]
 
@@ -135,3 +136,136 @@ def test_ill_conditioned_benchmark_plants_are_certified(seed: int) -> None:
     assert cert.status is nicert.Status.NI, cert.attempts
     assert cert.verify().passed
     assert nicert.certify_many([plant])[0].status is nicert.Status.NI
+
+
+# ---------------------------------------------------------------- the pipeline (issue 9)
+def test_stacked_path_survives_large_n_determinants() -> None:
+    """|det T| underflowed to 0 for n ~ 400 and the stacked path quietly declined."""
+    p = random_ni_plant(400, 1, rng=5)
+    T = np.linalg.eig(p.A)[1]
+    assert np.abs(np.linalg.det(T)) == 0.0  # the old test would decline this plant
+    Y, ok, _poles, _ric = modal_candidates(p.A[None], p.B[None], p.C[None])
+    assert ok[0]
+    assert check_lemma(p, Y[0]).report.passed
+
+
+def test_one_eig_per_plant(monkeypatch: pytest.MonkeyPatch) -> None:
+    from nicert.lemma import routes
+
+    calls = []
+    real = np.linalg.eig
+
+    def counting(a: np.ndarray) -> object:
+        calls.append(a.shape)
+        return real(a)
+
+    monkeypatch.setattr(np.linalg, "eig", counting)
+    p = random_ni_plant(12, 1, rng=8)
+    prep = routes.prepare(p)
+    assert routes.prepare(p) is prep  # memoized per plant
+    cand = routes.stacked_candidate(p)
+    assert cand.Y is not None and check_lemma(p, cand.Y).report.passed
+    for c in routes.candidates(prep):
+        if c.Y is not None:
+            assert check_lemma(p, c.Y).report.passed
+            break
+    assert calls == [(12, 12)]
+    assert p.scaling() is p.scaling()  # cached on the plant
+    assert not p.scaling().t.flags.writeable
+
+
+def test_deadline_stops_with_a_reason() -> None:
+    import time
+
+    from nicert.lemma.routes import ROUTES, candidates, prepare
+
+    prep = prepare(random_ni_plant(10, 1, rng=9))
+    out = list(candidates(prep, deadline=time.monotonic() - 1.0))
+    assert [c.route for c in out] == list(ROUTES)
+    assert all(c.Y is None and c.reason == "time limit reached" for c in out)
+    # a deadline that the cost model says only the cheap routes fit: the others are skipped
+    budget = 3.0 * prep.eig_seconds
+    out = list(candidates(prep, routes=("modal-riccati", "modal"),
+                          deadline=time.monotonic() + budget))
+    assert out[0].Y is None and out[0].reason.startswith("time limit:")
+    assert out[1].route == "modal" and out[1].Y is not None
+
+
+def test_size_caps_are_reported(monkeypatch: pytest.MonkeyPatch) -> None:
+    import dataclasses
+
+    from nicert.lemma import routes
+
+    capped = dataclasses.replace(routes.REGISTRY["schur-riccati"], max_states=4)
+    monkeypatch.setitem(routes.REGISTRY, "schur-riccati", capped)
+    prep = routes.prepare(random_ni_plant(6, 1, rng=10))
+    (c,) = routes.candidates(prep, routes=("schur-riccati",))
+    assert c.Y is None and "size cap 4" in c.reason
+    for r in routes.REGISTRY.values():
+        assert r.cost > 0
+
+
+def test_riccati_schur_fallback_agrees_with_the_eigenvector_solution() -> None:
+    from nicert.lemma import riccati
+
+    rng = np.random.default_rng(11)
+    p = 8
+    Abar = rng.standard_normal((p, p)) - 4 * np.eye(p)
+    Gf = rng.standard_normal((p, 2))
+    G = Gf @ Gf.T
+    Q = -np.eye(p)  # f(Z) = Abar Z + Z Abar^T + Z G Z - I
+    z1, z2 = riccati._extremes_from_hamiltonian(Abar, G, Q)
+    s1, s2 = riccati._extremes_from_schur(Abar, G, Q)
+    for Z in (s1, s2):
+        res = Abar @ Z + Z @ Abar.T + Z @ G @ Z + Q
+        assert np.linalg.norm(res) <= 1e-9 * max(np.linalg.norm(Z), 1.0)
+    np.testing.assert_allclose(s1, z1, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(s2, z2, rtol=1e-7, atol=1e-9)
+
+
+def test_gaussian_coordinates_lightly_damped() -> None:
+    """Lightly damped modes in Gaussian coordinates (n = 300): the modal route's Y is right.
+
+    Before, modes whose per-block test failed by rounding were re-solved by the Riccati
+    route and came back indefinite (``y_min_eig`` -4e-7 at n = 800). Relative degree two puts
+    half of ``A Y + Y A^T``'s eigenvalues exactly at zero, so its computed largest eigenvalue
+    is rounding (~1e-12 relative, next to the check's tolerance): asserted at 1e-11 here.
+    """
+    from nicert.lemma.routes import candidates, prepare
+
+    passed = 0
+    for seed in (12, 13, 14):
+        rng = np.random.default_rng(seed)
+        n = 300
+        p0 = random_ni_plant(n, 1, rng=rng, damping=(1e-3, 1e-2), decades=2.0, condition=None)
+        T = rng.standard_normal((n, n)) / np.sqrt(n)
+        Ti = np.linalg.inv(T)
+        p = nicert.Plant(T @ p0.A @ Ti, T @ p0.B, p0.C @ Ti)
+        (c,) = candidates(prepare(p), routes=("modal",))
+        assert c.Y is not None, c.reason
+        chk = check_lemma(p, c.Y)
+        assert chk.margins["y_min_eig"] > 0
+        assert chk.margins["lyapunov_max_eig"] <= 1e-11
+        assert chk.residuals["equality"] <= 1e-12
+        passed += chk.report.passed
+    assert passed >= 2
+
+
+def test_plant_caches_are_not_pickled_and_do_not_leak() -> None:
+    import gc
+    import pickle
+    import weakref
+
+    from nicert.lemma.routes import prepare
+
+    p = random_ni_plant(8, 1, rng=13)
+    prep = prepare(p)
+    q = pickle.loads(pickle.dumps(p))
+    assert sorted(q.__dict__) == ["A", "B", "C", "D", "name"]
+    assert not q.A.flags.writeable
+    np.testing.assert_array_equal(q.A, p.A)
+    assert prepare(q) is not prep
+    ref = weakref.ref(p)
+    del p, prep
+    gc.collect()
+    assert ref() is None  # the memo (plant -> Prepared -> plant) is an ordinary cycle

@@ -1,11 +1,10 @@
-"""The modal route and the independent check on stacks of same-size plants.
+"""The modal route on stacks of same-size plants.
 
 For many small plants the cost of :func:`nicert.certify` is Python overhead, not arithmetic.
 :func:`modal_candidates` runs the whole *modal* route — diagonal balancing, eigenvalues,
 scaled real modal coordinates, the closed-form mode blocks of :mod:`nicert.lemma.blocks` —
-on ``(N, n, n)`` arrays at once, and :func:`check_lemma_stack` evaluates exactly the checks
-of :func:`nicert.check_lemma` on the stack. Plants the stacked path cannot settle (lossless
-or repeated poles, coupled modes, a failed check) are returned for the one-plant path.
+on ``(N, n, n)`` arrays at once. Its candidates, like every route's, are judged only by the
+trusted checker :func:`nicert.check.check_lemma`, one plant at a time.
 """
 
 from __future__ import annotations
@@ -15,14 +14,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from nicert.certificate import Tolerances
 from nicert.lemma.blocks import first_order_blocks, mode_blocks
+from nicert.lemma.riccati import THETAS
 
-__all__ = ["check_lemma_stack", "coupled_candidates", "modal_candidates"]
+__all__ = ["coupled_candidates", "modal_candidates"]
 
 Array = NDArray[Any]
 _BLOCK_RTOL = 1e-6
-_THETAS = (0.5, 0.05, 0.005, 5e-4, 5e-5)  # as nicert.lemma.routes.THETAS
 
 
 def _balance(A: Array, B: Array, C: Array, iters: int = 6) -> Array:
@@ -50,7 +48,9 @@ def _balance(A: Array, B: Array, C: Array, iters: int = 6) -> Array:
     return t
 
 
-def modal_candidates(A: Array, B: Array, C: Array, *, coupled: bool = True
+def modal_candidates(A: Array, B: Array, C: Array, *, coupled: bool = True,
+                     t: Array | None = None,
+                     eigen: tuple[Array, Array] | None = None
                      ) -> tuple[Array, NDArray[np.bool_], NDArray[np.complex128],
                                 NDArray[np.bool_]]:
     """Modal-coordinate candidates ``Y`` for a stack of plants.
@@ -76,9 +76,16 @@ def modal_candidates(A: Array, B: Array, C: Array, *, coupled: bool = True
         Whether the candidate is the coupled (Riccati) one.
     coupled : bool
         Also try the coupled route on plants whose modes are not NI one by one.
+    t : ndarray, shape (N, n), optional
+        Diagonal state scalings to use instead of this module's balancing (e.g. those of
+        :meth:`nicert.Plant.scaling`).
+    eigen : (ndarray, ndarray), shapes (N, n) and (N, n, n), optional
+        Eigenvalues and eigenvectors of the balanced, normalised ``A`` (``A_t / ||A_t||_F``),
+        when the caller already has them.
     """
     N, n, _ = A.shape
-    t = _balance(A, B, C)
+    if t is None:
+        t = _balance(A, B, C)
     As = A * t[:, None, :] / t[:, :, None]
     Bs = B / t[:, :, None]
     Cs = C * t[:, None, :]
@@ -92,7 +99,7 @@ def modal_candidates(A: Array, B: Array, C: Array, *, coupled: bool = True
     gamma = np.where(gamma > 0, gamma, 1.0)
     Bs = Bs / beta[:, None, None]
     Cs = Cs / gamma[:, None, None]
-    lam, V = np.linalg.eig(As)
+    lam, V = np.linalg.eig(As) if eigen is None else eigen
     poles = lam * alpha[:, None]
     ok = np.ones(N, dtype=bool)
     absl = np.abs(lam)
@@ -109,8 +116,9 @@ def modal_candidates(A: Array, B: Array, C: Array, *, coupled: bool = True
     T = np.where(pair_second[:, None, :], np.roll(V, 1, axis=2).imag, T)
     valid = np.all(real | upper | pair_second, axis=1)
     ok &= valid
-    det_ok = np.abs(np.linalg.det(T)) > 0
-    ok &= det_ok
+    # slogdet, not det: |det T| of an n ~ 400 basis underflows to 0 (log10 |det| ~ -400)
+    sign_T, logdet_T = np.linalg.slogdet(T)
+    ok &= (sign_T != 0) & np.isfinite(logdet_T)
     T = np.where(ok[:, None, None], T, np.eye(n))
     Ti = np.linalg.inv(T)
     Bm = Ti @ Bs
@@ -311,7 +319,8 @@ def _riccati_stack(A: Array, V: Array, Phi: Array, r: int, rtol: float
     Zs = []
     for cols in (slice(0, p), slice(p, 2 * p)):
         U1, U2 = hv[:, :p, cols], hv[:, p:, cols]
-        det_ok = np.abs(np.linalg.det(U1)) > 0
+        sign_U, logdet_U = np.linalg.slogdet(U1)
+        det_ok = (sign_U != 0) & np.isfinite(logdet_U)
         ok &= det_ok
         U1 = np.where(det_ok[:, None, None], U1, np.eye(p))
         Zc = _T(np.linalg.solve(_T(U1), _T(U2)))
@@ -326,7 +335,7 @@ def _riccati_stack(A: Array, V: Array, Phi: Array, r: int, rtol: float
     # the best-conditioned Y among the points THETAS between the extremal solutions
     best = np.full(N, -np.inf)
     Yz = Y0.copy()
-    for th in _THETAS:
+    for th in THETAS:
         Yt = _sym(Y0 + U @ (zmin + th * (zmax - zmin)) @ _T(U))
         d = np.sqrt(np.abs(np.diagonal(Yt, axis1=1, axis2=2))) + 1e-300
         ev = np.linalg.eigvalsh(np.where(ok[:, None, None], Yt / d[:, :, None] / d[:, None, :],
@@ -337,71 +346,3 @@ def _riccati_stack(A: Array, V: Array, Phi: Array, r: int, rtol: float
         best = np.maximum(best, score)
     ok &= np.all(np.isfinite(Yz.reshape(N, -1)), axis=1)
     return Yz, ok
-
-
-def check_lemma_stack(A: Array, B: Array, C: Array, D: Array, Y: Array,
-                      tol: Tolerances | None = None) -> tuple[NDArray[np.bool_],
-                                                              dict[str, Array],
-                                                              dict[str, Array]]:
-    """The checks of :func:`nicert.check_lemma`, evaluated on a stack of plants.
-
-    Parameters
-    ----------
-    A, B, C, D : ndarray, shapes (N, n, n), (N, n, m), (N, m, n), (N, m, m)
-    Y : ndarray, shape (N, n, n)
-    tol : Tolerances, optional
-
-    Returns
-    -------
-    passed : ndarray of bool, shape (N,)
-    margins : dict of ndarray, shape (N,)
-        ``y_min_eig``, ``lyapunov_max_eig``, ``a_rcond`` (here the exact reciprocal 1-norm
-        condition number, which the one-plant check estimates with LAPACK).
-    residuals : dict of ndarray, shape (N,)
-        ``equality``, ``symmetry_Y``, ``symmetry_D``.
-    """
-    tol = tol or Tolerances()
-    n = A.shape[1]
-    eps = float(np.finfo(float).eps)
-    Yt = np.swapaxes(Y, 1, 2)
-    ny = np.sqrt(np.sum(Y * Y, axis=(1, 2)))
-    asym = np.sqrt(np.sum((Y - Yt) ** 2, axis=(1, 2))) / np.maximum(ny, 1e-300)
-    Ys = 0.5 * (Y + Yt)
-    d = np.diagonal(Ys, axis1=1, axis2=2)
-    dpos = np.all(d > 0, axis=1)
-    s = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
-    Yn = s[:, :, None] * Ys * s[:, None, :]
-    Yn = 0.5 * (Yn + np.swapaxes(Yn, 1, 2))
-    An = s[:, :, None] * A / s[:, None, :]
-    Bn = s[:, :, None] * B
-    Cn = C / s[:, None, :]
-    absA = np.abs(An)
-    nA = np.sqrt(absA.sum(axis=1).max(axis=1) * absA.sum(axis=2).max(axis=1))
-    ev_y = np.linalg.eigvalsh(Yn)
-    nY = np.maximum(np.max(np.abs(ev_y), axis=1), 1e-300)
-    ymin = ev_y[:, 0] / nY
-    Ln = An @ Yn
-    Ln = Ln + np.swapaxes(Ln, 1, 2)
-    lmax = np.linalg.eigvalsh(Ln)[:, -1] / np.maximum(nA * nY, 1e-300)
-    R = Bn + An @ Yn @ np.swapaxes(Cn, 1, 2)
-    m = B.shape[2]
-    prod = np.abs(An) @ np.abs(Yn) @ np.swapaxes(np.abs(Cn), 1, 2)
-    rounding = 8 * (n + m) * eps * np.sqrt(np.sum(prod * prod, axis=(1, 2)))
-    denom = np.sqrt(np.sum(Bn * Bn, axis=(1, 2))) + rounding / tol.equality
-    eq = np.sqrt(np.sum(R * R, axis=(1, 2))) / np.maximum(denom, 1e-300)
-    # exact reciprocal 1-norm condition number (what LAPACK's gecon estimates)
-    Ainv = np.linalg.inv(np.where(np.isfinite(An), An, 0.0))
-    arc = 1.0 / (np.abs(An).sum(axis=1).max(axis=1) * np.abs(Ainv).sum(axis=1).max(axis=1))
-    Dt = np.swapaxes(D, 1, 2)
-    CYC = Cn @ Yn @ np.swapaxes(Cn, 1, 2)
-    dscale = np.maximum(np.maximum(np.sqrt(np.sum(D * D, axis=(1, 2))),
-                                   np.sqrt(np.sum(CYC * CYC, axis=(1, 2)))), 1e-300)
-    dasym = np.sqrt(np.sum((D - Dt) ** 2, axis=(1, 2))) / dscale
-    pd_tol = max(tol.pd, 20 * n * eps)
-    # decide with a small safety factor so that the one-plant check agrees on every pass
-    passed = (dpos & (asym <= 1e-12) & (ymin > 2 * pd_tol) & (lmax <= 0.5 * tol.psd)
-              & (eq <= 0.5 * tol.equality) & (arc > 100 * n * eps)
-              & (dasym <= 0.5 * tol.symmetry))
-    margins = {"y_min_eig": ymin, "lyapunov_max_eig": lmax, "a_rcond": arc}
-    residuals = {"equality": eq, "symmetry_Y": asym, "symmetry_D": dasym}
-    return passed, margins, residuals
