@@ -63,7 +63,7 @@ BALL_MAX = 400
 #: Largest order for which a frequency witness is enclosed in ball arithmetic.
 WITNESS_BALL_MAX = 300
 #: Largest order for the (slow) complex ball Gaussian elimination fallback.
-ACB_MAX = 80
+ACB_MAX = 130
 #: Largest order for exact rational arithmetic (origin poles, G(0) asymmetry).
 EXACT_MAX = 60
 _PREC = 160  # bits of the ball arithmetic
@@ -263,7 +263,9 @@ def is_spd(M: Array) -> bool:
 
     Rump's test: if the floating-point Cholesky factorization of ``M - c I`` succeeds with
     ``c = 2 gamma_{n+2} tr(M)`` (twice the constant of Rump 2006, Theorem 2.4, which also
-    covers the rounding of the shift), then ``M`` is positive definite.
+    covers the rounding of the shift), then ``M`` is positive definite. When that fails (an
+    ill-conditioned ``M``) and ``n <= BALL_MAX``, the same test on a preconditioned
+    congruence ``Z M Z^T`` enclosed in ball arithmetic.
 
     Parameters
     ----------
@@ -282,12 +284,47 @@ def is_spd(M: Array) -> bool:
     d = np.diag(M)
     if not np.all(np.isfinite(M)) or np.any(d <= 0) or not np.array_equal(M, M.T):
         return False
-    c = 2.0 * gamma(n + 2) * float(np.sum(d)) + 4.0 * n * 2.0 ** -1022
+    if _rump(M):
+        return True
+    return n <= BALL_MAX and _preconditioned_spd(M)
+
+
+def _rump(M: Array) -> bool:
+    n = M.shape[0]
+    c = 2.0 * gamma(n + 2) * float(np.sum(np.diag(M))) + 4.0 * n * 2.0 ** -1022
     try:
         sla.cholesky(M - c * np.eye(n), lower=True, check_finite=False)
     except np.linalg.LinAlgError:
         return False
     return True
+
+
+def _preconditioned_spd(M: Array) -> bool:
+    """``M > 0`` through the congruence ``Z M Z^T ~ I`` with ``Z = R^{-T}`` (``M ~ R^T R``).
+
+    ``Z`` is an exact floating-point matrix; ``Z M Z^T`` is enclosed in ball arithmetic and
+    proved positive definite by Rump's test on its midpoint shifted by the enclosure radius.
+    Then ``Z`` is nonsingular and ``M > 0`` (Sylvester's law of inertia). This proves
+    definiteness of matrices far too ill-conditioned for the plain test.
+    """
+    n = M.shape[0]
+    try:
+        R = sla.cholesky(M, lower=False, check_finite=False)
+        Z = sla.solve_triangular(R, np.eye(n), trans="T", lower=False, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError):
+        return False
+    if not np.all(np.isfinite(Z)):
+        return False
+    old = flint.ctx.prec
+    flint.ctx.prec = _PREC
+    try:
+        Zb = _arb(Z)
+        mid, rad = _ball_to_numpy(Zb * _arb(M) * Zb.transpose())
+    finally:
+        flint.ctx.prec = old
+    mid = 0.5 * (mid + mid.T)
+    r = float(np.max(np.sum(rad, axis=1))) * (1 + 4 * U)
+    return _rump(mid - r * np.eye(n))
 
 
 def _pow2_scaling(d: Array) -> Array:
@@ -354,10 +391,13 @@ def _lambda_min_lower(Y: Array) -> float:
 
 def _components(A: Array, Y: Array) -> list[Array]:
     """Index sets of the exactly decoupled blocks of ``(A, Y)`` (connected components)."""
+    G = (A != 0) | (Y != 0)
+    n = G.shape[0]
+    if np.count_nonzero(G) == n * n:  # dense: one block
+        return [np.arange(n)]
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
 
-    G = (A != 0) | (Y != 0)
     k, labels = connected_components(csr_matrix(G | G.T), directed=False)
     return [np.flatnonzero(labels == i) for i in range(k)]
 
@@ -612,15 +652,17 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         # evaluation (a backward error of that size in A); stability is decided below
         if delta > float_level + rounding:
             lyap_ok = False
+        poles, err = pole_bounds(Ak)
+        need = ~(poles.real + err < 0)  # poles not proved strictly stable
+        if not np.any(need):
+            continue
         lam_low = _lambda_min_lower(Yk)
-        if lam_low <= 0:
+        if lam_low <= 0:  # Y > 0 is proved, but no positive lower bound for mu
             pole_ok = False
+            worst_pole = math.inf
             continue
         mu = max(delta, 0.0) / (2.0 * lam_low)
         mu_max = max(mu_max, mu)
-        poles, err = pole_bounds(Ak)
-        stable = poles.real + err < 0
-        need = ~stable
         if np.any(need):
             allowed = tol.resolution * U * np.abs(poles[need])
             ratio = float(np.max(mu / np.maximum(allowed, 1e-300)))
@@ -631,7 +673,7 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
                         "lambda_max(S(AY + YA^T)S) / (||An|| ||Yn||), within the rounding "
                         "bound of its evaluation"))
     checks.append(Check(
-        "poles", worst_pole if math.isfinite(worst_pole) else 0.0, 1.0, pole_ok,
+        "poles", worst_pole if worst_pole > -math.inf else 0.0, 1.0, pole_ok,
         "max over poles not resolved as stable of mu / (resolution u |p|), "
         "mu = lambda_max^+(AY + YA^T) / (2 lambda_min^-(Y)) >= Re p"))
     # B + A Y C^T = 0 (relative backward error of B)

@@ -73,6 +73,7 @@ is its state-space counterpart, decided elsewhere in :mod:`nicert`.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,8 +118,10 @@ _BLOCK = 32
 _BATCH_ENTRIES = 1 << 20
 #: Negative intervals refined by the minimizer before giving up on confirmation.
 _MAX_REFINE = 5
-#: Undecided frequencies re-evaluated in ball arithmetic before giving up.
+#: Undecided frequencies re-evaluated in ball arithmetic before giving up, and the time they
+#: may take together (seconds).
 _MAX_BALL = 200
+_BALL_SECONDS = 30.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -687,7 +690,13 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     kscale = sc.beta * sc.gamma
     g0_orig = static_gain_scale(plant)
     undecided = sorted(set(sweep.undecided))
+    t_ball = time.monotonic()
     for lo_rel, w_s in undecided[:_MAX_BALL]:
+        if time.monotonic() - t_ball > _BALL_SECONDS:
+            return _result(None, f"{len(undecided)} frequencies where the rounding bound of "
+                           "G(jw) exceeds the witness floor; the ball re-evaluation ran out of "
+                           f"its {_BALL_SECONDS:g} s budget: undecided", crossings=cross_out,
+                           min_eig=lo_rel, omega_min=w_s * sc.alpha, n_evaluations=resp.count)
         enc = phi_bounds(plant, w_s * sc.alpha)
         if enc is None:
             return _result(None, f"at w = {w_s * sc.alpha:.6g} rad/s the rounding bound of "

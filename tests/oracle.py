@@ -40,7 +40,12 @@ def phi_min(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, omega: f
         for i in range(n):
             for j in range(n):
                 M[i, j] = (1j * mpmath.mpf(omega) if i == j else 0) - Am[i, j]
-        X = mpmath.lu_solve(M, _mat(B))
+        Bm = _mat(B)
+        X = mpmath.matrix(n, Bm.cols)
+        for k in range(Bm.cols):  # lu_solve takes one right-hand side at a time
+            col = mpmath.lu_solve(M, Bm.column(k))
+            for i in range(n):
+                X[i, k] = col[i]
         G = _mat(C) * X + _mat(D)
         m = G.rows
         Phi = mpmath.matrix(m, m)
