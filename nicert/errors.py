@@ -9,15 +9,20 @@ from __future__ import annotations
 __all__ = [
     "CertificateFormatError",
     "DimensionError",
+    "EntryRangeError",
     "FamilySpecError",
     "FeedthroughError",
     "NicertError",
     "NonFiniteError",
     "NotMinimalError",
     "NotSISOError",
+    "NotRealError",
     "NotSquareError",
     "ParameterError",
     "PlantFileError",
+    "ResultsFileError",
+    "ResultsIdentityError",
+    "SizeLimitError",
 ]
 
 
@@ -35,6 +40,14 @@ class NotSquareError(DimensionError):
 
 class NonFiniteError(NicertError, ValueError):
     """An array holds NaN or infinite entries."""
+
+
+class EntryRangeError(NonFiniteError):
+    """An entry is finite but so large that products of entries overflow float64."""
+
+
+class NotRealError(NicertError, ValueError):
+    """A matrix entry is not a real number (complex, a string, a boolean, ...)."""
 
 
 class NotMinimalError(NicertError, ValueError):
@@ -63,3 +76,17 @@ class FeedthroughError(NicertError, ValueError):
 
 class FamilySpecError(NicertError, ValueError):
     """A plant family, its options, or a batch specification is invalid."""
+
+
+class SizeLimitError(NicertError, ValueError):
+    """A requested size is beyond what this machine can hold (the message gives the
+    estimated memory); refused before any work starts."""
+
+
+class ResultsFileError(NicertError, ValueError):
+    """A results file exists without ``resume``, or holds a line that is not a result row."""
+
+
+class ResultsIdentityError(ResultsFileError):
+    """A results file was produced by a different family, nicert version, tolerances or
+    certifier than the run that would resume it."""

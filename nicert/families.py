@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, overload
@@ -43,11 +44,12 @@ from typing import Literal, overload
 import numpy as np
 from numpy.typing import NDArray
 
-from nicert.errors import FamilySpecError
+from nicert.errors import FamilySpecError, SizeLimitError
 from nicert.plant import Plant
 
 __all__ = [
     "NON_NI_REASONS",
+    "check_family_size",
     "ParametricMember",
     "mems_model",
     "mems_tolerance_family",
@@ -145,11 +147,88 @@ class _Blocks:
         return A, B, C, Y
 
 
+def _memory_bytes() -> int:
+    """Physical memory of this machine in bytes (a large number where it is unknown)."""
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):  # pragma: no cover - not POSIX
+        return 1 << 50
+
+
+def _gib(b: float) -> str:
+    return f"{b / 2**30:.3g} GiB"
+
+
+#: Float64 matrices of ``(n + m)^2`` that building and certifying one plant keeps alive at
+#: once (the similarity ``T``, its inverse, ``U``, ``V``, ``Y``, the Lyapunov and Riccati
+#: work arrays and the Hamiltonian of size ``2 n``): an estimate, used only to refuse sizes
+#: that cannot fit.
+WORK_MATRICES = 24
+
+
+def check_family_size(count: int, n: int, m: int = 1) -> None:
+    """Refuse, before anything is built, a family that cannot fit in this machine's memory.
+
+    Parameters
+    ----------
+    count : int
+        Number of members (``>= 1``).
+    n, m : int
+        States and inputs of each member.
+
+    Raises
+    ------
+    FamilySpecError
+        If ``count < 1`` or ``n``, ``m`` are not positive integers.
+    SizeLimitError
+        If one member's working memory (about ``WORK_MATRICES * 8 (n + m)^2`` bytes) or the
+        stored family (``8 count (n + m)^2`` bytes) exceeds the physical memory; the message
+        gives the estimate.
+    """
+    if isinstance(count, bool) or not isinstance(count, int | np.integer) or count < 1:
+        raise FamilySpecError(f"argument 'count': need a number of members >= 1, got {count!r} "
+                              "(an empty family certifies nothing)")
+    _check_sizes(n, m)
+    mem = _memory_bytes()
+    stored = 8.0 * float(count) * float(n + m) ** 2
+    if stored > 0.5 * mem:
+        raise SizeLimitError(f"argument 'count': {count} plants with n = {n}, m = {m} need about "
+                             f"{_gib(stored)} held in memory; this machine has {_gib(mem)} "
+                             "(split the family into several runs)")
+
+
 def _check_sizes(n: int, m: int) -> None:
-    if not (isinstance(n, int | np.integer) and n >= 1):
+    if isinstance(n, bool) or not (isinstance(n, int | np.integer) and n >= 1):
         raise FamilySpecError(f"argument 'n': need a positive number of states, got {n!r}")
-    if not (isinstance(m, int | np.integer) and m >= 1):
+    if isinstance(m, bool) or not (isinstance(m, int | np.integer) and m >= 1):
         raise FamilySpecError(f"argument 'm': need a positive number of inputs, got {m!r}")
+    mem = _memory_bytes()
+    one = 8.0 * WORK_MATRICES * float(n + m) ** 2
+    if one > mem:
+        raise SizeLimitError(f"argument 'n': a plant with n = {n}, m = {m} needs about "
+                             f"{_gib(one)} to build and certify; this machine has {_gib(mem)}")
+
+
+def _check_seed(seed: object) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise FamilySpecError(f"argument 'seed': need an integer >= 0, got {seed!r}")
+    return int(seed)
+
+
+#: Highest natural frequency accepted (rad/s): ``A`` holds ``w^2``, which must stay far below
+#: :data:`nicert.plant.MAX_ENTRY`.
+MAX_OMEGA = 1e60
+
+
+def _check_frequencies(decades: float, omega0: float) -> None:
+    if not (isinstance(decades, int | float) and math.isfinite(decades) and decades >= 0):
+        raise FamilySpecError(f"argument 'decades': need a finite number >= 0, got {decades!r}")
+    if not (isinstance(omega0, int | float) and math.isfinite(omega0) and omega0 > 0):
+        raise FamilySpecError(f"argument 'omega0': need a finite number > 0, got {omega0!r}")
+    if math.log10(omega0) + decades > math.log10(MAX_OMEGA):
+        raise FamilySpecError(f"arguments 'omega0', 'decades': the highest frequency "
+                              f"omega0 * 10**decades = 1e{math.log10(omega0) + decades:.4g} "
+                              f"rad/s exceeds {MAX_OMEGA:g}")
 
 
 def _modal_blocks(blocks: _Blocks, n: int, gen: np.random.Generator, *,
@@ -264,8 +343,11 @@ def _finish(blocks: _Blocks, gen: np.random.Generator, *, D: Array, condition: f
 
 
 def _check_damping(damping: tuple[float, float]) -> tuple[float, float]:
-    lo, hi = float(damping[0]), float(damping[1])
-    if not (0.0 < lo <= hi):
+    try:
+        lo, hi = float(damping[0]), float(damping[1])
+    except (TypeError, ValueError, IndexError):
+        raise FamilySpecError(f"argument 'damping': need (low, high), got {damping!r}") from None
+    if not (0.0 < lo <= hi < math.inf):
         raise FamilySpecError(f"argument 'damping': need 0 < low <= high, got {damping!r}")
     return lo, hi
 
@@ -359,9 +441,10 @@ def random_ni_plant(n: int, m: int = 1, *, rng: RngLike,
     if not 0.0 <= lag_fraction <= 1.0:
         raise FamilySpecError(f"argument 'lag_fraction': need 0 <= value <= 1, got "
                               f"{lag_fraction!r}")
-    if lossless < 0 or residue_rank < 1 or decades < 0 or omega0 <= 0:
-        raise FamilySpecError("arguments 'lossless', 'residue_rank', 'decades', 'omega0': "
-                              "need lossless >= 0, residue_rank >= 1, decades >= 0, omega0 > 0")
+    if lossless < 0 or residue_rank < 1:
+        raise FamilySpecError("arguments 'lossless', 'residue_rank': need lossless >= 0 and "
+                              f"residue_rank >= 1, got {lossless!r}, {residue_rank!r}")
+    _check_frequencies(decades, omega0)
     gen = _rng(rng)
     blocks = _Blocks(m)
     if structure == "modal":
@@ -449,6 +532,7 @@ def random_non_ni_plant(n: int, m: int = 1, *, rng: RngLike, reason: str,
     """
     _check_sizes(n, m)
     lo, hi = _check_damping(damping)
+    _check_frequencies(decades, omega0)
     if reason not in NON_NI_REASONS:
         raise FamilySpecError(f"argument 'reason': expected one of {sorted(NON_NI_REASONS)}, "
                               f"got {reason!r}")
@@ -559,6 +643,7 @@ residue_rank, badly_scaled :
     """
     if count < 0:
         raise FamilySpecError(f"argument 'count': need >= 0, got {count!r}")
+    _check_seed(seed)
     wd = _width(count)
     for i in range(count):
         mid = f"{prefix}-{seed}-{i:0{wd}d}"
@@ -599,6 +684,9 @@ def non_ni_family(count: int, n: int, m: int = 1, *, seed: int,
                    and not (r in ("negative_residue", "phase") and n < 2)]
     if not reasons:
         raise FamilySpecError("argument 'reasons': no reason fits these sizes")
+    if count < 0:
+        raise FamilySpecError(f"argument 'count': need >= 0, got {count!r}")
+    _check_seed(seed)
     wd = _width(count)
     for i in range(count):
         mid = f"{prefix}-{seed}-{i:0{wd}d}"
@@ -689,6 +777,7 @@ def parametric_family(builder: Callable[..., Plant], ranges: Mapping[str, tuple[
     elif sampling == "random":
         if count < 0:
             raise FamilySpecError(f"argument 'count': need >= 0, got {count!r}")
+        _check_seed(seed)
         combos = (tuple(float(_member_rng(seed, i).uniform(*ranges[k])) for k in names)
                   for i in range(count))
         total = count

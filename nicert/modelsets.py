@@ -4,7 +4,8 @@ A :class:`Member` is one plant with a stable id (plus the parameters it was buil
 the reason it could not be loaded). Sources:
 
 * a directory of ``.json`` / ``.npz`` / ``.mat`` plant files (one plant each, id = file
-  name without suffix) and ``.jsonl`` files (expanded as below), sorted by name;
+  name without suffix, or the whole file name when several files share that stem, as
+  ``mems.json`` and ``mems.mat`` do) and ``.jsonl`` files (expanded as below), sorted by name;
 * a ``.jsonl`` file: one JSON object per line with keys ``A``, ``B``, ``C``, optional ``D``
   and optional ``id`` (default ``f"{stem}-{line:05d}"``);
 * an ``.npz`` file with stacked arrays ``A`` of shape ``(N, n, n)``, ``B`` ``(N, n, m)``,
@@ -14,13 +15,17 @@ the reason it could not be loaded). Sources:
   ``non-ni:n=4,count=50,seed=0``, ``mems-tolerance`` (options ``points``, ``stiffness``,
   ``damping``, ``sampling``, ``count``, ``seed``), or a path.
 
-A file that cannot be read, or a record that is not a valid plant, becomes a member with
-``plant=None`` and ``error`` set, so a batch reports it as an error row and goes on.
+A record that is not a valid plant (a line of a ``.jsonl`` file, an entry of a stacked
+``.npz``, a plant file with a missing key) becomes a member with ``plant=None`` and ``error``
+set, so a batch reports it as an error row and goes on. A file that cannot be read at all
+(not UTF-8, not a zip archive, not a regular file) is a :class:`PlantFileError`.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import zipfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -75,55 +80,83 @@ def _bad(mid: str, source: str, exc: BaseException | str) -> Member:
     return Member(mid, None, error=text, source=source)
 
 
-def _read_jsonl(path: Path) -> Iterator[Member]:
+def _params(raw: Any) -> dict[str, float]:
+    """The ``params`` of a model record: an object of finite numbers."""
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise PlantFileError(f"key 'params': expected an object of numbers, got {raw!r:.60}")
+    out: dict[str, float] = {}
+    for k, v in raw.items():
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise PlantFileError(f"key 'params': value {k!r} = {v!r:.40} is not a finite number")
+        out[str(k)] = float(v)
+    return out
+
+
+def _read_text(path: Path) -> str:
+    """The text of a UTF-8 model file, or a :class:`PlantFileError` naming the file."""
     try:
-        text = path.read_text()
+        data = path.read_bytes()
     except OSError as exc:
-        yield _bad(path.stem, str(path), exc)
-        return
+        raise PlantFileError(f"model file {str(path)!r} cannot be read: {exc}") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise PlantFileError(f"model file {str(path)!r} is not UTF-8 text (byte {exc.start}: "
+                             f"{data[exc.start:exc.start + 1]!r})") from None
+
+
+def _read_jsonl(path: Path, prefix: str) -> Iterator[Member]:
+    text = _read_text(path)
     lineno = 0
     for lineno, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
-        default_id = f"{path.stem}-{lineno:05d}"
+        default_id = f"{prefix}-{lineno:05d}"
         src = f"{path}:{lineno}"
         try:
             data = json.loads(line)
-        except json.JSONDecodeError as exc:
+        except (json.JSONDecodeError, RecursionError) as exc:
             yield _bad(default_id, src, f"PlantFileError: line {lineno} is not JSON ({exc})")
             continue
-        mid = str(data.get("id", default_id)) if isinstance(data, dict) else default_id
         if not isinstance(data, dict):
-            yield _bad(mid, src, "PlantFileError: expected a JSON object with keys A, B, C")
+            yield _bad(default_id, src, "PlantFileError: expected a JSON object with keys A, B, C")
             continue
+        raw_id = data.get("id", default_id)
+        if not isinstance(raw_id, str | int) or isinstance(raw_id, bool) or raw_id == "":
+            yield _bad(default_id, src, f"PlantFileError: line {lineno}: key 'id' must be a "
+                                        f"non-empty string, got {raw_id!r:.40}")
+            continue
+        mid = str(raw_id)
         try:
             plant = Plant.from_dict(data, name=str(data.get("name", "")) or mid)
+            params = _params(data.get("params"))
         except (NicertError, ValueError, TypeError) as exc:
             yield _bad(mid, src, exc)
             continue
-        params = data.get("params") or {}
-        yield Member(mid, plant, params={str(k): float(v) for k, v in params.items()},
-                     source=src)
+        yield Member(mid, plant, params=params, source=src)
 
 
-def _read_npz(path: Path) -> Iterator[Member]:
+def _read_npz(path: Path, prefix: str) -> Iterator[Member]:
+    if not zipfile.is_zipfile(path):
+        raise PlantFileError(f"model file {str(path)!r} is not an .npz (zip) archive")
     try:
         with np.load(path, allow_pickle=False) as npz:
             data = {k: npz[k] for k in npz.files}
-    except Exception as exc:  # unreadable archive: one error member
-        yield _bad(path.stem, str(path), PlantFileError(f"cannot read {path}: {exc}"))
-        return
+    except Exception as exc:  # a damaged archive
+        raise PlantFileError(f"model file {str(path)!r} cannot be read: {exc}") from None
     A = data.get("A")
     if A is None or A.ndim != 3:
         try:
-            yield Member(path.stem, Plant.from_file(path), source=str(path))
+            yield Member(prefix, Plant.from_file(path), source=str(path))
         except (NicertError, ValueError) as exc:
-            yield _bad(path.stem, str(path), exc)
+            yield _bad(prefix, str(path), exc)
         return
     count = A.shape[0]
     ids = data.get("ids")
     for i in range(count):
-        mid = str(ids[i]) if ids is not None and i < len(ids) else f"{path.stem}-{i:05d}"
+        mid = str(ids[i]) if ids is not None and i < len(ids) else f"{prefix}-{i:05d}"
         src = f"{path}[{i}]"
         try:
             plant = Plant(A[i], data["B"][i], data["C"][i],
@@ -152,7 +185,8 @@ def read_models(path: str | Path) -> list[Member]:
     Raises
     ------
     PlantFileError
-        If ``path`` does not exist, or is a directory without any model file.
+        If ``path`` does not exist, is a directory without any model file, or a file cannot
+        be read at all (not UTF-8 text, not an ``.npz`` archive).
     """
     p = Path(path)
     if p.is_dir():
@@ -160,26 +194,34 @@ def read_models(path: str | Path) -> list[Member]:
                        if f.is_file() and f.suffix.lower() in (*PLANT_SUFFIXES, ".jsonl"))
         if not files:
             raise PlantFileError(f"directory {str(p)!r} holds no .json/.npz/.mat/.jsonl file")
-        out: list[Member] = []
+        stems: dict[str, int] = {}
         for f in files:
-            out.extend(_read_file(f))
+            stems[f.stem] = stems.get(f.stem, 0) + 1
+        out: list[Member] = []
+        for f in files:  # a stem shared by several files (mems.json, mems.npz): use the name
+            out.extend(_read_file(f, f.stem if stems[f.stem] == 1 else f.name))
         return out
     if not p.exists():
         raise PlantFileError(f"model file {str(p)!r} does not exist")
-    return list(_read_file(p))
+    if not p.is_file():
+        raise PlantFileError(f"model file {str(p)!r} is not a regular file")
+    return list(_read_file(p, p.stem))
 
 
-def _read_file(p: Path) -> Iterator[Member]:
+def _read_file(p: Path, prefix: str) -> Iterator[Member]:
     suffix = p.suffix.lower()
     if suffix == ".jsonl":
-        yield from _read_jsonl(p)
+        yield from _read_jsonl(p, prefix)
     elif suffix == ".npz":
-        yield from _read_npz(p)
-    else:
+        yield from _read_npz(p, prefix)
+    elif suffix in PLANT_SUFFIXES:
         try:
-            yield Member(p.stem, Plant.from_file(p), source=str(p))
+            yield Member(prefix, Plant.from_file(p), source=str(p))
         except (NicertError, ValueError) as exc:
-            yield _bad(p.stem, str(p), exc)
+            yield _bad(prefix, str(p), exc)
+    else:
+        raise PlantFileError(f"model file {str(p)!r}: unknown type {suffix!r} (use .json, "
+                             ".npz, .mat or .jsonl)")
 
 
 def write_models(path: str | Path, members: Iterable[Member | tuple[str, Plant]]) -> int:
@@ -269,11 +311,15 @@ def as_members(items: Iterable[Any]) -> list[Member]:
         else:
             raise FamilySpecError(f"family item {i}: expected a Plant, Member or (id, Plant), "
                                   f"got {type(x).__name__}")
-    seen: set[str] = set()
+    seen: dict[str, Member] = {}
     for m in out:
+        if not isinstance(m.id, str) or not m.id:
+            raise FamilySpecError(f"member id {m.id!r}: need a non-empty string")
         if m.id in seen:
-            raise FamilySpecError(f"member id {m.id!r} occurs more than once")
-        seen.add(m.id)
+            where = (f" ({seen[m.id].source} and {m.source})"
+                     if seen[m.id].source or m.source else "")
+            raise FamilySpecError(f"member id {m.id!r} occurs more than once{where}")
+        seen[m.id] = m
     return out
 
 
@@ -288,6 +334,8 @@ def _parse_options(text: str) -> dict[str, str]:
         if "=" not in part:
             raise FamilySpecError(f"family option {part!r}: expected key=value")
         k, v = part.split("=", 1)
+        if k.strip() in opts:
+            raise FamilySpecError(f"family option {k.strip()!r}: given twice")
         opts[k.strip()] = v.strip()
     return opts
 
@@ -305,12 +353,20 @@ def _take(opts: dict[str, str], key: str, kind: type, default: Any) -> Any:
             raise ValueError(raw)
         if kind is tuple:
             lo, hi = raw.split(":")
-            return (float(lo), float(hi))
+            out = (float(lo), float(hi))
+            if not all(math.isfinite(x) for x in out):
+                raise ValueError(raw)
+            return out
         if kind is float and raw.lower() == "none":
             return None
-        return kind(raw)
+        value = kind(raw)
+        if kind is float and not math.isfinite(value):
+            raise FamilySpecError(f"family option {key}={raw!r}: need a finite number")
+        return value
     except ValueError:
-        raise FamilySpecError(f"family option {key}={raw!r}: expected {kind.__name__}") from None
+        what = {"tuple": "low:high (two finite numbers)", "int": "an integer",
+                "float": "a finite number", "bool": "0 or 1", "str": "a word"}[kind.__name__]
+        raise FamilySpecError(f"family option {key}={raw!r}: expected {what}") from None
 
 
 def _no_leftovers(name: str, opts: dict[str, str], allowed: Sequence[str]) -> None:
@@ -319,9 +375,94 @@ def _no_leftovers(name: str, opts: dict[str, str], allowed: Sequence[str]) -> No
                               f"known: {', '.join(allowed)}")
 
 
+def _required(name: str, opts: dict[str, str], key: str, example: str) -> int:
+    if key not in opts:
+        raise FamilySpecError(f"family {name!r}: option {key!r} is required (e.g. {example})")
+    value = _take(opts, key, int, None)
+    assert value is not None
+    return int(value)
+
+
 _RANDOM_KEYS = ("n", "m", "count", "seed", "damping", "decades", "omega0", "lag_fraction",
                 "feedthrough", "condition", "lossless", "structure", "residue_rank",
                 "badly_scaled")
+_NON_NI_KEYS = ("n", "count", "seed", "m", "reason")
+_MEMS_KEYS = ("points", "stiffness", "damping", "sampling", "count", "seed")
+FAMILIES = ("random", "non-ni", "mems-tolerance")
+
+
+def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """The family a spec string names and its options with every default filled in.
+
+    Parameters
+    ----------
+    spec : str
+        As for :func:`members_from_spec`.
+
+    Returns
+    -------
+    (str, dict)
+        ``("random" | "non-ni" | "mems-tolerance", options)``, or ``("files", {})`` for a
+        path. Two specs that name the same family give equal results (option order and
+        spelling of numbers do not matter): this is what a results file records.
+
+    Raises
+    ------
+    FamilySpecError
+        For an empty spec, an unknown family, or a bad option.
+    """
+    if not isinstance(spec, str):
+        raise FamilySpecError(f"argument 'spec': expected a string, got {type(spec).__name__}")
+    if not spec.strip():
+        raise FamilySpecError("argument 'spec': empty; give a family (e.g. "
+                              "random:n=10,count=100,seed=1) or a model file or directory")
+    head, _, rest = spec.partition(":")
+    name = head.strip().lower()
+    if name == "random":
+        opts = _parse_options(rest)
+        ex = "random:n=10,count=1000,seed=1"
+        kw: dict[str, Any] = {"n": _required("random", opts, "n", ex),
+                              "count": _required("random", opts, "count", ex)}
+        kw |= {
+            "seed": _take(opts, "seed", int, 0), "m": _take(opts, "m", int, 1),
+            "damping": _take(opts, "damping", tuple, (1e-3, 1e-1)),
+            "decades": _take(opts, "decades", float, 2.0),
+            "omega0": _take(opts, "omega0", float, 1.0),
+            "lag_fraction": _take(opts, "lag_fraction", float, 0.0),
+            "feedthrough": _take(opts, "feedthrough", bool, False),
+            "condition": _take(opts, "condition", float, 1e2),
+            "lossless": _take(opts, "lossless", int, 0),
+            "structure": _take(opts, "structure", str, "modal"),
+            "residue_rank": _take(opts, "residue_rank", int, 1),
+            "badly_scaled": _take(opts, "badly_scaled", bool, False),
+        }
+        _no_leftovers("random", opts, _RANDOM_KEYS)
+        return "random", kw
+    if name in ("non-ni", "non_ni"):
+        opts = _parse_options(rest)
+        ex = "non-ni:n=4,count=50,seed=0"
+        kw = {"n": _required("non-ni", opts, "n", ex),
+              "count": _required("non-ni", opts, "count", ex),
+              "seed": _take(opts, "seed", int, 0), "m": _take(opts, "m", int, 1),
+              "reason": _take(opts, "reason", str, None)}
+        _no_leftovers("non-ni", opts, _NON_NI_KEYS)
+        return "non-ni", kw
+    if name in ("mems-tolerance", "mems_tolerance"):
+        opts = _parse_options(rest)
+        kw = {"points": _take(opts, "points", int, 5),
+              "stiffness": _take(opts, "stiffness", float, 0.10),
+              "damping": _take(opts, "damping", float, 0.50),
+              "sampling": _take(opts, "sampling", str, "grid"),
+              "count": _take(opts, "count", int, 100),
+              "seed": _take(opts, "seed", int, 0)}
+        _no_leftovers("mems-tolerance", opts, _MEMS_KEYS)
+        return "mems-tolerance", kw
+    if Path(spec).exists():
+        return "files", {}
+    if rest and name.isidentifier():
+        raise FamilySpecError(f"unknown family {head!r} (built in: {', '.join(FAMILIES)}; or "
+                              "give a file or directory)")
+    return "files", {}
 
 
 def members_from_spec(spec: str) -> list[Member]:
@@ -341,71 +482,34 @@ def members_from_spec(spec: str) -> list[Member]:
     Returns
     -------
     list of Member
+        Never empty.
 
     Raises
     ------
     FamilySpecError
-        For an unknown family or option.
+        For an empty spec, an unknown family or option, or a family without members.
+    SizeLimitError
+        If the family would not fit in this machine's memory (checked before any plant is
+        built; the message gives the estimate).
     PlantFileError
-        For a path that does not exist.
+        For a path that does not exist or cannot be read.
     """
-    head, _, rest = spec.partition(":")
-    name = head.strip().lower()
+    name, kw = parse_spec(spec)
     if name == "random":
-        opts = _parse_options(rest)
-        try:
-            n = int(opts.pop("n"))
-            count = int(opts.pop("count"))
-        except KeyError as exc:
-            raise FamilySpecError(f"family 'random': option {exc.args[0]!r} is required "
-                                  "(e.g. random:n=10,count=1000,seed=1)") from None
-        except ValueError as exc:
-            raise FamilySpecError(f"family 'random': {exc}") from None
-        kw: dict[str, Any] = {
-            "seed": _take(opts, "seed", int, 0), "m": _take(opts, "m", int, 1),
-            "damping": _take(opts, "damping", tuple, (1e-3, 1e-1)),
-            "decades": _take(opts, "decades", float, 2.0),
-            "omega0": _take(opts, "omega0", float, 1.0),
-            "lag_fraction": _take(opts, "lag_fraction", float, 0.0),
-            "feedthrough": _take(opts, "feedthrough", bool, False),
-            "condition": _take(opts, "condition", float, 1e2),
-            "lossless": _take(opts, "lossless", int, 0),
-            "structure": _take(opts, "structure", str, "modal"),
-            "residue_rank": _take(opts, "residue_rank", int, 1),
-            "badly_scaled": _take(opts, "badly_scaled", bool, False),
-        }
-        _no_leftovers("random", opts, _RANDOM_KEYS)
-        return [Member(mid, p, source=spec) for mid, p in families.ni_family(count, n, **kw)]
-    if name in ("non-ni", "non_ni"):
-        opts = _parse_options(rest)
-        try:
-            n = int(opts.pop("n"))
-            count = int(opts.pop("count"))
-        except KeyError as exc:
-            raise FamilySpecError(f"family 'non-ni': option {exc.args[0]!r} is required") \
-                from None
-        seed = _take(opts, "seed", int, 0)
-        m = _take(opts, "m", int, 1)
-        reason = _take(opts, "reason", str, None)
-        _no_leftovers("non-ni", opts, ("n", "count", "seed", "m", "reason"))
-        fam = families.non_ni_family(count, n, m, seed=seed,
+        n, count = kw.pop("n"), kw.pop("count")
+        families.check_family_size(count, n, kw["m"])
+        out = [Member(mid, p, source=spec) for mid, p in families.ni_family(count, n, **kw)]
+    elif name == "non-ni":
+        reason = kw.pop("reason")
+        families.check_family_size(kw["count"], kw["n"], kw["m"])
+        fam = families.non_ni_family(kw["count"], kw["n"], kw["m"], seed=kw["seed"],
                                      reasons=None if reason is None else [reason])
-        return [Member(mid, p, source=spec) for mid, p, _ in fam]
-    if name in ("mems-tolerance", "mems_tolerance"):
-        opts = _parse_options(rest)
-        kw = {"points": _take(opts, "points", int, 5),
-              "stiffness": _take(opts, "stiffness", float, 0.10),
-              "damping": _take(opts, "damping", float, 0.50),
-              "sampling": _take(opts, "sampling", str, "grid"),
-              "count": _take(opts, "count", int, 100),
-              "seed": _take(opts, "seed", int, 0)}
-        _no_leftovers("mems-tolerance", opts,
-                      ("points", "stiffness", "damping", "sampling", "count", "seed"))
-        return [Member(x.id, x.plant, params=dict(x.params), error=x.error, source=spec)
-                for x in families.mems_tolerance_family(**kw)]
-    if Path(spec).exists():
-        return read_models(spec)
-    if rest and not Path(spec).exists() and name.isidentifier():
-        raise FamilySpecError(f"unknown family {head!r} (built in: random, non-ni, "
-                              "mems-tolerance; or give a file or directory)")
-    return read_models(spec)
+        out = [Member(mid, p, source=spec) for mid, p, _ in fam]
+    elif name == "mems-tolerance":
+        out = [Member(x.id, x.plant, params=dict(x.params), error=x.error, source=spec)
+               for x in families.mems_tolerance_family(**kw)]
+    else:
+        out = read_models(spec)
+    if not out:
+        raise FamilySpecError(f"argument 'spec': the family {spec!r} has no members")
+    return out

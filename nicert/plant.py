@@ -9,7 +9,9 @@ here as class methods.
 from __future__ import annotations
 
 import json
+import numbers
 import warnings
+import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,18 +21,63 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
-from nicert.errors import DimensionError, NonFiniteError, NotSquareError, PlantFileError
+from nicert.errors import (
+    DimensionError,
+    EntryRangeError,
+    NonFiniteError,
+    NotRealError,
+    NotSquareError,
+    PlantFileError,
+)
 
 __all__ = ["Plant", "Scaling"]
 
 Array = NDArray[Any]
 
 
+#: Largest accepted magnitude of an entry: squares and sums of products of entries must stay
+#: finite in float64 (max about 1.8e308), or balancing, norms and solves overflow and report
+#: nonsense (e.g. "G(s) = D is constant").
+MAX_ENTRY = 1e150
+
+
+def _entry_kind_error(name: str, raw: Array) -> NotRealError | None:
+    """Why the entries of ``raw`` are not real numbers, or ``None``."""
+    kind = raw.dtype.kind
+    if kind == "b":
+        return NotRealError(f"argument {name!r}: entries are booleans, not real numbers")
+    if kind in "USV":
+        return NotRealError(f"argument {name!r}: entries are strings ({str(raw.flat[0])!r}, ...), "
+                            "not real numbers")
+    if kind == "O":
+        for x in raw.flat:
+            if isinstance(x, bool | np.bool_) or not isinstance(x, numbers.Number):
+                return NotRealError(f"argument {name!r}: entry {x!r} of type "
+                                    f"{type(x).__name__} is not a real number")
+            if isinstance(x, complex | np.complexfloating) and x.imag != 0:
+                return NotRealError(f"argument {name!r}: entry {x!r} is complex")
+        return None
+    if kind == "c" and np.any(np.imag(raw) != 0):
+        return NotRealError(f"argument {name!r}: {int(np.count_nonzero(np.imag(raw)))} "
+                            "entries are complex (the plant must be real)")
+    if kind not in "iufc":
+        return NotRealError(f"argument {name!r}: entries of type {raw.dtype} are not real numbers")
+    return None
+
+
 def _as_matrix(name: str, value: ArrayLike, *, ndim_hint: str) -> Array:
     """Convert ``value`` to a 2-D float64 array or raise a named error."""
     try:
-        arr = np.array(value, dtype=float)
+        raw = np.asarray(value)
     except (TypeError, ValueError) as exc:
+        raise DimensionError(
+            f"argument {name!r}: cannot be read as a real matrix ({exc})") from None
+    bad = _entry_kind_error(name, raw)
+    if bad is not None:
+        raise bad
+    try:
+        arr = np.array(np.real(raw) if raw.dtype.kind == "c" else raw, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
         raise DimensionError(
             f"argument {name!r}: cannot be read as a real matrix ({exc})") from None
     if arr.ndim == 0:
@@ -40,8 +87,13 @@ def _as_matrix(name: str, value: ArrayLike, *, ndim_hint: str) -> Array:
     if arr.ndim != 2:
         raise DimensionError(f"argument {name!r}: expected a 2-D matrix, got {arr.ndim} dimensions")
     if not np.all(np.isfinite(arr)):
-        bad = int(np.count_nonzero(~np.isfinite(arr)))
-        raise NonFiniteError(f"argument {name!r}: {bad} entries are NaN or infinite")
+        nbad = int(np.count_nonzero(~np.isfinite(arr)))
+        raise NonFiniteError(f"argument {name!r}: {nbad} entries are NaN or infinite")
+    big = float(np.max(np.abs(arr))) if arr.size else 0.0
+    if big > MAX_ENTRY:
+        raise EntryRangeError(
+            f"argument {name!r}: an entry of magnitude {big:.3g} exceeds {MAX_ENTRY:g}; products "
+            "of such entries overflow float64 (rescale the model's units)")
     arr.setflags(write=False)
     return arr
 
@@ -105,6 +157,11 @@ class Plant:
         If the number of outputs differs from the number of inputs.
     NonFiniteError
         If any entry is NaN or infinite.
+    EntryRangeError
+        If an entry exceeds :data:`MAX_ENTRY` in magnitude (products would overflow).
+    NotRealError
+        If an entry is complex (nonzero imaginary part), a string, a boolean or another
+        non-number.
     """
 
     # array_like on input, read-only float64 ndarrays after __post_init__
@@ -191,6 +248,10 @@ class Plant:
         NonFiniteError
             If a coefficient is NaN or infinite.
         """
+        for label, value in (("num", num), ("den", den)):
+            bad = _entry_kind_error(label, np.asarray(value))
+            if bad is not None:
+                raise bad
         numa = np.atleast_1d(np.array(num, dtype=float))
         dena = np.atleast_1d(np.array(den, dtype=float))
         for label, arr in (("num", numa), ("den", dena)):
@@ -358,12 +419,16 @@ class Plant:
             If the file is missing, of an unknown type, unreadable, or lacks a key.
         """
         p = Path(path)
+        if p.is_dir():
+            raise PlantFileError(f"plant file {str(p)!r} is a directory, not a plant file")
         if not p.is_file():
             raise PlantFileError(f"plant file {str(p)!r} does not exist")
         suffix = p.suffix.lower()
+        if suffix == ".npz" and not zipfile.is_zipfile(p):
+            raise PlantFileError(f"plant file {str(p)!r} is not an .npz (zip) archive")
         try:
             if suffix == ".json":
-                data: Mapping[str, Any] = json.loads(p.read_text())
+                data: Mapping[str, Any] = json.loads(p.read_text(encoding="utf-8"))
             elif suffix == ".npz":
                 with np.load(p, allow_pickle=False) as npz:
                     data = {k: npz[k] for k in npz.files}

@@ -18,22 +18,24 @@ from typing import Any
 
 import numpy as np
 
-from nicert.errors import NicertError
+from nicert.errors import ResultsFileError
 
 __all__ = [
     "BatchResult",
     "FamilySummary",
     "Progress",
     "ResultRow",
+    "ResultsFile",
     "ResultsFileError",
     "read_results",
+    "read_results_file",
     "summarize",
     "write_csv",
     "write_jsonl",
 ]
 
-class ResultsFileError(NicertError, ValueError):
-    """A results file exists without ``resume``, or holds a line that is not a result row."""
+#: Key of the first line of a results file: the identity of the run that wrote it.
+HEADER_KEY = "nicert_results"
 
 
 # ------------------------------------------------------------------------- rows
@@ -55,12 +57,34 @@ def _enc(x: Any) -> Any:
     return x
 
 
-def _dec_float(x: Any) -> float | None:
+def _dec_float(x: Any, what: str = "value") -> float | None:
     if x is None:
         return None
-    if isinstance(x, str):
-        return float(x)  # "inf", "-inf", "nan"
+    if isinstance(x, bool) or not isinstance(x, int | float | str):
+        raise ResultsFileError(f"field {what!r}: expected a number, got {x!r}")
+    if isinstance(x, str) and x not in ("inf", "-inf", "nan"):
+        raise ResultsFileError(f"field {what!r}: expected a number, got the string {x!r}")
     return float(x)
+
+
+def _dec_dict(x: Any, what: str) -> dict[str, float]:
+    if x is None:
+        return {}
+    if not isinstance(x, Mapping):
+        raise ResultsFileError(f"field {what!r}: expected an object of numbers, got {x!r:.60}")
+    out: dict[str, float] = {}
+    for k, v in x.items():
+        f = _dec_float(v, f"{what}.{k}")
+        out[str(k)] = math.nan if f is None else f
+    return out
+
+
+_ROW_TYPES: dict[str, tuple[type, ...]] = {
+    "id": (str,), "status": (str,), "reason": (str,), "error": (str,), "route": (str,),
+    "name": (str,), "plant_hash": (str,), "verified": (bool, type(None)),
+    "witness": (dict, type(None)), "g0": (list, type(None)),
+    "n_states": (int, type(None)), "n_io": (int, type(None)),
+}
 
 
 @dataclass(frozen=True)
@@ -104,6 +128,9 @@ class ResultRow:
         Parameters of a parametric member.
     name : str
         Name of the plant.
+    plant_hash : str
+        SHA-256 of the plant's matrices (:func:`nicert.batch.plant_digest`): a resumed run
+        reuses a row only for a member with the same id *and* the same plant.
     """
 
     id: str
@@ -123,6 +150,7 @@ class ResultRow:
     time_s: float = 0.0
     params: dict[str, float] = field(default_factory=dict)
     name: str = ""
+    plant_hash: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dictionary (non-finite floats as strings)."""
@@ -149,21 +177,33 @@ class ResultRow:
         if not isinstance(data, Mapping) or "id" not in data or "status" not in data:
             raise ResultsFileError("a result row needs the keys 'id' and 'status'")
         if data["status"] not in ("ni", "not_ni", "inconclusive"):
-            raise ResultsFileError(f"unknown status {data['status']!r}")
+            raise ResultsFileError(f"field 'status': unknown status {data['status']!r}")
         known = {f.name for f in fields(cls)}
         kw = {k: v for k, v in data.items() if k in known}
+        for key, types in _ROW_TYPES.items():
+            if key in kw and (not isinstance(kw[key], types)
+                              or (bool not in types and isinstance(kw[key], bool))):
+                raise ResultsFileError(f"field {key!r}: expected "
+                                       f"{' or '.join(t.__name__ for t in types)}, got "
+                                       f"{kw[key]!r:.60}")
         for key in ("g0_max_eig", "kh_sup"):
             if key in kw:
-                kw[key] = _dec_float(kw[key])
+                kw[key] = _dec_float(kw[key], key)
         for key in ("margins", "residuals", "params"):
-            if key in kw and kw[key] is not None:
-                kw[key] = {k: _dec_float(v) for k, v in kw[key].items()}
+            if key in kw:
+                kw[key] = _dec_dict(kw[key], key)
         if kw.get("witness"):
-            kw["witness"] = {k: (_dec_float(v) if k in ("omega", "eigenvalue", "pole_real",
-                                                          "pole_imag") else v)
+            kw["witness"] = {k: (_dec_float(v, f"witness.{k}") if k in (
+                "omega", "eigenvalue", "pole_real", "pole_imag") else v)
                              for k, v in kw["witness"].items()}
-        kw["id"] = str(kw["id"])
-        kw["time_s"] = float(kw.get("time_s", 0.0))
+        if kw.get("g0") is not None:
+            try:
+                kw["g0"] = np.asarray(kw["g0"], dtype=float).reshape(
+                    len(kw["g0"]), -1).tolist()
+            except (TypeError, ValueError) as exc:
+                raise ResultsFileError(f"field 'g0': expected a matrix of numbers ({exc})") \
+                    from None
+        kw["time_s"] = float(_dec_float(kw.get("time_s", 0.0), "time_s") or 0.0)
         return cls(**kw)
 
     @property
@@ -273,12 +313,18 @@ class BatchResult:
         The JSON-lines file the rows were appended to.
     resumed : int
         Rows read back from ``out`` instead of computed.
+    backend : str
+        The back end that certified the new rows (``auto`` resolved).
+    chunk_cost_s : float or None
+        Measured seconds per member (worker time), from which chunks were sized.
     """
 
     rows: tuple[ResultRow, ...]
     summary: FamilySummary
     out: Path | None = None
     resumed: int = 0
+    backend: str = ""
+    chunk_cost_s: float | None = None
 
     def row(self, member_id: str) -> ResultRow:
         """The row of one member.
@@ -375,14 +421,43 @@ def write_csv(rows: Iterable[ResultRow], path: str | Path) -> None:
                         json.dumps(d["params"]), r.name])
 
 
+@dataclass(frozen=True)
+class ResultsFile:
+    """What :func:`read_results_file` read.
+
+    Attributes
+    ----------
+    header : dict or None
+        The identity line (``{"nicert_results": 1, ...}``) the writing run put first, or
+        ``None`` for a file without one.
+    rows : list of ResultRow
+        In file order.
+    """
+
+    header: dict[str, Any] | None
+    rows: list[ResultRow]
+
+
+def header_line(identity: Mapping[str, Any]) -> str:
+    """The first line of a results file: ``identity`` under :data:`HEADER_KEY` (no newline).
+
+    Parameters
+    ----------
+    identity : mapping
+        JSON-ready description of the run (family, parameters, nicert version, ...).
+    """
+    return json.dumps({HEADER_KEY: 1, **_enc(dict(identity))}, allow_nan=False,
+                      separators=(",", ":"), sort_keys=True)
+
+
 def read_results(path: str | Path, *, repair: bool = False) -> list[ResultRow]:
-    """Read a results JSON-lines file.
+    """Read the rows of a results JSON-lines file (its identity line is skipped).
 
     Parameters
     ----------
     path : str or Path
     repair : bool
-        Truncate the file after its last complete row when the last line is torn (no
+        Truncate the file after its last complete line when the last line is torn (no
         newline, or not valid JSON) — what a run killed while writing leaves behind.
 
     Returns
@@ -395,9 +470,37 @@ def read_results(path: str | Path, *, repair: bool = False) -> list[ResultRow]:
     ResultsFileError
         If a line other than the last is not a valid row, or an id occurs twice.
     """
+    return read_results_file(path, repair=repair).rows
+
+
+def read_results_file(path: str | Path, *, repair: bool = False) -> ResultsFile:
+    """Read a results JSON-lines file: its identity line and its rows.
+
+    Parameters
+    ----------
+    path : str or Path
+    repair : bool
+        As in :func:`read_results`.
+
+    Returns
+    -------
+    ResultsFile
+
+    Raises
+    ------
+    ResultsFileError
+        If ``path`` is not a readable file, a line other than the last is not a valid row,
+        or an id occurs twice.
+    """
     p = Path(path)
-    data = p.read_bytes()
+    if p.is_dir():
+        raise ResultsFileError(f"results file {str(p)!r} is a directory")
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ResultsFileError(f"results file {str(p)!r} cannot be read: {exc}") from None
     rows: list[ResultRow] = []
+    header: dict[str, Any] | None = None
     seen: set[str] = set()
     good_end = 0
     pos = 0
@@ -415,10 +518,19 @@ def read_results(path: str | Path, *, repair: bool = False) -> list[ResultRow]:
         try:
             if nl < 0:
                 raise ValueError("no newline: the write was cut off")
-            row = ResultRow.from_dict(json.loads(line.decode("utf-8")))
-        except (ValueError, UnicodeDecodeError, ResultsFileError) as exc:
+            obj = json.loads(line.decode("utf-8"))
+        except (ValueError, UnicodeDecodeError, RecursionError) as exc:
             if last:
-                break  # a torn last line
+                break  # a torn last line: cut off while it was written
+            raise ResultsFileError(f"{p}: line {lineno} is not a result row ({exc})") from None
+        if lineno == 1 and isinstance(obj, dict) and HEADER_KEY in obj:
+            header = obj
+            good_end = end
+            pos = end
+            continue
+        try:
+            row = ResultRow.from_dict(obj)
+        except (ResultsFileError, TypeError, ValueError) as exc:  # complete but not a row
             raise ResultsFileError(f"{p}: line {lineno} is not a result row ({exc})") from None
         if row.id in seen:
             raise ResultsFileError(f"{p}: member {row.id!r} has two rows (line {lineno})")
@@ -431,4 +543,4 @@ def read_results(path: str | Path, *, repair: bool = False) -> list[ResultRow]:
             fh.truncate(good_end)
             fh.flush()
             os.fsync(fh.fileno())
-    return rows
+    return ResultsFile(header=header, rows=rows)

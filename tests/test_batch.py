@@ -19,6 +19,7 @@ from nicert import NICertificate, check_lemma
 from nicert.batch import (
     ResultRow,
     ResultsFileError,
+    ResultsIdentityError,
     certify_family,
     read_results,
     summarize,
@@ -155,13 +156,18 @@ def test_worker_pool_is_reused_across_calls(serial_result) -> None:
 
     res, _ = serial_result
     with WorkerPool(jobs=2) as pool:
-        pids = [s.proc.pid for s in pool._sups]
+        pids = pool.pids()
         first = certify_family(mixed_family(), backend="processes", pool=pool, chunk_size=4)
         second = certify_family(mixed_family()[:5], backend="processes", pool=pool)
-        assert [s.proc.pid for s in pool._sups] == pids  # the same workers, still running
+        assert pool.pids() <= pids  # the same workers, still running
+        assert len(pids) == 2
     assert key(first.rows) == key(res.rows)
     assert key(second.rows) == key(res.rows[:5])
-    assert all(s.proc is None for s in pool._sups)
+    assert pool.closed
+    import psutil
+
+    assert not any(psutil.pid_exists(p) and psutil.Process(p).status() != "zombie"
+                   for p in pids)
     with pytest.raises(FamilySpecError, match="closed"):
         certify_family(mixed_family()[:2], backend="processes", pool=pool)
 
@@ -285,17 +291,20 @@ def test_serial_interrupts_python_hangs_with_an_alarm() -> None:
 def test_resume_skips_finished_members_and_repairs_a_torn_line(tmp_path: Path) -> None:
     fam = [Member(mid, p) for mid, p in ni_family(20, 4, seed=3)]
     out = tmp_path / "r.jsonl"
-    first = certify_family(fam[:8], backend="serial", out=out)
-    with out.open("ab") as fh:  # a run killed in the middle of writing a row
-        fh.write(b'{"id":"random-3-00008","status":"n')
-    with pytest.raises(ResultsFileError, match="resume"):
-        certify_family(fam, backend="serial", out=out)
     calls: list[str] = []
 
     def counting(plant: Plant):
         calls.append(plant.name)
         return nicert.certify(plant)
 
+    first = certify_family(fam[:8], backend="serial", out=out, func=counting)
+    with out.open("ab") as fh:  # a run killed in the middle of writing a row
+        fh.write(b'{"id":"random-3-00008","status":"n')
+    with pytest.raises(ResultsFileError, match="resume"):
+        certify_family(fam, backend="serial", out=out, func=counting)
+    with pytest.raises(ResultsIdentityError, match="certifier"):  # another certifier
+        certify_family(fam, backend="serial", out=out, resume=True)
+    calls.clear()
     second = certify_family(fam, backend="serial", out=out, resume=True, func=counting)
     assert second.resumed == 8 and len(calls) == 12
     assert sorted(calls) == [m.id for m in fam[8:]]
@@ -304,7 +313,7 @@ def test_resume_skips_finished_members_and_repairs_a_torn_line(tmp_path: Path) -
     assert key(rows) == key(second.rows)
     assert key(first.rows).items() <= key(second.rows).items()
     lines = out.read_bytes().split(b"\n")
-    assert lines[-1] == b"" and all(json.loads(x) for x in lines[:-1])
+    assert lines[-1] == b"" and all(json.loads(x) for x in lines[:-1]) and len(lines) == 22
     third = certify_family(fam, backend="serial", out=out, resume=True, func=counting)
     assert third.resumed == 20 and len(calls) == 12
 
@@ -350,7 +359,7 @@ def test_kill_9_mid_run_then_resume_equals_an_uninterrupted_run(tmp_path: Path) 
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert alive_when_killed, proc.stderr.read().decode() if proc.stderr else ""
-    before = _line_count(out)
+    before = _line_count(out) - 1  # the first line is the run's identity
     torn = len(out.read_bytes()) - (out.read_bytes().rfind(b"\n") + 1)
     assert 200 <= before < 3000
     # the orphaned workers notice the closed pipe and exit
@@ -361,7 +370,8 @@ def test_kill_9_mid_run_then_resume_equals_an_uninterrupted_run(tmp_path: Path) 
     assert f"resumed {before}, new {3000 - before}" in done.stdout
     resumed_rows = read_results(out)
     lines = out.read_bytes().split(b"\n")
-    assert lines[-1] == b"" and len(lines) - 1 == 3000  # no duplicate, no torn line
+    assert lines[-1] == b"" and len(lines) - 2 == 3000  # no duplicate, no torn line
+    assert b"nicert_results" in lines[0]
     reference = certify_family(members_from_spec(spec), backend="serial")
     assert len({r.id for r in resumed_rows}) == 3000
     assert key(resumed_rows) == key(reference.rows)

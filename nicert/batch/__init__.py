@@ -1,0 +1,87 @@
+"""Batch certification of plant families: in this process, on local worker processes, or
+on Dask; resumable.
+
+:func:`certify_family` runs :func:`nicert.certify` on every member and returns a
+:class:`BatchResult`: one :class:`ResultRow` per member and a :class:`FamilySummary` that
+answers the family-level question of Theorem 2 — which single HIGS gain ``k_h`` is admissible
+for every member (the smallest ``sup k_h = 1 / lambda_max(G(0))`` over the certified
+members), which member limits it, and which members block a family certificate.
+
+The package, one concept a module:
+
+* :mod:`nicert.batch.member` — one member and one chunk certified where the work runs
+  (certificate to row, soft ``SIGALRM`` limit, chunk-level certifier with fallback);
+* :mod:`nicert.batch.files` — the results file's identity line, plant digests, certificate
+  file names, the recorder that appends rows (``fsync`` per chunk);
+* :mod:`nicert.batch.pool` — the ``processes`` back end on :class:`pebble.ProcessPool`
+  (per-task hard limits, crash isolation, worker restart) and :class:`WorkerPool`;
+* :mod:`nicert.batch.dask_backend` — the ``dask`` back end;
+* :mod:`nicert.batch.run` — :func:`certify_family`: checks, resume, planning (back end and
+  chunk size from the measured cost per member), the run loop.
+
+Back ends
+---------
+``"auto"`` (default)
+    Small families (at most 64 pending members), and families whose measured pilot (the
+    first 64 members, certified here) says worker processes would not finish sooner, run
+    here; otherwise ``"processes"``.
+``"serial"``
+    In this process, with BLAS limited to one thread while a chunk runs. The per-member
+    time limit uses ``SIGALRM`` (main thread only) and can only interrupt Python code.
+``"processes"``
+    ``jobs`` worker processes (default: all cores) of a pebble pool, one BLAS thread each;
+    a member past ``time_limit`` is interrupted in its worker, one hung in compiled code is
+    killed (worker replaced) and one that kills its worker costs only its own row.
+``"dask"``
+    Chunks as tasks on a ``distributed`` cluster; with a time limit each Dask worker runs
+    them on its own pebble pool (a worker plugin), as above.
+
+Resuming
+--------
+With ``out="results.jsonl"`` the file starts with an identity line (family, parameters,
+members digest, nicert version, tolerances, certifier) and every finished chunk's rows are
+appended as JSON lines and flushed to disk (``flush`` + ``fsync``). With ``resume=True`` a
+re-run checks the identity, drops a torn last line (a run killed while writing), and
+certifies only the members without a row; a row is reused only if its ``plant_hash`` is the
+digest of the member's plant. A run killed at any moment loses no recorded row and leaves no
+duplicate or corrupt one.
+"""
+
+from __future__ import annotations
+
+from nicert.batch.files import certificate_names, plant_digest
+from nicert.batch.member import certify_member
+from nicert.batch.pool import WorkerPool
+from nicert.batch.run import BACKENDS, certify_family
+from nicert.errors import ResultsFileError, ResultsIdentityError
+from nicert.results import (
+    BatchResult,
+    FamilySummary,
+    Progress,
+    ResultRow,
+    read_results,
+    read_results_file,
+    summarize,
+    write_csv,
+    write_jsonl,
+)
+
+__all__ = [
+    "BACKENDS",
+    "BatchResult",
+    "FamilySummary",
+    "Progress",
+    "ResultRow",
+    "ResultsFileError",
+    "ResultsIdentityError",
+    "WorkerPool",
+    "certificate_names",
+    "certify_family",
+    "certify_member",
+    "plant_digest",
+    "read_results",
+    "read_results_file",
+    "summarize",
+    "write_csv",
+    "write_jsonl",
+]

@@ -1,0 +1,44 @@
+"""The Dask worker plugin of the ``dask`` back end (imports ``distributed``: loaded only
+when that back end runs)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from distributed import WorkerPlugin
+
+from nicert.batch.pool import PLUGIN_NAME
+
+__all__ = ["PoolPlugin"]
+
+
+class PoolPlugin(WorkerPlugin):
+    """Worker plugin holding one :class:`~nicert.batch.pool.WorkerPool` per Dask worker.
+    """
+
+    name = PLUGIN_NAME
+
+    def __init__(self) -> None:
+        self.pool: Any = None
+
+    def setup(self, worker: Any) -> None:
+        """Create the (lazily started) pool.
+
+        Parameters
+        ----------
+        worker : distributed.Worker
+        """
+        from nicert.batch.pool import WorkerPool
+
+        self.pool = WorkerPool(jobs=max(1, int(worker.state.nthreads)), warm=False)
+
+    def teardown(self, worker: Any) -> None:
+        """Stop the pool.
+
+        Parameters
+        ----------
+        worker : distributed.Worker
+        """
+        if self.pool is not None:
+            self.pool.close()
+            self.pool = None

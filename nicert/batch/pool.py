@@ -1,0 +1,272 @@
+"""The local parallel back end: chunks as tasks on a :class:`pebble.ProcessPool`.
+
+pebble does what the batch needs from a process pool and ``concurrent.futures`` does not:
+a per-task timeout that kills the worker running a hung task and starts a new one, and a
+worker that dies (segfault, out of memory, ``SIGKILL``) costs only its task
+(:class:`pebble.ProcessExpired`) instead of breaking the pool. On top of that this module
+keeps the batch's per-member guarantees:
+
+* inside a worker each member has a soft limit (``SIGALRM``: pebble runs tasks in the
+  worker's main thread), so a slow member in Python code becomes a ``timeout`` row and the
+  chunk goes on;
+* a chunk task has a hard limit (the soft limits of its members plus a grace period); a
+  chunk that runs past it, dies, or fails as a whole is certified again one member per task,
+  each with the hard limit ``time_limit + max(2 s, time_limit / 2)``: a member hung in
+  compiled code becomes a ``timeout`` row (worker killed), one that kills its worker a
+  ``worker_crash`` row.
+
+Workers are forked from a fork server that has imported nicert (so a replaced worker starts
+in milliseconds) and run with one BLAS / OpenMP thread (``threadpoolctl``). When the calling
+process is killed, the workers and the fork server see their pipes close and exit.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+import os
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from nicert.batch.member import Opts, Results, error_row, run_chunk
+from nicert.errors import FamilySpecError
+from nicert.modelsets import Member
+from nicert.results import ResultRow
+
+__all__ = ["WorkerPool", "default_jobs", "drive"]
+
+#: Environment variables that cap BLAS / OpenMP threads (set in every worker).
+SINGLE_THREAD_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "VECLIB_MAXIMUM_THREADS": "1",
+    "NUMEXPR_NUM_THREADS": "1",
+    "RAYON_NUM_THREADS": "1",
+}
+
+Emit = Callable[[Results], None]
+
+#: Name of the Dask worker plugin that holds a :class:`WorkerPool` per Dask worker.
+PLUGIN_NAME = "nicert-worker-pool"
+
+
+def default_jobs() -> int:
+    """Cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _init_worker() -> None:
+    """Worker start-up: one BLAS / OpenMP thread."""
+    os.environ.update(SINGLE_THREAD_ENV)
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        return
+    threadpool_limits(limits=1)
+
+
+def _ping() -> int:
+    time.sleep(0.05)  # long enough that every idle worker takes one
+    return os.getpid()
+
+
+def grace(limit: float) -> float:
+    """Seconds past a member's soft limit before its worker is killed.
+
+    Parameters
+    ----------
+    limit : float
+    """
+    return max(2.0, 0.5 * limit)
+
+
+def chunk_timeout(opts: Opts, size: int) -> float | None:
+    """Hard limit of a chunk task of ``size`` members: every soft limit, plus grace.
+
+    Parameters
+    ----------
+    opts : Opts
+    size : int
+    """
+    if opts.time_limit is None:
+        return None
+    lim = opts.time_limit
+    stacked = (opts.stacked_budget or 0.0) if opts.stacked is not None else 0.0
+    return stacked + size * lim + grace(lim)
+
+
+def _context() -> Any:
+    methods = multiprocessing.get_all_start_methods()
+    if "forkserver" in methods:
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["nicert", "nicert.batch.member"])
+        return ctx
+    return multiprocessing.get_context("spawn")  # pragma: no cover - not POSIX
+
+
+def _member_row(member: Member, exc: BaseException, limit: float | None) -> ResultRow:
+    import pebble
+
+    if isinstance(exc, TimeoutError | cf.TimeoutError):
+        lim = "?" if limit is None else f"{limit:g}"
+        return error_row(member, "timeout", f"no answer within the time limit of {lim} s "
+                                            "(worker killed)", 0.0)
+    if isinstance(exc, pebble.ProcessExpired):
+        return error_row(member, "worker_crash", "the worker process died while certifying "
+                                                 f"this member (exit code {exc.exitcode})")
+    return error_row(member, "exception", f"{type(exc).__name__}: {exc}")
+
+
+def drive(pool: Any, next_chunk: Callable[[], list[Member] | None], opts: Opts, emit: Emit,
+          *, in_flight: int) -> None:
+    """Run chunks on a pebble pool until ``next_chunk`` returns ``None``.
+
+    Parameters
+    ----------
+    pool : pebble.ProcessPool
+    next_chunk : callable
+        Returns the next chunk, or ``None`` when there is no more work (called in this
+        thread, as tasks finish: it may size chunks from what finished so far).
+    opts : Opts
+    emit : callable
+        Receives the rows of every finished chunk (or fallback member) in this thread.
+    in_flight : int
+        Chunks scheduled at once (bounds memory; keeps every worker busy).
+    """
+    pending: dict[cf.Future[Any], tuple[str, Any]] = {}
+    exhausted = False
+    hard = None if opts.time_limit is None else opts.time_limit + grace(opts.time_limit)
+
+    def fill() -> None:
+        nonlocal exhausted
+        while not exhausted and sum(k == "chunk" for k, _ in pending.values()) < in_flight:
+            chunk = next_chunk()
+            if chunk is None:
+                exhausted = True
+                return
+            fut = pool.schedule(run_chunk, args=(chunk, opts),
+                                timeout=chunk_timeout(opts, len(chunk)))
+            pending[fut] = ("chunk", chunk)
+
+    try:
+        fill()
+        while pending:
+            done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
+            for fut in done:
+                kind, payload = pending.pop(fut)
+                try:
+                    results = fut.result()
+                except Exception as exc:  # noqa: BLE001 - every failure becomes rows
+                    if kind == "chunk":  # again, one member per task
+                        for m in payload:
+                            f = pool.schedule(run_chunk, args=([m], opts),
+                                              kwargs={"stacked": False}, timeout=hard)
+                            pending[f] = ("member", m)
+                        continue
+                    results = [(_member_row(payload, exc, opts.time_limit), None)]
+                emit(results)
+            fill()
+    finally:
+        for fut in pending:
+            fut.cancel()  # a running task's worker is stopped
+
+
+class WorkerPool:
+    """Worker processes kept alive across :func:`certify_family` calls.
+
+    ``certify_family(..., backend="processes")`` starts its workers and stops them at the
+    end; a pool lets a session that certifies many families pay the start-up once::
+
+        with WorkerPool(jobs=4) as pool:
+            for fam in families:
+                certify_family(fam, backend="processes", pool=pool)
+
+    One :func:`certify_family` call may use a pool at a time.
+
+    Parameters
+    ----------
+    jobs : int, optional
+        Number of workers (default: all cores). Each runs with one BLAS / OpenMP thread.
+    warm : bool
+        Start every worker now (otherwise on first use).
+
+    Raises
+    ------
+    FamilySpecError
+        If ``jobs < 1``.
+    """
+
+    def __init__(self, jobs: int | None = None, *, warm: bool = True) -> None:
+        import pebble
+
+        n = default_jobs() if jobs is None else jobs
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise FamilySpecError(f"argument 'jobs': need an integer >= 1, got {jobs!r}")
+        self._jobs = n
+        self._pool = pebble.ProcessPool(max_workers=n, initializer=_init_worker,
+                                        context=_context())
+        self._closed = False
+        self._busy = threading.Lock()
+        if warm:
+            self.pids()
+
+    @property
+    def jobs(self) -> int:
+        """Number of workers."""
+        return self._jobs
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` was called."""
+        return self._closed
+
+    def pids(self) -> set[int]:
+        """Process ids of the workers that answer a round of no-op tasks (starts them)."""
+        futs = [self._pool.schedule(_ping) for _ in range(2 * self._jobs)]
+        return {f.result() for f in futs}
+
+    def run(self, next_chunk: Callable[[], list[Member] | None], opts: Opts, emit: Emit,
+            *, in_flight: int | None = None) -> None:
+        """Certify chunks until ``next_chunk`` returns ``None`` (see :func:`drive`).
+
+        Parameters
+        ----------
+        next_chunk : callable
+        opts : Opts
+        emit : callable
+        in_flight : int, optional
+            Default: two chunks per worker.
+
+        Raises
+        ------
+        FamilySpecError
+            If the pool is closed or in use by another call.
+        """
+        if self._closed:
+            raise FamilySpecError("argument 'pool': the worker pool is closed")
+        if not self._busy.acquire(blocking=False):
+            raise FamilySpecError("argument 'pool': the worker pool is in use by another call")
+        try:
+            drive(self._pool, next_chunk, opts, emit, in_flight=in_flight or 2 * self._jobs)
+        finally:
+            self._busy.release()
+
+    def close(self) -> None:
+        """Stop every worker."""
+        if self._closed:
+            return
+        self._closed = True
+        self._pool.stop()
+        self._pool.join(timeout=10)
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
