@@ -49,8 +49,8 @@ from nicert.plant import Plant
 
 __all__ = [
     "NON_NI_REASONS",
-    "check_family_size",
     "ParametricMember",
+    "check_family_size",
     "mems_model",
     "mems_tolerance_family",
     "ni_family",

@@ -352,7 +352,7 @@ def test_kill_9_mid_run_then_resume_equals_an_uninterrupted_run(tmp_path: Path) 
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
-    while _line_count(out) < 200 and proc.poll() is None and time.monotonic() < deadline:
+    while _line_count(out) < 201 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.005)
     children = psutil.Process(proc.pid).children(recursive=True) if proc.poll() is None else []
     alive_when_killed = proc.poll() is None

@@ -24,6 +24,7 @@ from nicert import (
     check_lemma,
     examples,
 )
+from nicert.errors import NotRealError
 from nicert.families import random_ni_plant
 
 CheckNI = Callable[[NICertificate], None]
@@ -55,7 +56,7 @@ BAD_SHAPES = {
     "C-columns": (A2, B2, [[1.0, 0.0, 0.0]], None, DimensionError),
     "D-shape": (A2, B2, C2, [[1.0, 0.0]], DimensionError),
     "B-C-not-square": (A2, [[1.0, 0.0], [0.0, 1.0]], C2, None, NotSquareError),
-    "not-numeric": ([["a", "b"], ["c", "d"]], B2, C2, None, DimensionError),
+    "not-numeric": ([["a", "b"], ["c", "d"]], B2, C2, None, NotRealError),
 }
 
 

@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import pickle
 from collections.abc import Callable
 from typing import Any
 
 from nicert.batch.member import Opts, Results, error_row, run_chunk
 from nicert.batch.pool import PLUGIN_NAME
+from nicert.errors import FamilySpecError
 from nicert.modelsets import Member
 
 __all__ = ["run_dask"]
@@ -30,29 +32,64 @@ def _blas1() -> contextlib.AbstractContextManager[Any]:
     return threadpool_limits(limits=1)
 
 
-def _dask_task(chunk: list[Member], opts: Opts) -> Results:
-    """One Dask task: a chunk, on the worker's pool when there is a time limit."""
+def _dask_task(payload: bytes, opts: Opts) -> bytes:
+    """One Dask task: a pickled chunk in, its pickled rows out.
+
+    Chunks travel as one pickle each: ``distributed`` would otherwise send every small
+    array of every plant as a frame of its own, which costs more than certifying it. With a
+    time limit the bytes go on, unopened, to a process of the worker's pool, and only a
+    chunk that fails there is unpickled here to be certified one member per task.
+    """
     if opts.time_limit is None:
         with _blas1():
-            return run_chunk(chunk, opts)
+            rows = run_chunk(pickle.loads(payload[4:]), opts)
+        return pickle.dumps(rows, protocol=pickle.HIGHEST_PROTOCOL)
     from distributed import get_worker
 
-    from nicert.batch.pool import drive
+    from nicert.batch.pool import chunk_timeout, drive
 
-    plugin = get_worker().plugins[PLUGIN_NAME]
+    plugin: Any = get_worker().plugins[PLUGIN_NAME]
+    pool = plugin.pool._pool
+    size = int.from_bytes(payload[:4], "little")
+    fut = pool.schedule(run_pickled_chunk, args=(payload[4:], opts),
+                        timeout=chunk_timeout(opts, size))
+    try:
+        return bytes(fut.result())
+    except Exception:
+        chunk: list[Member] = pickle.loads(payload[4:])
     out: Results = []
-    todo = [chunk]
+    todo = [[m] for m in chunk]
 
-    def next_chunk() -> list[Member] | None:
-        return todo.pop() if todo else None
+    def next_member() -> list[Member] | None:
+        return todo.pop(0) if todo else None
 
-    drive(plugin.pool._pool, next_chunk, opts, out.extend, in_flight=1)
-    order = {m.id: i for i, m in enumerate(chunk)}
-    return sorted(out, key=lambda r: order[r[0].id])
+    unstacked = Opts(func=opts.func, stacked=None, verify=opts.verify,
+                     time_limit=opts.time_limit, keep=opts.keep)
+    drive(pool, next_member, unstacked, out.extend, in_flight=1)
+    return pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def run_pickled_chunk(payload: bytes, opts: Opts) -> bytes:
+    """:func:`~nicert.batch.member.run_chunk` on a pickled chunk; the pickled rows.
+
+    Parameters
+    ----------
+    payload : bytes
+        ``pickle.dumps(list of Member)``.
+    opts : Opts
+    """
+    rows = run_chunk(pickle.loads(payload), opts)
+    return pickle.dumps(rows, protocol=pickle.HIGHEST_PROTOCOL)
 
 
 def _has_plugin(dask_worker: Any) -> bool:
     return PLUGIN_NAME in dask_worker.plugins
+
+
+def _is_daemonic() -> bool:
+    import multiprocessing
+
+    return bool(multiprocessing.current_process().daemon)
 
 
 def run_dask(next_chunk: Callable[[], list[Member] | None], emit: Callable[[Results], None], *,
@@ -81,12 +118,25 @@ def run_dask(next_chunk: Callable[[], list[Member] | None], emit: Callable[[Resu
         if scheduler:
             own_client = Client(scheduler)
         else:
-            own_cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR)
+            import dask
+
+            # non-daemonic workers may start the processes that enforce the time limit
+            with dask.config.set({"distributed.worker.daemon": False}):
+                own_cluster = LocalCluster(n_workers=jobs, threads_per_worker=1,
+                                           processes=True, dashboard_address=None,
+                                           silence_logs=logging.ERROR)
             own_client = Client(own_cluster)
         client = own_client
     try:
         if opts.time_limit is not None:
+            daemonic = [w for w, d in client.run(_is_daemonic).items() if d]
+            if daemonic:
+                raise FamilySpecError(
+                    f"argument 'time_limit': the Dask worker(s) {', '.join(daemonic[:3])} are "
+                    "daemonic processes, which cannot start the processes that enforce a "
+                    "per-member time limit; start the workers with "
+                    "DASK_DISTRIBUTED__WORKER__DAEMON=False, or pass time_limit=None "
+                    "(--time-limit 0)")
             have = client.run(_has_plugin)
             if not have or not all(have.values()):
                 from nicert.batch.dask_plugin import PoolPlugin
@@ -97,11 +147,13 @@ def run_dask(next_chunk: Callable[[], list[Member] | None], emit: Callable[[Resu
         chunk_of: dict[str, list[Member]] = {}
 
         def submit(chunk: list[Member]) -> Any:
-            fut = client.submit(_dask_task, chunk, opts, pure=False)
+            payload = len(chunk).to_bytes(4, "little") + pickle.dumps(
+                chunk, protocol=pickle.HIGHEST_PROTOCOL)
+            fut = client.submit(_dask_task, payload, opts, pure=False)
             chunk_of[fut.key] = chunk
             return fut
 
-        futures = []
+        futures: list[Any] = []
         while len(futures) < in_flight:
             chunk = next_chunk()
             if chunk is None:
@@ -111,7 +163,7 @@ def run_dask(next_chunk: Callable[[], list[Member] | None], emit: Callable[[Resu
         for fut in ac:
             chunk = chunk_of.pop(fut.key)
             try:
-                results = fut.result()
+                results = pickle.loads(fut.result())
             except Exception as exc:  # the task failed for good (e.g. KilledWorker)
                 why = f"Dask task failed: {type(exc).__name__}: {exc}"
                 results = [(error_row(m, "worker_crash", why), None) for m in chunk]

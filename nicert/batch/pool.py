@@ -102,11 +102,11 @@ def chunk_timeout(opts: Opts, size: int) -> float | None:
 
 
 def _context() -> Any:
-    methods = multiprocessing.get_all_start_methods()
-    if "forkserver" in methods:
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["nicert", "nicert.batch.member"])
-        return ctx
+    """``fork`` where the platform has it: workers start in milliseconds, share the parent's
+    imported modules, and need no ``if __name__ == "__main__"`` guard in the user's script
+    (``spawn`` and ``forkserver`` re-run the main script in every worker)."""
+    if "fork" in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("fork")
     return multiprocessing.get_context("spawn")  # pragma: no cover - not POSIX
 
 
@@ -162,7 +162,7 @@ def drive(pool: Any, next_chunk: Callable[[], list[Member] | None], opts: Opts, 
                 kind, payload = pending.pop(fut)
                 try:
                     results = fut.result()
-                except Exception as exc:  # noqa: BLE001 - every failure becomes rows
+                except Exception as exc:
                     if kind == "chunk":  # again, one member per task
                         for m in payload:
                             f = pool.schedule(run_chunk, args=([m], opts),

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -337,10 +338,10 @@ def _pilot(planner: _Planner, emit: Callable[[Results], None], opts: Opts,
            blas_threads: int | None, jobs: int) -> str:
     """``auto``: certify a pilot chunk here, then choose where the rest goes.
 
-    Returns ``"serial"`` when the family is small, when one job is available, or when the
-    measured cost says worker processes would not finish sooner (start-up
-    :data:`POOL_STARTUP_S` plus the rest spread over ``jobs`` at
-    :data:`PARALLEL_EFFICIENCY`); ``"processes"`` otherwise.
+    Returns ``"serial"`` when the family is small, when one job (or one free core:
+    :func:`free_cores`) is available, or when the measured cost says worker processes would
+    not finish sooner (start-up :data:`POOL_STARTUP_S` plus the rest spread over the usable
+    jobs at :data:`PARALLEL_EFFICIENCY`); ``"processes"`` otherwise.
     """
     if jobs == 1 or planner.left() <= PILOT:
         return "serial"
@@ -349,6 +350,19 @@ def _pilot(planner: _Planner, emit: Callable[[Results], None], opts: Opts,
     _run_serial(planner, emit, opts, blas_threads, limit=PILOT)
     per_member = (time.perf_counter() - t) / PILOT
     planner.fixed = fixed
+    usable = min(jobs, free_cores())
+    if usable <= 1:
+        return "serial"
     serial_s = per_member * planner.left()
-    parallel_s = POOL_STARTUP_S + serial_s / (jobs * PARALLEL_EFFICIENCY)
+    parallel_s = POOL_STARTUP_S + serial_s / (usable * PARALLEL_EFFICIENCY)
     return "processes" if parallel_s < serial_s else "serial"
+
+
+def free_cores() -> int:
+    """Cores not busy with other work: this process's cores less the one-minute load
+    average (which counts this process itself, hence the ``+ 1``); at least one."""
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # pragma: no cover - not POSIX
+        return default_jobs()
+    return max(1, min(default_jobs(), math.floor(default_jobs() - load + 1 + 0.5)))

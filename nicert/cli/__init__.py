@@ -10,7 +10,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-__all__ = ["main"]
+__all__ = ["main", "report_error"]
 
 _COMMAND_MODULES = (
     "nicert.cli.certify_cmd",
@@ -31,8 +31,30 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def report_error(exc: BaseException) -> int | None:
+    """Print a bad-input error as one line on stderr; its exit status, or ``None`` for an
+    exception that is not about the input (a bug: let it raise).
+
+    Parameters
+    ----------
+    exc : BaseException
+        A :class:`~nicert.errors.NicertError` or an ``OSError`` (a file that cannot be
+        read or written) gives exit status 2. The line ends with the error's class name.
+    """
+    from nicert.errors import NicertError
+
+    if isinstance(exc, NicertError | OSError):
+        print(f"nicert: error: {exc} [{type(exc).__name__}]", file=sys.stderr)
+        return 2
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``nicert`` script; returns the process exit code."""
+    """Entry point of the ``nicert`` script; returns the process exit code.
+
+    Exit status 2 means bad input (argparse's usage errors included): a script can tell it
+    from a verdict (0 or 1).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
@@ -43,12 +65,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # pragma: no cover - e.g. `nicert ... | head`
         return 0
     except Exception as exc:
-        from nicert.errors import NicertError
-
-        if isinstance(exc, NicertError | OSError):
-            print(f"nicert: error: {exc}", file=sys.stderr)
-            return 2
-        raise
+        code = report_error(exc)
+        if code is None:
+            raise
+        return code
 
 
 if __name__ == "__main__":  # pragma: no cover

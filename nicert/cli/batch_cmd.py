@@ -1,8 +1,13 @@
 """``nicert batch SPEC --out results.jsonl``: certify a family, resumable, in parallel.
 
 Exit status: 0 when every member is certified NI (a family-wide ``k_h`` exists), 1 when some
-member blocks the family certificate, 2 for a usage or file error, 130 when interrupted (the
+member blocks the family certificate, 2 for bad input — a usage or file error before the run,
+or a member whose model could not be read (the run goes on, its row says why, and the exit
+status tells a script that the input was bad, not the plant) — and 130 when interrupted (the
 rows finished so far are on disk; re-run with ``--resume``).
+
+Progress goes to stderr: a ``tqdm`` bar on a terminal, and a plain line every 10 s (done /
+total, rate, ETA) when stderr is a log file or a pipe.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from nicert.batch import (
     certify_family,
     write_csv,
 )
-from nicert.modelsets import members_from_spec
+from nicert.modelsets import members_from_spec, parse_spec
 
 __all__ = ["ProgressLine", "format_summary", "main", "register", "run"]
 
@@ -144,27 +149,85 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def _time_limit(text: str) -> float | None:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds (a number), got {text!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(
+            f"expected a finite number of seconds >= 0 (0: no limit), got {text!r}")
+    return None if value == 0 else value
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``nicert batch``."""
     p.add_argument("spec", metavar="SPEC", help="family spec or model file/directory")
     p.add_argument("--out", required=True, type=Path,
                    help="results file (JSON lines, appended chunk by chunk)")
     p.add_argument("--resume", action="store_true",
-                   help="continue OUT: skip members that already have a row")
-    p.add_argument("--jobs", "-j", type=int, default=None,
+                   help="continue OUT (same family and options): skip members that already "
+                        "have a row")
+    p.add_argument("--jobs", "-j", type=_positive_int, default=None,
                    help="worker processes / LocalCluster workers (default: all cores)")
     p.add_argument("--backend", choices=BACKENDS, default=None,
-                   help="default: processes, or dask when --scheduler is given")
+                   help="default: auto (this process for small or cheap families, worker "
+                        "processes when a measured pilot says they are faster), or dask when "
+                        "--scheduler is given")
     p.add_argument("--scheduler", default=None, metavar="ADDR",
                    help="Dask scheduler address, e.g. tcp://10.0.0.5:8786")
-    p.add_argument("--chunk-size", type=int, default=None, help="members per task")
-    p.add_argument("--time-limit", type=float, default=60.0,
+    p.add_argument("--chunk-size", type=_positive_int, default=None,
+                   help="members per task (default: about 0.5 s of measured work)")
+    p.add_argument("--time-limit", type=_time_limit, default=60.0,
                    help="seconds per member before it becomes a timeout row (0: no limit)")
     p.add_argument("--csv", type=Path, default=None, help="also write every row as CSV")
     p.add_argument("--certificates", type=Path, default=None, metavar="DIR",
-                   help="write one certificate per member (DIR/<id>.json)")
+                   help="write one certificate per member (DIR/<id>.json); never overwrites")
     p.add_argument("--progress", choices=("auto", "always", "never"), default="auto",
-                   help="progress line on stderr (auto: when stderr is a terminal)")
+                   help="progress on stderr: a bar on a terminal, a line every 10 s otherwise "
+                        "(auto and always; never: none)")
+
+
+class _TqdmProgress:
+    """A :class:`Progress` callback drawing a ``tqdm`` bar."""
+
+    def __init__(self, stream: TextIO) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=None, file=stream, unit="member", dynamic_ncols=True,
+                        smoothing=0.1)
+        self.done = 0
+
+    def __call__(self, p: Progress) -> None:
+        if self.bar.total != p.total:
+            self.bar.total = p.total
+        self.bar.update(p.done - self.done)
+        self.done = p.done
+        c = p.counts
+        self.bar.set_postfix_str(f"ni {c.get('ni', 0)} not_ni {c.get('not_ni', 0)} "
+                                 f"inconclusive {c.get('inconclusive', 0)}", refresh=False)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _progress(mode: str, err: TextIO) -> Any:
+    if mode == "never":
+        return None
+    tty = bool(getattr(err, "isatty", lambda: False)())
+    if tty:
+        return _TqdmProgress(err)
+    return ProgressLine(err, tty=False, interval=10.0)
 
 
 def run(args: argparse.Namespace, *, stdout: TextIO | None = None,
@@ -172,17 +235,17 @@ def run(args: argparse.Namespace, *, stdout: TextIO | None = None,
     """Execute ``nicert batch`` for parsed arguments; returns the exit status."""
     out = stdout or sys.stdout
     err = stderr or sys.stderr
-    backend = args.backend or ("dask" if args.scheduler else "processes")
+    backend = args.backend or ("dask" if args.scheduler else "auto")
+    name, params = parse_spec(args.spec)
     members = members_from_spec(args.spec)
-    tty = bool(getattr(err, "isatty", lambda: False)())
-    show = args.progress == "always" or (args.progress == "auto" and tty)
-    bar = ProgressLine(err, tty=tty) if show else None
-    limit = None if args.time_limit is not None and args.time_limit <= 0 else args.time_limit
+    bar = _progress(args.progress, err)
     try:
         result = certify_family(members, backend=backend, jobs=args.jobs,
-                                chunk_size=args.chunk_size, time_limit=limit, out=args.out,
-                                resume=args.resume, certificates=args.certificates,
-                                progress=bar, scheduler=args.scheduler)
+                                chunk_size=args.chunk_size, time_limit=args.time_limit,
+                                out=args.out, resume=args.resume,
+                                certificates=args.certificates, progress=bar,
+                                scheduler=args.scheduler, family=args.spec,
+                                family_params={"family": name, **params})
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()
@@ -195,6 +258,11 @@ def run(args: argparse.Namespace, *, stdout: TextIO | None = None,
         write_csv(result.rows, args.csv)
     out.write(format_summary(result, spec=args.spec) + "\n")
     out.flush()
+    malformed = [r for r in result.rows if r.error == "malformed"]
+    if malformed:
+        err.write(f"nicert: error: {len(malformed)} member(s) could not be read (bad input; "
+                  f"their rows say why), e.g. {malformed[0].id}: {malformed[0].reason}\n")
+        return 2
     return 0 if result.summary.certified_for_all else 1
 
 
@@ -204,13 +272,15 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)
     args = parser.parse_args(argv)
-    from nicert.errors import NicertError
+    from nicert.cli import report_error
 
     try:
         return run(args)
-    except (NicertError, OSError) as exc:
-        print(f"nicert: error: {exc}", file=sys.stderr)
-        return 2
+    except Exception as exc:
+        code = report_error(exc)
+        if code is None:
+            raise
+        return code
 
 
 if __name__ == "__main__":  # pragma: no cover
