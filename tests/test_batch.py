@@ -17,6 +17,7 @@ import pytest
 import nicert
 from nicert import NICertificate, check_lemma
 from nicert.batch import (
+    Progress,
     ResultRow,
     ResultsFileError,
     ResultsIdentityError,
@@ -455,3 +456,73 @@ def test_non_ni_family_is_never_certified_and_witnesses_verify() -> None:
             assert r.verified and r.witness is not None
     assert set(res.summary.blocking) == {m.id for m in fam}
     assert res.summary.family_kh is None
+
+
+# ------------------------------------------------------------- issue 10
+def test_certificate_files_never_collide_or_overwrite(tmp_path: Path) -> None:
+    p = random_ni_plant(2, rng=0)
+    ids = ["x/1", "x:1", "x_1", "..", ".", "x 1"]
+    certs = tmp_path / "certs"
+    res = certify_family([(i, p) for i in ids], backend="serial", certificates=certs)
+    files = sorted(certs.iterdir())
+    assert len(files) == len(ids) and (certs / "x_1.json").exists()
+    from nicert.batch import certificate_names
+
+    names = certificate_names(ids)
+    for mid in ids:  # each file holds the certificate of its own member
+        assert NICertificate.from_json((certs / names[mid]).read_text()).verify().passed
+    assert all(r.status == "ni" for r in res.rows)
+    # a second run into the same directory refuses up front and changes nothing
+    before = {f.name: f.read_bytes() for f in files}
+    with pytest.raises(ResultsFileError, match="argument 'certificates'.*nothing is overwritten"):
+        certify_family([(i, p) for i in ids], backend="serial", certificates=certs)
+    assert {f.name: f.read_bytes() for f in certs.iterdir()} == before
+    with pytest.raises(FamilySpecError, match="argument 'certificates'"):  # differ in case
+        certify_family([("Ab", p), ("aB", p)], backend="serial", certificates=tmp_path / "c2")
+
+
+def test_a_row_for_another_plant_is_not_reused(tmp_path: Path) -> None:
+    fam = [Member(mid, p) for mid, p in ni_family(4, 4, seed=3)]
+    out = tmp_path / "r.jsonl"
+    certify_family(fam, backend="serial", out=out)
+    lines = out.read_text().splitlines()
+    row = json.loads(lines[2])
+    row["plant_hash"] = "0" * 64
+    lines[2] = json.dumps(row)
+    out.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ResultsIdentityError, match="different plant"):
+        certify_family(fam, backend="serial", out=out, resume=True)
+    with pytest.raises(ResultsIdentityError, match="not in this family"):  # a smaller family
+        certify_family(fam[:1], backend="serial", out=tmp_path / "r.jsonl", resume=True)
+
+
+def test_file_without_identity_line_is_not_resumed(tmp_path: Path) -> None:
+    out = tmp_path / "old.jsonl"
+    out.write_text('{"id":"random-3-00000","status":"ni"}\n')
+    fam = [Member(mid, p) for mid, p in ni_family(2, 4, seed=3)]
+    with pytest.raises(ResultsIdentityError, match="no identity line"):
+        certify_family(fam, backend="serial", out=out, resume=True)
+
+
+def test_auto_backend_and_chunk_size_follow_the_work() -> None:
+    small = certify_family(mixed_family(), jobs=2)
+    assert small.backend == "serial"  # 19 members: not worth a pool
+    fam = [Member(mid, p) for mid, p in ni_family(300, 4, seed=1)]
+    sizes: list[int] = []
+
+    def spy(p: Progress) -> None:
+        sizes.append(p.done)
+
+    res = certify_family(fam, backend="serial", progress=spy)
+    steps = [b - a for a, b in zip([0, *sizes], sizes, strict=False)]
+    assert steps[0] == 16 and max(steps) > 16  # the first chunk measures, later ones grow
+    assert res.chunk_cost_s is not None and res.chunk_cost_s > 0
+
+
+def test_empty_family_and_bad_time_limits_are_refused() -> None:
+    with pytest.raises(FamilySpecError, match="argument 'members'"):
+        certify_family([], backend="serial")
+    p = random_ni_plant(2, rng=0)
+    for bad in (float("inf"), float("nan"), 0.0, True, "5"):
+        with pytest.raises(FamilySpecError, match="argument 'time_limit'"):
+            certify_family([p], backend="serial", time_limit=bad)  # type: ignore[arg-type]

@@ -56,7 +56,6 @@ BAD_SHAPES = {
     "C-columns": (A2, B2, [[1.0, 0.0, 0.0]], None, DimensionError),
     "D-shape": (A2, B2, C2, [[1.0, 0.0]], DimensionError),
     "B-C-not-square": (A2, [[1.0, 0.0], [0.0, 1.0]], C2, None, NotSquareError),
-    "not-numeric": ([["a", "b"], ["c", "d"]], B2, C2, None, NotRealError),
 }
 
 
@@ -67,6 +66,34 @@ def test_wrong_shapes(A: Any, B: Any, C: Any, D: Any, exc: type[Exception]) -> N
         Plant(A, B, C, D)
     assert isinstance(info.value, DimensionError)
     assert isinstance(info.value, ValueError)
+
+
+@pytest.mark.parametrize("A", [[["a", "b"], ["c", "d"]], [[-1 + 5j, 0], [0, -1]],
+                               [[True, False], [False, True]], [["-1", "0"], ["0", "-1"]],
+                               [[-1, None], [0, -1]]],
+                         ids=["letters", "complex", "booleans", "numeric-strings", "None"])
+def test_entries_that_are_not_real_numbers(A: Any) -> None:
+    with pytest.raises(NotRealError, match="argument 'A'"):
+        Plant(A, B2, C2)
+
+
+def test_complex_with_zero_imaginary_part_is_real() -> None:
+    p = Plant(np.array(A2, dtype=complex), B2, C2)
+    assert p.A.dtype == np.float64 and np.array_equal(p.A, A2)
+
+
+@pytest.mark.parametrize("big", [1e155, 1e200, 1e300])
+def test_entries_whose_products_overflow_are_refused(big: float) -> None:
+    from nicert.errors import EntryRangeError
+
+    with pytest.raises(EntryRangeError, match="argument 'B'"):
+        Plant(A2, [[big], [1.0]], C2)
+
+
+def test_large_but_safe_entries_are_certified() -> None:
+    s = 1e140  # the largest scale below MAX_ENTRY that products still represent
+    p = Plant([[0.0, 1.0], [-s, -1e-3 * s**0.5]], [[0.0], [s]], [[1.0, 0.0]])
+    assert certify(p).status == "ni"
 
 
 def test_not_square_is_a_dimension_error() -> None:

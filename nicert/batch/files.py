@@ -140,11 +140,18 @@ def check_identity(path: Path, header: Mapping[str, Any] | None,
         if theirs != _comparable(mine, key):
             where = f" (the file holds family {header.get('family')!r})" \
                 if header.get("family") else ""
+            now = _comparable(mine, key)
+            if isinstance(theirs, dict) and isinstance(now, dict):
+                diff = "; ".join(f"{k!r}: {_short(theirs.get(k))} in the file, "
+                                 f"{_short(now.get(k))} now"
+                                 for k in sorted(set(theirs) | set(now), key=str)
+                                 if theirs.get(k) != now.get(k))
+            else:
+                diff = f"{_short(theirs)} in the file, {_short(now)} now"
             raise ResultsIdentityError(
                 f"argument 'out': results file {str(path)!r} belongs to a different run: "
-                f"{label} {_short(theirs)} in the file, {_short(_comparable(mine, key))} now"
-                f"{where}; "
-                "resume it with the same family and options, or write to a new file")
+                f"{label} differ ({diff}){where}; resume it with the same family and "
+                "options, or write to a new file")
 
 
 def _short(x: Any) -> str:
