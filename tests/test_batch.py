@@ -474,7 +474,7 @@ def test_certificate_files_never_collide_or_overwrite(tmp_path: Path) -> None:
     assert all(r.status == "ni" for r in res.rows)
     # a second run into the same directory refuses up front and changes nothing
     before = {f.name: f.read_bytes() for f in files}
-    with pytest.raises(ResultsFileError, match="argument 'certificates'.*nothing is overwritten"):
+    with pytest.raises(ResultsFileError, match=r"'certificates'.*nothing is overwritten"):
         certify_family([(i, p) for i in ids], backend="serial", certificates=certs)
     assert {f.name: f.read_bytes() for f in certs.iterdir()} == before
     with pytest.raises(FamilySpecError, match="argument 'certificates'"):  # differ in case
