@@ -24,15 +24,25 @@ coordinates with cond(T) = 100), certified by
     before the clock; its start-up time is printed separately.
 ``dask``
     ``backend="dask"`` on a ``LocalCluster`` (one worker per core, one thread each) that is
-    started before the clock (as a running cluster addressed with ``--scheduler``); the
-    supervised child processes of its workers are started inside the first timed call. The
-    cluster start-up time is printed separately.
+    started and warmed before the clock (as a running cluster addressed with
+    ``--scheduler``). The cluster start-up time is printed separately.
 
 Every nicert row is checked: ``ni`` and ``verified``. The floor of the issue: nicert's best
 batch throughput >= 50x the naive loop's at n = 10.
 
+Back-end table (issue 10, ``--backends``; ``--backends-only`` skips the table above)
+    For ``--backend-counts`` (default 2000 and 20000) random SISO NI plants with n = 10:
+    ``serial`` (the baseline, measured in the same run), ``processes`` on a running
+    :class:`nicert.batch.WorkerPool` and ``processes`` starting its own pool inside the
+    call, ``dask`` on a running ``LocalCluster`` of ``--jobs`` workers (one thread each,
+    non-daemonic so that each worker's pebble pool can enforce the time limit; the cluster
+    is warmed with a 10-member family first) and ``auto`` (the default back end). Every
+    figure is members per second and its ratio to the serial baseline; the issue's bar is
+    ``dask / processes >= 0.8`` at 20000 members.
+
 Run ``python benchmarks/bench_batch.py`` (``--count 200 --naive-sample 20`` for a quick run,
-``--json FILE`` to keep the numbers). Times are wall clock on whatever machine runs it.
+``--json FILE`` to keep the numbers; ``--backends-only`` for the back-end table alone).
+Times are wall clock on whatever machine runs it.
 """
 
 from __future__ import annotations
@@ -101,6 +111,73 @@ def bench_nicert(members: list[tuple[str, nicert.Plant]], **kw: Any) -> dict[str
             "rate": len(members) / dt, "verified_rate": verified / dt}
 
 
+def _warm_cluster(jobs: int) -> tuple[Any, Any, float]:
+    import dask
+    from distributed import Client, LocalCluster
+
+    t = time.perf_counter()
+    with dask.config.set({"distributed.worker.daemon": False}):
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+    client = Client(cluster)
+    certify_family(list(ni_family(10, 10, seed=1)), backend="dask", client=client)
+    return cluster, client, time.perf_counter() - t
+
+
+def backend_table(counts: list[int], jobs: int, client: Any, cluster_start: float
+                  ) -> dict[int, dict[str, dict[str, Any]]]:
+    """Throughput of every back end on ``count`` plants with n = 10; serial is the baseline."""
+    out: dict[int, dict[str, dict[str, Any]]] = {}
+    for count in counts:
+        members = list(ni_family(count, 10, seed=2000 + count))
+        row: dict[str, dict[str, Any]] = {}
+        row["serial"] = bench_nicert(members, backend="serial")
+        t = time.perf_counter()
+        pool = WorkerPool(jobs=jobs)
+        pool_start = time.perf_counter() - t
+        try:
+            row["processes"] = bench_nicert(members, backend="processes", pool=pool)
+        finally:
+            pool.close()
+        row["processes"]["startup_s"] = pool_start
+        row["processes+start"] = bench_nicert(members, backend="processes", jobs=jobs)
+        row["dask"] = bench_nicert(members, backend="dask", client=client)
+        row["dask"]["startup_s"] = cluster_start
+        row["auto"] = bench_nicert(members, backend="auto", jobs=jobs)
+        out[count] = row
+        print(f"back ends, {count} members: done", file=sys.stderr, flush=True)
+    return out
+
+
+def print_backend_table(table: dict[int, dict[str, dict[str, Any]]], jobs: int) -> bool:
+    load = os.getloadavg()[0]
+    print(f"\nback-end throughput, random SISO NI plants with n = 10, {jobs} workers "
+          f"(load average {load:.1f}); baseline: serial in the same run")
+    print("processes: on a WorkerPool started before the clock; processes+start: the pool "
+          "is started inside the call; dask: LocalCluster started and warmed before the "
+          "clock (start-up in the last column)")
+    head = (f"{'members':>8}  {'back end':<16} {'seconds':>8} {'plants/s':>9} "
+            f"{'x serial':>9} {'x processes':>12} {'start-up s':>11}")
+    print(head)
+    print("-" * len(head))
+    ok = True
+    for count, row in table.items():
+        base = row["serial"]["rate"]
+        proc = row["processes"]["rate"]
+        for name, r in row.items():
+            start = r.get("startup_s")
+            print(f"{count:>8}  {name:<16} {r['seconds']:>8.2f} {r['rate']:>9.1f} "
+                  f"{r['rate'] / base:>9.2f} {r['rate'] / proc:>12.2f} "
+                  f"{'' if start is None else f'{start:.2f}':>11}")
+        if count >= 20000:
+            ratio = row["dask"]["rate"] / proc
+            passed = ratio >= 0.8
+            ok = ok and passed
+            print(f"          bar at {count} members: dask / processes = {ratio:.2f} "
+                  f"(need >= 0.8) -> {'PASS' if passed else 'FAIL'}")
+    return ok
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--count", type=int, default=1000)
@@ -108,23 +185,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", type=int, nargs="+", default=[4, 10, 20])
     ap.add_argument("--jobs", type=int, default=None, help="default: all cores")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--backends", action="store_true", help="also print the back-end table")
+    ap.add_argument("--backends-only", action="store_true",
+                    help="print only the back-end table")
+    ap.add_argument("--backend-counts", type=int, nargs="+", default=[2000, 20000])
     args = ap.parse_args(argv)
     jobs = args.jobs or len(os.sched_getaffinity(0))
 
-    from distributed import Client, LocalCluster
-
-    t = time.perf_counter()
-    cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
-    client = Client(cluster)
-    cluster_start = time.perf_counter() - t
+    cluster, client, cluster_start = _warm_cluster(jobs)
     t = time.perf_counter()
     pool = WorkerPool(jobs=jobs)
     pool_start = time.perf_counter() - t
 
     results: dict[int, dict[str, dict[str, Any]]] = {}
+    table: dict[int, dict[str, dict[str, Any]]] = {}
     try:
-        for n in args.sizes:
+        for n in [] if args.backends_only else args.sizes:
             members = list(ni_family(args.count, n, seed=1000 + n))
             plants = [p for _, p in members]
             row: dict[str, dict[str, Any]] = {}
@@ -135,11 +211,29 @@ def main(argv: list[str] | None = None) -> int:
             row["dask"] = bench_nicert(members, backend="dask", client=client)
             results[n] = row
             print(f"n = {n}: done", file=sys.stderr, flush=True)
+        pool.close()
+        if args.backends or args.backends_only:
+            table = backend_table(args.backend_counts, jobs, client, cluster_start)
     finally:
         pool.close()
         client.close()
         cluster.close()
 
+    floor_ok = True
+    if results:
+        floor_ok = print_size_table(results, args, jobs, cluster_start, pool_start)
+    table_ok = print_backend_table(table, jobs) if table else True
+    if args.json is not None:
+        args.json.write_text(json.dumps({"count": args.count, "jobs": jobs,
+                                         "naive_sample": args.naive_sample,
+                                         "cluster_start_s": cluster_start,
+                                         "pool_start_s": pool_start,
+                                         "results": results, "backends": table}, indent=2))
+    return 0 if floor_ok and table_ok else 1
+
+
+def print_size_table(results: dict[int, dict[str, dict[str, Any]]], args: Any, jobs: int,
+                     cluster_start: float, pool_start: float) -> bool:
     load = os.getloadavg()[0]
     print(f"\nbatch throughput, {args.count} random SISO NI plants per size, {jobs} cores "
           f"(load average {load:.1f}; not in the table: Dask LocalCluster start-up "
@@ -173,13 +267,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"     floor at n = 10, {label}: best / naive = {best / base:.1f}x "
                       f"(need >= 50x; every certificate verified: {ok}) -> "
                       f"{'PASS' if passed else 'FAIL'}")
-    if args.json is not None:
-        args.json.write_text(json.dumps({"count": args.count, "jobs": jobs,
-                                         "naive_sample": args.naive_sample,
-                                         "cluster_start_s": cluster_start,
-                                         "pool_start_s": pool_start,
-                                         "results": results}, indent=2))
-    return 0 if floor_ok else 1
+    return floor_ok
 
 
 if __name__ == "__main__":

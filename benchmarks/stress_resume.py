@@ -3,7 +3,9 @@ repeat until a run finishes; then compare the results file with an uninterrupted
 
 Run ``python benchmarks/stress_resume.py [--count 3000] [--kills 25] [--seed 0]``. Prints
 one line per kill (rows on disk, bytes of a torn last line) and the final comparison; exits
-non-zero if the file holds a duplicate, a corrupt row, or differs from the reference.
+non-zero if the file holds a duplicate, a corrupt row, lost its identity line, or differs
+from the reference. The runs use ``--backend processes --jobs 2 --chunk-size 5`` (the pebble
+pool: every kill also orphans its workers, which must exit).
 """
 
 from __future__ import annotations
@@ -26,8 +28,9 @@ from nicert.modelsets import members_from_spec
 
 
 def _lines(path: Path) -> int:
+    """Complete rows on disk (the first line is the run's identity, not a row)."""
     try:
-        return path.read_bytes().count(b"\n")
+        return max(0, path.read_bytes().count(b"\n") - 1)
     except FileNotFoundError:
         return 0
 
@@ -43,7 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "r.jsonl"
         cmd = [sys.executable, "-c", "import sys; from nicert.cli import main; sys.exit(main())",
-               "batch", spec, "--out", str(out), "--jobs", "2", "--chunk-size", "5",
+               "batch", spec, "--out", str(out), "--backend", "processes", "--jobs", "2",
+               "--chunk-size", "5",
                "--resume", "--progress", "never"]
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
         kills = 0
@@ -75,11 +79,13 @@ def main(argv: list[str] | None = None) -> int:
         ref = {r.id: (r.status, r.error, r.kh_sup) for r in reference.rows}
         got = {r.id: (r.status, r.error, r.kh_sup) for r in rows}
         lines = out.read_bytes().split(b"\n")
-        ok = (code in (0, 1) and lines[-1] == b"" and len(lines) - 1 == args.count
-              and len(got) == args.count and got == ref)
+        header_ok = lines[0].startswith(b'{"') and b"nicert_results" in lines[0]
+        ok = (code in (0, 1) and lines[-1] == b"" and len(lines) - 2 == args.count
+              and header_ok and len(got) == args.count and got == ref)
         print(f"{kills} kills ({torn_seen} left a torn last line); final run exit {code}; "
-              f"{len(lines) - 1} lines, {len(got)} unique ids; equal to an uninterrupted "
-              f"run: {got == ref} -> {'OK' if ok else 'FAIL'}")
+              f"identity line {'kept' if header_ok else 'MISSING'}, {len(lines) - 2} rows, "
+              f"{len(got)} unique ids; equal to an uninterrupted run: {got == ref} -> "
+              f"{'OK' if ok else 'FAIL'}")
         return 0 if ok else 1
 
 

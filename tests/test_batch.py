@@ -347,8 +347,8 @@ def test_kill_9_mid_run_then_resume_equals_an_uninterrupted_run(tmp_path: Path) 
     out = tmp_path / "killed.jsonl"
     nicert_cli = [sys.executable, "-c", "import sys; from nicert.cli import main; "
                   "sys.exit(main())"]
-    cmd = [*nicert_cli, "batch", spec, "--out", str(out), "--jobs", "2", "--chunk-size", "5",
-           "--resume", "--progress", "never"]
+    cmd = [*nicert_cli, "batch", spec, "--out", str(out), "--backend", "processes",
+           "--jobs", "2", "--chunk-size", "5", "--resume", "--progress", "never"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
