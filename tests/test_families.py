@@ -268,3 +268,40 @@ def test_builder_failure_becomes_an_error_member() -> None:
 def test_parametric_bad_sampling() -> None:
     with pytest.raises(FamilySpecError, match="sampling"):
         list(parametric_family(mems_model, {"stiffness": (0.9, 1.1)}, sampling="sobol"))
+
+
+def test_family_size_is_checked_before_anything_is_built() -> None:
+    from nicert.errors import SizeLimitError
+    from nicert.families import check_family_size
+
+    check_family_size(1000, 10, 2)  # fits
+    with pytest.raises(SizeLimitError, match=r"argument 'n'.*GiB.*this machine has"):
+        check_family_size(1, 100_000_000)
+    with pytest.raises(SizeLimitError, match=r"argument 'count'.*GiB"):
+        check_family_size(10**12, 10)
+    with pytest.raises(FamilySpecError, match="argument 'count'"):
+        check_family_size(0, 4)
+
+
+@pytest.mark.parametrize(("kwargs", "arg"), [
+    ({"decades": float("nan")}, "decades"), ({"decades": float("inf")}, "decades"),
+    ({"omega0": 0.0}, "omega0"), ({"omega0": 1e40, "decades": 30.0}, "omega0"),
+    ({"damping": (1e-3, float("inf"))}, "damping"), ({"lag_fraction": float("nan")},
+                                                      "lag_fraction")],
+    ids=["decades-nan", "decades-inf", "omega0-zero", "frequency-overflow", "damping-inf",
+         "lag-nan"])
+def test_non_finite_family_options_are_refused(kwargs: dict, arg: str) -> None:
+    with pytest.raises(FamilySpecError, match=f"'{arg}'"):
+        random_ni_plant(4, rng=0, **kwargs)
+
+
+def test_negative_seed_is_refused_by_every_family() -> None:
+    from nicert.families import mems_model, parametric_family
+
+    with pytest.raises(FamilySpecError, match="argument 'seed'"):
+        list(ni_family(2, 4, seed=-1))
+    with pytest.raises(FamilySpecError, match="argument 'seed'"):
+        list(non_ni_family(2, 4, seed=-1))
+    with pytest.raises(FamilySpecError, match="argument 'seed'"):
+        list(parametric_family(mems_model, {"stiffness": (0.9, 1.1)}, sampling="random",
+                               count=2, seed=-1))
