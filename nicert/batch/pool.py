@@ -9,20 +9,22 @@ keeps the batch's per-member guarantees:
 * inside a worker each member has a soft limit (``SIGALRM``: pebble runs tasks in the
   worker's main thread), so a slow member in Python code becomes a ``timeout`` row and the
   chunk goes on;
-* a chunk task has a hard limit (the soft limits of its members plus a grace period); a
-  chunk that runs past it, dies, or fails as a whole is certified again one member per task,
-  each with the hard limit ``time_limit + max(2 s, time_limit / 2)``: a member hung in
-  compiled code becomes a ``timeout`` row (worker killed), one that kills its worker a
-  ``worker_crash`` row.
+* a chunk task has a hard limit (the soft limits of its members plus a grace period or,
+  once the cost per member is measured, the limits of as many members as four times the
+  expected work covers: :func:`chunk_timeout`); a chunk that runs past it, dies, or fails as
+  a whole is certified again one member per task, each with the hard limit
+  ``time_limit + max(2 s, time_limit / 2)``: a member hung in compiled code becomes a
+  ``timeout`` row (worker killed), one that kills its worker a ``worker_crash`` row.
 
-Workers are forked from a fork server that has imported nicert (so a replaced worker starts
-in milliseconds) and run with one BLAS / OpenMP thread (``threadpoolctl``). When the calling
-process is killed, the workers and the fork server see their pipes close and exit.
+Workers are forked from this process (they start in milliseconds, and a user's script needs
+no ``__main__`` guard) and run with one BLAS / OpenMP thread (``threadpoolctl``). When the
+calling process is killed, the workers see their pipe close and exit.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import math
 import multiprocessing
 import os
 import threading
@@ -86,19 +88,30 @@ def grace(limit: float) -> float:
     return max(2.0, 0.5 * limit)
 
 
-def chunk_timeout(opts: Opts, size: int) -> float | None:
-    """Hard limit of a chunk task of ``size`` members: every soft limit, plus grace.
+def chunk_timeout(opts: Opts, size: int, cost: float | None = None) -> float | None:
+    """Hard limit of a chunk task of ``size`` members.
+
+    Every member's soft limit plus grace (and the chunk-level certifier's budget) — or,
+    once the cost per member is measured, the limits of only as many members as four times
+    the expected work covers: a chunk expected to take a second that is still running a
+    minute later holds a hung member, and is better certified again one member per task
+    (where each member gets its full limit) than waited for.
 
     Parameters
     ----------
     opts : Opts
     size : int
+    cost : float, optional
+        Measured seconds per member.
     """
     if opts.time_limit is None:
         return None
     lim = opts.time_limit
     stacked = (opts.stacked_budget or 0.0) if opts.stacked is not None else 0.0
-    return stacked + size * lim + grace(lim)
+    members = size
+    if cost is not None:
+        members = min(size, max(1, math.ceil(4.0 * cost * size / lim)))
+    return stacked + members * lim + grace(lim)
 
 
 def _context() -> Any:
@@ -124,7 +137,7 @@ def _member_row(member: Member, exc: BaseException, limit: float | None) -> Resu
 
 
 def drive(pool: Any, next_chunk: Callable[[], list[Member] | None], opts: Opts, emit: Emit,
-          *, in_flight: int) -> None:
+          *, in_flight: int, cost: Callable[[], float | None] | None = None) -> None:
     """Run chunks on a pebble pool until ``next_chunk`` returns ``None``.
 
     Parameters
@@ -138,6 +151,9 @@ def drive(pool: Any, next_chunk: Callable[[], list[Member] | None], opts: Opts, 
         Receives the rows of every finished chunk (or fallback member) in this thread.
     in_flight : int
         Chunks scheduled at once (bounds memory; keeps every worker busy).
+    cost : callable, optional
+        Returns the measured seconds per member so far (tightens each chunk's hard limit:
+        :func:`chunk_timeout`).
     """
     pending: dict[cf.Future[Any], tuple[str, Any]] = {}
     exhausted = False
@@ -151,7 +167,8 @@ def drive(pool: Any, next_chunk: Callable[[], list[Member] | None], opts: Opts, 
                 exhausted = True
                 return
             fut = pool.schedule(run_chunk, args=(chunk, opts),
-                                timeout=chunk_timeout(opts, len(chunk)))
+                                timeout=chunk_timeout(opts, len(chunk),
+                                                      None if cost is None else cost()))
             pending[fut] = ("chunk", chunk)
 
     try:
@@ -232,7 +249,8 @@ class WorkerPool:
         return {f.result() for f in futs}
 
     def run(self, next_chunk: Callable[[], list[Member] | None], opts: Opts, emit: Emit,
-            *, in_flight: int | None = None) -> None:
+            *, in_flight: int | None = None,
+            cost: Callable[[], float | None] | None = None) -> None:
         """Certify chunks until ``next_chunk`` returns ``None`` (see :func:`drive`).
 
         Parameters
@@ -242,6 +260,8 @@ class WorkerPool:
         emit : callable
         in_flight : int, optional
             Default: two chunks per worker.
+        cost : callable, optional
+            Measured seconds per member so far (see :func:`drive`).
 
         Raises
         ------
@@ -253,7 +273,8 @@ class WorkerPool:
         if not self._busy.acquire(blocking=False):
             raise FamilySpecError("argument 'pool': the worker pool is in use by another call")
         try:
-            drive(self._pool, next_chunk, opts, emit, in_flight=in_flight or 2 * self._jobs)
+            drive(self._pool, next_chunk, opts, emit, in_flight=in_flight or 2 * self._jobs,
+                  cost=cost)
         finally:
             self._busy.release()
 

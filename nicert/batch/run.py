@@ -316,10 +316,10 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
                 _run_serial(planner, emit, opts, blas_threads)
             elif backend == "processes":
                 if pool is not None:
-                    pool.run(planner.next_chunk, opts, emit)
+                    pool.run(planner.next_chunk, opts, emit, cost=lambda: planner.cost)
                 else:
                     with WorkerPool(jobs=n_jobs, warm=False) as own:
-                        own.run(planner.next_chunk, opts, emit)
+                        own.run(planner.next_chunk, opts, emit, cost=lambda: planner.cost)
             else:
                 from nicert.batch.dask_backend import run_dask
 
