@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import os
 import sys
 import time
@@ -112,13 +111,12 @@ def bench_nicert(members: list[tuple[str, nicert.Plant]], **kw: Any) -> dict[str
 
 
 def _warm_cluster(jobs: int) -> tuple[Any, Any, float]:
-    import dask
-    from distributed import Client, LocalCluster
+    from distributed import Client
+
+    from nicert.batch.dask_backend import local_cluster
 
     t = time.perf_counter()
-    with dask.config.set({"distributed.worker.daemon": False}):
-        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+    cluster = local_cluster(jobs)  # as backend="dask" starts one: 2 threads feed 1 process
     client = Client(cluster)
     certify_family(list(ni_family(10, 10, seed=1)), backend="dask", client=client)
     return cluster, client, time.perf_counter() - t

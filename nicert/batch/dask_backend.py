@@ -2,9 +2,12 @@
 
 An existing scheduler (``scheduler="tcp://host:port"``), an existing ``client``, or a
 ``LocalCluster`` started for the run. With a ``time_limit`` every Dask worker certifies its
-chunks on a :class:`~nicert.batch.pool.WorkerPool` of its own (one process per worker
-thread), held by a worker plugin and so started once per Dask worker, not per task: a hung
-member is killed exactly as on the ``processes`` back end. With ``time_limit=None`` chunks
+chunks on a :class:`~nicert.batch.pool.WorkerPool` of its own, held by a worker plugin and so
+started once per Dask worker, not per task: a hung member is killed exactly as on the
+``processes`` back end. The pool has one process per two worker threads (at least one), so
+two tasks feed each process and it always has the next chunk waiting while the last one's
+rows travel back (docs/batch.md has the measurements); :func:`local_cluster` starts workers
+that way. With ``time_limit=None`` chunks
 run in the Dask worker threads directly. ``distributed`` is imported only here.
 """
 
@@ -21,7 +24,7 @@ from nicert.batch.pool import PLUGIN_NAME
 from nicert.errors import FamilySpecError
 from nicert.modelsets import Member
 
-__all__ = ["run_dask"]
+__all__ = ["local_cluster", "run_dask"]
 
 
 def _blas1() -> contextlib.AbstractContextManager[Any]:
@@ -92,6 +95,31 @@ def _is_daemonic() -> bool:
     return bool(multiprocessing.current_process().daemon)
 
 
+def local_cluster(jobs: int, *, time_limit: bool = True) -> Any:
+    """A ``LocalCluster`` of ``jobs`` non-daemonic workers, as the ``dask`` back end starts.
+
+    Parameters
+    ----------
+    jobs : int
+        Workers (one per core).
+    time_limit : bool
+        Whether runs on it have a per-member time limit: then each worker has two threads
+        (feeding one pool process), else one (certifying in the thread).
+
+    Returns
+    -------
+    distributed.LocalCluster
+    """
+    import dask
+    from distributed import LocalCluster
+
+    # non-daemonic workers may start the processes that enforce the time limit
+    with dask.config.set({"distributed.worker.daemon": False}):
+        return LocalCluster(n_workers=jobs, threads_per_worker=2 if time_limit else 1,
+                            processes=True, dashboard_address=None,
+                            silence_logs=logging.ERROR)
+
+
 def run_dask(next_chunk: Callable[[], list[Member] | None], emit: Callable[[Results], None], *,
              jobs: int, scheduler: str | None, client: Any, opts: Opts) -> None:
     """Certify chunks on a Dask cluster until ``next_chunk`` returns ``None``.
@@ -110,7 +138,7 @@ def run_dask(next_chunk: Callable[[], list[Member] | None], emit: Callable[[Resu
         A running client (takes precedence).
     opts : Opts
     """
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
     own_cluster = None
     own_client = None
@@ -118,13 +146,7 @@ def run_dask(next_chunk: Callable[[], list[Member] | None], emit: Callable[[Resu
         if scheduler:
             own_client = Client(scheduler)
         else:
-            import dask
-
-            # non-daemonic workers may start the processes that enforce the time limit
-            with dask.config.set({"distributed.worker.daemon": False}):
-                own_cluster = LocalCluster(n_workers=jobs, threads_per_worker=1,
-                                           processes=True, dashboard_address=None,
-                                           silence_logs=logging.ERROR)
+            own_cluster = local_cluster(jobs, time_limit=opts.time_limit is not None)
             own_client = Client(own_cluster)
         client = own_client
     try:
@@ -143,7 +165,7 @@ def run_dask(next_chunk: Callable[[], list[Member] | None], emit: Callable[[Resu
 
                 client.register_plugin(PoolPlugin(), name=PLUGIN_NAME)
         nthreads = sum(client.nthreads().values()) or jobs
-        in_flight = max(2, 2 * nthreads)
+        in_flight = max(2, 2 * nthreads)  # a task running and one waiting per thread
         chunk_of: dict[str, list[Member]] = {}
 
         def submit(chunk: list[Member]) -> Any:

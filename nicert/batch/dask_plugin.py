@@ -14,6 +14,9 @@ __all__ = ["PoolPlugin"]
 
 class PoolPlugin(WorkerPlugin):
     """Worker plugin holding one :class:`~nicert.batch.pool.WorkerPool` per Dask worker.
+
+    The pool has one process per two worker threads (at least one): two tasks feed each
+    process, so it always has the next chunk waiting while the last one's rows travel back.
     """
 
     name = PLUGIN_NAME
@@ -30,7 +33,7 @@ class PoolPlugin(WorkerPlugin):
         """
         from nicert.batch.pool import WorkerPool
 
-        self.pool = WorkerPool(jobs=max(1, int(worker.state.nthreads)), warm=False)
+        self.pool = WorkerPool(jobs=max(1, int(worker.state.nthreads) // 2), warm=False)
 
     def teardown(self, worker: Any) -> None:
         """Stop the pool.
