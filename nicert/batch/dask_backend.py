@@ -19,8 +19,9 @@ import pickle
 from collections.abc import Callable
 from typing import Any
 
-from nicert.batch.member import Opts, Results, error_row, run_chunk
+from nicert.batch.member import Opts, Results, error_row
 from nicert.batch.pool import PLUGIN_NAME
+from nicert.batch.wire import decode, encode, run_encoded
 from nicert.errors import FamilySpecError
 from nicert.modelsets import Member
 
@@ -38,14 +39,15 @@ def _blas1() -> contextlib.AbstractContextManager[Any]:
 def _dask_task(payload: bytes, opts: Opts) -> bytes:
     """One Dask task: a pickled chunk in, its pickled rows out.
 
-    Chunks travel as one pickle each: ``distributed`` would otherwise send every small
-    array of every plant as a frame of its own, which costs more than certifying it. With a
+    Chunks travel as one pickle each, the plants' matrices stacked
+    (:mod:`nicert.batch.wire`): ``distributed`` would otherwise send every small array of
+    every plant as a frame of its own, which costs more than certifying it. With a
     time limit the bytes go on, unopened, to a process of the worker's pool, and only a
     chunk that fails there is unpickled here to be certified one member per task.
     """
     if opts.time_limit is None:
         with _blas1():
-            rows = run_chunk(pickle.loads(payload[4:]), opts)
+            rows = run_encoded(payload[4:], opts)
         return pickle.dumps(rows, protocol=pickle.HIGHEST_PROTOCOL)
     from distributed import get_worker
 
@@ -59,7 +61,7 @@ def _dask_task(payload: bytes, opts: Opts) -> bytes:
     try:
         return bytes(fut.result())
     except Exception:
-        chunk: list[Member] = pickle.loads(payload[4:])
+        chunk: list[Member] = decode(payload[4:])
     out: Results = []
     todo = [[m] for m in chunk]
 
@@ -78,11 +80,10 @@ def run_pickled_chunk(payload: bytes, opts: Opts) -> bytes:
     Parameters
     ----------
     payload : bytes
-        ``pickle.dumps(list of Member)``.
+        :func:`nicert.batch.wire.encode` of the chunk.
     opts : Opts
     """
-    rows = run_chunk(pickle.loads(payload), opts)
-    return pickle.dumps(rows, protocol=pickle.HIGHEST_PROTOCOL)
+    return pickle.dumps(run_encoded(payload, opts), protocol=pickle.HIGHEST_PROTOCOL)
 
 
 def _has_plugin(dask_worker: Any) -> bool:
@@ -169,8 +170,7 @@ def run_dask(next_chunk: Callable[[], list[Member] | None], emit: Callable[[Resu
         chunk_of: dict[str, list[Member]] = {}
 
         def submit(chunk: list[Member]) -> Any:
-            payload = len(chunk).to_bytes(4, "little") + pickle.dumps(
-                chunk, protocol=pickle.HIGHEST_PROTOCOL)
+            payload = len(chunk).to_bytes(4, "little") + encode(chunk)
             fut = client.submit(_dask_task, payload, opts, pure=False)
             chunk_of[fut.key] = chunk
             return fut

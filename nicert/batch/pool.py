@@ -33,6 +33,7 @@ from collections.abc import Callable
 from typing import Any
 
 from nicert.batch.member import Opts, Results, error_row, run_chunk
+from nicert.batch.wire import encode, run_encoded
 from nicert.errors import FamilySpecError
 from nicert.modelsets import Member
 from nicert.results import ResultRow
@@ -166,7 +167,7 @@ def drive(pool: Any, next_chunk: Callable[[], list[Member] | None], opts: Opts, 
             if chunk is None:
                 exhausted = True
                 return
-            fut = pool.schedule(run_chunk, args=(chunk, opts),
+            fut = pool.schedule(run_encoded, args=(encode(chunk), opts),
                                 timeout=chunk_timeout(opts, len(chunk),
                                                       None if cost is None else cost()))
             pending[fut] = ("chunk", chunk)
