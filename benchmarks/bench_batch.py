@@ -107,7 +107,8 @@ def bench_nicert(members: list[tuple[str, nicert.Plant]], **kw: Any) -> dict[str
         print(f"  {len(bad)} rows not verified NI, e.g. {bad[0].id}: {bad[0].status} "
               f"{bad[0].error} {bad[0].reason}", file=sys.stderr)
     return {"members": len(members), "verified": verified, "seconds": dt,
-            "rate": len(members) / dt, "verified_rate": verified / dt}
+            "rate": len(members) / dt, "verified_rate": verified / dt,
+            "backend": res.backend}
 
 
 def _warm_cluster(jobs: int) -> tuple[Any, Any, float]:
@@ -164,7 +165,8 @@ def print_backend_table(table: dict[int, dict[str, dict[str, Any]]], jobs: int) 
         proc = row["processes"]["rate"]
         for name, r in row.items():
             start = r.get("startup_s")
-            print(f"{count:>8}  {name:<16} {r['seconds']:>8.2f} {r['rate']:>9.1f} "
+            label = f"auto ({r['backend']})" if name == "auto" else name
+            print(f"{count:>8}  {label:<16} {r['seconds']:>8.2f} {r['rate']:>9.1f} "
                   f"{r['rate'] / base:>9.2f} {r['rate'] / proc:>12.2f} "
                   f"{'' if start is None else f'{start:.2f}':>11}")
         if count >= 20000:
