@@ -117,7 +117,7 @@ def _warm_cluster(jobs: int) -> tuple[Any, Any, float]:
     from nicert.batch.dask_backend import local_cluster
 
     t = time.perf_counter()
-    cluster = local_cluster(jobs)  # as backend="dask" starts one: 2 threads feed 1 process
+    cluster = local_cluster(jobs)  # as backend="dask" starts one for a run with a time limit
     client = Client(cluster)
     certify_family(list(ni_family(10, 10, seed=1)), backend="dask", client=client)
     return cluster, client, time.perf_counter() - t

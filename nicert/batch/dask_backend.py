@@ -97,28 +97,34 @@ def _is_daemonic() -> bool:
 
 
 def local_cluster(jobs: int, *, time_limit: bool = True) -> Any:
-    """A ``LocalCluster`` of ``jobs`` non-daemonic workers, as the ``dask`` back end starts.
+    """A ``LocalCluster`` of ``jobs`` workers, as the ``dask`` back end starts one.
+
+    With a time limit the members are certified in each worker's pool processes, so the
+    workers themselves only move chunks: they run as threads of this process (no worker
+    processes and nannies competing for the cores; on 20000 plants with n = 10 a member cost
+    0.165-0.171 ms in the pool processes of such a cluster against 0.222-0.258 ms with
+    worker processes, measured in the same runs), two per worker feeding its one pool
+    process. Without a time limit the workers certify themselves: one process per worker,
+    one thread each.
 
     Parameters
     ----------
     jobs : int
         Workers (one per core).
     time_limit : bool
-        Whether runs on it have a per-member time limit: then each worker has two threads
-        (feeding one pool process), else one (certifying in the thread).
+        Whether runs on it have a per-member time limit.
 
     Returns
     -------
     distributed.LocalCluster
     """
-    import dask
     from distributed import LocalCluster
 
-    # non-daemonic workers may start the processes that enforce the time limit
-    with dask.config.set({"distributed.worker.daemon": False}):
-        return LocalCluster(n_workers=jobs, threads_per_worker=2 if time_limit else 1,
-                            processes=True, dashboard_address=None,
-                            silence_logs=logging.ERROR)
+    if time_limit:
+        return LocalCluster(n_workers=jobs, threads_per_worker=2, processes=False,
+                            dashboard_address=None, silence_logs=logging.ERROR)
+    return LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                        dashboard_address=None, silence_logs=logging.ERROR)
 
 
 def run_dask(next_chunk: Callable[[], list[Member] | None], emit: Callable[[Results], None], *,
