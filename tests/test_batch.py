@@ -17,8 +17,10 @@ import pytest
 import nicert
 from nicert import NICertificate, check_lemma
 from nicert.batch import (
+    Progress,
     ResultRow,
     ResultsFileError,
+    ResultsIdentityError,
     certify_family,
     read_results,
     summarize,
@@ -155,13 +157,18 @@ def test_worker_pool_is_reused_across_calls(serial_result) -> None:
 
     res, _ = serial_result
     with WorkerPool(jobs=2) as pool:
-        pids = [s.proc.pid for s in pool._sups]
+        pids = pool.pids()
         first = certify_family(mixed_family(), backend="processes", pool=pool, chunk_size=4)
         second = certify_family(mixed_family()[:5], backend="processes", pool=pool)
-        assert [s.proc.pid for s in pool._sups] == pids  # the same workers, still running
+        assert pool.pids() <= pids  # the same workers, still running
+        assert len(pids) == 2
     assert key(first.rows) == key(res.rows)
     assert key(second.rows) == key(res.rows[:5])
-    assert all(s.proc is None for s in pool._sups)
+    assert pool.closed
+    import psutil
+
+    assert not any(psutil.pid_exists(p) and psutil.Process(p).status() != "zombie"
+                   for p in pids)
     with pytest.raises(FamilySpecError, match="closed"):
         certify_family(mixed_family()[:2], backend="processes", pool=pool)
 
@@ -285,17 +292,20 @@ def test_serial_interrupts_python_hangs_with_an_alarm() -> None:
 def test_resume_skips_finished_members_and_repairs_a_torn_line(tmp_path: Path) -> None:
     fam = [Member(mid, p) for mid, p in ni_family(20, 4, seed=3)]
     out = tmp_path / "r.jsonl"
-    first = certify_family(fam[:8], backend="serial", out=out)
-    with out.open("ab") as fh:  # a run killed in the middle of writing a row
-        fh.write(b'{"id":"random-3-00008","status":"n')
-    with pytest.raises(ResultsFileError, match="resume"):
-        certify_family(fam, backend="serial", out=out)
     calls: list[str] = []
 
     def counting(plant: Plant):
         calls.append(plant.name)
         return nicert.certify(plant)
 
+    first = certify_family(fam[:8], backend="serial", out=out, func=counting)
+    with out.open("ab") as fh:  # a run killed in the middle of writing a row
+        fh.write(b'{"id":"random-3-00008","status":"n')
+    with pytest.raises(ResultsFileError, match="resume"):
+        certify_family(fam, backend="serial", out=out, func=counting)
+    with pytest.raises(ResultsIdentityError, match="certifier"):  # another certifier
+        certify_family(fam, backend="serial", out=out, resume=True)
+    calls.clear()
     second = certify_family(fam, backend="serial", out=out, resume=True, func=counting)
     assert second.resumed == 8 and len(calls) == 12
     assert sorted(calls) == [m.id for m in fam[8:]]
@@ -304,7 +314,7 @@ def test_resume_skips_finished_members_and_repairs_a_torn_line(tmp_path: Path) -
     assert key(rows) == key(second.rows)
     assert key(first.rows).items() <= key(second.rows).items()
     lines = out.read_bytes().split(b"\n")
-    assert lines[-1] == b"" and all(json.loads(x) for x in lines[:-1])
+    assert lines[-1] == b"" and all(json.loads(x) for x in lines[:-1]) and len(lines) == 22
     third = certify_family(fam, backend="serial", out=out, resume=True, func=counting)
     assert third.resumed == 20 and len(calls) == 12
 
@@ -337,20 +347,20 @@ def test_kill_9_mid_run_then_resume_equals_an_uninterrupted_run(tmp_path: Path) 
     out = tmp_path / "killed.jsonl"
     nicert_cli = [sys.executable, "-c", "import sys; from nicert.cli import main; "
                   "sys.exit(main())"]
-    cmd = [*nicert_cli, "batch", spec, "--out", str(out), "--jobs", "2", "--chunk-size", "5",
-           "--resume", "--progress", "never"]
+    cmd = [*nicert_cli, "batch", spec, "--out", str(out), "--backend", "processes",
+           "--jobs", "2", "--chunk-size", "5", "--resume", "--progress", "never"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
-    while _line_count(out) < 200 and proc.poll() is None and time.monotonic() < deadline:
+    while _line_count(out) < 201 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.005)
     children = psutil.Process(proc.pid).children(recursive=True) if proc.poll() is None else []
     alive_when_killed = proc.poll() is None
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert alive_when_killed, proc.stderr.read().decode() if proc.stderr else ""
-    before = _line_count(out)
+    before = _line_count(out) - 1  # the first line is the run's identity
     torn = len(out.read_bytes()) - (out.read_bytes().rfind(b"\n") + 1)
     assert 200 <= before < 3000
     # the orphaned workers notice the closed pipe and exit
@@ -361,7 +371,8 @@ def test_kill_9_mid_run_then_resume_equals_an_uninterrupted_run(tmp_path: Path) 
     assert f"resumed {before}, new {3000 - before}" in done.stdout
     resumed_rows = read_results(out)
     lines = out.read_bytes().split(b"\n")
-    assert lines[-1] == b"" and len(lines) - 1 == 3000  # no duplicate, no torn line
+    assert lines[-1] == b"" and len(lines) - 2 == 3000  # no duplicate, no torn line
+    assert b"nicert_results" in lines[0]
     reference = certify_family(members_from_spec(spec), backend="serial")
     assert len({r.id for r in resumed_rows}) == 3000
     assert key(resumed_rows) == key(reference.rows)
@@ -445,3 +456,73 @@ def test_non_ni_family_is_never_certified_and_witnesses_verify() -> None:
             assert r.verified and r.witness is not None
     assert set(res.summary.blocking) == {m.id for m in fam}
     assert res.summary.family_kh is None
+
+
+# ------------------------------------------------------------- issue 10
+def test_certificate_files_never_collide_or_overwrite(tmp_path: Path) -> None:
+    p = random_ni_plant(2, rng=0)
+    ids = ["x/1", "x:1", "x_1", "..", ".", "x 1"]
+    certs = tmp_path / "certs"
+    res = certify_family([(i, p) for i in ids], backend="serial", certificates=certs)
+    files = sorted(certs.iterdir())
+    assert len(files) == len(ids) and (certs / "x_1.json").exists()
+    from nicert.batch import certificate_names
+
+    names = certificate_names(ids)
+    for mid in ids:  # each file holds the certificate of its own member
+        assert NICertificate.from_json((certs / names[mid]).read_text()).verify().passed
+    assert all(r.status == "ni" for r in res.rows)
+    # a second run into the same directory refuses up front and changes nothing
+    before = {f.name: f.read_bytes() for f in files}
+    with pytest.raises(ResultsFileError, match=r"'certificates'.*nothing is overwritten"):
+        certify_family([(i, p) for i in ids], backend="serial", certificates=certs)
+    assert {f.name: f.read_bytes() for f in certs.iterdir()} == before
+    with pytest.raises(FamilySpecError, match="argument 'certificates'"):  # differ in case
+        certify_family([("Ab", p), ("aB", p)], backend="serial", certificates=tmp_path / "c2")
+
+
+def test_a_row_for_another_plant_is_not_reused(tmp_path: Path) -> None:
+    fam = [Member(mid, p) for mid, p in ni_family(4, 4, seed=3)]
+    out = tmp_path / "r.jsonl"
+    certify_family(fam, backend="serial", out=out)
+    lines = out.read_text().splitlines()
+    row = json.loads(lines[2])
+    row["plant_hash"] = "0" * 64
+    lines[2] = json.dumps(row)
+    out.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ResultsIdentityError, match="different plant"):
+        certify_family(fam, backend="serial", out=out, resume=True)
+    with pytest.raises(ResultsIdentityError, match="not in this family"):  # a smaller family
+        certify_family(fam[:1], backend="serial", out=tmp_path / "r.jsonl", resume=True)
+
+
+def test_file_without_identity_line_is_not_resumed(tmp_path: Path) -> None:
+    out = tmp_path / "old.jsonl"
+    out.write_text('{"id":"random-3-00000","status":"ni"}\n')
+    fam = [Member(mid, p) for mid, p in ni_family(2, 4, seed=3)]
+    with pytest.raises(ResultsIdentityError, match="no identity line"):
+        certify_family(fam, backend="serial", out=out, resume=True)
+
+
+def test_auto_backend_and_chunk_size_follow_the_work() -> None:
+    small = certify_family(mixed_family(), jobs=2)
+    assert small.backend == "serial"  # 19 members: not worth a pool
+    fam = [Member(mid, p) for mid, p in ni_family(300, 4, seed=1)]
+    sizes: list[int] = []
+
+    def spy(p: Progress) -> None:
+        sizes.append(p.done)
+
+    res = certify_family(fam, backend="serial", progress=spy)
+    steps = [b - a for a, b in zip([0, *sizes], sizes, strict=False)]
+    assert steps[0] == 16 and max(steps) > 16  # the first chunk measures, later ones grow
+    assert res.chunk_cost_s is not None and res.chunk_cost_s > 0
+
+
+def test_empty_family_and_bad_time_limits_are_refused() -> None:
+    with pytest.raises(FamilySpecError, match="argument 'members'"):
+        certify_family([], backend="serial")
+    p = random_ni_plant(2, rng=0)
+    for bad in (float("inf"), float("nan"), 0.0, True, "5"):
+        with pytest.raises(FamilySpecError, match="argument 'time_limit'"):
+            certify_family([p], backend="serial", time_limit=bad)  # type: ignore[arg-type]
