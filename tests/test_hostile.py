@@ -6,9 +6,7 @@ argument that is wrong. API rows call the library; CLI rows run ``nicert ...`` i
 (``nicert.cli.main``) and also assert exit status 2 and no traceback. Rows are in three lists:
 this branch's (plants, families, model sets, batches), the lead's (certificate files,
 ``nicert certify`` / ``nicert verify``) and the simulator's (``nicert simulate`` / ``df``,
-run in a subprocess with a 15 s limit because an unfixed row runs for minutes). A row of the
-last two that fails here is marked ``xfail(strict=True)`` with the branch that fixes it, so it
-flips to a failure (and must be unmarked) once that branch is merged.
+run in a subprocess with a 15 s limit so that a regression cannot run for minutes).
 """
 
 from __future__ import annotations
@@ -41,6 +39,7 @@ from nicert.errors import (
     ResultsFileError,
     ResultsIdentityError,
     SizeLimitError,
+    ToleranceError,
 )
 from nicert.families import (
     mems_model,
@@ -52,8 +51,6 @@ from nicert.modelsets import members_from_spec, read_models
 
 ROOT = Path(__file__).resolve().parents[1]
 ARGPARSE = "argparse"
-LEAD = pytest.mark.xfail(strict=True, reason="certificate parsing: lead's issue-8 branch")
-SIM = pytest.mark.xfail(strict=True, reason="simulate CLI: wip-mimo")
 
 A1, B1, C1 = [[-1.0]], [[1.0]], [[1.0]]
 P = random_ni_plant(2, rng=0)
@@ -405,24 +402,25 @@ LEAD_CLI: list[Any] = [
     pytest.param(lambda d: ["verify", str(d / "missing.json")], FileNotFoundError,
                  "missing.json", id="verify-missing-file"),
     pytest.param(lambda d: ["verify", str(_write(d, "c.json", b'{"format": "\xff"}'))],
-                 CertificateFormatError, "UTF-8", id="verify-non-utf8", marks=LEAD),
+                 CertificateFormatError, "UTF-8", id="verify-non-utf8"),
     pytest.param(lambda d: ["verify", str(_nested_json(d))], CertificateFormatError,
-                 "deep.json", id="verify-nested-brackets", marks=LEAD),
+                 "deep.json", id="verify-nested-brackets"),
     pytest.param(lambda d: ["verify", str(_write(d, "c.json", '{"format": "nicert-cer'))],
                  CertificateFormatError, "not valid JSON", id="verify-truncated"),
     pytest.param(lambda d: ["verify", str(d)], CertificateFormatError, "directory",
-                 id="verify-directory", marks=LEAD),
-    pytest.param(_verify(_set("tolerances.equality", 0)), CertificateFormatError,
-                 "equality", id="verify-tolerance-zero", marks=LEAD),
-    pytest.param(_verify(_set("tolerances.psd", "tight")), CertificateFormatError, "psd",
-                 id="verify-tolerance-string", marks=LEAD),
+                 id="verify-directory"),
+    pytest.param(_verify(_set("tolerances.equality", 0)), ToleranceError,
+                 "equality", id="verify-tolerance-zero"),
+    pytest.param(_verify(_set("tolerances.witness", "tight")), ToleranceError, "witness",
+                 id="verify-tolerance-string"),
+    pytest.param(_verify(_set("tolerances.psd", 1e-12)), ToleranceError, "psd",
+                 id="verify-tolerance-unknown"),
     pytest.param(_verify(_set("witness.pole_real", "big"), kind="not_ni"),
-                 CertificateFormatError, "pole_real", id="verify-witness-field-string",
-                 marks=LEAD),
+                 CertificateFormatError, "pole_real", id="verify-witness-field-string"),
     pytest.param(_verify(_set("witness", [1, 2]), kind="not_ni"), CertificateFormatError,
-                 "witness", id="verify-witness-list", marks=LEAD),
+                 "witness", id="verify-witness-list"),
     pytest.param(_verify(_set("Y", [["a"]])), CertificateFormatError, "Y",
-                 id="verify-Y-strings", marks=LEAD),
+                 id="verify-Y-strings"),
     pytest.param(_verify(_set("plant.A", [[1e300]])), CertificateFormatError, "A",
                  id="verify-plant-1e300"),
     pytest.param(_verify(_set("version", 99)), CertificateFormatError, "version",
@@ -446,13 +444,13 @@ SIM_CLI: list[Any] = [
     pytest.param(lambda d: ["simulate", "--t-final", "-1"], ParameterError, "t_final",
                  id="simulate-t-final-negative"),
     pytest.param(lambda d: ["simulate", "--omega-h", "1e300"], ParameterError, "omega_h",
-                 id="simulate-omega-h-1e300", marks=SIM),
+                 id="simulate-omega-h-1e300"),
     pytest.param(lambda d: ["simulate", "--kh", "-1"], ParameterError, "k_h",
                  id="simulate-kh-negative"),
     pytest.param(lambda d: ["simulate", "--x0", "1", "2", "3"], DimensionError, "x0",
                  id="simulate-x0-length"),
     pytest.param(lambda d: ["df", "--points", "10000000"], ParameterError, "points",
-                 id="df-points-10-million", marks=SIM),
+                 id="df-points-10-million"),
     pytest.param(lambda d: ["df", "--f-min", "-5"], ParameterError, "--f-min",
                  id="df-f-min-negative"),
 ]

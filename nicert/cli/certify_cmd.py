@@ -246,12 +246,16 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
-        raise CertificateFormatError(f"argument 'CERT.json': {path} is not UTF-8 text") from None
+        raise CertificateFormatError(f"argument 'CERT.json': {path} is not UTF-8 text "
+                                     "(certificates are UTF-8 JSON)") from None
     from nicert.cli.digital_cmd import is_zoh_file, verify_zoh
 
     if is_zoh_file(text):  # dispatch on the file's "format" field
         return verify_zoh(args, text)
-    cert = NICertificate.from_json(text)
+    try:
+        cert = NICertificate.from_json(text)
+    except CertificateFormatError as exc:
+        raise type(exc)(f"{path}: {exc}") from None
     # verify() combines the file's tolerances with the defaults: a file can only tighten them
     report = cert.verify()
     plant = cert.plant

@@ -31,6 +31,9 @@ TWO_AXIS_OMEGA_H = (5.0e5, 4.0e5)
 TWO_AXIS_X0 = (0.01, -0.005, 0.0, 0.0, 0.0, 0.0)
 EXAMPLES = ("mems", "two-axis")
 
+#: Largest number of frequency points of ``nicert df`` (a few seconds of work).
+_MAX_POINTS = 100_000
+
 
 def _add_common(p: argparse.ArgumentParser) -> None:
     src = p.add_mutually_exclusive_group()
@@ -81,7 +84,8 @@ def register(subparsers: Any) -> None:
     _add_common(q)
     q.add_argument("--f-min", type=float, default=10.0, help="lowest frequency in Hz")
     q.add_argument("--f-max", type=float, default=1e5, help="highest frequency in Hz")
-    q.add_argument("--points", type=int, default=2000, help="frequency points (default 2000)")
+    q.add_argument("--points", type=int, default=2000,
+                   help=f"frequency points (default 2000, at most {_MAX_POINTS})")
     q.add_argument("--check", type=int, default=0, metavar="N",
                    help="compare equation (5) with the simulated first harmonic at N "
                         "frequencies")
@@ -301,8 +305,9 @@ def _cmd_df(args: argparse.Namespace) -> int:
     import nicert
     from nicert.errors import ParameterError
 
-    if args.points < 2:
-        raise ParameterError("argument '--points': need at least 2")
+    if not 2 <= args.points <= _MAX_POINTS:
+        raise ParameterError(f"argument '--points': need 2 <= points <= {_MAX_POINTS} "
+                             f"(got {args.points}; each point solves the loop at one frequency)")
     if not (0 < args.f_min < args.f_max):
         raise ParameterError("arguments '--f-min', '--f-max': need 0 < f_min < f_max")
     plant, which = _load_plant(args.plant, args.example)
