@@ -53,6 +53,7 @@ __all__ = [
     "check_witness",
     "is_spd",
     "pole_bounds",
+    "pole_bounds_full",
 ]
 
 Array = NDArray[Any]
@@ -423,17 +424,58 @@ def pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array]:
     err : ndarray, shape (n,)
         ``inf`` where the eigenvectors are numerically dependent (``kappa`` not finite).
     """
-    n = A.shape[0]
-    poles = np.empty(n, dtype=complex)
-    err = np.empty(n)
-    for idx in _components(A, np.zeros_like(A)):
-        w, e = _block_pole_bounds(A[np.ix_(idx, idx)])
-        poles[idx] = w
-        err[idx] = e
+    poles, err, _ = pole_bounds_full(A)
     return poles, err
 
 
-def _block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array]:
+def pole_bounds_full(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]:
+    """:func:`pole_bounds` and which poles are proved to lie exactly on the imaginary axis.
+
+    The proof applies to blocks whose sparsity graph is bipartite with a zero diagonal
+    (``S A S = -A`` for a diagonal ``S`` of signs, e.g. an undamped mechanical model
+    ``[[0, E], [-F, 0]]`` in any ordering of positions and velocities), see
+    :func:`_gershgorin_radii`.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    """
+    n = A.shape[0]
+    poles = np.empty(n, dtype=complex)
+    err = np.empty(n)
+    axis = np.zeros(n, dtype=bool)
+    for idx in _components(A, np.zeros_like(A)):
+        w, e, ax = _block_pole_bounds(A[np.ix_(idx, idx)])
+        poles[idx] = w
+        err[idx] = e
+        axis[idx] = ax
+    return poles, err, axis
+
+
+def _mirror_symmetric(A: Array) -> bool:
+    """Whether ``S A S = -A`` for a diagonal ``S`` of signs (bipartite sparsity, zero diagonal)."""
+    n = A.shape[0]
+    if n % 2 or np.any(np.diag(A) != 0):
+        return False
+    G = (A != 0) | (A.T != 0)
+    color = np.zeros(n, dtype=int)
+    for start in range(n):
+        if color[start]:
+            continue
+        color[start] = 1
+        stack = [start]
+        while stack:
+            i = stack.pop()
+            for j in np.flatnonzero(G[i]):
+                if color[j] == 0:
+                    color[j] = -color[i]
+                    stack.append(int(j))
+                elif color[j] == color[i]:
+                    return False
+    return True
+
+
+def _block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]:
     n = A.shape[0]
     Ab, _ = sla.matrix_balance(A, permute=False, separate=True)
     w, vl, vr = sla.eig(Ab, left=True, right=True, check_finite=False)
@@ -445,14 +487,17 @@ def _block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array]:
         err = kappa * n * U * nA * 2.0  # factor 2: rounding of kappa and of the norm
     err = np.where(np.isfinite(err), err, np.inf)
     w = np.asarray(w, dtype=complex)
+    axis = np.zeros(n, dtype=bool)
     # where the verdict on a pole rests on a margin of less than 64 first-order error bounds,
     # replace the first-order bound by a rigorous inclusion when one can be proved
     close = (np.abs(w.real) <= 64 * err) | (np.abs(w) <= 64 * err)
     if np.any(close) and n <= WITNESS_BALL_MAX:
-        tight = _gershgorin_radii(Ab, w, vr, np.flatnonzero(close))
-        if tight is not None:
+        res = _gershgorin_radii(Ab, w, vr, np.flatnonzero(close),
+                                reflect=_mirror_symmetric(Ab))
+        if res is not None:
+            tight, axis = res
             err = np.where(np.isfinite(tight), tight, err)
-    return w, np.asarray(err)
+    return w, np.asarray(err), axis
 
 
 def _acb_pair(hi: NDArray[np.complex128], lo: NDArray[np.complex128]) -> tuple[Any, Any]:
@@ -461,7 +506,8 @@ def _acb_pair(hi: NDArray[np.complex128], lo: NDArray[np.complex128]) -> tuple[A
 
 
 def _gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex128],
-                      targets: Array) -> Array | None:
+                      targets: Array, reflect: bool = False
+                      ) -> tuple[Array, NDArray[np.bool_]] | None:
     """Rigorous radii of isolated inclusions of the eigenvalues ``targets`` (else ``inf``).
 
     The target eigenpairs are refined by two Newton steps on the bordered system with
@@ -473,6 +519,12 @@ def _gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex
     (``eps = sqrt(max_j |E_ji| / R_i)``); when disc ``i`` is then disjoint from all others it
     holds exactly one eigenvalue (Gershgorin's theorem), within ``|E_ii| + eps R_i`` of
     ``lambda_i``.
+
+    With ``reflect`` (``A`` is exactly similar to ``-A``, so its spectrum is symmetric under
+    ``lambda -> -conj(lambda)``), disc ``i`` is also tried centred on the imaginary axis
+    (radius enlarged by ``|Re centre|``): isolated, it holds one eigenvalue together with its
+    mirror image, which is then the same eigenvalue -- exactly on the imaginary axis. The
+    second return value marks those proofs.
     """
     n = A.shape[0]
     V = V.astype(complex).copy()
@@ -538,6 +590,7 @@ def _gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex
     off = E - np.diag(d)
     R = off.sum(axis=1)
     out = np.full(n, np.inf)
+    axis = np.zeros(n, dtype=bool)
     for i in targets:
         col = off[:, i]
         c = float(np.max(col)) if n > 1 else 0.0
@@ -548,7 +601,13 @@ def _gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex
         dist[i] = np.inf
         if np.all(dist > ri + others):
             out[i] = ri + abs(centers[i] - w[i])
-    return out
+        if reflect:
+            ci = 1j * centers[i].imag
+            rr = ri + abs(centers[i].real)
+            dist = np.abs(centers - ci)
+            dist[i] = np.inf
+            axis[i] = bool(np.all(dist > rr + others))
+    return out, axis
 
 
 def _equality_bound(A: Array, B: Array, C: Array, Y: Array) -> float:
@@ -652,8 +711,9 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         # evaluation (a backward error of that size in A); stability is decided below
         if delta > float_level + rounding:
             lyap_ok = False
-        poles, err = pole_bounds(Ak)
-        need = ~(poles.real + err < 0)  # poles not proved strictly stable
+        poles, err, on_axis = pole_bounds_full(Ak)
+        # poles proved neither strictly stable nor exactly on the imaginary axis
+        need = ~((poles.real + err < 0) | on_axis)
         if not np.any(need):
             continue
         lam_low = _lambda_min_lower(Yk)

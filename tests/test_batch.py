@@ -45,7 +45,9 @@ def mixed_family() -> list[Member]:
     out = [Member(mid, p) for mid, p in ni_family(12, 6, 1, seed=7)]
     out += [Member(mid, p) for mid, p in ni_family(4, 4, 2, seed=8, prefix="mimo")]
     for i, reason in enumerate(["rhp_pole", "origin_pole"]):
-        plant, _ = random_non_ni_plant(4, 1, rng=i, reason=reason)
+        # the integrator in modal coordinates: in random ones it is at 0 only to rounding
+        plant, _ = random_non_ni_plant(4, 1, rng=i, reason=reason,
+                                       condition=None if reason == "origin_pole" else 1e2)
         out.append(Member(f"bad-{reason}", plant))
     out.append(Member("broken", None, error="PlantFileError: no key A"))
     return out
