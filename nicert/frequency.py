@@ -114,6 +114,8 @@ _CONTOUR_POINTS = 32
 #: Fewest frequencies solved as one batch, rows of T per block of the batched
 #: substitution, and complex entries of X per batch.
 _BATCH_MIN = 8
+#: Up to this order one LAPACK triangular solve per frequency beats the batched sweep.
+_ONE_BY_ONE_MAX = 400
 _BLOCK = 32
 _BATCH_ENTRIES = 1 << 20
 #: Negative intervals refined by the minimizer before giving up on confirmation.
@@ -199,7 +201,7 @@ class _Response:
         nx = np.empty(w.size)
         ny = np.empty(w.size)
         with np.errstate(all="ignore"):
-            if w.size < _BATCH_MIN:
+            if w.size < _BATCH_MIN or self.n <= _ONE_BY_ONE_MAX:
                 for i, wi in enumerate(w):
                     G[i], nx[i], ny[i] = self._one(float(wi))
             else:
