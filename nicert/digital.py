@@ -35,7 +35,7 @@ from nicert.errors import (
     ParameterError,
 )
 from nicert.plant import Plant
-from nicert.simulate import SimStatus, Trajectory, _storage_for
+from nicert.trajectory import SimStatus, Trajectory, _storage_for
 from nicert.zoh import zoh_matrices
 
 __all__ = ["DigitalStorageCheck", "check_sampled_storage", "sample_indices",
