@@ -80,14 +80,8 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from nicert.check import (
-    Tolerances,
-    Witness,
-    check_witness,
-    phi_bounds,
-    residue_check,
-    residue_measures,
-)
+from nicert.check import Tolerances, Witness, check_witness, residue_check, residue_measures
+from nicert.enclosures import phi_bounds
 from nicert.errors import ParameterError
 from nicert.plant import Plant
 from nicert.poles import PoleScreen, pole_witness

@@ -4,7 +4,7 @@
 witness counts only after :func:`nicert.check.check_witness` has proved it (an inertia
 argument for a right-half-plane pole, exact rational arithmetic for a pole at the origin).
 Each computed eigenvalue is judged against its own first-order error bound
-(:func:`nicert.check.pole_bounds`), never against the largest pole: a slow mode under fast
+(:func:`nicert.enclosures.pole_bounds`), never against the largest pole: a slow mode under fast
 ones is resolved or left undecided, and ``A = diag(1e-8, -1e6)`` has a pole at ``+1e-8``, not
 at the origin.
 """
@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from nicert.check import Witness, pole_bounds
+from nicert.check import Witness
+from nicert.enclosures import pole_bounds
 from nicert.plant import Plant
 
 __all__ = ["PoleScreen", "pole_screen", "pole_witness"]

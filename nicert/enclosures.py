@@ -1,0 +1,617 @@
+"""Rigorous arithmetic for the checker: enclosures of products, solves and eigenvalues.
+
+Everything here bounds a quantity of the *exact* data (the floating-point matrices taken as
+exact rationals) and says how: Rump's floating-point Cholesky test and a preconditioned
+version for positive definiteness; ball arithmetic (python-flint / Arb) for products, for
+linear solves (iterative refinement with exact residuals and a Neumann bound) and for
+frequency responses; Higham's ``gamma_k`` bounds where ball arithmetic would be too slow;
+rigorous Gershgorin inclusions of refined eigenpairs; exact rational arithmetic. The
+decisions that use them are in :mod:`nicert.check`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import flint
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+
+from nicert.plant import Plant
+
+__all__ = ["U", "gamma", "is_spd", "phi_bounds", "pole_bounds", "pole_bounds_full",
+           "verified_solve"]
+
+Array = NDArray[Any]
+
+U = 2.0 ** -53
+#: Largest order for which products are enclosed in ball arithmetic (above: gamma bounds).
+BALL_MAX = 400
+#: Largest order for which a frequency witness is enclosed in ball arithmetic.
+WITNESS_BALL_MAX = 300
+#: Largest order for the (slow) complex ball Gaussian elimination fallback.
+ACB_MAX = 130
+#: Largest order for exact rational arithmetic (origin poles, G(0) asymmetry).
+EXACT_MAX = 60
+PREC = 160  # bits of the ball arithmetic
+REFINE = 12  # most steps of iterative refinement with exact residuals
+
+
+def gamma(k: int) -> float:
+    """Higham's ``gamma_k = k u / (1 - k u)``: the relative error of a sum of ``k`` terms."""
+    return k * U / (1.0 - k * U)
+
+
+def is_spd(M: Array) -> bool:
+    """Whether the symmetric floating-point matrix ``M`` is positive definite (proved).
+
+    Rump's test: if the floating-point Cholesky factorization of ``M - c I`` succeeds with
+    ``c = 2 gamma_{n+2} tr(M)`` (twice the constant of Rump 2006, Theorem 2.4, which also
+    covers the rounding of the shift), then ``M`` is positive definite. When that fails (an
+    ill-conditioned ``M``) and ``n <= BALL_MAX``, the same test on a preconditioned
+    congruence ``Z M Z^T`` enclosed in ball arithmetic.
+
+    Parameters
+    ----------
+    M : ndarray, shape (n, n)
+        Exactly symmetric.
+
+    Returns
+    -------
+    bool
+
+    References
+    ----------
+    S. M. Rump, "Verification of positive definiteness", BIT 46 (2006) 433-452.
+    """
+    n = M.shape[0]
+    d = np.diag(M)
+    if not np.all(np.isfinite(M)) or np.any(d <= 0) or not np.array_equal(M, M.T):
+        return False
+    if rump(M):
+        return True
+    return n <= BALL_MAX and preconditioned_spd(M)
+
+
+def rump(M: Array) -> bool:
+    n = M.shape[0]
+    c = 2.0 * gamma(n + 2) * float(np.sum(np.diag(M))) + 4.0 * n * 2.0 ** -1022
+    try:
+        sla.cholesky(M - c * np.eye(n), lower=True, check_finite=False)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def preconditioned_spd(M: Array) -> bool:
+    """``M > 0`` through the congruence ``Z M Z^T ~ I`` with ``Z = R^{-T}`` (``M ~ R^T R``).
+
+    ``Z`` is an exact floating-point matrix; ``Z M Z^T`` is enclosed in ball arithmetic and
+    proved positive definite by Rump's test on its midpoint shifted by the enclosure radius.
+    Then ``Z`` is nonsingular and ``M > 0`` (Sylvester's law of inertia). This proves
+    definiteness of matrices far too ill-conditioned for the plain test.
+    """
+    n = M.shape[0]
+    try:
+        R = sla.cholesky(M, lower=False, check_finite=False)
+        Z = sla.solve_triangular(R, np.eye(n), trans="T", lower=False, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError):
+        return False
+    if not np.all(np.isfinite(Z)):
+        return False
+    old = flint.ctx.prec
+    flint.ctx.prec = PREC
+    try:
+        Zb = arb(Z)
+        mid, rad = ball_to_numpy(Zb * arb(M) * Zb.transpose())
+    finally:
+        flint.ctx.prec = old
+    mid = 0.5 * (mid + mid.T)
+    r = float(np.max(np.sum(rad, axis=1))) * (1 + 4 * U)
+    return rump(mid - r * np.eye(n))
+
+
+def pow2_scaling(d: Array) -> Array:
+    """Powers of two ``s`` with ``s^2 d`` close to one (so scaling by ``s`` is exact)."""
+    return np.exp2(-np.round(np.log2(d) / 2.0))
+
+
+def ball_sym_product(A: Array, Y: Array) -> tuple[Array, Array]:
+    """``A Y + Y A^T`` in ball arithmetic: midpoints (floats) and a radius bound."""
+    old = flint.ctx.prec
+    flint.ctx.prec = PREC
+    try:
+        fa = flint.arb_mat(A.tolist())
+        fy = flint.arb_mat(Y.tolist())
+        P = fa * fy
+        L = P + P.transpose()
+        n = A.shape[0]
+        mid = np.empty((n, n))
+        rad = np.empty((n, n))
+        for i in range(n):
+            for j in range(n):
+                x = L[i, j]
+                mid[i, j] = float(x.mid())
+                rad[i, j] = float(x.rad())
+    finally:
+        flint.ctx.prec = old
+    # the float midpoint is off the ball's midpoint by at most u |mid|; radius rounded up
+    rad = (rad + U * np.abs(mid)) * (1.0 + 4 * U) + 2.0 ** -1022
+    mid = 0.5 * (mid + mid.T)
+    return mid, np.maximum(rad, rad.T)
+
+
+def sym_product_bound(A: Array, Y: Array) -> tuple[Array, Array]:
+    """``fl(A Y + Y A^T)`` and Higham's elementwise bound ``gamma_{n+2} (|A||Y| + |Y||A|^T)``."""
+    n = A.shape[0]
+    P = A @ Y
+    L = P + P.T
+    L = 0.5 * (L + L.T)
+    aA, aY = np.abs(A), np.abs(Y)
+    Q = aA @ aY
+    E = 2.0 * gamma(n + 2) * (Q + Q.T)  # factor 2 covers the rounding of the bound itself
+    return L, E
+
+
+def lambda_max_upper(L: Array, E: Array) -> float:
+    """Upper bound on ``lambda_max`` of every symmetric matrix within ``E`` of ``L``.
+
+    ``lambda_max(L + F) <= lambda~ + ||E||_inf + n u ||L||_2``: Weyl's inequality for the
+    enclosure, and the backward error ``p(n) u ||L||`` of the symmetric eigensolver with
+    ``p(n) = n`` (LAPACK Users' Guide, section 4.7).
+    """
+    n = L.shape[0]
+    ev = np.linalg.eigvalsh(L)
+    nL = float(np.max(np.abs(ev))) if ev.size else 0.0
+    return float(ev[-1]) + float(np.max(np.sum(E, axis=1))) + n * U * nL * (1 + 4 * n * U)
+
+
+def lambda_min_lower(Y: Array) -> float:
+    """Lower bound on ``lambda_min(Y)`` (same eigensolver bound as above)."""
+    n = Y.shape[0]
+    ev = np.linalg.eigvalsh(Y)
+    return float(ev[0]) - n * U * float(np.max(np.abs(ev))) * (1 + 4 * n * U)
+
+
+def components(A: Array, Y: Array) -> list[Array]:
+    """Index sets of the exactly decoupled blocks of ``(A, Y)`` (connected components)."""
+    G = (A != 0) | (Y != 0)
+    n = G.shape[0]
+    if np.count_nonzero(G) == n * n:  # dense: one block
+        return [np.arange(n)]
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    k, labels = connected_components(csr_matrix(G | G.T), directed=False)
+    return [np.flatnonzero(labels == i) for i in range(k)]
+
+
+def pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array]:
+    """Eigenvalues of ``A`` and a first-order bound on the error of each.
+
+    Exactly decoupled blocks of ``A`` (connected components of its sparsity pattern) are
+    treated one by one, so a slow block is judged by its own norm. Within a block the
+    eigenvalues are computed on the balanced matrix ``A_b`` (exact diagonal similarity by
+    powers of two); the computed ``p~_i`` are exact for ``A_b + F`` with
+    ``||F|| <= n u ||A_b||`` (backward stability of the QR algorithm, ``p(n) = n``), so to first
+    order ``|p_i - p~_i| <= kappa_i n u ||A_b||_F`` with ``kappa_i = ||x_i|| ||y_i|| /
+    |y_i^* x_i|`` the condition number of the eigenvalue (right and left eigenvectors).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+
+    Returns
+    -------
+    poles : ndarray of complex, shape (n,)
+    err : ndarray, shape (n,)
+        ``inf`` where the eigenvectors are numerically dependent (``kappa`` not finite).
+    """
+    poles, err, _ = pole_bounds_full(A)
+    return poles, err
+
+
+def pole_bounds_full(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]:
+    """:func:`pole_bounds` and which poles are proved to lie exactly on the imaginary axis.
+
+    The proof applies to blocks whose sparsity graph is bipartite with a zero diagonal
+    (``S A S = -A`` for a diagonal ``S`` of signs, e.g. an undamped mechanical model
+    ``[[0, E], [-F, 0]]`` in any ordering of positions and velocities), see
+    :func:`gershgorin_radii`.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    """
+    n = A.shape[0]
+    poles = np.empty(n, dtype=complex)
+    err = np.empty(n)
+    axis = np.zeros(n, dtype=bool)
+    for idx in components(A, np.zeros_like(A)):
+        w, e, ax = block_pole_bounds(A[np.ix_(idx, idx)])
+        poles[idx] = w
+        err[idx] = e
+        axis[idx] = ax
+    return poles, err, axis
+
+
+def mirror_symmetric(A: Array) -> bool:
+    """Whether ``S A S = -A`` for a diagonal ``S`` of signs (bipartite sparsity, zero diagonal)."""
+    n = A.shape[0]
+    if n % 2 or np.any(np.diag(A) != 0):
+        return False
+    G = (A != 0) | (A.T != 0)
+    color = np.zeros(n, dtype=int)
+    for start in range(n):
+        if color[start]:
+            continue
+        color[start] = 1
+        stack = [start]
+        while stack:
+            i = stack.pop()
+            for j in np.flatnonzero(G[i]):
+                if color[j] == 0:
+                    color[j] = -color[i]
+                    stack.append(int(j))
+                elif color[j] == color[i]:
+                    return False
+    return True
+
+
+def block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]:
+    n = A.shape[0]
+    Ab, _ = sla.matrix_balance(A, permute=False, separate=True)
+    w, vl, vr = sla.eig(Ab, left=True, right=True, check_finite=False)
+    num = np.linalg.norm(vl, axis=0) * np.linalg.norm(vr, axis=0)
+    den = np.abs(np.sum(vl.conj() * vr, axis=0))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        kappa = np.where(den > 0, num / den, np.inf)
+        nA = float(np.linalg.norm(Ab))
+        err = kappa * n * U * nA * 2.0  # factor 2: rounding of kappa and of the norm
+    err = np.where(np.isfinite(err), err, np.inf)
+    w = np.asarray(w, dtype=complex)
+    axis = np.zeros(n, dtype=bool)
+    # where the verdict on a pole rests on a margin of less than 64 first-order error bounds,
+    # replace the first-order bound by a rigorous inclusion when one can be proved
+    close = (np.abs(w.real) <= 64 * err) | (np.abs(w) <= 64 * err)
+    if np.any(close) and n <= WITNESS_BALL_MAX:
+        res = gershgorin_radii(Ab, w, vr, np.flatnonzero(close),
+                                reflect=mirror_symmetric(Ab))
+        if res is not None:
+            tight, axis = res
+            err = np.where(np.isfinite(tight), tight, err)
+    return w, np.asarray(err), axis
+
+
+def acb_pair(hi: NDArray[np.complex128], lo: NDArray[np.complex128]) -> tuple[Any, Any]:
+    """Real and imaginary arb matrices of the exact sum ``hi + lo``."""
+    return arb(hi.real) + arb(lo.real), arb(hi.imag) + arb(lo.imag)
+
+
+def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex128],
+                      targets: Array, reflect: bool = False
+                      ) -> tuple[Array, NDArray[np.bool_]] | None:
+    """Rigorous radii of isolated inclusions of the eigenvalues ``targets`` (else ``inf``).
+
+    The target eigenpairs are refined by two Newton steps on the bordered system with
+    residuals in ball arithmetic, and kept as unevaluated sums ``hi + lo``. With the exact
+    matrix ``V = V_hi + V_lo``, ``E = V^{-1} (A V - V Lambda)`` is enclosed (``Z ~ V_hi^{-1}``,
+    ``F = I - Z V`` in ball arithmetic, ``|E - Z W| <= ||F|| ||Z W|| / (1 - ||F||)``); the
+    eigenvalues of ``A`` are those of ``Lambda + E``. For each target ``i`` a diagonal
+    similarity scales row ``i`` by ``eps`` and column ``i`` by ``1/eps``
+    (``eps = sqrt(max_j |E_ji| / R_i)``); when disc ``i`` is then disjoint from all others it
+    holds exactly one eigenvalue (Gershgorin's theorem), within ``|E_ii| + eps R_i`` of
+    ``lambda_i``.
+
+    With ``reflect`` (``A`` is exactly similar to ``-A``, so its spectrum is symmetric under
+    ``lambda -> -conj(lambda)``), disc ``i`` is also tried centred on the imaginary axis
+    (radius enlarged by ``|Re centre|``): isolated, it holds one eigenvalue together with its
+    mirror image, which is then the same eigenvalue -- exactly on the imaginary axis. The
+    second return value marks those proofs.
+    """
+    n = A.shape[0]
+    V = V.astype(complex).copy()
+    Vlo = np.zeros_like(V)
+    lam = w.astype(complex).copy()
+    lam_lo = np.zeros_like(lam)
+    old = flint.ctx.prec
+    flint.ctx.prec = PREC
+    try:
+        Ab = arb(A)
+        for i in targets:
+            k = int(np.argmax(np.abs(V[:, i])))
+            V[:, i] = V[:, i] / V[k, i]
+            for _ in range(2):
+                xr, xi = acb_pair(V[:, i:i + 1], Vlo[:, i:i + 1])
+                lr = float(lam[i].real) + flint.arb(float(lam_lo[i].real))
+                li = float(lam[i].imag) + flint.arb(float(lam_lo[i].imag))
+                rr = Ab * xr - (xr * lr - xi * li)
+                ri = Ab * xi - (xr * li + xi * lr)
+                r = ball_to_numpy(rr)[0][:, 0] + 1j * ball_to_numpy(ri)[0][:, 0]
+                J = np.zeros((n + 1, n + 1), dtype=complex)
+                J[:n, :n] = A - lam[i] * np.eye(n)
+                J[:n, n] = -V[:, i]
+                J[n, k] = 1.0
+                try:
+                    sol = np.linalg.solve(J, np.append(-r, 0.0))
+                except np.linalg.LinAlgError:
+                    break
+                Vlo[:, i] += sol[:n]
+                lam_lo[i] += sol[n]
+        Vr, Vi = acb_pair(V, Vlo)
+        Lr = [float(lam[j].real) + flint.arb(float(lam_lo[j].real)) for j in range(n)]
+        Li = [float(lam[j].imag) + flint.arb(float(lam_lo[j].imag)) for j in range(n)]
+        Dr = flint.arb_mat(n, n)
+        Di = flint.arb_mat(n, n)
+        for j in range(n):
+            Dr[j, j] = Lr[j]
+            Di[j, j] = Li[j]
+        Wr = Ab * Vr - (Vr * Dr - Vi * Di)
+        Wi = Ab * Vi - (Vr * Di + Vi * Dr)
+        try:
+            Z = np.linalg.inv(V)
+        except np.linalg.LinAlgError:
+            return None
+        Zr, Zi = arb(Z.real), arb(Z.imag)
+        Fr, Fi = cmul(Zr, Zi, Vr, Vi)
+        f_m, f_r = ball_to_numpy(Fr)
+        g_m, g_r = ball_to_numpy(Fi)
+        F = np.abs(np.eye(n) - f_m) + f_r + np.abs(g_m) + g_r
+        rho = float(np.max(np.sum(F, axis=1)))
+        Pr, Pi = cmul(Zr, Zi, Wr, Wi)
+        p_m, p_r = ball_to_numpy(Pr)
+        q_m, q_r = ball_to_numpy(Pi)
+    finally:
+        flint.ctx.prec = old
+    if not rho < 0.5:
+        return None
+    P = np.abs(p_m + 1j * q_m) + p_r + q_r
+    E = P + rho / (1 - rho) * float(np.max(np.sum(P, axis=1))) * (1 + 8 * U)
+    centers = lam + lam_lo
+    E = E + np.diag(2 * U * np.abs(centers))  # rounding of the centres to complex floats
+    d = np.diag(E).copy()
+    off = E - np.diag(d)
+    R = off.sum(axis=1)
+    out = np.full(n, np.inf)
+    axis = np.zeros(n, dtype=bool)
+    for i in targets:
+        col = off[:, i]
+        c = float(np.max(col)) if n > 1 else 0.0
+        eps = math.sqrt(c / R[i]) if R[i] > 0 and c > 0 else (1e-30 if R[i] > 0 else 1.0)
+        ri = d[i] + eps * R[i]
+        others = d + R - col + col / eps
+        dist = np.abs(centers - centers[i])
+        dist[i] = np.inf
+        if np.all(dist > ri + others):
+            out[i] = ri + abs(centers[i] - w[i])
+        if reflect:
+            ci = 1j * centers[i].imag
+            rr = ri + abs(centers[i].real)
+            dist = np.abs(centers - ci)
+            dist[i] = np.inf
+            axis[i] = bool(np.all(dist > rr + others))
+    return out, axis
+
+
+def equality_bound(A: Array, B: Array, C: Array, Y: Array) -> float:
+    """Upper bound on ``||B + A Y C^T||_F`` for the exact data.
+
+    Ball arithmetic for ``n <= BALL_MAX``; above, the float residual plus Higham's bound
+    ``2 gamma_{2n+2} || |B| + |A| |Y| |C|^T ||``.
+    """
+    n = A.shape[0]
+    if n > BALL_MAX:
+        R = B + A @ (Y @ C.T)
+        rnd = 2.0 * gamma(2 * n + 2) * float(np.linalg.norm(
+            np.abs(B) + np.abs(A) @ (np.abs(Y) @ np.abs(C).T)))
+        return float(np.linalg.norm(R)) + rnd
+    old = flint.ctx.prec
+    flint.ctx.prec = PREC
+    try:
+        Rb = arb(B) + arb(A) * (arb(Y) * arb(C.T))
+        mid, rad = ball_to_numpy(Rb)
+    finally:
+        flint.ctx.prec = old
+    return float(np.sqrt(np.sum((np.abs(mid) + rad) ** 2))) * (1 + 4 * U)
+
+
+def arb(M: Array) -> flint.arb_mat:
+    return flint.arb_mat(np.asarray(M, dtype=float).tolist())
+
+
+def ball_to_numpy(M: flint.arb_mat) -> tuple[Array, Array]:
+    r, c = M.nrows(), M.ncols()
+    mid = np.empty((r, c))
+    rad = np.empty((r, c))
+    for i in range(r):
+        for j in range(c):
+            x = M[i, j]
+            mid[i, j] = float(x.mid())
+            rad[i, j] = float(x.rad())
+    return mid, (rad + U * np.abs(mid)) * (1 + 4 * U)
+
+
+def cmul(Ar: Any, Ai: Any, Br: Any, Bi: Any) -> tuple[Any, Any]:
+    """Complex product from real parts (works for arb matrices and numpy arrays)."""
+    return Ar * Br - Ai * Bi, Ar * Bi + Ai * Br
+
+
+def verified_solve(M: NDArray[np.complex128], B: Array
+                   ) -> tuple[list[NDArray[Any]], Array] | None:
+    """Enclose ``X = M^{-1} B`` (``M`` complex, exact data) as ``sum(parts) +- rad``.
+
+    With ``Z ~ M^{-1}`` (float) and ``rho >= ||I - Z M||_inf`` (float product plus Higham's
+    ``gamma_{n+1} |Z| |M|`` bound), ``X = X~ + Z R + e`` with ``R = B - M X~`` enclosed in
+    ball arithmetic and ``||e||_inf <= rho ||Z R||_inf / (1 - rho)`` (a Neumann series). The
+    correction ``Z R`` makes the enclosure second-order small; it is repeated ``REFINE``
+    times (iterative refinement with exact residuals) and the parts are kept as separate
+    float arrays, so no rounding of their sum enters. Returns ``None`` if ``rho >= 1/2``.
+
+    Parameters
+    ----------
+    M : ndarray of complex, shape (n, n)
+    B : ndarray, shape (n, k)
+        Real or complex.
+    """
+    n = M.shape[0]
+    try:
+        Z = np.linalg.inv(M)
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(Z)):
+        return None
+    E = np.eye(n) - Z @ M
+    rho = float(np.max(np.sum(np.abs(E), axis=1))) + 2 * gamma(n + 2) * float(
+        np.max(np.sum(np.abs(Z) @ np.abs(M) + np.eye(n), axis=1)))
+    if not rho < 0.5:  # the a-priori bound is too crude: enclose I - Z M itself
+        old = flint.ctx.prec
+        flint.ctx.prec = PREC
+        try:
+            Fr, Fi = cmul(arb(Z.real), arb(Z.imag), arb(M.real), arb(M.imag))
+            f_m, f_r = ball_to_numpy(Fr)
+            g_m, g_r = ball_to_numpy(Fi)
+        finally:
+            flint.ctx.prec = old
+        F = np.abs(np.eye(n) - f_m) + f_r + np.abs(g_m) + g_r
+        rho = float(np.max(np.sum(F, axis=1))) * (1 + 4 * n * U)
+        if not rho < 0.5:
+            return None
+    B = np.asarray(B, dtype=complex)
+    parts = [Z @ B]
+    old = flint.ctx.prec
+    flint.ctx.prec = PREC
+    try:
+        Mr, Mi = arb(M.real), arb(M.imag)
+        Zr, Zi = arb(Z.real), arb(Z.imag)
+        x0 = max(float(np.max(np.abs(parts[0]))), 1e-300)
+        for _ in range(REFINE):
+            if len(parts) > 3 and float(np.max(np.abs(parts[-1]))) < 1e-24 * x0:
+                break
+            Rr, Ri = arb(B.real), arb(B.imag)
+            for P in parts:
+                Pr, Pi = cmul(Mr, Mi, arb(P.real), arb(P.imag))
+                Rr, Ri = Rr - Pr, Ri - Pi
+            Dr, Di = cmul(Zr, Zi, Rr, Ri)
+            dr_m, dr_r = ball_to_numpy(Dr)
+            di_m, di_r = ball_to_numpy(Di)
+            parts.append(dr_m + 1j * di_m)
+    finally:
+        flint.ctx.prec = old
+    rad = dr_r + di_r
+    dnorm = float(np.max(np.sum(np.abs(parts[-1]) + rad, axis=0)))
+    tail = rho * dnorm / (1 - rho) * (1 + 8 * U)
+    return parts, rad + tail
+
+
+def acb_response(plant: Plant, omega: float
+                  ) -> tuple[NDArray[np.complex128], Array] | None:
+    """``G(j omega)`` by Gaussian elimination in complex ball arithmetic (slow, robust)."""
+    n, m = plant.n_states, plant.n_io
+    old = flint.ctx.prec
+    flint.ctx.prec = 2 * PREC
+    try:
+        rows = [[flint.acb(-float(plant.A[i, j]), omega if i == j else 0.0) for j in range(n)]
+                for i in range(n)]
+        try:
+            X = flint.acb_mat(rows).solve(flint.acb_mat(plant.B.tolist()))
+        except (ZeroDivisionError, ValueError, ArithmeticError):
+            return None
+        Gb = flint.acb_mat(plant.C.tolist()) * X + flint.acb_mat(plant.D.tolist())
+        G = np.empty((m, m), dtype=complex)
+        rad = np.empty((m, m))
+        for i in range(m):
+            for j in range(m):
+                x = Gb[i, j]
+                G[i, j] = complex(float(x.real.mid()), float(x.imag.mid()))
+                rad[i, j] = float(x.real.rad()) + float(x.imag.rad())
+    finally:
+        flint.ctx.prec = old
+    rad = (rad + 2 * U * np.abs(G)) * (1 + 4 * U)
+    if not (np.all(np.isfinite(G)) and np.all(np.isfinite(rad))):
+        return None
+    return G, rad
+
+
+def verified_response(plant: Plant, omega: float
+                       ) -> tuple[NDArray[np.complex128], Array] | None:
+    """``G(j omega)`` for the exact data: midpoint and entrywise radius, or ``None``."""
+    n = plant.n_states
+    M = 1j * omega * np.eye(n) - plant.A
+    enc = verified_solve(M, plant.B)
+    if enc is None:
+        return acb_response(plant, omega) if n <= ACB_MAX else None
+    parts, xr = enc
+    C, D = plant.C, plant.D
+    old = flint.ctx.prec
+    flint.ctx.prec = PREC
+    try:
+        Cb = arb(C)
+        Gr, Gi = arb(D), arb(np.zeros_like(D))
+        for P in parts:
+            Gr, Gi = Gr + Cb * arb(P.real), Gi + Cb * arb(P.imag)
+        gr_m, gr_r = ball_to_numpy(Gr)
+        gi_m, gi_r = ball_to_numpy(Gi)
+    finally:
+        flint.ctx.prec = old
+    G = gr_m + 1j * gi_m
+    rad = gr_r + gi_r + np.abs(C) @ xr * (1 + 4 * n * U)
+    return G, rad
+
+
+def response_sensitivity(plant: Plant, omega: float) -> float:
+    """``||Yr|| ||A|| ||X|| + ||C|| ||X|| + ||Yr|| ||B|| + ||D||`` on the balanced plant."""
+    t = plant.scaling().t
+    A = plant.A / t[:, None] * t[None, :]
+    B = plant.B / t[:, None]
+    C = plant.C * t[None, :]
+    M = 1j * omega * np.eye(A.shape[0]) - A
+    X = np.linalg.solve(M, B)
+    Yr = np.linalg.solve(M.T, C.T).T
+    nrm = np.linalg.norm
+    return (float(nrm(Yr, 2) * nrm(A, 2) * nrm(X, 2)) + float(nrm(C, 2) * nrm(X, 2))
+            + float(nrm(Yr, 2) * nrm(B, 2)) + float(nrm(plant.D, 2)))
+
+
+def sym_enclosure(A: Array, X: Array) -> tuple[Array, Array]:
+    if A.shape[0] <= BALL_MAX:
+        return ball_sym_product(A, X)
+    return sym_product_bound(A, X)
+
+
+def exact(M: Array) -> flint.fmpq_mat:
+    return flint.fmpq_mat([[flint.fmpq(*float(x).as_integer_ratio()) for x in row]
+                           for row in np.atleast_2d(M)])
+
+
+def phi_bounds(plant: Plant, omega: float) -> tuple[float, float, float] | None:
+    """Enclose ``lambda_min(j(G(jw) - G(jw)^*))`` for the exact data.
+
+    Parameters
+    ----------
+    plant : Plant
+    omega : float
+        Frequency in rad/s, ``> 0``.
+
+    Returns
+    -------
+    (low, high, gain) or None
+        A lower and an upper bound on ``lambda_min``, and ``||G(j omega)||_2`` (float), or
+        ``None`` when ``n`` exceeds the limit or the enclosure fails (next to a pole).
+    """
+    n, m = plant.n_states, plant.n_io
+    if n > WITNESS_BALL_MAX or not (math.isfinite(omega) and omega > 0):
+        return None
+    enc = verified_response(plant, float(omega))
+    if enc is None:
+        return None
+    Gm, Gr = enc
+    Phi = 1j * (Gm - Gm.conj().T)
+    Phi = 0.5 * (Phi + Phi.conj().T)
+    rad = Gr + Gr.T
+    if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(rad))):
+        return None
+    ev = np.linalg.eigvalsh(Phi)
+    r = float(np.max(np.sum(rad, axis=1))) + (2 * m + 4) * U * float(np.max(np.abs(ev)))
+    return float(ev[0]) - r, float(ev[0]) + r, float(np.linalg.norm(Gm, 2))
