@@ -22,6 +22,8 @@ Order of work (each step's cost is ``O(n^3)``):
 
 from __future__ import annotations
 
+import math
+import time
 import warnings
 from collections.abc import Sequence
 from typing import Any, Literal
@@ -51,6 +53,7 @@ def certify(
     reduce: bool = True,
     definition: Literal["on_failure", "always", "never"] = "on_failure",
     stacked: bool = True,
+    time_limit: float | None = None,
 ) -> NICertificate:
     """Certify that ``plant`` is negative imaginary, or show that it is not.
 
@@ -72,6 +75,11 @@ def certify(
     stacked : bool
         Try the stacked implementation of the modal routes first (see
         :func:`nicert.lemma.routes.candidates`).
+    time_limit : float, optional
+        Seconds of wall time. Routes that would not finish in time are skipped, and once the
+        limit has passed no further work starts: the answer is then ``inconclusive`` with
+        "time limit" in its message (a verdict already reached is kept). A check or frequency
+        test that has started runs to its end.
 
     Returns
     -------
@@ -101,6 +109,16 @@ def certify(
         raise ParameterError(
             f"argument 'definition': expected 'on_failure', 'always' or 'never', got {definition!r}"
         )
+    if time_limit is not None:
+        if isinstance(time_limit, bool) or not isinstance(time_limit, int | float) or not (
+                math.isfinite(time_limit) and time_limit > 0):
+            raise ParameterError(
+                f"argument 'time_limit': need a finite number of seconds > 0, got {time_limit!r}")
+    deadline = None if time_limit is None else time.monotonic() + float(time_limit)
+
+    def out_of_time() -> bool:
+        return deadline is not None and time.monotonic() > deadline
+
     tol = tolerances or Tolerances()
     attempts: list[str] = []
 
@@ -142,6 +160,10 @@ def certify(
             attempts.append(f"{label}: candidate failed the check: {failed}")
             return None
         attempts.append(f"{label}: passed the lemma check")
+        if out_of_time():
+            return result(Status.INCONCLUSIVE, work, route=cand.route,
+                          message="time limit: a Y passed the lemma check but the time ran out "
+                          "before the frequency-domain confirmation", reduced_from=reduced_from)
         fchk, wit = run_definition(work)
         attempts.append(f"definition: {fchk.meaning}")
         if wit is not None:
@@ -190,11 +212,14 @@ def certify(
                           reduced_from=reduced_from)
         attempts.append(f"poles: {pw.detail}, but the independent proof failed")
 
-    for cand in candidates(prep, routes=routes):
+    for cand in candidates(prep, routes=routes, deadline=deadline):
         cert = accept(work, cand, reduced_from)
         if cert is not None:
             return cert
 
+    if out_of_time():
+        return result(Status.INCONCLUSIVE, work, route="", message="time limit reached before "
+                      "any candidate passed both checks", reduced_from=reduced_from)
     if definition != "never":
         fchk, wit = run_definition(work)
         if wit is not None:

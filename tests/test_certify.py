@@ -319,3 +319,17 @@ def test_constant_transfer_function_gets_a_named_error() -> None:
     plant = nicert.Plant([[-1.0, 0.0], [0.0, -2.0]], [[0.0], [0.0]], [[1.0, 1.0]])
     with pytest.raises(nicert.NotMinimalError, match="G\\(s\\) = D is constant"):
         nicert.certify(plant)
+
+
+def test_time_limit_gives_inconclusive_with_the_reason() -> None:
+    plant = random_ni_plant(40, 2, rng=3, condition=1e2)
+    cert = certify(plant, time_limit=1e-9)
+    assert cert.status is Status.INCONCLUSIVE
+    assert "time limit" in cert.message
+    assert certify(plant, time_limit=600).status is Status.NI
+
+
+@pytest.mark.parametrize("bad", [0, -1.0, float("inf"), float("nan"), "1", True])
+def test_bad_time_limit_is_a_named_error(bad: object) -> None:
+    with pytest.raises(nicert.ParameterError, match="time_limit"):
+        certify(examples.mems_nanopositioner(), time_limit=bad)  # type: ignore[arg-type]

@@ -68,6 +68,9 @@ def register(subparsers: Any) -> None:
                    help="print the certificate JSON instead of the summary")
     p.add_argument("--out", metavar="CERT.json", default=None,
                    help="write the certificate JSON to this file")
+    p.add_argument("--time-limit", type=_positive_float, default=None, metavar="SECONDS",
+                   help="stop starting new work after this many seconds; the answer is then "
+                        "inconclusive with 'time limit' in its message")
     p.add_argument("--kh", type=_positive_float, default=None, metavar="K",
                    help="HIGS gain k_h for the storage-matrix check (default: half the "
                         "supremum; 0.4939, the paper's value, for the built-in MEMS model)")
@@ -204,7 +207,7 @@ def _cmd_certify(args: argparse.Namespace) -> int:
         is_paper, source = False, str(args.plant_file)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        cert = certify(plant)
+        cert = certify(plant, time_limit=args.time_limit)
     for w in caught:
         print(f"nicert: warning: {w.message}", file=sys.stderr)
     if args.ts is not None:  # ZOH-NI certificate of the sampled plant
