@@ -109,11 +109,11 @@ def certify(
         raise ParameterError(
             f"argument 'definition': expected 'on_failure', 'always' or 'never', got {definition!r}"
         )
-    if time_limit is not None:
-        if isinstance(time_limit, bool) or not isinstance(time_limit, int | float) or not (
-                math.isfinite(time_limit) and time_limit > 0):
-            raise ParameterError(
-                f"argument 'time_limit': need a finite number of seconds > 0, got {time_limit!r}")
+    if time_limit is not None and (
+            isinstance(time_limit, bool) or not isinstance(time_limit, int | float)
+            or not (math.isfinite(time_limit) and time_limit > 0)):
+        raise ParameterError(
+            f"argument 'time_limit': need a finite number of seconds > 0, got {time_limit!r}")
     deadline = None if time_limit is None else time.monotonic() + float(time_limit)
 
     def out_of_time() -> bool:
