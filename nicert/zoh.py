@@ -56,6 +56,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from nicert.certificate import Check, VerificationReport
+from nicert.enclosures import is_spd
 from nicert.errors import NonFiniteError, ParameterError
 from nicert.plant import Plant
 
@@ -375,7 +376,10 @@ def check_zoh(plant: Plant, ts: float, P: Array, tol: ZohTolerances | None = Non
     nP = max(float(np.max(np.abs(ev_p))), 1e-300)
     pmin = float(ev_p[0]) / nP
     pd_tol = max(tol.pd, 20 * n * _EPS)
-    checks.append(Check("P > 0", pmin, pd_tol, pmin > pd_tol, "lambda_min(Pn) / ||Pn||"))
+    # the margin, and a proof for the exact data (Rump's test, nicert.enclosures.is_spd)
+    pd_ok = pmin > pd_tol and is_spd(0.5 * (Pn + Pn.T))
+    checks.append(Check("P > 0", pmin, pd_tol, pd_ok,
+                        "lambda_min(Pn) / ||Pn|| above the margin, and Rump's test"))
     # ---- det A != 0 (the equilibria -A^{-1} B v exist)
     arc = _rcond(An)
     rc_tol = 10 * n * _EPS
