@@ -155,19 +155,6 @@ def sym_product_bound(A: Array, Y: Array) -> tuple[Array, Array]:
     return L, E
 
 
-def lambda_max_upper(L: Array, E: Array) -> float:
-    """Upper bound on ``lambda_max`` of every symmetric matrix within ``E`` of ``L``.
-
-    ``lambda_max(L + F) <= lambda~ + ||E||_inf + n u ||L||_2``: Weyl's inequality for the
-    enclosure, and the backward error ``p(n) u ||L||`` of the symmetric eigensolver with
-    ``p(n) = n`` (LAPACK Users' Guide, section 4.7).
-    """
-    n = L.shape[0]
-    ev = np.linalg.eigvalsh(L)
-    nL = float(np.max(np.abs(ev))) if ev.size else 0.0
-    return float(ev[-1]) + float(np.max(np.sum(E, axis=1))) + n * U * nL * (1 + 4 * n * U)
-
-
 def lambda_min_lower(Y: Array) -> float:
     """Lower bound on ``lambda_min(Y)`` (same eigensolver bound as above)."""
     n = Y.shape[0]

@@ -683,7 +683,6 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
                        crossings=cross_out, min_eig=min_eig, omega_min=omega_min,
                        n_evaluations=resp.count)
     # frequencies the floating-point sweep could not decide: re-evaluate in ball arithmetic
-    kscale = sc.beta * sc.gamma
     g0_orig = static_gain_scale(plant)
     undecided = sorted(set(sweep.undecided))
     t_ball = time.monotonic()
@@ -717,7 +716,6 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
                        "exceeds the witness floor: undecided at working precision",
                        crossings=cross_out, min_eig=min(u[0] for u in undecided),
                        omega_min=undecided[0][1] * sc.alpha, n_evaluations=resp.count)
-    del kscale
     if pole_note:
         return _result(None, pole_note, crossings=cross_out, min_eig=sweep.best_rel,
                        omega_min=sweep.best_omega * sc.alpha, n_evaluations=resp.count)
