@@ -573,12 +573,17 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     except np.linalg.LinAlgError:
         return _result(None, "A is numerically singular although no pole at the origin was "
                        "found: G(0) is undefined")
-    if asym0 > _dc_limit(noise0, g0, tol):
+    # the checker decides a proposed DC-gain witness in ball arithmetic for the exact data,
+    # so it is proposed whenever the float asymmetry exceeds the floor, even below its
+    # rounding bound; an unconfirmed proposal lets the test go on (and forbids "NI" only if
+    # the asymmetry is not explained by rounding)
+    if plant.n_io > 1 and asym0 > tol.witness * max(g0, _TINY):
         w = Witness("dc_gain", f"G(0) is not symmetric (||G(0) - G(0)^T|| = {asym0:.3g}, "
                     f"||G(0)|| = {g0:.3g})", eigenvalue=asym0)
         if check_witness(plant, w, tol).passed:
             return _result(False, f"not NI: {w.detail}", witness=w)
-        return _result(None, "G(0) looks asymmetric but the witness was not confirmed")
+        if asym0 > _dc_limit(noise0, g0, tol):
+            return _result(None, "G(0) looks asymmetric but the witness was not confirmed")
 
     # 4. residues of imaginary-axis poles (condition 3)
     poles = resp.poles
