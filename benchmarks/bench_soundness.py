@@ -80,7 +80,7 @@ def coverage(per_cell: int, seed: int) -> None:
 
 def attacks_fresh(count: int, seed: int) -> None:
     print("\n## Attack classes on fresh seeds (oracle: mpmath, 60 digits)")
-    print("| class | instances | false ni | not_ni (witness true) | inconclusive |")
+    print("| class | instances | false ni | not_ni | inconclusive |")
     print("|---|---|---|---|---|")
     rows = []
     near = [attacks.near_miss(seed + 1000 + i, v, c)[0]
