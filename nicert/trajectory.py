@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from nicert.check import check_lemma
-from nicert.closedloop import _storage
+from nicert.closedloop import _storage, admissible_gains
 from nicert.errors import DimensionError, NonFiniteError, ParameterError
 from nicert.higs import HIGS
 from nicert.plant import Plant
@@ -317,8 +317,6 @@ def _same_realization(a: Plant, b: Plant) -> bool:
 
 
 def _gain_note(plant: Plant, higs: HIGS, sm: Any) -> str:
-    from nicert.closedloop import admissible_gains
-
     try:
         adm = admissible_gains(plant, higs.gains)
     except ZeroDivisionError:

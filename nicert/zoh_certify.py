@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from nicert.certificate import NICertificate
+from nicert.certify import certify
 from nicert.errors import FeedthroughError, ParameterError
 from nicert.plant import Plant
 from nicert.sampled import discretize
@@ -155,8 +157,6 @@ def certify_zoh(plant: Plant, ts: float, *, certificate: Any = None, sdp: bool =
     NonFiniteError
         If ``ts`` is not finite.
     """
-    from nicert.certificate import NICertificate
-
     if not isinstance(plant, Plant):
         raise ParameterError(f"argument 'plant': expected a nicert.Plant, got "
                              f"{type(plant).__name__}")
@@ -165,8 +165,6 @@ def certify_zoh(plant: Plant, ts: float, *, certificate: Any = None, sdp: bool =
         raise FeedthroughError("argument 'plant': the ZOH-NI test needs D = 0")
     tol = tolerances or ZohTolerances()
     if certificate is None:
-        from nicert.certify import certify
-
         certificate = certify(plant)
     if not isinstance(certificate, NICertificate):
         raise ParameterError("argument 'certificate': expected a nicert.NICertificate")
