@@ -101,6 +101,9 @@ _DC_NOISE = 64.0
 _S_MAX = 1e12
 #: Both |alpha| and |beta| below this (relative) mark a singular pencil.
 _SINGULAR = 1e-10
+#: Offsets, in half-bandwidths |Re p|, at which every resonance Im p is sampled.
+_RESONANCE_OFFSETS = np.array([-16.0, -8.0, -4.0, -2.0, -1.0, -0.5, 0.5, 1.0, 2.0, 4.0, 8.0,
+                               16.0])
 #: Far probes below the smallest and above the largest candidate.
 _PROBE = 1e3
 #: Contour points of the residue re-check.
@@ -638,7 +641,12 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
         return _result(None, f"the QZ algorithm failed on the pencil of G(s) - G(-s)^T: {exc}")
     cross = _merge(cross)
     pole_w = np.concatenate([np.abs(poles.imag), np.abs(poles)])
-    base = _merge(np.concatenate([cross, extra, pole_w]))
+    # a violation hides best in a narrow band next to a lightly damped resonance: sample each
+    # resonance at a few half-bandwidths too, so the search does not rest on the computed
+    # crossings alone (which lose accuracy in ill-conditioned coordinates)
+    res = poles[(poles.imag > 0) & (np.abs(poles.real) > 0)]
+    local = (np.abs(res.imag)[:, None] + np.abs(res.real)[:, None] * _RESONANCE_OFFSETS[None, :])
+    base = _merge(np.concatenate([cross, extra, pole_w, local.ravel()]))
     if base.size == 0:  # pragma: no cover - a plant has at least one nonzero pole here
         base = np.ones(1)
     cands = _merge(np.concatenate([base, [base[0] / _PROBE, base[-1] * _PROBE]]))

@@ -9,6 +9,7 @@ here as class methods.
 from __future__ import annotations
 
 import json
+import math
 import numbers
 import warnings
 import zipfile
@@ -570,7 +571,8 @@ class Plant:
         Scaling
             ``T`` from :func:`scipy.linalg.matrix_balance` of ``[[A, B], [C, 0]]`` (only the
             state part is used, so the input/output coordinates are untouched), then
-            scalars that bring the Frobenius norms of ``A``, ``B`` and ``C`` to one.
+            powers of two that bring the Frobenius norms of ``A``, ``B`` and ``C`` near one
+            (every factor a power of two: the scaling is exact in floating point).
         """
         return self._scaling
 
@@ -587,13 +589,16 @@ class Plant:
         At = self.A / t[:, None] * t[None, :]
 
         def fro(X: Array) -> float:
-            return float(np.sqrt(np.sum(X * X)))
+            # rounded to a power of two, so that scaling by it is exact: the scaled plant
+            # has exactly the transfer function G(alpha s) / (beta gamma) of the data
+            v = float(np.sqrt(np.sum(X * X)))
+            return float(2.0 ** round(math.log2(v))) if v > 0 and math.isfinite(v) else 1.0
 
-        alpha = fro(At) or 1.0
+        alpha = fro(At)
         Bt = self.B / t[:, None] / alpha
         Ct = self.C * t[None, :]
-        beta = fro(Bt) or 1.0
-        gamma = fro(Ct) or 1.0
+        beta = fro(Bt)
+        gamma = fro(Ct)
         return Scaling(t=t, alpha=alpha, beta=beta, gamma=gamma)
 
     def scaled(self, sc: Scaling | None = None) -> tuple[Plant, Scaling]:
