@@ -644,7 +644,7 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     # a violation hides best in a narrow band next to a lightly damped resonance: sample each
     # resonance at a few half-bandwidths too, so the search does not rest on the computed
     # crossings alone (which lose accuracy in ill-conditioned coordinates)
-    res = poles[(poles.imag > 0) & (np.abs(poles.real) > 0)]
+    res = poles[(poles.imag > 0) & (np.abs(poles.real) > axis_rtol * np.abs(poles))]
     local = (np.abs(res.imag)[:, None] + np.abs(res.real)[:, None] * _RESONANCE_OFFSETS[None, :])
     base = _merge(np.concatenate([cross, extra, pole_w, local.ravel()]))
     if base.size == 0:  # pragma: no cover - a plant has at least one nonzero pole here
