@@ -84,7 +84,7 @@ from nicert.check import Tolerances, Witness, check_witness, residue_check, resi
 from nicert.enclosures import phi_bounds
 from nicert.errors import ParameterError
 from nicert.plant import Plant
-from nicert.poles import PoleScreen, pole_witness
+from nicert.poles import pole_screen, pole_witness
 
 __all__ = ["DefinitionResult", "definition_test", "static_gain_scale"]
 
@@ -557,7 +557,7 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
                        "symmetric")
 
     # 2. poles (condition 1), each judged against its own error bound
-    screen = PoleScreen(plant)
+    screen = pole_screen(plant)
     pw = pole_witness(plant, screen)
     pole_note = ""
     if pw is not None:

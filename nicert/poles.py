@@ -49,13 +49,20 @@ class PoleScreen:
 
 
 def pole_screen(plant: Plant) -> PoleScreen:
-    """Classify the poles of ``plant`` (see :class:`PoleScreen`).
+    """Classify the poles of ``plant`` (see :class:`PoleScreen`), once per plant.
+
+    The screen is memoized in :attr:`Plant.memo` (a plant is immutable), so the pole screen
+    of :func:`nicert.certify` and that of the frequency test share one computation.
 
     Parameters
     ----------
     plant : Plant
     """
-    return PoleScreen(plant)
+    done = plant.memo.get("pole_screen")
+    if not isinstance(done, PoleScreen):
+        done = PoleScreen(plant)
+        plant.memo["pole_screen"] = done
+    return done
 
 
 def pole_witness(plant: Plant, screen: PoleScreen | None = None) -> Witness | None:
@@ -77,7 +84,7 @@ def pole_witness(plant: Plant, screen: PoleScreen | None = None) -> Witness | No
     ----------
     Definition 1, condition 1 of the paper.
     """
-    sc = screen or PoleScreen(plant)
+    sc = screen or pole_screen(plant)
     if np.any(sc.rhp):
         k = int(np.argmax(np.where(sc.rhp, sc.poles.real - sc.err, -np.inf)))
         p = complex(sc.poles[k])
