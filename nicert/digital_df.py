@@ -19,9 +19,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from nicert.dhigs import DiscreteHIGS
-from nicert.errors import NonFiniteError, NotSISOError, ParameterError
+from nicert.errors import NotSISOError, ParameterError
 from nicert.frequency_response import ResonanceDamping
 from nicert.plant import Plant
+from nicert.validate import positive_frequencies, positive_int
 
 __all__ = ["describing_function_sampled", "resonance_damping_sampled"]
 
@@ -86,13 +87,8 @@ def describing_function_sampled(higs: DiscreteHIGS, omega: ArrayLike, *, periods
         raise ParameterError("argument 'higs': expected a nicert.DiscreteHIGS")
     if higs.n_channels != 1:
         raise NotSISOError("argument 'higs': the describing function is for one channel")
-    w = np.atleast_1d(np.asarray(omega, dtype=float))
-    if not np.all(np.isfinite(w)):
-        raise NonFiniteError("argument 'omega': frequencies must be finite")
-    if np.any(w <= 0):
-        raise ParameterError("argument 'omega': frequencies must be positive")
-    if not isinstance(periods, int) or periods < 1:
-        raise ParameterError("argument 'periods': must be a positive integer")
+    w = positive_frequencies("omega", omega)
+    positive_int("periods", periods)
     if not isinstance(skip, int) or skip < 0:
         raise ParameterError("argument 'skip': must be a non-negative integer")
     if not isinstance(phases, int) or phases < 1:

@@ -78,6 +78,7 @@ from nicert.errors import (
 from nicert.higs import HIGS, Mode
 from nicert.plant import Plant
 from nicert.trajectory import SimStatus, StorageCheck, Trajectory, _Segment, _storage_for
+from nicert.validate import positive_frequencies, positive_int
 
 __all__ = [
     "SimStatus",
@@ -956,13 +957,8 @@ def describing_function_numerical(higs: HIGS, omega: ArrayLike, *, periods: int 
     """
     if not isinstance(higs, HIGS) or higs.is_bank:
         raise ParameterError("argument 'higs': expected a scalar nicert.HIGS")
-    w = np.atleast_1d(np.asarray(omega, dtype=float))
-    if not np.all(np.isfinite(w)):
-        raise NonFiniteError("argument 'omega': frequencies must be finite")
-    if np.any(w <= 0):
-        raise ParameterError("argument 'omega': frequencies must be positive")
-    if not isinstance(periods, int) or periods < 1:
-        raise ParameterError("argument 'periods': must be a positive integer")
+    w = positive_frequencies("omega", omega)
+    positive_int("periods", periods)
     out = np.empty(w.size, dtype=complex)
     for i, wi in enumerate(w):
         osc = Plant(np.array([[0.0, wi], [-wi, 0.0]]), np.zeros((2, 1)), np.array([[1.0, 0.0]]),
