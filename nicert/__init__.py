@@ -8,7 +8,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from nicert import examples
+from nicert import _version, examples
 from nicert.certificate import (
     NICertificate,
     Status,
@@ -136,7 +136,7 @@ __all__ = [
     "verify_many",
 ]
 
-__version__ = "0.1.0"
+__version__ = _version.__version__
 
 # Loaded on first use (PEP 562): batch certification pulls in process pools, result files and
 # the plant families, which `import nicert` for one certificate does not need.

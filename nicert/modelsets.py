@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from nicert import families
+import nicert.families as families
 from nicert.errors import FamilySpecError, NicertError, PlantFileError
 from nicert.plant import Plant
 

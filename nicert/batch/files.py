@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from nicert._version import __version__
+from nicert.check import Tolerances
 from nicert.errors import FamilySpecError, ResultsFileError, ResultsIdentityError
 from nicert.modelsets import Member
 from nicert.plant import Plant
@@ -81,9 +83,6 @@ def run_identity(members: Sequence[Member], *, family: str | None,
     func, stacked, verify :
         The certifier options of :func:`nicert.certify_family`.
     """
-    from nicert import __version__
-    from nicert.certificate import Tolerances
-
     return {"family": family or "", "family_params": dict(family_params or {}),
             "members": len(members), "members_sha256": members_digest(members),
             "nicert_version": __version__, "tolerances": asdict(Tolerances()),
