@@ -55,8 +55,9 @@ def _reason(cert: nicert.NICertificate) -> str:
 def coverage(per_cell: int, seed: int) -> None:
     rng = np.random.default_rng(seed)
     print("## Coverage (random NI plants; per condition number of the coordinates)")
-    print("| cond(T) | plants | ni | fraction | other verdicts |")
-    print("|---|---|---|---|---|")
+    print("| cond(T) | plants | ni | fraction | proved not NI as stored | ni / (plants - proved "
+          "not NI) | other verdicts |")
+    print("|---|---|---|---|---|---|---|")
     for cond in (1.0, 1e2, 1e4, 1e6):
         counts: collections.Counter[str] = collections.Counter()
         total = 0
@@ -74,8 +75,12 @@ def coverage(per_cell: int, seed: int) -> None:
                     total += 1
                     counts["ni" if c.is_ni else _reason(c)] += 1
         ni = counts.pop("ni", 0)
+        # a not_ni verdict carries a witness proved for the stored data: those plants are NI
+        # on paper only, and no sound checker may certify them
+        proved = sum(v for k, v in counts.items() if k.startswith("not_ni"))
         other = "; ".join(f"{v} {k}" for k, v in counts.most_common()) or "-"
-        print(f"| {cond:g} | {total} | {ni} | {ni / total:.1%} | {other} |")
+        print(f"| {cond:g} | {total} | {ni} | {ni / total:.1%} | {proved} | "
+              f"{ni / max(total - proved, 1):.1%} | {other} |")
 
 
 def attacks_fresh(count: int, seed: int) -> None:

@@ -602,3 +602,119 @@ def phi_bounds(plant: Plant, omega: float) -> tuple[float, float, float] | None:
     ev = np.linalg.eigvalsh(Phi)
     r = float(np.max(np.sum(rad, axis=1))) + (2 * m + 4) * U * float(np.max(np.abs(ev)))
     return float(ev[0]) - r, float(ev[0]) + r, float(np.linalg.norm(Gm, 2))
+
+
+#: Margin on LAPACK's estimate of ``||M^{-1}||_1`` (Hager-Higham; a lower estimate, within a
+#: factor of 3 on test matrices, Higham 2002, Sec. 15.3), used only in a second-order term.
+ESTIMATE_MARGIN = 10.0
+#: Refinement steps of :class:`AdjointResponse` (each gains a factor ``u cond(M)``).
+_ADJOINT_STEPS = 4
+
+
+class AdjointResponse:
+    """``G(j omega)`` for the exact data from one LU, its adjoint and exact residuals.
+
+    With ``M = j omega I - A``, float solutions ``X ~ M^{-1} B`` and ``W ~ C M^{-1}`` and the
+    residuals ``R = B - M X``, ``S = C - W M`` enclosed in ball arithmetic (``O(n^2 m)``,
+    no ``n x n`` ball product), ``G = D + C X + W R + S M^{-1} R`` exactly. The first three
+    terms are enclosed; the last, a product of two residuals, is bounded by
+    ``||S||_F sqrt(n) ||M^{-1}||_1 ||R||_F`` with ``||M^{-1}||_1`` from LAPACK's ``gecon``
+    estimate times :data:`ESTIMATE_MARGIN`. That one factor is an estimate, not a proof; it
+    enters only at second order in the rounding errors, so the enclosure is rigorous to
+    first order (like the frequency sweep's bounds) and much tighter than a priori bounds.
+
+    Parameters
+    ----------
+    plant : Plant
+        The data, taken as exact (use a power-of-two scaled plant to keep it so).
+    """
+
+    def __init__(self, plant: Plant) -> None:
+        self.A, self.B, self.C, self.D = plant.A, plant.B, plant.C, plant.D
+        self.n, self.m = plant.n_states, plant.n_io
+        self.a_norm1 = float(np.linalg.norm(self.A, 1))
+        old = flint.ctx.prec
+        flint.ctx.prec = PREC
+        try:
+            self._A = arb(self.A)
+            self._B = arb(self.B)
+            self._C = arb(self.C)
+            self._D = arb(self.D)
+        finally:
+            flint.ctx.prec = old
+
+    def phi_bounds(self, omega: float) -> tuple[float, float, float] | None:
+        """Bounds on ``lambda_min(j(G - G^*))`` at ``omega`` and ``||G||_2`` (see the class).
+
+        Returns ``None`` next to a pole (singular ``M``) or if an enclosure is not finite.
+        """
+        n, m = self.n, self.m
+        M = 1j * omega * np.eye(n) - self.A
+        try:
+            with np.errstate(all="ignore"):
+                lu = sla.lu_factor(M, check_finite=False)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        gecon = sla.get_lapack_funcs("gecon", (lu[0],))
+        m_norm1 = float(np.linalg.norm(M, 1))
+        rcond, info = gecon(lu[0], m_norm1, norm="1")
+        if info != 0 or not rcond > 0:
+            return None
+        inv_norm = ESTIMATE_MARGIN * math.sqrt(n) / (float(rcond) * m_norm1)
+        old = flint.ctx.prec
+        flint.ctx.prec = PREC
+        try:
+            w = flint.arb(float(omega))
+            # X = sum of parts, refined with exact residuals R = B - M X, where
+            # M P = (-w Pi - A Pr) + j (w Pr - A Pi)
+            Rr, Ri = self._B, self._B * 0
+            Xr, Xi = Rr * 0, Rr * 0
+            # W = sum of parts, refined with exact residuals S = C - W M, where
+            # P M = (-w Pi - Pr A) + j (w Pr - Pi A)
+            Sr, Si = self._C, self._C * 0
+            Wr, Wi = Sr * 0, Sr * 0
+            for step in range(_ADJOINT_STEPS):
+                rm, _ = ball_to_numpy(Rr)
+                im, _ = ball_to_numpy(Ri)
+                sm, _ = ball_to_numpy(Sr)
+                jm, _ = ball_to_numpy(Si)
+                with np.errstate(all="ignore"):
+                    P = sla.lu_solve(lu, rm + 1j * im, check_finite=False)
+                    Q = sla.lu_solve(lu, (sm + 1j * jm).conj().T, trans=2,
+                                     check_finite=False).conj().T
+                if not (np.all(np.isfinite(P)) and np.all(np.isfinite(Q))):
+                    return None
+                Pr, Pi = arb(P.real), arb(P.imag)
+                Qr, Qi = arb(Q.real), arb(Q.imag)
+                Xr, Xi = Xr + Pr, Xi + Pi
+                Wr, Wi = Wr + Qr, Wi + Qi
+                Rr, Ri = Rr + Pi * w + self._A * Pr, Ri + self._A * Pi - Pr * w
+                Sr, Si = Sr + Qi * w + Qr * self._A, Si + Qi * self._A - Qr * w
+                if step and _fro_upper(Rr) + _fro_upper(Ri) <= 1e-30 * _fro_upper(Xr):
+                    break
+            # G = D + C X + W R + S M^{-1} R (exact); the last term is bounded below
+            Gr = self._D + self._C * Xr + Wr * Rr - Wi * Ri
+            Gi = self._C * Xi + Wr * Ri + Wi * Rr
+            g_m, g_r = ball_to_numpy(Gr)
+            h_m, h_r = ball_to_numpy(Gi)
+            r_up = _fro_upper(Rr) + _fro_upper(Ri)
+            s_up = _fro_upper(Sr) + _fro_upper(Si)
+        finally:
+            flint.ctx.prec = old
+        second = s_up * inv_norm * r_up * (1 + 8 * U)
+        Gm = g_m + 1j * h_m
+        rad = g_r + h_r
+        Phi = 1j * (Gm - Gm.conj().T)
+        Phi = 0.5 * (Phi + Phi.conj().T)
+        if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(rad)) and math.isfinite(second)):
+            return None
+        ev = np.linalg.eigvalsh(Phi)
+        r = (float(np.max(np.sum(rad + rad.T, axis=1))) + 2.0 * second
+             + (2 * m + 4) * U * float(np.max(np.abs(ev))))
+        return float(ev[0]) - r, float(ev[0]) + r, float(np.linalg.norm(Gm, 2))
+
+
+def _fro_upper(M: flint.arb_mat) -> float:
+    """Upper bound on the Frobenius norm of a ball matrix."""
+    mid, rad = ball_to_numpy(M)
+    return float(np.sqrt(np.sum((np.abs(mid) + rad) ** 2))) * (1 + 4 * U)

@@ -81,9 +81,9 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from nicert.check import Tolerances, Witness, check_witness, residue_check, residue_measures
-from nicert.enclosures import phi_bounds
+from nicert.enclosures import AdjointResponse, phi_bounds
 from nicert.errors import ParameterError
-from nicert.plant import Plant
+from nicert.plant import Plant, Scaling
 from nicert.poles import pole_screen, pole_witness
 
 __all__ = ["DefinitionResult", "definition_test", "static_gain_scale"]
@@ -486,6 +486,21 @@ def _frequency_witness(plant: Plant, omega: float, rel: float) -> Witness:
                    omega=float(omega), eigenvalue=lam)
 
 
+def _adjoint_decides(adj: AdjointResponse, w_s: float, sc: Scaling, g0: float,
+                     tol: Tolerances) -> bool:
+    """Whether :class:`nicert.enclosures.AdjointResponse` proves ``lambda_min >= -floor``.
+
+    ``adj`` is built on the scaled plant (``G_s(w_s) = G(alpha w_s) / (beta gamma)``), the
+    floor is ``witness * max(||G(jw)||, g0)`` in the plant's units.
+    """
+    enc = adj.phi_bounds(w_s)
+    if enc is None:
+        return False
+    low, _high, gn = enc
+    k = sc.beta * sc.gamma
+    return bool(low * k >= -tol.witness * max(gn * k, g0))
+
+
 def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: float = 1e-9,
                     crossing_rtol: float = 1e-2) -> DefinitionResult:
     """Decide Definition 1 for a minimal realization, with a checkable witness if not NI.
@@ -690,7 +705,10 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
                            min_eig=sweep.best_rel, omega_min=sweep.best_omega * sc.alpha,
                            n_evaluations=resp.count)
     min_eig, omega_min = sweep.best_rel, sweep.best_omega * sc.alpha
-    if neg.size:
+    # negative values above the floor are within tolerance, but only if every negative
+    # interval was searched for its minimum and none went below the floor
+    searched = all(any(abs(int(k) - t) <= 1 for t in tried) for k in neg)
+    if neg.size and (sweep.best_rel < -tol.witness or not searched):
         return _result(None, f"j(G - G^*) is negative (relative {min_eig:.3g} at w = "
                        f"{omega_min:.6g} rad/s) but no witness passed the independent check",
                        crossings=cross_out, min_eig=min_eig, omega_min=omega_min,
@@ -699,6 +717,21 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     g0_orig = static_gain_scale(plant)
     undecided = sorted(set(sweep.undecided))
     t_ball = time.monotonic()
+    if undecided:
+        # first the adjoint-corrected enclosure (one LU per frequency, exact residuals): it
+        # settles most points; what it leaves goes to the full ball re-evaluation
+        adj = AdjointResponse(ps)
+        left: list[tuple[float, float]] = []
+        for u in undecided:
+            if time.monotonic() - t_ball > _BALL_SECONDS:
+                return _result(None, f"{len(undecided)} frequencies where the rounding bound "
+                               "of G(jw) exceeds the witness floor; their re-evaluation ran "
+                               f"out of its {_BALL_SECONDS:g} s budget: undecided",
+                               crossings=cross_out, min_eig=u[0], omega_min=u[1] * sc.alpha,
+                               n_evaluations=resp.count)
+            if not _adjoint_decides(adj, u[1], sc, g0_orig, tol):
+                left.append(u)
+        undecided = left
     for lo_rel, w_s in undecided[:_MAX_BALL]:
         if time.monotonic() - t_ball > _BALL_SECONDS:
             return _result(None, f"{len(undecided)} frequencies where the rounding bound of "

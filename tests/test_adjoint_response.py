@@ -1,0 +1,90 @@
+"""The adjoint-corrected enclosure of ``j(G - G^*)`` against the mpmath oracle.
+
+``AdjointResponse`` settles the frequencies that the floating-point sweep of the frequency
+test cannot decide. Its enclosure must contain the exact ``lambda_min`` (oracle, 50 digits),
+on well and badly conditioned coordinates and next to lightly damped resonances, and it must
+be tight enough to decide against the ``1e-9`` floor where the float sweep cannot.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nicert.enclosures import AdjointResponse
+from nicert.families import random_ni_plant
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import attacks
+import oracle
+
+
+def _frequencies(p, k: int, rng: np.random.Generator) -> np.ndarray:
+    poles = np.linalg.eigvals(p.A)
+    res = poles[poles.imag > 0]
+    near = np.abs(res.imag) + np.abs(res.real) * rng.choice([-2.0, -0.5, 0.5, 1.0], res.size)
+    spread = np.geomspace(np.min(np.abs(poles)) / 10, np.max(np.abs(poles)) * 10, k)
+    return np.concatenate([near[: k // 2], spread])
+
+
+@pytest.mark.parametrize("cond", [None, 1e2, 1e4])
+@pytest.mark.parametrize("m", [1, 2])
+def test_enclosure_contains_the_exact_value(cond: float | None, m: int) -> None:
+    rng = np.random.default_rng(7 + m)
+    p = random_ni_plant(12, m, rng=int(rng.integers(2**31)), condition=cond,
+                        damping=(1e-4, 1e-2), decades=3.0, feedthrough=True)
+    ps, _sc = p.scaled()
+    adj = AdjointResponse(ps)
+    checked = 0
+    for w in _frequencies(ps, 6, rng):
+        enc = adj.phi_bounds(float(w))
+        if enc is None:
+            continue
+        low, high, _ = enc
+        lam, _ = oracle.phi_min(ps.A, ps.B, ps.C, ps.D, float(w))
+        assert low <= lam <= high, (w, low, lam, high)
+        # tight: the width is far below the floor of the frequency test
+        assert high - low <= 1e-9 * max(abs(lam), 1e-300) + 1e-12 * np.linalg.norm(
+            ps.freqresp([w])[0], 2), (w, low, high)
+        checked += 1
+    assert checked >= 6
+
+
+def test_near_miss_violation_is_enclosed_below_zero() -> None:
+    """At a near miss's violating frequency the whole enclosure lies below zero."""
+    p, omega = attacks.near_miss(3, 1e-5, 1e3)[:2]
+    ps, sc = p.scaled()
+    enc = AdjointResponse(ps).phi_bounds(omega / sc.alpha)
+    assert enc is not None
+    low, high, _ = enc
+    lam, _ = oracle.phi_min(ps.A, ps.B, ps.C, ps.D, omega / sc.alpha)
+    assert lam < 0
+    assert low <= lam <= high < 0
+
+
+def test_rounding_level_negative_tail_is_within_tolerance() -> None:
+    """A stored plant whose ``j(G - G^*)`` is negative only by rounding at high frequency.
+
+    After a change of coordinates of condition 1e4 the stored ``CB`` is a rounding-level
+    number of either sign, so ``lambda_min`` is negative (about ``2 CB / w``) at very high
+    frequencies: far below the floor ``1e-9 max(||G||, ||G(0)||)``. That is ``ni`` within
+    tolerance (the documented semantics); the oracle confirms the size of the tail.
+    """
+    import warnings
+
+    import nicert
+
+    p = random_ni_plant(40, 1, rng=82976476, condition=1e4, damping=(1e-4, 1e-1),
+                        decades=3.5479224438327286)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        c = nicert.certify(p)
+    assert c.is_ni, c.message
+    assert c.verify().passed
+    g0 = float(np.linalg.norm(p.dc_gain(), 2))
+    for w in (4.2e7, 1e9):
+        lam, gn = oracle.phi_min(p.A, p.B, p.C, p.D, w)
+        assert lam >= -1e-9 * max(gn, g0)
