@@ -259,6 +259,68 @@ class _Response:
         return np.asarray(G), np.asarray(nx), np.asarray(ny)
 
 
+class _Modal:
+    """``G(jw) = C V (jwI - Lambda)^{-1} V^{-1} B + D``: ``O(n m^2)`` per frequency, vectorized.
+
+    A fast first pass of the sweep, with a first-order rounding bound; a frequency it does not
+    prove ``lambda_min > 0`` at is re-evaluated through the Schur form. With the float
+    eigenpairs taken as exact numbers, ``A V - V Lambda = R`` and ``G`` of the data differs
+    from the modal sum by ``C^ (jw - Lambda)^{-1} V^{-1} R (jw - Lambda)^{-1} B^`` to first
+    order (``C^ = C V``, ``B^ = V^{-1} B``). The bound adds that term (with
+    ``||R|| <= ||R~|| + gamma_{n+1} || |A||V| + |V||Lambda| ||``), the rounding of ``C^``
+    (``gamma_n |C||V|``), of ``B^`` (``8 n eps cond(V) ||B^||``, backward-stable LU) and of
+    the sum (``gamma_n sum_i |c_i||b_i| / |jw - lambda_i|``), times 2 for the second-order
+    terms. ``ok`` is False when ``V`` is too ill-conditioned (``cond(V) > 1e8``) to help.
+    """
+
+    def __init__(self, plant: Plant) -> None:
+        self.count = 0
+        self.ok = False
+        A = plant.A
+        n, m = plant.n_states, plant.n_io
+        self.n, self.m = n, m
+        with np.errstate(all="ignore"):
+            lam, V = sla.eig(A, check_finite=False)
+            if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(V))):
+                return
+            sv = np.linalg.svd(V, compute_uv=False)
+            if not sv[-1] > 0 or sv[0] / sv[-1] > 1e8:
+                return
+            Bh = np.linalg.solve(V, plant.B)
+            Ch = plant.C @ V
+        if not (np.all(np.isfinite(Bh)) and np.all(np.isfinite(Ch))):
+            return
+        g = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
+        absV = np.abs(V)
+        R = A @ V - V * lam[None, :]
+        r_norm = float(np.linalg.norm(R)) + g * float(np.linalg.norm(
+            np.abs(A) @ absV + absV * np.abs(lam)[None, :]))
+        self.e_r = r_norm / float(sv[-1])  # ||V^{-1} R||
+        self.e_c = g * float(np.linalg.norm(np.abs(plant.C) @ absV))
+        self.e_b = 8 * n * _EPS * float(sv[0] / sv[-1]) * float(np.linalg.norm(Bh))
+        self.g = g
+        self.lam = lam
+        self.Ch, self.Bh, self.D = Ch, Bh, plant.D
+        self.c_col = np.linalg.norm(Ch, axis=0)  # ||c_i||
+        self.b_row = np.linalg.norm(Bh, axis=1)  # ||b_i||
+        self.ok = True
+
+    def __call__(self, omega: Array) -> tuple[CArray, Array]:
+        """``G(j omega_k)``, shape (k, m, m), and the rounding bound of each, shape (k,)."""
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        with np.errstate(all="ignore"):
+            inv = 1.0 / (1j * w[:, None] - self.lam[None, :])  # (k, n)
+            G = np.einsum("ai,ki,ib->kab", self.Ch, inv, self.Bh) + self.D[None]
+            ai = np.abs(inv)
+            yc = np.sqrt((ai ** 2) @ (self.c_col ** 2))  # ||C^ (jw - Lambda)^{-1}||_F
+            xb = np.sqrt((ai ** 2) @ (self.b_row ** 2))  # ||(jw - Lambda)^{-1} B^||_F
+            s_abs = ai @ (self.c_col * self.b_row)
+            bound = 2.0 * (yc * self.e_r * xb + yc * self.e_b + self.e_c * xb + self.g * s_abs
+                           + self.g * float(np.linalg.norm(self.D)))
+        self.count += w.size
+        return np.asarray(G), np.asarray(bound)
+
+
 def static_gain_scale(plant: Plant) -> float:
     """``max(||G(0)||, ||D||)``: violations are judged relative to at least this gain.
 
@@ -293,8 +355,10 @@ class _Sweep:
     re-evaluation in ball arithmetic.
     """
 
-    def __init__(self, resp: _Response, witness_tol: float, gain_floor: float = 0.0) -> None:
+    def __init__(self, resp: _Response, witness_tol: float, gain_floor: float = 0.0,
+                 fast: _Modal | None = None) -> None:
         self.resp = resp
+        self.fast = fast if fast is not None and fast.ok else None
         self.noise = _NOISE * (resp.n + resp.m) * _EPS
         self.tol = witness_tol
         self.gain_floor = gain_floor
@@ -303,9 +367,40 @@ class _Sweep:
         self.undecided: list[tuple[float, float]] = []  # (lower end, omega)
 
     def rel(self, omega: Array) -> Array:
-        """Upper end of ``lambda_min(Phi(w)) / scale(w)``; NaN where ``G`` is not finite."""
-        G, mag = self.resp(omega)
+        """Upper end of ``lambda_min(Phi(w)) / scale(w)``; NaN where ``G`` is not finite.
+
+        With a fast modal response, frequencies where it proves ``lambda_min > 0`` (lower
+        end of its bound at least 0) are decided by it; the others by the Schur form.
+        """
         w = np.atleast_1d(np.asarray(omega, dtype=float))
+        if self.fast is None:
+            return self._rel(w)
+        G, bound = self.fast(w)
+        out = np.full(w.size, np.nan)
+        good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(bound)
+        # |lambda_min(Phi + dPhi) - lambda_min(Phi)| <= ||dPhi|| <= 2 ||dG|| (Weyl), plus the
+        # rounding of Phi and of its eigenvalues
+        bound = 2.0 * bound + 8 * (self.resp.m + 2) * _EPS * np.linalg.norm(G, axis=(1, 2))
+        lam = np.full(w.size, -np.inf)
+        if np.any(good):
+            lam[good] = _phi_min(G[good]) - bound[good]
+        done = good & (lam >= 0)
+        self.resp.count += int(np.count_nonzero(done))
+        if np.any(done):
+            Gd = G[done]
+            gn = np.linalg.norm(Gd, 2, axis=(1, 2))
+            scale = np.maximum(np.maximum(gn, self.gain_floor), _TINY)
+            out[done] = (_phi_min(Gd) + bound[done]) / scale
+            k = int(np.argmin(out[done]))
+            if out[done][k] < self.best_rel:
+                self.best_rel = float(out[done][k])
+                self.best_omega = float(w[done][k])
+        if not np.all(done):
+            out[~done] = self._rel(w[~done])
+        return out
+
+    def _rel(self, w: Array) -> Array:
+        G, mag = self.resp(w)
         out = np.full(G.shape[0], np.nan)
         good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(mag)
         if np.any(good):
@@ -673,7 +768,7 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     skip = np.zeros(pts.size, dtype=bool)
     for w0 in _merge(axis_w):
         skip |= np.abs(pts - w0) <= 1e-13 * w0
-    sweep = _Sweep(resp, tol.witness, static_gain_scale(ps))
+    sweep = _Sweep(resp, tol.witness, static_gain_scale(ps), fast=_Modal(ps))
     rel = np.full(pts.size, np.nan)
     rel[~skip] = sweep.rel(pts[~skip])
     cross_out = cross * sc.alpha

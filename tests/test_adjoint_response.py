@@ -88,3 +88,23 @@ def test_rounding_level_negative_tail_is_within_tolerance() -> None:
     for w in (4.2e7, 1e9):
         lam, gn = oracle.phi_min(p.A, p.B, p.C, p.D, w)
         assert lam >= -1e-9 * max(gn, g0)
+
+
+@pytest.mark.parametrize("cond", [None, 1e2, 1e4])
+def test_modal_sweep_bound_contains_the_exact_value(cond: float | None) -> None:
+    """The fast modal pass of the sweep: ``lambda_min`` of the data lies within its bound."""
+    from nicert.frequency import _Modal, _phi_min
+
+    rng = np.random.default_rng(11)
+    for m in (1, 2):
+        p = random_ni_plant(14, m, rng=int(rng.integers(2**31)), condition=cond,
+                            damping=(1e-4, 1e-2), decades=3.0, feedthrough=True)
+        ps, _sc = p.scaled()
+        fast = _Modal(ps)
+        assert fast.ok
+        w = _frequencies(ps, 6, rng)
+        G, bound = fast(w)
+        lam = _phi_min(G)
+        for k in range(w.size):
+            exact, _ = oracle.phi_min(ps.A, ps.B, ps.C, ps.D, float(w[k]))
+            assert abs(lam[k] - exact) <= 2 * bound[k], (w[k], lam[k], exact, bound[k])
