@@ -587,20 +587,33 @@ def phi_bounds(plant: Plant, omega: float) -> tuple[float, float, float] | None:
         A lower and an upper bound on ``lambda_min``, and ``||G(j omega)||_2`` (float), or
         ``None`` when ``n`` exceeds the limit or the enclosure fails (next to a pole).
     """
-    n, m = plant.n_states, plant.n_io
+    n = plant.n_states
     if n > WITNESS_BALL_MAX or not (math.isfinite(omega) and omega > 0):
         return None
     enc = verified_response(plant, float(omega))
     if enc is None:
         return None
     Gm, Gr = enc
+    return phi_from_enclosure(Gm, Gr)
+
+
+def phi_from_enclosure(Gm: NDArray[np.complex128], Gr: Array, extra: float = 0.0
+                       ) -> tuple[float, float, float] | None:
+    """Bounds on ``lambda_min(j(G - G^*))`` for ``|G - Gm| <= Gr`` (entrywise) plus a
+    perturbation of 2-norm at most ``extra``, and ``||Gm||_2``; ``None`` if not finite.
+
+    ``|j(dG - dG^*)| <= Gr + Gr^T`` entrywise (its row sums bound the 2-norm), ``2 extra`` for
+    the rest (Weyl), and the eigensolver's backward error ``(2m + 4) u ||Phi||``.
+    """
+    m = Gm.shape[0]
     Phi = 1j * (Gm - Gm.conj().T)
     Phi = 0.5 * (Phi + Phi.conj().T)
     rad = Gr + Gr.T
-    if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(rad))):
+    if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(rad)) and math.isfinite(extra)):
         return None
     ev = np.linalg.eigvalsh(Phi)
-    r = float(np.max(np.sum(rad, axis=1))) + (2 * m + 4) * U * float(np.max(np.abs(ev)))
+    r = (float(np.max(np.sum(rad, axis=1))) + 2.0 * extra
+         + (2 * m + 4) * U * float(np.max(np.abs(ev))))
     return float(ev[0]) - r, float(ev[0]) + r, float(np.linalg.norm(Gm, 2))
 
 
@@ -648,7 +661,7 @@ class AdjointResponse:
 
         Returns ``None`` next to a pole (singular ``M``) or if an enclosure is not finite.
         """
-        n, m = self.n, self.m
+        n = self.n
         M = 1j * omega * np.eye(n) - self.A
         try:
             with np.errstate(all="ignore"):
@@ -702,16 +715,7 @@ class AdjointResponse:
         finally:
             flint.ctx.prec = old
         second = s_up * inv_norm * r_up * (1 + 8 * U)
-        Gm = g_m + 1j * h_m
-        rad = g_r + h_r
-        Phi = 1j * (Gm - Gm.conj().T)
-        Phi = 0.5 * (Phi + Phi.conj().T)
-        if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(rad)) and math.isfinite(second)):
-            return None
-        ev = np.linalg.eigvalsh(Phi)
-        r = (float(np.max(np.sum(rad + rad.T, axis=1))) + 2.0 * second
-             + (2 * m + 4) * U * float(np.max(np.abs(ev))))
-        return float(ev[0]) - r, float(ev[0]) + r, float(np.linalg.norm(Gm, 2))
+        return phi_from_enclosure(g_m + 1j * h_m, g_r + h_r, second)
 
 
 def _fro_upper(M: flint.arb_mat) -> float:
