@@ -126,19 +126,10 @@ def ball_sym_product(A: Array, Y: Array) -> tuple[Array, Array]:
         fa = flint.arb_mat(A.tolist())
         fy = flint.arb_mat(Y.tolist())
         P = fa * fy
-        L = P + P.transpose()
-        n = A.shape[0]
-        mid = np.empty((n, n))
-        rad = np.empty((n, n))
-        for i in range(n):
-            for j in range(n):
-                x = L[i, j]
-                mid[i, j] = float(x.mid())
-                rad[i, j] = float(x.rad())
+        mid, rad = ball_to_numpy(P + P.transpose())
     finally:
         flint.ctx.prec = old
-    # the float midpoint is off the ball's midpoint by at most u |mid|; radius rounded up
-    rad = (rad + U * np.abs(mid)) * (1.0 + 4 * U) + 2.0 ** -1022
+    rad = rad + 2.0 ** -1022
     mid = 0.5 * (mid + mid.T)
     return mid, np.maximum(rad, rad.T)
 
