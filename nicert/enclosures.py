@@ -37,6 +37,8 @@ ACB_MAX = 130
 EXACT_MAX = 60
 PREC = 160  # bits of the ball arithmetic
 REFINE = 12  # most steps of iterative refinement with exact residuals
+#: Most steps of the simultaneous refinement of all eigenpairs in :func:`gershgorin_radii`.
+EIG_REFINE = 6
 
 
 def gamma(k: int) -> float:
@@ -258,9 +260,18 @@ def block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray[
         res = gershgorin_radii(Ab, w, vr, np.flatnonzero(close),
                                 reflect=mirror_symmetric(Ab))
         if res is not None:
-            tight, axis = res
-            err = np.where(np.isfinite(tight), tight, err)
+            centers, tight, axis = res
+            proved = np.isfinite(tight)
+            w = np.where(proved, centers, w)
+            err = np.where(proved, tight, err)
     return w, np.asarray(err), axis
+
+
+def _two_sum(hi: NDArray[Any], lo: NDArray[Any]) -> tuple[NDArray[Any], NDArray[Any]]:
+    """Renormalize the unevaluated sum ``hi + lo`` (Knuth's TwoSum, elementwise)."""
+    s = hi + lo
+    b = s - hi
+    return s, (hi - (s - b)) + (lo - b)
 
 
 def acb_pair(hi: NDArray[np.complex128], lo: NDArray[np.complex128]) -> tuple[Any, Any]:
@@ -270,85 +281,107 @@ def acb_pair(hi: NDArray[np.complex128], lo: NDArray[np.complex128]) -> tuple[An
 
 def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex128],
                       targets: Array, reflect: bool = False
-                      ) -> tuple[Array, NDArray[np.bool_]] | None:
-    """Rigorous radii of isolated inclusions of the eigenvalues ``targets`` (else ``inf``).
+                      ) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]] | None:
+    """Refined eigenvalues and rigorous radii of isolated inclusions of ``targets`` (else ``inf``).
 
-    The target eigenpairs are refined by two Newton steps on the bordered system with
-    residuals in ball arithmetic, and kept as unevaluated sums ``hi + lo``. With the exact
-    matrix ``V = V_hi + V_lo``, ``E = V^{-1} (A V - V Lambda)`` is enclosed (``Z ~ V_hi^{-1}``,
-    ``F = I - Z V`` in ball arithmetic, ``|E - Z W| <= ||F|| ||Z W|| / (1 - ||F||)``); the
+    All eigenpairs are refined together (Newton's method for the whole decomposition, as in
+    Ogita and Aishima's refinement): with the residual ``R = A V - V Lambda`` computed in ball
+    arithmetic and an approximate inverse ``Z ~ V^{-1}`` refined by Newton-Schulz steps
+    against ``I - Z V`` in ball arithmetic, ``E = Z R`` gives ``Lambda += diag(E)`` and
+    ``V += V Q`` with ``Q_ij = E_ij / (lambda_j - lambda_i)``. Eigenvalues and eigenvectors
+    are kept as unevaluated sums ``hi + lo``, so the residual can fall far below the rounding
+    level ``u ||A||`` of one float eigen-decomposition -- the case of slow modes of a strongly
+    non-normal realization, whose float eigenvalues can be wrong in every digit of their
+    real part. The refinement is a heuristic; the inclusion below does not rely on it.
+
+    With the exact matrix ``V = V_hi + V_lo``, ``E = V^{-1} (A V - V Lambda)`` is enclosed
+    (``F = I - Z V`` in ball arithmetic, ``|E - Z W| <= ||F|| ||Z W|| / (1 - ||F||)``); the
     eigenvalues of ``A`` are those of ``Lambda + E``. For each target ``i`` a diagonal
     similarity scales row ``i`` by ``eps`` and column ``i`` by ``1/eps``
     (``eps = sqrt(max_j |E_ji| / R_i)``); when disc ``i`` is then disjoint from all others it
     holds exactly one eigenvalue (Gershgorin's theorem), within ``|E_ii| + eps R_i`` of
-    ``lambda_i``.
+    ``lambda_i`` (the refined value, rounded to a complex float, the rounding included in the
+    radius).
 
     With ``reflect`` (``A`` is exactly similar to ``-A``, so its spectrum is symmetric under
     ``lambda -> -conj(lambda)``), disc ``i`` is also tried centred on the imaginary axis
     (radius enlarged by ``|Re centre|``): isolated, it holds one eigenvalue together with its
     mirror image, which is then the same eigenvalue -- exactly on the imaginary axis. The
-    second return value marks those proofs.
+    third return value marks those proofs.
     """
     n = A.shape[0]
-    V = V.astype(complex).copy()
+    V = V.astype(complex)
+    V = V / V[np.argmax(np.abs(V), axis=0), np.arange(n)]
     Vlo = np.zeros_like(V)
     lam = w.astype(complex).copy()
     lam_lo = np.zeros_like(lam)
+    try:
+        Z = np.linalg.inv(V)
+    except np.linalg.LinAlgError:
+        return None
     old = flint.ctx.prec
     flint.ctx.prec = PREC
     try:
         Ab = arb(A)
-        for i in targets:
-            k = int(np.argmax(np.abs(V[:, i])))
-            V[:, i] = V[:, i] / V[k, i]
-            for _ in range(2):
-                xr, xi = acb_pair(V[:, i:i + 1], Vlo[:, i:i + 1])
-                lr = float(lam[i].real) + flint.arb(float(lam_lo[i].real))
-                li = float(lam[i].imag) + flint.arb(float(lam_lo[i].imag))
-                rr = Ab * xr - (xr * lr - xi * li)
-                ri = Ab * xi - (xr * li + xi * lr)
-                r = ball_to_numpy(rr)[0][:, 0] + 1j * ball_to_numpy(ri)[0][:, 0]
-                J = np.zeros((n + 1, n + 1), dtype=complex)
-                J[:n, :n] = A - lam[i] * np.eye(n)
-                J[:n, n] = -V[:, i]
-                J[n, k] = 1.0
-                try:
-                    sol = np.linalg.solve(J, np.append(-r, 0.0))
-                except np.linalg.LinAlgError:
-                    break
-                Vlo[:, i] += sol[:n]
-                lam_lo[i] += sol[n]
-        Vr, Vi = acb_pair(V, Vlo)
-        Lr = [float(lam[j].real) + flint.arb(float(lam_lo[j].real)) for j in range(n)]
-        Li = [float(lam[j].imag) + flint.arb(float(lam_lo[j].imag)) for j in range(n)]
-        Dr = flint.arb_mat(n, n)
-        Di = flint.arb_mat(n, n)
-        for j in range(n):
-            Dr[j, j] = Lr[j]
-            Di[j, j] = Li[j]
-        Wr = Ab * Vr - (Vr * Dr - Vi * Di)
-        Wi = Ab * Vi - (Vr * Di + Vi * Dr)
-        try:
-            Z = np.linalg.inv(V)
-        except np.linalg.LinAlgError:
-            return None
+        best = np.inf
+        for step in range(EIG_REFINE + 1):
+            Vr, Vi = acb_pair(V, Vlo)
+            Dr = flint.arb_mat(n, n)
+            Di = flint.arb_mat(n, n)
+            for j in range(n):
+                Dr[j, j] = float(lam[j].real) + flint.arb(float(lam_lo[j].real))
+                Di[j, j] = float(lam[j].imag) + flint.arb(float(lam_lo[j].imag))
+            Wr = Ab * Vr - (Vr * Dr - Vi * Di)
+            Wi = Ab * Vi - (Vr * Di + Vi * Dr)
+            if step == EIG_REFINE:
+                break
+            Em = Z @ (ball_to_numpy(Wr)[0] + 1j * ball_to_numpy(Wi)[0])
+            size = float(np.max(np.abs(Em)))
+            if not size < best / 16:  # stagnating (or not finite)
+                break
+            best = size
+            # would the discs of the float estimate of E, four times enlarged, decide?
+            radius, on_axis = _discs(4 * np.abs(Em), lam + lam_lo, targets, reflect)
+            centers = lam + lam_lo
+            if np.all((np.abs(centers[targets].real) > radius[targets]) | on_axis[targets]):
+                break
+            # Newton steps for the decomposition and for Z ~ V^{-1} (heuristic updates)
+            gap = lam[None, :] - lam[:, None]
+            Q = np.divide(Em, gap, out=np.zeros_like(Em), where=np.abs(gap) > 4 * np.abs(Em))
+            np.fill_diagonal(Q, 0.0)
+            lam, lam_lo = _two_sum(lam, lam_lo + np.diag(Em))
+            V, Vlo = _two_sum(V, Vlo + (V + Vlo) @ Q)
+            QZ = Q @ Z
+            Z = Z - QZ + Q @ QZ  # (I + Q)^{-1} ~ I - Q + Q^2
         Zr, Zi = arb(Z.real), arb(Z.imag)
         Fr, Fi = cmul(Zr, Zi, Vr, Vi)
         f_m, f_r = ball_to_numpy(Fr)
         g_m, g_r = ball_to_numpy(Fi)
-        F = np.abs(np.eye(n) - f_m) + f_r + np.abs(g_m) + g_r
-        rho = float(np.max(np.sum(F, axis=1)))
         Pr, Pi = cmul(Zr, Zi, Wr, Wi)
         p_m, p_r = ball_to_numpy(Pr)
         q_m, q_r = ball_to_numpy(Pi)
     finally:
         flint.ctx.prec = old
+    F = np.abs(np.eye(n) - (f_m + 1j * g_m)) + f_r + g_r
+    rho = float(np.max(np.sum(F, axis=1)))
     if not rho < 0.5:
         return None
     P = np.abs(p_m + 1j * q_m) + p_r + q_r
     E = P + rho / (1 - rho) * float(np.max(np.sum(P, axis=1))) * (1 + 8 * U)
     centers = lam + lam_lo
     E = E + np.diag(2 * U * np.abs(centers))  # rounding of the centres to complex floats
+    out, axis = _discs(E, centers, targets, reflect)
+    return centers, out, axis
+
+
+def _discs(E: Array, centers: NDArray[np.complex128], targets: Array, reflect: bool
+           ) -> tuple[Array, NDArray[np.bool_]]:
+    """Gershgorin radii of ``targets`` for ``diag(centers) + E``, ``|E|`` bounded by ``E``.
+
+    See :func:`gershgorin_radii`: ``inf`` where the scaled disc is not isolated; the second
+    value marks the discs that, centred on the imaginary axis, are isolated.
+    """
+    n = E.shape[0]
     d = np.diag(E).copy()
     off = E - np.diag(d)
     R = off.sum(axis=1)
@@ -363,7 +396,7 @@ def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex1
         dist = np.abs(centers - centers[i])
         dist[i] = np.inf
         if np.all(dist > ri + others):
-            out[i] = ri + abs(centers[i] - w[i])
+            out[i] = ri
         if reflect:
             ci = 1j * centers[i].imag
             rr = ri + abs(centers[i].real)
