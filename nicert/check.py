@@ -322,6 +322,8 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
     lyap_ok = True
     pole_ok = True
     mu_max = -math.inf
+    all_poles = np.empty(n, dtype=complex)
+    all_err = np.empty(n)
     for idx in components(An, Yn):
         Ak = An[np.ix_(idx, idx)]
         Yk = Yn[np.ix_(idx, idx)]
@@ -342,6 +344,8 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         if delta > float_level + rounding:
             lyap_ok = False
         poles, err, on_axis = pole_bounds_full(Ak)
+        all_poles[idx] = poles
+        all_err[idx] = err
         # poles proved neither strictly stable nor exactly on the imaginary axis
         need = ~((poles.real + err < 0) | on_axis)
         if not np.any(need):
@@ -375,9 +379,9 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
     checks.append(Check("B + AYC^T = 0", eq, tol.equality, eq <= tol.equality,
                         "||S(B + AYC^T)|| (exact, enclosed) / (||SB|| + rounding level of "
                         "AYC^T / equality)"))
-    # det A != 0: every pole resolved away from the origin
-    poles, err = pole_bounds(An)
-    gap = float(np.min(np.abs(poles) / np.maximum(err, 1e-300))) if n else math.inf
+    # det A != 0: every pole resolved away from the origin (the poles of the blocks above:
+    # the decoupled blocks of A refine those of (A, Y), so these are pole_bounds(An))
+    gap = float(np.min(np.abs(all_poles) / np.maximum(all_err, 1e-300))) if n else math.inf
     checks.append(Check("det A != 0", gap, 1.0, gap > 1.0,
                         "min |p| / (first-order error bound of p) over the poles"))
     # D = D^T exactly
