@@ -140,6 +140,18 @@ def certify(
 
     definition_done: dict[int, tuple[Any, Witness | None]] = {}
 
+    def given_proves(wit: Witness, work: Plant) -> bool:
+        """Whether a witness proved for ``work`` is also proved for the given plant.
+
+        A reduction decided in floating point can drop states the exact data needs, so a
+        witness about the reduced realization counts only once it is proved for ``plant``.
+        """
+        if work is plant or check_witness(plant, wit, tol).passed:
+            return True
+        attempts.append(f"{wit.kind} witness ({wit.detail}) holds for the reduced realization "
+                        "but was not proved for the given one")
+        return False
+
     def run_definition(work: Plant) -> tuple[Any, Witness | None]:
         key = id(work)
         if key not in definition_done:
@@ -167,14 +179,33 @@ def certify(
         fchk, wit = run_definition(work)
         attempts.append(f"definition: {fchk.meaning}")
         if wit is not None:
-            return result(Status.NOT_NI, work, witness=wit, route="frequency",
-                          message=f"{wit.detail} (a Y satisfied the NI lemma only within its "
-                          "stated margins)", reduced_from=reduced_from)
+            if given_proves(wit, work):
+                return result(Status.NOT_NI, plant, witness=wit, route="frequency",
+                              message=f"{wit.detail} (a Y satisfied the NI lemma only within "
+                              "its stated margins)")
+            return result(Status.INCONCLUSIVE, work, route=cand.route,
+                          message=f"{wit.detail} holds for the reduced realization but was not "
+                          "proved for the given one", reduced_from=reduced_from)
         if not fchk.passed:
             return result(Status.INCONCLUSIVE, work, route=cand.route,
                           message="a Y passed the lemma check but the frequency-domain test "
                           f"of Definition 1 did not confirm it: {fchk.meaning}",
                           reduced_from=reduced_from)
+        if work is not plant:
+            # Y certifies the numerically reduced realization; Definition 1 must also hold
+            # for the given one, whose transfer function the reduction only approximates
+            gchk, gwit = run_definition(plant)
+            attempts.append(f"definition (given realization): {gchk.meaning}")
+            if gwit is not None:
+                return result(Status.NOT_NI, plant, witness=gwit, route="frequency",
+                              message=f"{gwit.detail} (on the given realization; its numerical "
+                              "reduction satisfied the NI lemma)")
+            if not gchk.passed:
+                return result(Status.INCONCLUSIVE, work, route=cand.route,
+                              message="a Y passed the lemma check for the reduced realization "
+                              "but the frequency-domain test of Definition 1 on the given "
+                              f"realization did not confirm it: {gchk.meaning}",
+                              reduced_from=reduced_from)
         margins = dict(chk.margins)
         margins["definition_min_eig"] = float(fchk.value)
         return result(Status.NI, work, Y=cand.Y, margins=margins, residuals=chk.residuals,
@@ -208,9 +239,11 @@ def certify(
     pw = pole_witness(work)
     if pw is not None:
         if check_witness(work, pw, tol).passed:
-            return result(Status.NOT_NI, work, witness=pw, route="poles", message=pw.detail,
-                          reduced_from=reduced_from)
-        attempts.append(f"poles: {pw.detail}, but the independent proof failed")
+            if given_proves(pw, work):
+                return result(Status.NOT_NI, plant, witness=pw, route="poles",
+                              message=pw.detail)
+        else:
+            attempts.append(f"poles: {pw.detail}, but the independent proof failed")
 
     for cand in candidates(prep, routes=routes, deadline=deadline):
         cert = accept(work, cand, reduced_from)
@@ -222,9 +255,9 @@ def certify(
                       "any candidate passed both checks", reduced_from=reduced_from)
     if definition != "never":
         fchk, wit = run_definition(work)
-        if wit is not None:
-            return result(Status.NOT_NI, work, witness=wit, route="frequency",
-                          message=wit.detail, reduced_from=reduced_from)
+        if wit is not None and given_proves(wit, work):
+            return result(Status.NOT_NI, plant, witness=wit, route="frequency",
+                          message=wit.detail)
         attempts.append(f"definition: {fchk.meaning}")
     return result(Status.INCONCLUSIVE, work, route="",
                   message="no NI-lemma candidate passed both checks and no not-NI witness "

@@ -24,8 +24,9 @@ What it proves, and the bound behind each comparison, is written out in
     arithmetic. ``frequency``: ``G(j omega)`` enclosed in ball arithmetic and
     ``v^* j(G - G^*) v < -witness * scale ||v||^2`` proved for an explicit ``v``. ``pole``
     (right half plane): a symmetric ``X`` with ``A X + X A^T > 0`` (proved) and
-    ``v^T X v > 0`` (proved) shows an eigenvalue in ``Re s > 0`` by the inertia theorem, and
-    the mode is controllable and observable by a PBH margin; ``pole`` at the origin: ``A`` is
+    ``v^T X v > 0`` (proved) shows an eigenvalue in ``Re s > 0`` by the inertia theorem, or
+    else an isolated Gershgorin disc of the refined eigenpairs inside ``Re s > 0`` holds one,
+    and the mode is controllable and observable by a PBH margin; ``pole`` at the origin: ``A`` is
     singular in exact rational arithmetic and the pole is one of ``G``. ``residue``: the
     residue is recomputed by a contour integral of ``G`` independent of the eigenvectors.
 """
@@ -56,6 +57,7 @@ from nicert.enclosures import (
     lambda_min_lower,
     pole_bounds,
     pole_bounds_full,
+    pole_inclusion,
     pow2_scaling,
     response_sensitivity,
     sym_enclosure,
@@ -442,6 +444,56 @@ def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> Verific
 
 
 def _rhp_pole_check(plant: Plant, p: complex) -> VerificationReport:
+    """An eigenvalue in ``Re s > 0`` proved, plus a PBH margin for the mode.
+
+    The inertia proof first (:func:`_inertia_check`); where it fails (its Lyapunov solve is
+    inaccurate for a realization with slow modes under fast ones), a rigorous isolated
+    inclusion of the eigenvalue nearest ``p`` lying in ``Re s > 0``
+    (:func:`_inclusion_check`).
+    """
+    first = _inertia_check(plant, p)
+    if first.passed:
+        return first
+    second = _inclusion_check(plant, p)
+    return second if second is not None and second.passed else first
+
+
+def _pbh_checks(plant: Plant, s: complex, e: float) -> list[Check]:
+    """PBH margins at ``s``, an eigenvalue known to within ``e``: the mode is one of ``G``.
+
+    ``sigma_min([A - s' I, B]) >= sigma_min([A - s I, B]) - |s' - s|`` for every ``s'`` within
+    ``e`` of ``s``; the SVD's rounding is taken as ``2 max(shape) u sigma_max``.
+    """
+    A = plant.A
+    n = A.shape[0]
+    checks = []
+    for name, M in (("controllable", np.hstack([A - s * np.eye(n), plant.B])),
+                    ("observable", np.vstack([A - s * np.eye(n), plant.C]))):
+        sv = np.linalg.svd(M, compute_uv=False)
+        need = e + 2 * max(M.shape) * U * float(sv[0])
+        checks.append(Check(f"mode {name}", float(sv[-1]), need, float(sv[-1]) > need,
+                            "smallest singular value of the PBH matrix above the error of p "
+                            "and the SVD's rounding"))
+    return checks
+
+
+def _inclusion_check(plant: Plant, p: complex) -> VerificationReport | None:
+    """A rigorous isolated disc holding one eigenvalue, inside ``Re s > 0``, near ``p``."""
+    inc = pole_inclusion(plant.A, p)
+    if inc is None:
+        return None
+    c, r = inc
+    checks = [
+        Check("inclusion in Re s > 0", c.real - r, 0.0, c.real - r > 0,
+              "Re centre - radius of an isolated Gershgorin disc (refined eigenpairs, ball "
+              "arithmetic) that holds exactly one eigenvalue of A"),
+        Check("p is an eigenvalue of A", abs(c - p), r + 1e-12 * abs(p),
+              abs(c - p) <= r + 1e-12 * abs(p), "|p - centre| within the disc"),
+    ]
+    return _report(checks + _pbh_checks(plant, c, r))
+
+
+def _inertia_check(plant: Plant, p: complex) -> VerificationReport:
     """Inertia proof of an eigenvalue in ``Re s > 0`` plus a PBH margin for the mode."""
     A = plant.A
     n = A.shape[0]
@@ -481,14 +533,7 @@ def _rhp_pole_check(plant: Plant, p: complex) -> VerificationReport:
     checks.append(Check("p is an eigenvalue of A", abs(poles[i] - p), float(err[i]),
                         bool(close), "|p - eig(A)| within the first-order error bound"))
     e = float(err[i]) if math.isfinite(err[i]) else math.inf
-    for name, M in (("controllable", np.hstack([A - poles[i] * np.eye(n), plant.B])),
-                    ("observable", np.vstack([A - poles[i] * np.eye(n), plant.C]))):
-        sv = np.linalg.svd(M, compute_uv=False)
-        need = e + 2 * max(M.shape) * U * float(sv[0])
-        checks.append(Check(f"mode {name}", float(sv[-1]), need, float(sv[-1]) > need,
-                            "smallest singular value of the PBH matrix above the error of p "
-                            "and the SVD's rounding"))
-    return _report(checks)
+    return _report(checks + _pbh_checks(plant, complex(poles[i]), e))
 
 
 def _origin_pole_check(plant: Plant) -> VerificationReport:

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from nicert.plant import Plant
 
 __all__ = ["U", "gamma", "is_spd", "phi_bounds", "pole_bounds", "pole_bounds_full",
-           "verified_solve"]
+           "pole_inclusion", "verified_solve"]
 
 Array = NDArray[Any]
 
@@ -272,6 +272,35 @@ def _two_sum(hi: NDArray[Any], lo: NDArray[Any]) -> tuple[NDArray[Any], NDArray[
     s = hi + lo
     b = s - hi
     return s, (hi - (s - b)) + (lo - b)
+
+
+def pole_inclusion(A: Array, p: complex) -> tuple[complex, float] | None:
+    """A rigorous disc holding exactly one eigenvalue of ``A``: the one nearest ``p``.
+
+    The Gershgorin inclusion of :func:`gershgorin_radii` on the balanced matrix (an exact
+    diagonal similarity by powers of two) for the computed eigenvalue nearest ``p``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    p : complex
+
+    Returns
+    -------
+    (centre, radius) or None
+        ``None`` when the disc is not isolated, ``n > WITNESS_BALL_MAX``, or the refinement
+        breaks down.
+    """
+    n = A.shape[0]
+    if n == 0 or n > WITNESS_BALL_MAX:
+        return None
+    Ab, _ = sla.matrix_balance(A, permute=False, separate=True)
+    w, vr = sla.eig(Ab, check_finite=False)
+    i = int(np.argmin(np.abs(w - p)))
+    res = gershgorin_radii(Ab, np.asarray(w, dtype=complex), vr, np.array([i]))
+    if res is None or not math.isfinite(float(res[1][i])):
+        return None
+    return complex(res[0][i]), float(res[1][i])
 
 
 def acb_pair(hi: NDArray[np.complex128], lo: NDArray[np.complex128]) -> tuple[Any, Any]:
