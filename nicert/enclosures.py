@@ -438,15 +438,23 @@ def _discs(E: Array, centers: NDArray[np.complex128], targets: Array, reflect: b
 def equality_bound(A: Array, B: Array, C: Array, Y: Array) -> float:
     """Upper bound on ``||B + A Y C^T||_F`` for the exact data.
 
-    Ball arithmetic for ``n <= BALL_MAX``; above, the float residual plus Higham's bound
-    ``2 gamma_{2n+2} || |B| + |A| |Y| |C|^T ||``.
+    Ball arithmetic for ``n <= BALL_MAX``; above, the residual evaluated in the platform's
+    extended precision (``numpy.longdouble``: a 64-bit significand on x86, ``O(n^2 m)``) plus
+    Higham's bound ``2 gamma_{2n+2} || |B| + |A| |Y| |C|^T ||`` for that precision's unit
+    roundoff (where ``longdouble`` is ``double``, the double bound).
     """
     n = A.shape[0]
     if n > BALL_MAX:
-        R = B + A @ (Y @ C.T)
-        rnd = 2.0 * gamma(2 * n + 2) * float(np.linalg.norm(
-            np.abs(B) + np.abs(A) @ (np.abs(Y) @ np.abs(C).T)))
-        return float(np.linalg.norm(R)) + rnd
+        ld = np.longdouble
+        u_ext = float(np.finfo(ld).eps) / 2
+        k = 2 * n + 2
+        R = np.asarray(B, dtype=ld) + np.asarray(A, dtype=ld) @ (
+            np.asarray(Y, dtype=ld) @ np.asarray(C.T, dtype=ld))
+        size = float(np.linalg.norm(np.abs(B) + np.abs(A) @ (np.abs(Y) @ np.abs(C).T)))
+        # the bound itself is evaluated in double: inflate it by its own relative error
+        rnd = 2.0 * (k * u_ext / (1.0 - k * u_ext)) * size * (1.0 + gamma(k + 2))
+        res = float(np.linalg.norm(R.astype(float))) * (1.0 + gamma(R.size + 2))
+        return res + rnd
     old = flint.ctx.prec
     flint.ctx.prec = PREC
     try:

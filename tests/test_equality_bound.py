@@ -1,0 +1,42 @@
+"""``equality_bound`` above ``BALL_MAX``: an upper bound on the exact ``||B + A Y C^T||``.
+
+Above ``BALL_MAX`` the residual is evaluated in ``numpy.longdouble`` with Higham's bound for
+that precision. It must contain the exact value (computed here in ball arithmetic, which
+``equality_bound`` uses below ``BALL_MAX``) and, where ``longdouble`` is wider than double,
+resolve a residual far below the double rounding level of ``A Y C^T``.
+"""
+
+from __future__ import annotations
+
+import flint
+import numpy as np
+import pytest
+
+from nicert.enclosures import BALL_MAX, PREC, U, arb, ball_to_numpy, equality_bound, gamma
+
+
+def _exact_upper(A: np.ndarray, B: np.ndarray, C: np.ndarray, Y: np.ndarray) -> float:
+    old = flint.ctx.prec
+    flint.ctx.prec = PREC
+    try:
+        mid, rad = ball_to_numpy(arb(B) + arb(A) * (arb(Y) * arb(C.T)))
+    finally:
+        flint.ctx.prec = old
+    return float(np.sqrt(np.sum((np.abs(mid) + rad) ** 2)))
+
+
+@pytest.mark.parametrize("m", [1, 3])
+def test_bound_contains_the_exact_residual_and_resolves_it(m: int) -> None:
+    rng = np.random.default_rng(11 + m)
+    n = BALL_MAX + 20
+    A = rng.standard_normal((n, n)) * np.exp2(rng.integers(-8, 8, (n, n)))
+    Y = rng.standard_normal((n, n))
+    Y = Y @ Y.T
+    C = rng.standard_normal((m, n))
+    B = -(A @ (Y @ C.T))  # rounded: the exact residual is at the rounding level
+    exact = _exact_upper(A, B, C, Y)
+    bound = equality_bound(A, B, C, Y)
+    assert bound >= exact
+    level = 2.0 * gamma(2 * n + 2) * float(np.linalg.norm(np.abs(A) @ (np.abs(Y) @ np.abs(C).T)))
+    if np.finfo(np.longdouble).eps < 2 * U:  # extended precision available
+        assert bound < exact + level / 100
