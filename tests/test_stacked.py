@@ -274,3 +274,20 @@ def test_plant_caches_are_not_pickled_and_do_not_leak() -> None:
     del p, prep
     gc.collect()
     assert ref() is None  # the memo (plant -> Prepared -> plant) is an ordinary cycle
+
+
+@pytest.mark.parametrize("kw", [
+    {"n": 20, "m": 1, "rng": 1244563294, "condition": 1e4, "decades": 4.195757963852536,
+     "feedthrough": True},
+    {"n": 10, "m": 1, "rng": 1686227695, "condition": 1e6, "decades": 4.399462524380848,
+     "feedthrough": False},
+], ids=["cond1e4", "cond1e6"])
+def test_one_plant_modal_routes_use_b_consistent_with_the_modal_data(kw: dict) -> None:
+    # with b = T^-1 (-A^-1 B) the modal-riccati Y failed the Lyapunov check here (7e-12 and
+    # 6e-10 above the rounding level) while the stacked route, which uses -Am^-1 Bm, passed
+    p = random_ni_plant(damping=(1e-4, 1e-1), **kw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        c = nicert.certify(p, stacked=False)
+    assert c.is_ni, c.attempts
+    assert c.verify().passed

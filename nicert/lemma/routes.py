@@ -179,9 +179,16 @@ class _Work:
         return self.prep.modal
 
     def modal_b(self) -> Array:
-        """``T^-1 b`` in modal coordinates."""
+        """``b = -A^{-1} B`` in modal coordinates, from the modal data themselves.
+
+        ``-Am^{-1} Bm`` rather than ``T^{-1} b``: the closed-form blocks and the Riccati
+        reduction solve ``Bm + Am Yz Cm^T = 0`` for the computed ``Am, Bm``, so ``b`` must be
+        consistent with them (``T^{-1} b`` carries the rounding of ``T`` differently, and in
+        coordinates of condition 1e4 the assembled ``Y`` then fails the Lyapunov check).
+        """
         if "modal_b" not in self.memo:
-            self.memo["modal_b"] = np.linalg.solve(self.modal.T, _b(self.prep))
+            mf = self.modal
+            self.memo["modal_b"] = -np.linalg.solve(mf.Am, mf.Bm)
         return np.asarray(self.memo["modal_b"])
 
     def split(self) -> tuple[Array, Array, Array, Array, int]:
