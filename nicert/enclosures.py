@@ -12,6 +12,8 @@ decisions that use them are in :mod:`nicert.check`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import flint
@@ -308,20 +310,130 @@ def acb_pair(hi: NDArray[np.complex128], lo: NDArray[np.complex128]) -> tuple[An
     return arb(hi.real) + arb(lo.real), arb(hi.imag) + arb(lo.imag)
 
 
+@dataclass
+class RefinedEigen:
+    """Eigenpairs of ``A`` refined together, as unevaluated sums ``hi + lo``.
+
+    Attributes
+    ----------
+    lam, lam_lo : ndarray of complex, shape (n,)
+    V, V_lo : ndarray of complex, shape (n, n)
+        Eigenvectors (columns normalised to a largest entry of 1).
+    Z : ndarray of complex, shape (n, n)
+        An approximate inverse of ``V + V_lo``.
+    balls : tuple of flint.arb_mat
+        ``(Vr, Vi, Wr, Wi)``: the exact ``V`` and an enclosure of ``A V - V Lambda`` (real
+        and imaginary parts) for the final decomposition, at :data:`PREC` bits.
+    """
+
+    lam: NDArray[np.complex128]
+    lam_lo: NDArray[np.complex128]
+    V: NDArray[np.complex128]
+    V_lo: NDArray[np.complex128]
+    Z: NDArray[Any]
+    balls: tuple[Any, Any, Any, Any]
+
+
+def refine_eigenpairs(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex128], *,
+                      done: Callable[[NDArray[np.complex128], NDArray[np.complex128]], bool]
+                      | None = None) -> RefinedEigen | None:
+    """Refine all eigenpairs of ``A`` together (Newton's method for the decomposition).
+
+    With the residual ``R = A V - V Lambda`` in ball arithmetic and ``Z ~ V^{-1}``,
+    ``E = Z R`` gives ``Lambda += diag(E)`` and ``V += V Q`` with
+    ``Q_ij = E_ij / (lambda_j - lambda_i)`` (Ogita and Aishima's refinement); ``Z`` follows
+    as ``(I + Q)^{-1} Z ~ (I - Q + Q^2) Z``. Eigenvalues and eigenvectors are kept as
+    unevaluated sums ``hi + lo``, so the residual can fall far below the rounding level
+    ``u ||A||`` of one float eigen-decomposition -- the case of slow modes of a strongly
+    non-normal realization, whose float eigenvalues can be wrong in every digit of their
+    real part. It converges quadratically while it converges; it stops when the correction
+    stagnates, after :data:`EIG_REFINE` steps, or when ``done(E, centres)`` says the float
+    estimate ``E`` suffices. A heuristic: callers that need a proof enclose the result.
+    Call with ``flint.ctx.prec`` set to :data:`PREC`.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    w : ndarray of complex, shape (n,)
+        Float eigenvalues.
+    V : ndarray of complex, shape (n, n)
+        Their eigenvectors.
+    done : callable, optional
+
+    Returns
+    -------
+    RefinedEigen or None
+        ``None`` when the eigenvector matrix is numerically singular.
+    """
+    n = A.shape[0]
+    V = V.astype(complex)
+    V = V / V[np.argmax(np.abs(V), axis=0), np.arange(n)]
+    Vlo = np.zeros_like(V)
+    lam = np.asarray(w, dtype=complex).copy()
+    lam_lo = np.zeros_like(lam)
+    try:
+        Z = np.linalg.inv(V)
+    except np.linalg.LinAlgError:
+        return None
+    Ab = arb(A)
+    best = np.inf
+    for step in range(EIG_REFINE + 1):
+        Vr, Vi = acb_pair(V, Vlo)
+        Dr = flint.arb_mat(n, n)
+        Di = flint.arb_mat(n, n)
+        for j in range(n):
+            Dr[j, j] = float(lam[j].real) + flint.arb(float(lam_lo[j].real))
+            Di[j, j] = float(lam[j].imag) + flint.arb(float(lam_lo[j].imag))
+        Wr = Ab * Vr - (Vr * Dr - Vi * Di)
+        Wi = Ab * Vi - (Vr * Di + Vi * Dr)
+        if step == EIG_REFINE:
+            break
+        Em = Z @ (ball_to_numpy(Wr)[0] + 1j * ball_to_numpy(Wi)[0])
+        size = float(np.max(np.abs(Em)))
+        if not size < best / 16:  # stagnating (or not finite)
+            break
+        best = size
+        if done is not None and done(Em, lam + lam_lo):
+            break
+        gap = lam[None, :] - lam[:, None]
+        Q = np.divide(Em, gap, out=np.zeros_like(Em), where=np.abs(gap) > 4 * np.abs(Em))
+        np.fill_diagonal(Q, 0.0)
+        lam, lam_lo = _two_sum(lam, lam_lo + np.diag(Em))
+        V, Vlo = _two_sum(V, Vlo + (V + Vlo) @ Q)
+        QZ = Q @ Z
+        Z = Z - QZ + Q @ QZ  # (I + Q)^{-1} ~ I - Q + Q^2
+    return RefinedEigen(lam=lam, lam_lo=lam_lo, V=V, V_lo=Vlo, Z=Z, balls=(Vr, Vi, Wr, Wi))
+
+
+def balanced_refinement(A: Array) -> tuple[Array, RefinedEigen | None]:
+    """:func:`refine_eigenpairs` of the balanced ``A_b = S^{-1} A S`` (``S`` powers of two).
+
+    Sets :data:`PREC` for the refinement itself; the returned balls are at that precision.
+
+    Returns
+    -------
+    s : ndarray, shape (n,)
+        The diagonal of ``S`` (exact: the balancing is a similarity by powers of two).
+    refined : RefinedEigen or None
+    """
+    Ab, (s, _) = sla.matrix_balance(A, permute=False, separate=True)
+    w, V = sla.eig(Ab, check_finite=False)
+    old = flint.ctx.prec
+    flint.ctx.prec = PREC
+    try:
+        return np.asarray(s, dtype=float), refine_eigenpairs(Ab, np.asarray(w, dtype=complex), V)
+    finally:
+        flint.ctx.prec = old
+
+
 def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex128],
                       targets: Array, reflect: bool = False
                       ) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]] | None:
     """Refined eigenvalues and rigorous radii of isolated inclusions of ``targets`` (else ``inf``).
 
-    All eigenpairs are refined together (Newton's method for the whole decomposition, as in
-    Ogita and Aishima's refinement): with the residual ``R = A V - V Lambda`` computed in ball
-    arithmetic and an approximate inverse ``Z ~ V^{-1}`` refined by Newton-Schulz steps
-    against ``I - Z V`` in ball arithmetic, ``E = Z R`` gives ``Lambda += diag(E)`` and
-    ``V += V Q`` with ``Q_ij = E_ij / (lambda_j - lambda_i)``. Eigenvalues and eigenvectors
-    are kept as unevaluated sums ``hi + lo``, so the residual can fall far below the rounding
-    level ``u ||A||`` of one float eigen-decomposition -- the case of slow modes of a strongly
-    non-normal realization, whose float eigenvalues can be wrong in every digit of their
-    real part. The refinement is a heuristic; the inclusion below does not rely on it.
+    All eigenpairs are first refined together by :func:`refine_eigenpairs` (until the float
+    estimate of the discs below would decide every target); the refinement is a heuristic,
+    the inclusion does not rely on it.
 
     With the exact matrix ``V = V_hi + V_lo``, ``E = V^{-1} (A V - V Lambda)`` is enclosed
     (``F = I - Z V`` in ball arithmetic, ``|E - Z W| <= ||F|| ||Z W|| / (1 - ||F||)``); the
@@ -339,49 +451,22 @@ def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex1
     third return value marks those proofs.
     """
     n = A.shape[0]
-    V = V.astype(complex)
-    V = V / V[np.argmax(np.abs(V), axis=0), np.arange(n)]
-    Vlo = np.zeros_like(V)
-    lam = w.astype(complex).copy()
-    lam_lo = np.zeros_like(lam)
-    try:
-        Z = np.linalg.inv(V)
-    except np.linalg.LinAlgError:
-        return None
+    centers0 = np.asarray(w, dtype=complex)
+
+    def decided(Em: NDArray[np.complex128], centers: NDArray[np.complex128]) -> bool:
+        # would the discs of the float estimate of E, four times enlarged, decide?
+        radius, on_axis = _discs(4 * np.abs(Em), centers, targets, reflect)
+        return bool(np.all((np.abs(centers[targets].real) > radius[targets])
+                           | on_axis[targets]))
+
     old = flint.ctx.prec
     flint.ctx.prec = PREC
     try:
-        Ab = arb(A)
-        best = np.inf
-        for step in range(EIG_REFINE + 1):
-            Vr, Vi = acb_pair(V, Vlo)
-            Dr = flint.arb_mat(n, n)
-            Di = flint.arb_mat(n, n)
-            for j in range(n):
-                Dr[j, j] = float(lam[j].real) + flint.arb(float(lam_lo[j].real))
-                Di[j, j] = float(lam[j].imag) + flint.arb(float(lam_lo[j].imag))
-            Wr = Ab * Vr - (Vr * Dr - Vi * Di)
-            Wi = Ab * Vi - (Vr * Di + Vi * Dr)
-            if step == EIG_REFINE:
-                break
-            Em = Z @ (ball_to_numpy(Wr)[0] + 1j * ball_to_numpy(Wi)[0])
-            size = float(np.max(np.abs(Em)))
-            if not size < best / 16:  # stagnating (or not finite)
-                break
-            best = size
-            # would the discs of the float estimate of E, four times enlarged, decide?
-            radius, on_axis = _discs(4 * np.abs(Em), lam + lam_lo, targets, reflect)
-            centers = lam + lam_lo
-            if np.all((np.abs(centers[targets].real) > radius[targets]) | on_axis[targets]):
-                break
-            # Newton steps for the decomposition and for Z ~ V^{-1} (heuristic updates)
-            gap = lam[None, :] - lam[:, None]
-            Q = np.divide(Em, gap, out=np.zeros_like(Em), where=np.abs(gap) > 4 * np.abs(Em))
-            np.fill_diagonal(Q, 0.0)
-            lam, lam_lo = _two_sum(lam, lam_lo + np.diag(Em))
-            V, Vlo = _two_sum(V, Vlo + (V + Vlo) @ Q)
-            QZ = Q @ Z
-            Z = Z - QZ + Q @ QZ  # (I + Q)^{-1} ~ I - Q + Q^2
+        ref = refine_eigenpairs(A, centers0, V, done=decided)
+        if ref is None:
+            return None
+        lam, lam_lo, Z = ref.lam, ref.lam_lo, ref.Z
+        Vr, Vi, Wr, Wi = ref.balls
         Zr, Zi = arb(Z.real), arb(Z.imag)
         Fr, Fi = cmul(Zr, Zi, Vr, Vi)
         f_m, f_r = ball_to_numpy(Fr)
@@ -783,3 +868,142 @@ def _fro_upper(M: flint.arb_mat) -> float:
     """Upper bound on the Frobenius norm of a ball matrix."""
     mid, rad = ball_to_numpy(M)
     return float(np.sqrt(np.sum((np.abs(mid) + rad) ** 2))) * (1 + 4 * U)
+
+
+#: Refinement steps of ``V^{-1} B`` with exact residuals in :class:`ModalEnclosure`.
+_MODAL_SOLVE_STEPS = 4
+
+
+class ModalEnclosure:
+    """``G(j omega)`` for the exact data from eigenpairs refined in ball arithmetic.
+
+    Built once per plant (:func:`refine_eigenpairs` on the balanced ``A``, an exact diagonal
+    similarity by powers of two): with the exact ``V = V_hi + V_lo``, ``Lambda`` (double-double
+    centres) and ``E = V^{-1} A V - Lambda`` bounded entrywise (``F = I - Z V`` and ``Z W`` in
+    ball arithmetic, as in :func:`gershgorin_radii`), ``X = V^{-1} B`` is refined to a
+    double-double with exact residuals (``||V^{-1} B - X|| <= ||Z R|| / (1 - ||F||)``). Then,
+    with ``K = j omega I - Lambda``, exactly
+
+        ``G = D + (C V) K^{-1} X + (C V) K^{-1} dX + (C V) K^{-1} E (K - E)^{-1} V^{-1} B``.
+
+    The first two terms are enclosed in ball arithmetic (``O(n m^2)`` per frequency, no
+    cancellation: 160 bits); the others are bounded in norm,
+    ``||(K - E)^{-1}|| <= ||K^{-1}|| / (1 - ||K^{-1}|| ||E||)``. Everything is a proof.
+
+    Parameters
+    ----------
+    plant : Plant
+        The data, taken as exact.
+
+    Raises
+    ------
+    ValueError
+        If the eigenvector matrix is numerically singular or ``||I - Z V|| >= 1/2``.
+    """
+
+    def __init__(self, plant: Plant) -> None:
+        A, B, C = plant.A, plant.B, plant.C
+        n, m = plant.n_states, plant.n_io
+        self.n, self.m = n, m
+        s, ref = balanced_refinement(A)
+        if ref is None:
+            raise ValueError("the eigenvector matrix is numerically singular")
+        Bb, Cb = B / s[:, None], C * s[None, :]
+        old = flint.ctx.prec
+        flint.ctx.prec = PREC
+        try:
+            Vr, Vi, Wr, Wi = ref.balls
+            Z = ref.Z
+            Zr, Zi = arb(Z.real), arb(Z.imag)
+            Fr, Fi = cmul(Zr, Zi, Vr, Vi)
+            f_m, f_r = ball_to_numpy(Fr)
+            g_m, g_r = ball_to_numpy(Fi)
+            Fb = np.abs(np.eye(n) - (f_m + 1j * g_m)) + f_r + g_r
+            rho = float(np.max(np.sum(Fb, axis=1)))
+            # ||F||_2 <= sqrt(||F||_1 ||F||_inf), for the 2-norm bound of (I - F)^{-1}
+            rho2 = math.sqrt(rho * float(np.max(np.sum(Fb, axis=0)))) * (1 + 4 * U)
+            if not (rho < 0.5 and rho2 < 0.5):
+                raise ValueError(f"||I - Z V|| = {rho:.3g} is not below 1/2")
+            Pr, Pi = cmul(Zr, Zi, Wr, Wi)
+            p_m, p_r = ball_to_numpy(Pr)
+            q_m, q_r = ball_to_numpy(Pi)
+            P = np.abs(p_m + 1j * q_m) + p_r + q_r
+            # |E| <= P + rho / (1 - rho) ||P||_inf entrywise; its Frobenius norm bounds ||E||_2
+            Eb = P + rho / (1 - rho) * float(np.max(np.sum(P, axis=1))) * (1 + 8 * U)
+            self.e_norm = float(np.sqrt(np.sum(Eb * Eb))) * (1 + 4 * n * U)
+            # X = V^{-1} B as a double-double, refined with exact residuals R = B - V X
+            Bball = arb(Bb)
+            Xh = Z @ Bb
+            Xl = np.zeros_like(Xh)
+            for _ in range(_MODAL_SOLVE_STEPS):
+                Xr, Xi = acb_pair(Xh, Xl)
+                Rr = Bball - (Vr * Xr - Vi * Xi)
+                Ri = -(Vr * Xi + Vi * Xr)
+                Rm = ball_to_numpy(Rr)[0] + 1j * ball_to_numpy(Ri)[0]
+                Xh, Xl = _two_sum(Xh, Xl + Z @ Rm)
+            Xr, Xi = acb_pair(Xh, Xl)
+            Rr = Bball - (Vr * Xr - Vi * Xi)
+            Ri = -(Vr * Xi + Vi * Xr)
+            ZRr, ZRi = cmul(Zr, Zi, Rr, Ri)
+            self.x_err = (_fro_upper(ZRr) + _fro_upper(ZRi)) / (1 - rho2) * (1 + 8 * U)
+            self.x_norm = float(np.linalg.norm(Xh + Xl)) * (1 + 4 * n * U) + self.x_err
+            CVr = arb(Cb) * Vr
+            CVi = arb(Cb) * Vi
+            cv_m = ball_to_numpy(CVr)
+            cv_i = ball_to_numpy(CVi)
+            # column norms of C V, rounded up: ||(C V) K^{-1}||_F from them per frequency
+            self.cv_col = np.sqrt(np.sum((np.abs(cv_m[0]) + cv_m[1]) ** 2
+                                         + (np.abs(cv_i[0]) + cv_i[1]) ** 2, axis=0)) * (
+                                             1 + 4 * m * U)
+            self.lam_hi, self.lam_lo = ref.lam, ref.lam_lo
+            # ball entries for the per-frequency sums
+            self._cv = [[flint.acb(CVr[i, k], CVi[i, k]) for k in range(n)] for i in range(m)]
+            self._x = [[flint.acb(Xr[k, j], Xi[k, j]) for j in range(m)] for k in range(n)]
+            self._lam = [flint.acb(flint.arb(float(ref.lam[k].real))
+                                   + flint.arb(float(ref.lam_lo[k].real)),
+                                   flint.arb(float(ref.lam[k].imag))
+                                   + flint.arb(float(ref.lam_lo[k].imag))) for k in range(n)]
+            self._D = [[flint.acb(float(plant.D[i, j])) for j in range(m)] for i in range(m)]
+        finally:
+            flint.ctx.prec = old
+
+    def phi_bounds(self, omega: float) -> tuple[float, float, float] | None:
+        """Bounds on ``lambda_min(j(G - G^*))`` at ``omega`` and ``||G||_2`` (see the class).
+
+        ``None`` next to an eigenvalue, where ``||K^{-1}|| ||E|| >= 1/2``.
+        """
+        n, m = self.n, self.m
+        lam = self.lam_hi + self.lam_lo  # rounded: |error| <= u |lambda|
+        # |j w - lambda| rounded down (the subtraction and the modulus: 4u relative)
+        dist = np.abs(1j * omega - lam) * (1 - 4 * U) - 2 * U * np.abs(lam)
+        dmin = float(np.min(dist))
+        if not dmin > 0:
+            return None
+        kinv = 1.0 / dmin
+        eta = kinv * self.e_norm
+        if not eta < 0.5:
+            return None
+        cvk = float(np.sqrt(np.sum((self.cv_col / np.maximum(dist, 1e-300)) ** 2))) * (
+            1 + 4 * n * U)
+        extra = cvk * (self.x_err + self.e_norm * kinv / (1 - eta) * self.x_norm)
+        old = flint.ctx.prec
+        flint.ctx.prec = PREC
+        try:
+            jw = flint.acb(0, float(omega))
+            t = [1 / (jw - lk) for lk in self._lam]
+            g_m = np.empty((m, m), dtype=complex)
+            g_r = np.empty((m, m))
+            for i in range(m):
+                for j in range(m):
+                    acc = self._D[i][j]
+                    for k in range(n):
+                        acc += self._cv[i][k] * t[k] * self._x[k][j]
+                    re, im = acc.real, acc.imag
+                    g_m[i, j] = complex(float(re.mid()), float(im.mid()))
+                    g_r[i, j] = (float(re.rad()) + float(im.rad())
+                                 + 2 * U * abs(g_m[i, j])) * (1 + 4 * U)
+        finally:
+            flint.ctx.prec = old
+        if not math.isfinite(extra):
+            return None
+        return phi_from_enclosure(g_m, g_r, extra)

@@ -81,7 +81,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from nicert.check import Tolerances, Witness, check_witness, residue_check, residue_measures
-from nicert.enclosures import AdjointResponse, phi_bounds
+from nicert.enclosures import WITNESS_BALL_MAX, AdjointResponse, ModalEnclosure, phi_bounds
 from nicert.errors import ParameterError
 from nicert.plant import Plant, Scaling
 from nicert.poles import pole_screen, pole_witness
@@ -120,6 +120,10 @@ _MAX_REFINE = 5
 #: Undecided frequencies re-evaluated in ball arithmetic before giving up, and the time they
 #: may take together (seconds).
 _MAX_BALL = 200
+#: The modal enclosure is built for plants up to this size whatever the number of undecided
+#: frequencies, and for larger ones (up to WITNESS_BALL_MAX) from this many on.
+_MODAL_SMALL = 60
+_MODAL_MANY = 50
 _BALL_SECONDS = 30.0
 
 
@@ -581,12 +585,14 @@ def _frequency_witness(plant: Plant, omega: float, rel: float) -> Witness:
                    omega=float(omega), eigenvalue=lam)
 
 
-def _adjoint_decides(adj: AdjointResponse, w_s: float, sc: Scaling, g0: float,
-                     tol: Tolerances) -> bool:
-    """Whether :class:`nicert.enclosures.AdjointResponse` proves ``lambda_min >= -floor``.
+def _adjoint_decides(adj: AdjointResponse | ModalEnclosure, w_s: float, sc: Scaling,
+                     g0: float, tol: Tolerances) -> bool:
+    """Whether an enclosure of the scaled plant proves ``lambda_min >= -floor`` at ``w_s``.
 
-    ``adj`` is built on the scaled plant (``G_s(w_s) = G(alpha w_s) / (beta gamma)``), the
-    floor is ``witness * max(||G(jw)||, g0)`` in the plant's units.
+    ``adj`` (:class:`nicert.enclosures.AdjointResponse` or
+    :class:`~nicert.enclosures.ModalEnclosure`) is built on the scaled plant
+    (``G_s(w_s) = G(alpha w_s) / (beta gamma)``), the floor is
+    ``witness * max(||G(jw)||, g0)`` in the plant's units.
     """
     enc = adj.phi_bounds(w_s)
     if enc is None:
@@ -812,8 +818,25 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     g0_orig = static_gain_scale(plant)
     undecided = sorted(set(sweep.undecided))
     t_ball = time.monotonic()
+    if undecided and ps.n_states <= WITNESS_BALL_MAX and (
+            ps.n_states <= _MODAL_SMALL or len(undecided) >= _MODAL_MANY):
+        # many points (or a small plant): the enclosure from refined eigenpairs, built once
+        # (O(n^3) in ball arithmetic) and then O(n m^2) per frequency
+        try:
+            modal: ModalEnclosure | None = ModalEnclosure(ps)
+        except ValueError:
+            modal = None
+        if modal is not None:
+            kept: list[tuple[float, float]] = []
+            for i, u in enumerate(undecided):
+                if time.monotonic() - t_ball > _BALL_SECONDS:  # the rest stays undecided
+                    kept += undecided[i:]
+                    break
+                if not _adjoint_decides(modal, u[1], sc, g0_orig, tol):
+                    kept.append(u)
+            undecided = kept
     if undecided:
-        # first the adjoint-corrected enclosure (one LU per frequency, exact residuals): it
+        # then the adjoint-corrected enclosure (one LU per frequency, exact residuals): it
         # settles most points; what it leaves goes to the full ball re-evaluation
         adj = AdjointResponse(ps)
         left: list[tuple[float, float]] = []

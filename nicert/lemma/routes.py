@@ -18,6 +18,10 @@ independent check :func:`nicert.check_lemma`. Routes are entries of a registry
 ``schur-riccati``
     The same without modal coordinates (defective or ill-conditioned eigenvectors): an
     ordered real Schur split of the imaginary-axis part and the Riccati route on the rest.
+``modal-refined``
+    The modal routes on eigenpairs refined in ball arithmetic, ``Y`` assembled in ball
+    arithmetic (:mod:`nicert.lemma.refined`): for coordinates of condition ``1e4`` and more,
+    where the float ``Y`` fails the Lyapunov check by its own rounding.
 ``sdp``
     The reduced SDP (equality eliminated, faces removed, margin maximised) with Clarabel.
 """
@@ -37,6 +41,7 @@ from nicert.lemma.blocks import first_order_blocks, mode_blocks
 from nicert.lemma.lossless import LosslessFailure, lossless_Y
 from nicert.lemma.mechanical import MechanicalFailure, mechanical_Y
 from nicert.lemma.modal import ModalFailure, ModalForm, modal_form
+from nicert.lemma.refined import refined_modal
 from nicert.lemma.riccati import THETAS, RiccatiFailure, riccati_extremes
 from nicert.lemma.sdp import ReducedProblem, solve_reduced
 from nicert.lemma.stacked import modal_candidates
@@ -207,8 +212,11 @@ def _mechanical(w: _Work) -> Array:
 
 
 def _modal(w: _Work) -> Array:
-    mf = w.modal
-    Ti_b = w.modal_b()
+    return _assemble(w.modal.T, _modal_Yz(w.modal, w.modal_b()), w.prep)
+
+
+def _modal_Yz(mf: ModalForm, Ti_b: Array) -> Array:
+    """Block-diagonal ``Y`` in the modal coordinates of ``mf`` (``Ti_b = -Am^{-1} Bm``)."""
     n = mf.Am.shape[0]
     Yz = np.zeros((n, n))
     ones = [st for st, sz in mf.blocks if sz == 1 and st >= mf.n_lossless]
@@ -255,19 +263,24 @@ def _modal(w: _Work) -> Array:
                 raise StructureError(f"no positive definite block for the mode at state {start}")
             Yb = closed
         Yz[sl, sl] = Yb
-    return _assemble(mf.T, Yz, w.prep)
+    return Yz
 
 
 def _split_solve(w: Prepared, T: Array, Az: Array, Cz: Array, bz: Array, k: int,
                  rtol: float = 1e-9) -> Array:
     """``Y`` for a realization whose first ``k`` states are the lossless part (jointly)."""
+    return _assemble(T, _split_Yz(Az, Cz, bz, k, rtol), w)
+
+
+def _split_Yz(Az: Array, Cz: Array, bz: Array, k: int, rtol: float) -> Array:
+    """``_split_solve`` in the coordinates of ``Az`` (no assembly)."""
     n = Az.shape[0]
     Yz = np.zeros((n, n))
     if k:  # jointly: repeated lossless poles (MIMO residues of rank > 1) couple their blocks
         Yz[:k, :k] = lossless_Y(Az[:k, :k], Cz[:, :k], bz[:k])
     if k < n:
         Yz[k:, k:] = _stable_Y(Az[k:, k:], Cz[:, k:], bz[k:], rtol)[0]
-    return _assemble(T, Yz, w)
+    return Yz
 
 
 def _modal_riccati(w: _Work) -> Array:
@@ -279,6 +292,18 @@ def _modal_riccati(w: _Work) -> Array:
 def _schur_riccati(w: _Work) -> Array:
     T, Az, Cz, bz, k = w.split()
     return _split_solve(w.prep, T, Az, Cz, bz, k)
+
+
+def _modal_refined(w: _Work) -> Array:
+    p = w.prep.plant
+    rm = refined_modal(p.A, p.B, p.C)
+    mf = rm.form
+    bz = -np.linalg.solve(mf.Am, mf.Bm)
+    try:
+        Yz = _modal_Yz(mf, bz)
+    except _EXPECTED:
+        Yz = _split_Yz(mf.Am, mf.Cm, bz, mf.n_lossless, _BLOCK_RTOL)
+    return rm.assemble(Yz)
 
 
 def _sdp(w: _Work) -> Array:
@@ -309,6 +334,9 @@ SDP_MAX_STATES = 30
 #: Largest plant handed to the Riccati routes: their Hamiltonian has ``2n`` states, so one
 #: eigen-decomposition of it costs about ten ``eig(A)`` (see the costs in REGISTRY).
 RICCATI_MAX_STATES = 1000
+#: Largest plant handed to the refined modal route (ball arithmetic, ``O(n^3)`` products at
+#: 160 bits: about 1 s at n = 120 on this machine).
+REFINED_MAX_STATES = 200
 #: Largest plant handed to the stacked implementation (its vectorised temporaries cost
 #: memory; above this size the one-plant modal route does the same work).
 STACKED_MAX_STATES = 400
@@ -351,6 +379,7 @@ REGISTRY: dict[str, Route] = {r.name: r for r in (
     Route("modal-riccati", _modal_riccati, cost=12.0, max_states=RICCATI_MAX_STATES,
           needs_modal=True),
     Route("schur-riccati", _schur_riccati, cost=15.0, max_states=RICCATI_MAX_STATES),
+    Route("modal-refined", _modal_refined, cost=400.0, max_states=REFINED_MAX_STATES),
     Route("sdp", _sdp, cost=50.0),  # capped inside: SDP_MAX_STATES stable states
 )}
 
