@@ -120,9 +120,7 @@ _MAX_REFINE = 5
 #: Undecided frequencies re-evaluated in ball arithmetic before giving up, and the time they
 #: may take together (seconds).
 _MAX_BALL = 200
-#: The modal enclosure is built for plants up to this size whatever the number of undecided
-#: frequencies, and for larger ones (up to WITNESS_BALL_MAX) from this many on.
-_MODAL_SMALL = 60
+#: From this many undecided frequencies on, the modal enclosure is tried before the adjoint.
 _MODAL_MANY = 50
 _BALL_SECONDS = 30.0
 
@@ -818,38 +816,47 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     g0_orig = static_gain_scale(plant)
     undecided = sorted(set(sweep.undecided))
     t_ball = time.monotonic()
-    if undecided and ps.n_states <= WITNESS_BALL_MAX and (
-            ps.n_states <= _MODAL_SMALL or len(undecided) >= _MODAL_MANY):
-        # many points (or a small plant): the enclosure from refined eigenpairs, built once
-        # (O(n^3) in ball arithmetic) and then O(n m^2) per frequency
-        try:
-            modal: ModalEnclosure | None = ModalEnclosure(ps)
-        except ValueError:
-            modal = None
-        if modal is not None:
-            kept: list[tuple[float, float]] = []
-            for i, u in enumerate(undecided):
-                if time.monotonic() - t_ball > _BALL_SECONDS:  # the rest stays undecided
-                    kept += undecided[i:]
-                    break
-                if not _adjoint_decides(modal, u[1], sc, g0_orig, tol):
-                    kept.append(u)
-            undecided = kept
-    if undecided:
-        # then the adjoint-corrected enclosure (one LU per frequency, exact residuals): it
-        # settles most points; what it leaves goes to the full ball re-evaluation
-        adj = AdjointResponse(ps)
-        left: list[tuple[float, float]] = []
-        for u in undecided:
+
+    def settle(points: list[tuple[float, float]], enc: AdjointResponse | ModalEnclosure
+               ) -> list[tuple[float, float]]:
+        """The points ``enc`` does not decide (all the rest once the budget is spent)."""
+        kept: list[tuple[float, float]] = []
+        for i, u in enumerate(points):
             if time.monotonic() - t_ball > _BALL_SECONDS:
-                return _result(None, f"{len(undecided)} frequencies where the rounding bound "
-                               "of G(jw) exceeds the witness floor; their re-evaluation ran "
-                               f"out of its {_BALL_SECONDS:g} s budget: undecided",
-                               crossings=cross_out, min_eig=u[0], omega_min=u[1] * sc.alpha,
-                               n_evaluations=resp.count)
-            if not _adjoint_decides(adj, u[1], sc, g0_orig, tol):
-                left.append(u)
-        undecided = left
+                return kept + points[i:]
+            if not _adjoint_decides(enc, u[1], sc, g0_orig, tol):
+                kept.append(u)
+        return kept
+
+    def modal_enclosure() -> ModalEnclosure | None:
+        if ps.n_states > WITNESS_BALL_MAX:
+            return None
+        try:
+            return ModalEnclosure(ps)
+        except ValueError:
+            return None
+
+    # the enclosure from refined eigenpairs costs O(n^3) ball arithmetic once, then
+    # O(n m^2) per frequency; the adjoint-corrected one an LU and O(n^2 m) balls per frequency
+    # but it can fail where cond(j w I - A) u >= 1: many points go to the first, few to the
+    # second, and what the second leaves to the first
+    modal_first = len(undecided) >= _MODAL_MANY
+    if modal_first:
+        me = modal_enclosure()
+        if me is not None:
+            undecided = settle(undecided, me)
+    if undecided:
+        undecided = settle(undecided, AdjointResponse(ps))
+    if undecided and not modal_first:
+        me = modal_enclosure()
+        if me is not None:
+            undecided = settle(undecided, me)
+    if undecided and time.monotonic() - t_ball > _BALL_SECONDS:
+        return _result(None, f"{len(undecided)} frequencies where the rounding bound of G(jw) "
+                       "exceeds the witness floor; their re-evaluation ran out of its "
+                       f"{_BALL_SECONDS:g} s budget: undecided", crossings=cross_out,
+                       min_eig=undecided[0][0], omega_min=undecided[0][1] * sc.alpha,
+                       n_evaluations=resp.count)
     for lo_rel, w_s in undecided[:_MAX_BALL]:
         if time.monotonic() - t_ball > _BALL_SECONDS:
             return _result(None, f"{len(undecided)} frequencies where the rounding bound of "
