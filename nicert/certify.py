@@ -237,6 +237,16 @@ def certify(
         prep = prepare(work)
 
     pw = pole_witness(work)
+    if pw is not None and work is not plant and check_witness(work, pw, tol).passed \
+            and not given_proves(pw, work):
+        # the reduction changed the plant (a pole the given realization does not have): go on
+        # with the given one (the checker does not need minimality: Y > 0, AY + YA^T <= 0
+        # and B = -AYC^T give j(G - G^*) = w C (jwI - A)^{-1} (-AY - YA^T) (jwI - A)^{-*} C^T)
+        attempts.append("the numerically reduced realization differs from the given one: "
+                        "going on with the given realization")
+        work, reduced_from = plant, None
+        prep = prepare(work)
+        pw = pole_witness(work)
     if pw is not None:
         if check_witness(work, pw, tol).passed:
             if given_proves(pw, work):

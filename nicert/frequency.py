@@ -575,7 +575,11 @@ def _result(is_ni: bool | None, message: str, *, witness: Witness | None = None,
 def _frequency_witness(plant: Plant, omega: float, rel: float) -> Witness:
     G = plant.freqresp([omega])[0]
     lam = float(_phi_min(G[None])[0])
-    if plant.is_siso:
+    if lam >= 0:
+        # the float value is wrong in sign (ill-conditioned data); the checker decides on an
+        # enclosure for the exact data, so the text states only that
+        what = "j(G(jw) - G(jw)^*) has a negative eigenvalue (float value unreliable here)"
+    elif plant.is_siso:
         what = f"Im G(jw) = {G[0, 0].imag:.3g} > 0"
     else:
         what = f"j(G(jw) - G(jw)^*) has the eigenvalue {lam:.3g} < 0"

@@ -30,16 +30,18 @@ def _lossy() -> nicert.Plant:
                            decades=4.273515418139079, feedthrough=True)
 
 
-def test_a_witness_of_a_lossy_reduction_is_not_reported() -> None:
+def test_a_witness_of_a_lossy_reduction_is_not_reported_and_the_given_plant_is_used() -> None:
     p = _lossy()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         c = nicert.certify(p)
     assert c.status is not nicert.Status.NOT_NI
     assert "reduced realization" in " ".join(c.attempts)
-    if c.is_ni:  # the given realization must satisfy Definition 1 as well
-        chk, wit = definition_check(p, nicert.Tolerances())
-        assert chk.passed and wit is None
+    # certify then goes on with the given realization (the checker does not need minimality)
+    assert c.is_ni and c.reduced_from is None and c.plant is p, c.attempts
+    assert c.verify().passed
+    chk, wit = definition_check(p, nicert.Tolerances())
+    assert chk.passed and wit is None
 
 
 def test_a_not_ni_verdict_after_reduction_refers_to_the_given_plant() -> None:
