@@ -38,6 +38,8 @@ ACB_MAX = 130
 #: Largest order for exact rational arithmetic (origin poles, G(0) asymmetry).
 EXACT_MAX = 60
 PREC = 160  # bits of the ball arithmetic
+#: Largest order for Arb's rigorous eigenvalue enclosures (:func:`arb_eigenvalues`).
+ARB_EIG_MAX = 60
 REFINE = 12  # most steps of iterative refinement with exact residuals
 #: Most steps of the simultaneous refinement of all eigenpairs in :func:`gershgorin_radii`.
 EIG_REFINE = 6
@@ -266,7 +268,18 @@ def block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray[
             proved = np.isfinite(tight)
             w = np.where(proved, centers, w)
             err = np.where(proved, tight, err)
+    # still a pole whose side of the axis (or of the origin) is not decided, and no exact
+    # axis proof in the block: Arb's rigorous enclosures of all eigenvalues
+    if _undecided(w, err) and not np.any(axis) and n <= ARB_EIG_MAX:
+        enc = arb_eigenvalues(Ab)
+        if enc is not None and _undecided(*enc) < _undecided(w, err):
+            w, err = enc
     return w, np.asarray(err), axis
+
+
+def _undecided(w: NDArray[np.complex128], err: Array) -> int:
+    """How many poles are not resolved from the imaginary axis or from the origin."""
+    return int(np.count_nonzero(~((np.abs(w.real) > err) & (np.abs(w) > err))))
 
 
 def _two_sum(hi: NDArray[Any], lo: NDArray[Any]) -> tuple[NDArray[Any], NDArray[Any]]:
@@ -274,6 +287,44 @@ def _two_sum(hi: NDArray[Any], lo: NDArray[Any]) -> tuple[NDArray[Any], NDArray[
     s = hi + lo
     b = s - hi
     return s, (hi - (s - b)) + (lo - b)
+
+
+def arb_eigenvalues(A: Array) -> tuple[NDArray[np.complex128], Array] | None:
+    """Rigorous enclosures of all eigenvalues of ``A`` from Arb (``acb_mat.eig``).
+
+    Arb computes approximations in high precision and certifies them (van der Hoeven and
+    Mourrain's method): on success every eigenvalue is simple and lies in its own returned
+    ball. Tried at 212 and then 424 bits; the fallback where a float eigen-decomposition is
+    wrong even in its structure (a real 4 x 4 ``A`` with ``||A|| = 3.5e12`` whose float
+    eigenvalues are all real, against a complex pair and a pole at ``+4.23``).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+
+    Returns
+    -------
+    (centres, radii) or None
+        Centres rounded to complex floats, the rounding included in the radii; ``None`` when
+        ``n > ARB_EIG_MAX`` or the eigenvalues cannot be isolated (multiple eigenvalues).
+    """
+    n = A.shape[0]
+    if n == 0 or n > ARB_EIG_MAX or not np.all(np.isfinite(A)):
+        return None
+    old = flint.ctx.prec
+    try:
+        for prec in (212, 424):
+            flint.ctx.prec = prec
+            try:
+                E = flint.acb_mat(arb(A)).eig()
+            except ValueError:
+                continue
+            c = np.array([complex(float(e.real.mid()), float(e.imag.mid())) for e in E])
+            r = np.array([float(e.real.rad()) + float(e.imag.rad()) for e in E])
+            return c, (r + 2 * U * np.abs(c)) * (1 + 4 * U)
+        return None
+    finally:
+        flint.ctx.prec = old
 
 
 def pole_inclusion(A: Array, p: complex) -> tuple[complex, float] | None:
@@ -296,13 +347,19 @@ def pole_inclusion(A: Array, p: complex) -> tuple[complex, float] | None:
     n = A.shape[0]
     if n == 0 or n > WITNESS_BALL_MAX:
         return None
+    if not np.all(np.isfinite(A)):
+        return None
     Ab, _ = sla.matrix_balance(A, permute=False, separate=True)
     w, vr = sla.eig(Ab, check_finite=False)
     i = int(np.argmin(np.abs(w - p)))
     res = gershgorin_radii(Ab, np.asarray(w, dtype=complex), vr, np.array([i]))
-    if res is None or not math.isfinite(float(res[1][i])):
+    if res is not None and math.isfinite(float(res[1][i])):
+        return complex(res[0][i]), float(res[1][i])
+    enc = arb_eigenvalues(A)
+    if enc is None:
         return None
-    return complex(res[0][i]), float(res[1][i])
+    k = int(np.argmin(np.abs(enc[0] - p)))
+    return complex(enc[0][k]), float(enc[1][k])
 
 
 def acb_pair(hi: NDArray[np.complex128], lo: NDArray[np.complex128]) -> tuple[Any, Any]:

@@ -10,6 +10,7 @@ eigenvalue, and it must prove the slow poles strictly stable where the float bou
 from __future__ import annotations
 
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -61,3 +62,21 @@ def test_inclusions_of_slow_unstable_modes_contain_the_exact_poles(seed: int, ze
     # nothing proves the unstable slow pole stable
     slow = int(np.argmin(np.abs(poles)))
     assert not poles[slow].real + err[slow] < 0
+
+
+def test_arb_enclosures_when_the_float_decomposition_is_wrong_in_structure() -> None:
+    # ||A|| = 3.5e12, n = 4: the float eigenvalues are all real, the exact ones are a complex
+    # pair -5.6 +- 17399j, -10.4 and +4.23 (60-digit oracle); Arb's certified enclosures
+    # replace them, and nothing calls the plant NI
+    import nicert
+
+    p = random_ni_plant(4, 1, rng=106507578, condition=1e6, damping=(1e-4, 1e-1),
+                        decades=4.0855901937099794, feedthrough=True)
+    assert np.all(np.abs(np.linalg.eigvals(p.A).imag) == 0)
+    poles, err, _ = pole_bounds_full(p.A)
+    _contained(p.A, poles, err)
+    assert np.count_nonzero(poles.real - err > 0) == 1  # the pole at +4.23, resolved
+    assert np.all(err < 1e-6)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert not nicert.certify(p).is_ni
