@@ -42,7 +42,7 @@ PREC = 160  # bits of the ball arithmetic
 ARB_EIG_MAX = 60
 REFINE = 12  # most steps of iterative refinement with exact residuals
 #: Most steps of the simultaneous refinement of all eigenpairs in :func:`gershgorin_radii`.
-EIG_REFINE = 6
+EIG_REFINE = 12
 
 
 def gamma(k: int) -> float:
@@ -403,10 +403,13 @@ def refine_eigenpairs(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex
     unevaluated sums ``hi + lo``, so the residual can fall far below the rounding level
     ``u ||A||`` of one float eigen-decomposition -- the case of slow modes of a strongly
     non-normal realization, whose float eigenvalues can be wrong in every digit of their
-    real part. It converges quadratically while it converges; it stops when the correction
-    stagnates, after :data:`EIG_REFINE` steps, or when ``done(E, centres)`` says the float
-    estimate ``E`` suffices. A heuristic: callers that need a proof enclose the result.
-    Call with ``flint.ctx.prec`` set to :data:`PREC`.
+    real part. Pairs closer than the current correction are not coupled in ``Q`` (the
+    first-order update would not hold); where the decrease is only linear, ``Z`` is refreshed
+    by a Newton-Schulz step against ``I - Z V`` in ball arithmetic. It stops when the
+    correction no longer halves, after :data:`EIG_REFINE` steps, or when ``done(E, centres)``
+    says the float estimate ``E`` suffices; a step that makes it worse is undone. A
+    heuristic: callers that need a proof enclose the result. Call with ``flint.ctx.prec`` set
+    to :data:`PREC`.
 
     Parameters
     ----------
@@ -425,15 +428,34 @@ def refine_eigenpairs(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex
     n = A.shape[0]
     V = V.astype(complex)
     V = V / V[np.argmax(np.abs(V), axis=0), np.arange(n)]
-    Vlo = np.zeros_like(V)
-    lam = np.asarray(w, dtype=complex).copy()
-    lam_lo = np.zeros_like(lam)
     try:
         Z = np.linalg.inv(V)
     except np.linalg.LinAlgError:
         return None
     Ab = arb(A)
+    lam = np.asarray(w, dtype=complex).copy()
+    # pairs are coupled in Q only where |gap| > 4 |E| (safe); when that stalls short of
+    # convergence, again from the start coupling every pair with |gap| > |E|, and the better
+    ref, size, finished = _refine_pass(Ab, lam, V, Z, 4.0, done)
+    scale = float(np.max(np.abs(lam))) if n else 0.0
+    if not finished and not size <= 1e-14 * scale:
+        ref2, size2, _ = _refine_pass(Ab, lam, V, Z, 1.0, done)
+        if size2 < size:
+            ref = ref2
+    return ref
+
+
+def _refine_pass(Ab: Any, lam: NDArray[np.complex128], V: NDArray[np.complex128],
+                 Z: NDArray[Any], couple: float,
+                 done: Callable[[NDArray[np.complex128], NDArray[np.complex128]], bool] | None
+                 ) -> tuple[RefinedEigen, float, bool]:
+    """One run of :func:`refine_eigenpairs`: the result, its correction size, ``done``."""
+    n = V.shape[0]
+    Vlo = np.zeros_like(V)
+    lam_lo = np.zeros_like(lam)
     best = np.inf
+    finished = False
+    kept: tuple[Any, ...] | None = None
     for step in range(EIG_REFINE + 1):
         Vr, Vi = acb_pair(V, Vlo)
         Dr = flint.arb_mat(n, n)
@@ -445,21 +467,36 @@ def refine_eigenpairs(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex
         Wi = Ab * Vi - (Vr * Di + Vi * Dr)
         if step == EIG_REFINE:
             break
-        Em = Z @ (ball_to_numpy(Wr)[0] + 1j * ball_to_numpy(Wi)[0])
+        Wm = ball_to_numpy(Wr)[0] + 1j * ball_to_numpy(Wi)[0]
+        Em = Z @ Wm
         size = float(np.max(np.abs(Em)))
-        if not size < best / 16:  # stagnating (or not finite)
+        if not size < best / 2:  # stagnating or diverging (or not finite): the best so far
+            if kept is not None and not size < best:
+                lam, lam_lo, V, Vlo, Z, (Vr, Vi, Wr, Wi) = kept
+            else:
+                best = min(best, size)
             break
+        if size > best / 64:
+            # linear convergence: Z ~ V^{-1} is the limit; one Newton-Schulz step against
+            # I - Z V evaluated in ball arithmetic
+            Fr, Fi = cmul(arb(Z.real), arb(Z.imag), Vr, Vi)
+            F = np.eye(n) - (ball_to_numpy(Fr)[0] + 1j * ball_to_numpy(Fi)[0])
+            Z = Z + F @ Z
+            Em = Z @ Wm
         best = size
+        kept = (lam, lam_lo, V, Vlo, Z, (Vr, Vi, Wr, Wi))
         if done is not None and done(Em, lam + lam_lo):
+            finished = True
             break
         gap = lam[None, :] - lam[:, None]
-        Q = np.divide(Em, gap, out=np.zeros_like(Em), where=np.abs(gap) > 4 * np.abs(Em))
+        Q = np.divide(Em, gap, out=np.zeros_like(Em), where=np.abs(gap) > couple * np.abs(Em))
         np.fill_diagonal(Q, 0.0)
         lam, lam_lo = _two_sum(lam, lam_lo + np.diag(Em))
         V, Vlo = _two_sum(V, Vlo + (V + Vlo) @ Q)
         QZ = Q @ Z
         Z = Z - QZ + Q @ QZ  # (I + Q)^{-1} ~ I - Q + Q^2
-    return RefinedEigen(lam=lam, lam_lo=lam_lo, V=V, V_lo=Vlo, Z=Z, balls=(Vr, Vi, Wr, Wi))
+    return (RefinedEigen(lam=lam, lam_lo=lam_lo, V=V, V_lo=Vlo, Z=Z, balls=(Vr, Vi, Wr, Wi)),
+            best, finished)
 
 
 def balanced_refinement(A: Array) -> tuple[Array, RefinedEigen | None]:
