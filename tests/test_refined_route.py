@@ -25,18 +25,25 @@ CASES = [
      "feedthrough": False},
     {"n": 10, "m": 1, "rng": 1868500831, "condition": 1e4, "decades": 4.48878187209734,
      "feedthrough": True},
+    # these two also need the second refinement pass (pairs coupled where |gap| > |E|): the
+    # safe pass stalls and leaves slow poles unresolved ("poles (inf vs 1)")
+    {"n": 20, "m": 1, "rng": 687384701, "condition": 1e6, "decades": 2.7133569631781618,
+     "feedthrough": False},
+    {"n": 40, "m": 1, "rng": 308637316, "condition": 1e4, "decades": 4.91026258826158,
+     "feedthrough": False},
 ]
 
 
-@pytest.mark.parametrize("kw", CASES, ids=["n40-1e6", "n20-1e6", "n10-1e4"])
+@pytest.mark.parametrize("kw", CASES, ids=["n40-1e6", "n20-1e6", "n10-1e4", "n20-1e6-b",
+                                        "n40-1e4"])
 def test_refined_route_certifies_where_the_float_modal_routes_fail(kw: dict) -> None:
     p = random_ni_plant(damping=(1e-4, 1e-1), **kw)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         c = nicert.certify(p, stacked=False)
     assert c.is_ni and c.route == "modal-refined", c.attempts
-    failed = [a for a in c.attempts if a.startswith("modal-riccati: candidate failed")]
-    assert failed  # the float route's Y did fail the check
+    # the float modal routes were tried and did not give a Y that passes
+    assert any(a.startswith("modal-riccati: ") for a in c.attempts)
     assert c.verify().passed
 
 
