@@ -85,8 +85,9 @@ def coverage(per_cell: int, seed: int) -> None:
 
 def attacks_fresh(count: int, seed: int) -> None:
     print("\n## Attack classes on fresh seeds (oracle: mpmath, 60 digits)")
-    print("| class | instances | false ni | not_ni | inconclusive |")
-    print("|---|---|---|---|---|")
+    print("| class | instances | false ni | not_ni | inconclusive | ni, oracle: stable as stored "
+          "| not_ni, oracle: no RHP pole |")
+    print("|---|---|---|---|---|---|---|")
     rows = []
     near = [attacks.near_miss(seed + 1000 + i, v, c)[0]
             for i in range(count) for v in (1e-3, 1e-5, 1e-7) for c in (1.0, 1e3)]
@@ -95,7 +96,7 @@ def attacks_fresh(count: int, seed: int) -> None:
             for i in range(count) for z in (-1e-8, -1e-11) for d in (4, 6) for c in (1.0, 1e2)]
     rows.append(("slow unstable mode under fast NI modes", slow, None))
     for name, plants, known_bad in rows:
-        false_ni = not_ni = inc = 0
+        false_ni = not_ni = inc = ni_ok = not_ni_stable = 0
         for p in plants:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -103,11 +104,18 @@ def attacks_fresh(count: int, seed: int) -> None:
             bad = known_bad if known_bad is not None else oracle.max_real_pole(p.A) > 0
             if c.is_ni and bad:
                 false_ni += 1
+            elif c.is_ni:
+                ni_ok += 1
             elif c.status is nicert.Status.NOT_NI:
                 not_ni += 1
-            elif not c.is_ni:
+                # a stable stored plant can still be not NI (frequency witness): shown, the
+                # witness itself was proved by the checker
+                not_ni_stable += int(not bad)
+            else:
                 inc += 1
-        print(f"| {name} | {len(plants)} | {false_ni} | {not_ni} | {inc} |")
+        stable = "-" if known_bad else str(ni_ok)
+        print(f"| {name} | {len(plants)} | {false_ni} | {not_ni} | {inc} | {stable} | "
+              f"{'-' if known_bad else not_ni_stable} |")
 
 
 def cost(seed: int) -> None:
