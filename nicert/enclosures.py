@@ -1079,7 +1079,9 @@ class ModalEnclosure:
             return None
         cvk = float(np.sqrt(np.sum((self.cv_col / np.maximum(dist, 1e-300)) ** 2))) * (
             1 + 4 * n * U)
-        extra = cvk * (self.x_err + self.e_norm * kinv / (1 - eta) * self.x_norm)
+        # (1 + 16 u): the rounding of this float evaluation of the bound itself
+        extra = cvk * (self.x_err + self.e_norm * kinv / (1 - eta) * self.x_norm) * (
+            1 + 16 * U)
         old = flint.ctx.prec
         flint.ctx.prec = PREC
         try:
