@@ -70,3 +70,12 @@ def worst_violation(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
         if r < best:
             best, where = r, float(w)
     return best, where
+
+
+def probe_frequencies(A: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+    """Frequencies to test an enclosure at: next to resonances and spread over the band."""
+    poles = np.linalg.eigvals(A)
+    res = poles[poles.imag > 0]
+    near = np.abs(res.imag) + np.abs(res.real) * rng.choice([-2.0, -0.5, 0.5, 1.0], res.size)
+    spread = np.geomspace(np.min(np.abs(poles)) / 10, np.max(np.abs(poles)) * 10, k)
+    return np.concatenate([near[: k // 2], spread])

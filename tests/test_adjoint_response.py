@@ -22,14 +22,6 @@ import attacks
 import oracle
 
 
-def _frequencies(p, k: int, rng: np.random.Generator) -> np.ndarray:
-    poles = np.linalg.eigvals(p.A)
-    res = poles[poles.imag > 0]
-    near = np.abs(res.imag) + np.abs(res.real) * rng.choice([-2.0, -0.5, 0.5, 1.0], res.size)
-    spread = np.geomspace(np.min(np.abs(poles)) / 10, np.max(np.abs(poles)) * 10, k)
-    return np.concatenate([near[: k // 2], spread])
-
-
 @pytest.mark.parametrize("cond", [None, 1e2, 1e4])
 @pytest.mark.parametrize("m", [1, 2])
 def test_enclosure_contains_the_exact_value(cond: float | None, m: int) -> None:
@@ -39,7 +31,7 @@ def test_enclosure_contains_the_exact_value(cond: float | None, m: int) -> None:
     ps, _sc = p.scaled()
     adj = AdjointResponse(ps)
     checked = 0
-    for w in _frequencies(ps, 6, rng):
+    for w in oracle.probe_frequencies(ps.A, 6, rng):
         enc = adj.phi_bounds(float(w))
         if enc is None:
             continue
@@ -102,7 +94,7 @@ def test_modal_sweep_bound_contains_the_exact_value(cond: float | None) -> None:
         ps, _sc = p.scaled()
         fast = _Modal(ps)
         assert fast.ok
-        w = _frequencies(ps, 6, rng)
+        w = oracle.probe_frequencies(ps.A, 6, rng)
         G, bound = fast(w)
         lam = _phi_min(G)
         for k in range(w.size):

@@ -28,14 +28,6 @@ import oracle
 LONG = os.environ.get("NICERT_LONG") == "1"
 
 
-def _frequencies(p: nicert.Plant, k: int, rng: np.random.Generator) -> np.ndarray:
-    poles = np.linalg.eigvals(p.A)
-    res = poles[poles.imag > 0]
-    near = np.abs(res.imag) + np.abs(res.real) * rng.choice([-2.0, -0.5, 0.5, 1.0], res.size)
-    spread = np.geomspace(np.min(np.abs(poles)) / 10, np.max(np.abs(poles)) * 10, k)
-    return np.concatenate([near[: k // 2], spread])
-
-
 @pytest.mark.parametrize("cond", [None, 1e2, 1e4, 1e6])
 @pytest.mark.parametrize("m", [1, 2])
 def test_enclosure_contains_the_exact_value(cond: float | None, m: int) -> None:
@@ -45,7 +37,7 @@ def test_enclosure_contains_the_exact_value(cond: float | None, m: int) -> None:
     ps, _sc = p.scaled()
     enc = ModalEnclosure(ps)
     checked = 0
-    for w in _frequencies(ps, 6, rng):
+    for w in oracle.probe_frequencies(ps.A, 6, rng):
         b = enc.phi_bounds(float(w))
         if b is None:
             continue
