@@ -237,8 +237,8 @@ def certify(
         prep = prepare(work)
 
     pw = pole_witness(work)
-    if pw is not None and work is not plant and check_witness(work, pw, tol).passed \
-            and not given_proves(pw, work):
+    proved = pw is not None and check_witness(work, pw, tol).passed
+    if pw is not None and proved and not given_proves(pw, work):
         # the reduction changed the plant (a pole the given realization does not have): go on
         # with the given one (the checker does not need minimality: Y > 0, AY + YA^T <= 0
         # and B = -AYC^T give j(G - G^*) = w C (jwI - A)^{-1} (-AY - YA^T) (jwI - A)^{-*} C^T)
@@ -247,13 +247,11 @@ def certify(
         work, reduced_from = plant, None
         prep = prepare(work)
         pw = pole_witness(work)
+        proved = pw is not None and check_witness(work, pw, tol).passed
+    if pw is not None and proved:
+        return result(Status.NOT_NI, plant, witness=pw, route="poles", message=pw.detail)
     if pw is not None:
-        if check_witness(work, pw, tol).passed:
-            if given_proves(pw, work):
-                return result(Status.NOT_NI, plant, witness=pw, route="poles",
-                              message=pw.detail)
-        else:
-            attempts.append(f"poles: {pw.detail}, but the independent proof failed")
+        attempts.append(f"poles: {pw.detail}, but the independent proof failed")
 
     for cand in candidates(prep, routes=routes, deadline=deadline):
         cert = accept(work, cand, reduced_from)
