@@ -499,7 +499,8 @@ def _refine_pass(Ab: Any, lam: NDArray[np.complex128], V: NDArray[np.complex128]
             best, finished)
 
 
-def balanced_refinement(A: Array) -> tuple[Array, RefinedEigen | None]:
+def balanced_refinement(A: Array, B: Array, C: Array
+                        ) -> tuple[Array, Array, Array, RefinedEigen | None]:
     """:func:`refine_eigenpairs` of the balanced ``A_b = S^{-1} A S`` (``S`` powers of two).
 
     Sets :data:`PREC` for the refinement itself; the returned balls are at that precision.
@@ -508,6 +509,8 @@ def balanced_refinement(A: Array) -> tuple[Array, RefinedEigen | None]:
     -------
     s : ndarray, shape (n,)
         The diagonal of ``S`` (exact: the balancing is a similarity by powers of two).
+    B_b, C_b : ndarray
+        ``S^{-1} B`` and ``C S`` (exact).
     refined : RefinedEigen or None
     """
     Ab, (s, _) = sla.matrix_balance(A, permute=False, separate=True)
@@ -515,7 +518,9 @@ def balanced_refinement(A: Array) -> tuple[Array, RefinedEigen | None]:
     old = flint.ctx.prec
     flint.ctx.prec = PREC
     try:
-        return np.asarray(s, dtype=float), refine_eigenpairs(Ab, np.asarray(w, dtype=complex), V)
+        sd = np.asarray(s, dtype=float)
+        return (sd, B / sd[:, None], C * sd[None, :],
+                refine_eigenpairs(Ab, np.asarray(w, dtype=complex), V))
     finally:
         flint.ctx.prec = old
 
@@ -999,10 +1004,9 @@ class ModalEnclosure:
         A, B, C = plant.A, plant.B, plant.C
         n, m = plant.n_states, plant.n_io
         self.n, self.m = n, m
-        s, ref = balanced_refinement(A)
+        _s, Bb, Cb, ref = balanced_refinement(A, B, C)
         if ref is None:
             raise ValueError("the eigenvector matrix is numerically singular")
-        Bb, Cb = B / s[:, None], C * s[None, :]
         old = flint.ctx.prec
         flint.ctx.prec = PREC
         try:

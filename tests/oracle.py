@@ -7,6 +7,7 @@ nicert's verdicts against these functions.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import mpmath
 import numpy as np
@@ -79,3 +80,25 @@ def probe_frequencies(A: np.ndarray, k: int, rng: np.random.Generator) -> np.nda
     near = np.abs(res.imag) + np.abs(res.real) * rng.choice([-2.0, -0.5, 0.5, 1.0], res.size)
     spread = np.geomspace(np.min(np.abs(poles)) / 10, np.max(np.abs(poles)) * 10, k)
     return np.concatenate([near[: k // 2], spread])
+
+
+def assert_encloses(bounds: Callable[[float], tuple[float, float, float] | None], A: np.ndarray,
+                    B: np.ndarray, C: np.ndarray, D: np.ndarray, rng: np.random.Generator,
+                    tight: float | None) -> int:
+    """Check an enclosure of ``lambda_min(j(G - G^*))`` at probe frequencies.
+
+    Every returned interval must contain the exact value; with ``tight``, its width must stay
+    below ``1e-9 |lambda| + tight ||G||``. Returns how many frequencies were checked.
+    """
+    checked = 0
+    for w in probe_frequencies(A, 6, rng):
+        enc = bounds(float(w))
+        if enc is None:
+            continue
+        low, high, _ = enc
+        lam, gn = phi_min(A, B, C, D, float(w))
+        assert low <= lam <= high, (w, low, lam, high)
+        if tight is not None:
+            assert high - low <= 1e-9 * max(abs(lam), 1e-300) + tight * gn, (w, low, high)
+        checked += 1
+    return checked

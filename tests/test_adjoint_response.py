@@ -30,19 +30,8 @@ def test_enclosure_contains_the_exact_value(cond: float | None, m: int) -> None:
                         damping=(1e-4, 1e-2), decades=3.0, feedthrough=True)
     ps, _sc = p.scaled()
     adj = AdjointResponse(ps)
-    checked = 0
-    for w in oracle.probe_frequencies(ps.A, 6, rng):
-        enc = adj.phi_bounds(float(w))
-        if enc is None:
-            continue
-        low, high, _ = enc
-        lam, _ = oracle.phi_min(ps.A, ps.B, ps.C, ps.D, float(w))
-        assert low <= lam <= high, (w, low, lam, high)
-        # tight: the width is far below the floor of the frequency test
-        assert high - low <= 1e-9 * max(abs(lam), 1e-300) + 1e-12 * np.linalg.norm(
-            ps.freqresp([w])[0], 2), (w, low, high)
-        checked += 1
-    assert checked >= 6
+    # tight: the width is far below the floor of the frequency test
+    assert oracle.assert_encloses(adj.phi_bounds, ps.A, ps.B, ps.C, ps.D, rng, 1e-12) >= 6
 
 
 def test_near_miss_violation_is_enclosed_below_zero() -> None:

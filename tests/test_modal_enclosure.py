@@ -36,18 +36,9 @@ def test_enclosure_contains_the_exact_value(cond: float | None, m: int) -> None:
                         damping=(1e-4, 1e-2), decades=3.0, feedthrough=True)
     ps, _sc = p.scaled()
     enc = ModalEnclosure(ps)
-    checked = 0
-    for w in oracle.probe_frequencies(ps.A, 6, rng):
-        b = enc.phi_bounds(float(w))
-        if b is None:
-            continue
-        low, high, _ = b
-        lam, gn = oracle.phi_min(ps.A, ps.B, ps.C, ps.D, float(w))
-        assert low <= lam <= high, (w, low, lam, high)
-        if cond is None or cond <= 1e4:  # at 1e6 it stays sound but can be loose near a pole
-            assert high - low <= 1e-9 * max(abs(lam), 1e-300) + 1e-11 * gn, (w, low, high)
-        checked += 1
-    assert checked >= 6
+    # at 1e6 it stays sound but can be loose near a pole
+    tight = 1e-11 if cond is None or cond <= 1e4 else None
+    assert oracle.assert_encloses(enc.phi_bounds, ps.A, ps.B, ps.C, ps.D, rng, tight) >= 6
 
 
 def test_near_miss_violation_is_enclosed_below_zero() -> None:

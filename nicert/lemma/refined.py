@@ -86,10 +86,9 @@ def refined_modal(A: Array, B: Array, C: Array, *, axis_rtol: float = 1e-9) -> R
         or a mode that is not controllable or not observable in the refined data.
     """
     n = A.shape[0]
-    s, ref = balanced_refinement(A)
+    s, Bb, Cb, ref = balanced_refinement(A, B, C)
     if ref is None:
         raise ModalFailure("eigenvector matrix is singular (defective A)")
-    Bb, Cb = B / s[:, None], C * s[None, :]
     old = flint.ctx.prec
     flint.ctx.prec = PREC
     try:
