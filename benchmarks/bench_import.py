@@ -1,5 +1,9 @@
 """Benchmark: the time of ``import nicert`` against ``import numpy, scipy.linalg``.
 
+``import nicert`` loads only the error classes (the rest of the API is loaded on first use);
+``from nicert import certify`` is also timed: it is what a certification script pays, NumPy
+and SciPy included.
+
 Each import runs in a fresh interpreter (``subprocess``), timed inside it with
 ``time.perf_counter`` around the import statement (interpreter start-up excluded); the two
 are interleaved, several runs each, and the medians are printed with their difference (what
@@ -42,7 +46,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=15, help="runs of each import (interleaved)")
     args = ap.parse_args()
-    stmts = {"numpy, scipy.linalg": "import numpy, scipy.linalg", "nicert": "import nicert"}
+    stmts = {"numpy, scipy.linalg": "import numpy, scipy.linalg", "nicert": "import nicert",
+             "certify (from nicert)": "from nicert import certify"}
     times: dict[str, list[float]] = {k: [] for k in stmts}
     heavy: dict[str, set[str]] = {k: set() for k in stmts}
     _once("import nicert")  # warm the file-system cache and the bytecode
@@ -56,10 +61,14 @@ def main() -> None:
     print(f"== import time, median of {args.runs} fresh interpreters (seconds)")
     for label in stmts:
         v = sorted(times[label])
-        print(f"  import {label:<20} median {statistics.median(v):.3f}  "
+        print(f"  {stmts[label]:<28} median {statistics.median(v):.3f}  "
               f"min {v[0]:.3f}  max {v[-1]:.3f}")
-    print(f"  nicert adds {nic - base:+.3f} s to numpy + scipy.linalg (ratio {nic / base:.2f})")
-    print(f"  heavy modules loaded by import nicert: {sorted(heavy['nicert']) or 'none'}")
+    cer = statistics.median(times["certify (from nicert)"])
+    print(f"  import nicert: {nic:.3f} s (ratio {nic / base:.2f} to numpy + scipy.linalg)")
+    print(f"  from nicert import certify adds {cer - base:+.3f} s to numpy + scipy.linalg "
+          f"(ratio {cer / base:.2f})")
+    for label in ("nicert", "certify (from nicert)"):
+        print(f"  heavy modules loaded by {stmts[label]}: {sorted(heavy[label]) or 'none'}")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from nicert.simulate import Trajectory
+from nicert.simulation import Trajectory
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

@@ -6,7 +6,7 @@ realization, in this order, and stops at the first one that fails:
 1. ``D = D^T`` (witness kind ``"feedthrough"``): ``j(G - G^*) -> j(D - D^T)`` as
    ``omega -> oo``, which is indefinite unless ``D`` is symmetric;
 2. poles (kind ``"pole"``): none at the origin or in ``Re s > 0``, imaginary-axis poles
-   simple -- this is :func:`nicert.certify.pole_witness`, reused as it stands;
+   simple -- this is :func:`nicert.poles.pole_witness`, reused as it stands;
 3. ``G(0) = G(0)^T`` (kind ``"dc_gain"``): the limit ``omega -> 0`` of condition 2 of
    Definition 1;
 4. the residue ``K0 = lim (s - j w0) j G(s)`` of every imaginary-axis pole ``j w0``
@@ -36,7 +36,7 @@ Tolerances
 * A pole ``p`` is on the imaginary axis when ``|Re p| <= axis_rtol * |p|`` (default
   ``1e-9``): a mode with damping ratio ``zeta`` has ``|Re p| = zeta |p|``, so lightly damped
   modes (``zeta`` down to ``1e-8`` or so) are treated as damped, and their narrow resonance is
-  part of condition 5. :func:`~nicert.certify.pole_witness` uses the coarser
+  part of condition 5. :func:`~nicert.poles.pole_witness` uses the coarser
   ``1e-9 * max |p|`` for its screen; every pole on the axis by the rule above is also on the
   axis for it, so the simple-pole check covers every residue this module computes.
 * A pencil eigenvalue ``s`` is a candidate crossing when ``|Re s| <= crossing_rtol * |s|``

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike
 
 from nicert.frequency_response import ClosedLoopFRF
 from nicert.higs import HIGS, Mode, describing_function
-from nicert.simulate import Trajectory
+from nicert.simulation import Trajectory
 from nicert.steps import StepComparison
 
 if TYPE_CHECKING:  # pragma: no cover

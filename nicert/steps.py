@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from nicert.errors import DimensionError, NotSISOError, ParameterError
 from nicert.higs import HIGS
 from nicert.plant import Plant
-from nicert.simulate import Trajectory, _check_loop_plant, _check_time, simulate
+from nicert.simulation import Trajectory, _check_loop_plant, _check_time, simulate
 
 __all__ = ["StepComparison", "StepMetrics", "open_loop_step", "step_metrics", "step_responses"]
 

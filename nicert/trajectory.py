@@ -1,6 +1,6 @@
 """The result of a simulation of a plant in feedback with a HIGS: :class:`Trajectory`.
 
-Shared by the continuous-time simulator (:mod:`nicert.simulate`) and the sampled-data one
+Shared by the continuous-time simulator (:mod:`nicert.simulation`) and the sampled-data one
 (:mod:`nicert.digital`), with the status enum, the storage check and the choice of the storage
 matrix ``W`` for a loop (:func:`_storage_for`).
 """

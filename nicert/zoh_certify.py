@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from nicert.certificate import NICertificate
-from nicert.certify import certify
 from nicert.errors import FeedthroughError, ParameterError
+from nicert.pipeline import certify
 from nicert.plant import Plant
 from nicert.sampled import discretize
 from nicert.zoh import ZohTolerances, check_sample_time, check_zoh

@@ -16,9 +16,9 @@ from hypothesis import strategies as st
 
 import nicert
 from nicert import NICertificate, NotMinimalError, Plant, Status, certify, examples
-from nicert.certify import NotMinimalWarning, pole_witness
 from nicert.families import NON_NI_REASONS, random_ni_plant, random_non_ni_plant
 from nicert.lemma.routes import ROUTES
+from nicert.pipeline import NotMinimalWarning, pole_witness
 
 CheckNI = Callable[[NICertificate], None]
 

@@ -145,7 +145,7 @@ def test_inconclusive_prints_reason_and_attempts(monkeypatch: pytest.MonkeyPatch
     assert "status         inconclusive" in out
     assert "message        no NI-lemma candidate" in out
     assert "verification   FAILED" in out
-    assert "attempts\n  modal (stacked):" in out
+    assert "attempts\n  modal: " in out
     assert "\n  modal: " in out
 
 

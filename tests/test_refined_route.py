@@ -40,7 +40,7 @@ def test_refined_route_certifies_where_the_float_modal_routes_fail(kw: dict) -> 
     p = random_ni_plant(damping=(1e-4, 1e-1), **kw)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        c = nicert.certify(p, stacked=False)
+        c = nicert.certify(p)
     assert c.is_ni and c.route == "modal-refined", c.attempts
     # the float modal routes were tried and did not give a Y that passes
     assert any(a.startswith("modal-riccati: ") for a in c.attempts)

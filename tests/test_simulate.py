@@ -213,7 +213,7 @@ def test_simulator_never_certifies_on_its_own(mems, mems_cert, monkeypatch):
     import sys
 
     monkeypatch.setattr(nicert, "certify", boom)
-    monkeypatch.setattr(sys.modules["nicert.certify"], "certify", boom)
+    monkeypatch.setattr(sys.modules["nicert.pipeline"], "certify", boom)
     traj = simulate(mems, MEMS_HIGS, MEMS_X0, 0.001)
     assert traj.W is None and not traj.certified
     assert "no certificate given" in traj.certificate_note

@@ -309,7 +309,7 @@ def _stacked_results(members: Sequence[Member], opts: Opts) -> Results | None:
     if opts.verify:
         try:
             with alarm(opts.stacked_budget):
-                from nicert.certify import verify_many
+                from nicert.pipeline import verify_many
 
                 reports = list(verify_many(certs))
         except (MemberTimeout, Exception):

@@ -38,18 +38,17 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from nicert.lemma.blocks import first_order_blocks, mode_blocks
+from nicert.lemma.coupled import coupled_candidates
 from nicert.lemma.lossless import LosslessFailure, lossless_Y
 from nicert.lemma.mechanical import MechanicalFailure, mechanical_Y
 from nicert.lemma.modal import ModalFailure, ModalForm, modal_form
 from nicert.lemma.refined import refined_modal
 from nicert.lemma.riccati import THETAS, RiccatiFailure, riccati_extremes
 from nicert.lemma.sdp import ReducedProblem, solve_reduced
-from nicert.lemma.stacked import modal_candidates
-from nicert.lemma.structure import Reduction, StructureError, block_split, reduce_problem
+from nicert.lemma.structure import StructureError, block_split, reduce_problem
 from nicert.plant import Plant, Scaling
 
-__all__ = ["REGISTRY", "ROUTES", "Candidate", "Prepared", "Route", "candidates", "prepare",
-           "stacked_candidate"]
+__all__ = ["REGISTRY", "ROUTES", "Candidate", "Prepared", "Route", "candidates", "prepare"]
 
 Array = NDArray[Any]
 _EXPECTED = (StructureError, RiccatiFailure, LosslessFailure, ModalFailure, MechanicalFailure,
@@ -63,7 +62,6 @@ class Candidate:
     route: str
     Y: Array | None
     reason: str = ""
-    variant: str = ""
 
 
 @dataclass(frozen=True)
@@ -103,8 +101,8 @@ class Prepared:
 def prepare(plant: Plant) -> Prepared:
     """Scale the plant, compute its eigen-decomposition and modal form once.
 
-    The result is memoized in :attr:`Plant.memo` (a plant is immutable), so certify and
-    :func:`stacked_candidate` share one eigen-decomposition and one modal form per plant.
+    The result is memoized in :attr:`Plant.memo` (a plant is immutable), so the pole screen,
+    the minimality test and every route share one eigen-decomposition and one modal form.
 
     Parameters
     ----------
@@ -146,13 +144,17 @@ def _conditioning(Y: Array) -> float:
     return float(ev[0] / max(ev[-1], 1e-300))
 
 
-def _stable_Y(A: Array, C: Array, b: Array, rtol: float = 1e-9) -> tuple[Array, Reduction]:
+def _stable_Y(A: Array, C: Array, b: Array, rtol: float = 1e-9) -> Array:
+    """``Y`` for a stable block: the two common face patterns first, else the general reduction."""
+    with np.errstate(all="ignore"):
+        Yc, ok = coupled_candidates(A[None], C[None], b[None])
+    if ok[0]:
+        return np.asarray(Yc[0])
     red = reduce_problem(A, C, b, rtol=rtol)
     if red.U.shape[1] == 0:
-        return red.Y(None), red
+        return red.Y(None)
     zmin, zmax = riccati_extremes(red)
-    best = max((red.Y(zmin + th * (zmax - zmin)) for th in THETAS), key=_conditioning)
-    return best, red
+    return max((red.Y(zmin + th * (zmax - zmin)) for th in THETAS), key=_conditioning)
 
 
 def _b(w: Prepared) -> Array:
@@ -255,7 +257,7 @@ def _modal_Yz(mf: ModalForm, Ti_b: Array) -> Array:
         # lightly damped modes in ill-conditioned coordinates fail the per-block test by
         # rounding alone)
         try:
-            Yb: Array | None = _stable_Y(Ak2, Ck2, bk2, _BLOCK_RTOL)[0]
+            Yb: Array | None = _stable_Y(Ak2, Ck2, bk2, _BLOCK_RTOL)
         except _EXPECTED:
             Yb = None
         if Yb is None or not _is_pd(Yb):
@@ -279,7 +281,7 @@ def _split_Yz(Az: Array, Cz: Array, bz: Array, k: int, rtol: float) -> Array:
     if k:  # jointly: repeated lossless poles (MIMO residues of rank > 1) couple their blocks
         Yz[:k, :k] = lossless_Y(Az[:k, :k], Cz[:, :k], bz[:k])
     if k < n:
-        Yz[k:, k:] = _stable_Y(Az[k:, k:], Cz[:, k:], bz[k:], rtol)[0]
+        Yz[k:, k:] = _stable_Y(Az[k:, k:], Cz[:, k:], bz[k:], rtol)
     return Yz
 
 
@@ -337,10 +339,6 @@ RICCATI_MAX_STATES = 1000
 #: Largest plant handed to the refined modal route (ball arithmetic, ``O(n^3)`` products at
 #: 160 bits: about 1 s at n = 120 on this machine).
 REFINED_MAX_STATES = 200
-#: Largest plant handed to the stacked implementation (its vectorised temporaries cost
-#: memory; above this size the one-plant modal route does the same work).
-STACKED_MAX_STATES = 400
-
 
 @dataclass(frozen=True)
 class Route:
@@ -384,38 +382,6 @@ REGISTRY: dict[str, Route] = {r.name: r for r in (
 )}
 
 ROUTES: tuple[str, ...] = tuple(REGISTRY)
-
-
-def stacked_candidate(plant: Plant, *, prep: Prepared | None = None) -> Candidate:
-    """The stacked implementation of the modal routes (:mod:`nicert.lemma.stacked`) on one plant.
-
-    It runs on the plant's own scaling and eigen-decomposition (from :func:`prepare`, shared
-    with the one-plant routes: one ``eig`` per plant) and yields a candidate only for a stable
-    plant with distinct poles that passes its PBH minimality test.
-
-    Parameters
-    ----------
-    plant : Plant
-    prep : Prepared, optional
-        :func:`prepare` of ``plant`` when the caller has it.
-
-    Returns
-    -------
-    Candidate
-    """
-    if plant.n_states > STACKED_MAX_STATES:
-        return Candidate("modal", None, f"stacked implementation: skipped above "
-                         f"{STACKED_MAX_STATES} states", variant="stacked")
-    prep = prep if prep is not None else prepare(plant)
-    lam, V = prep.scaled.eigen()
-    with np.errstate(all="ignore"):
-        Ys, ok, _poles, ric = modal_candidates(
-            plant.A[None], plant.B[None], plant.C[None], t=prep.sc.t[None],
-            eigen=(lam[None], V[None]))
-    name = "modal-riccati" if ric[0] else "modal"
-    if ok[0]:
-        return Candidate(name, Ys[0], variant="stacked")
-    return Candidate(name, None, "stacked implementation: no candidate", variant="stacked")
 
 
 def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES,

@@ -118,7 +118,7 @@ def reduce_problem(A: Array, C: Array, b: Array, *, rtol: float = 1e-9) -> Reduc
     Raises
     ------
     StructureError
-        If the equalities are inconsistent, the known block of ``Y`` is not symmetric
+        If the equalities are inconsistent, the known block of ``Y`` (symmetric part) is not
         positive definite, or ``M`` has a positive eigenvalue.
     """
     n = A.shape[0]
@@ -136,10 +136,12 @@ def reduce_problem(A: Array, C: Array, b: Array, *, rtol: float = 1e-9) -> Reduc
     Phi = (b @ Rr) / s[None, :]
     levels = 0
     while True:
+        # the known block V^T Phi is symmetric for exact NI data; its computed asymmetry is
+        # rounding of the (possibly ill-conditioned) coordinates, so take its symmetric part:
+        # a plant whose G(0) - D really is asymmetric gives a Y that fails the checker's
+        # equality test (and Definition 1 proves the dc-gain witness)
         S11 = V.T @ Phi
         ysc = max(float(np.linalg.norm(Phi)), 1e-300)
-        if np.linalg.norm(S11 - S11.T) > 1e3 * rtol * ysc:
-            raise StructureError("the known block of Y is not symmetric (G(0) - D is not)")
         S11 = 0.5 * (S11 + S11.T)
         if np.linalg.eigvalsh(S11)[0] <= 0:
             raise StructureError("the known block of Y is not positive definite")

@@ -1,4 +1,4 @@
-"""certify_many and the stacked modal route agree with the one-plant path."""
+"""One pipeline: certify_many agrees with certify; the routes, the coupled solver on stacks."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ import pytest
 import nicert
 from nicert.certificate import check_lemma
 from nicert.families import random_ni_plant, random_non_ni_plant
-from nicert.lemma.stacked import modal_candidates
+from nicert.lemma.coupled import coupled_candidates
+from nicert.lemma.routes import Candidate, candidates, prepare
 
 
 def _stack(plants: list[nicert.Plant]) -> tuple[np.ndarray, ...]:
@@ -23,25 +24,43 @@ def _checked(plants: list[nicert.Plant], Y: np.ndarray) -> np.ndarray:
                      for p, y in zip(plants, Y, strict=True)])
 
 
+def _route(plant: nicert.Plant, name: str) -> Candidate:
+    (cand,) = candidates(prepare(plant), routes=(name,))
+    return cand
+
+
+def _modal_stack(plants: list[nicert.Plant]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Modal ``A``, ``C`` and ``b = -A^-1 B`` of same-size plants, stacked."""
+    forms = [prepare(p).modal for p in plants]
+    assert all(f is not None for f in forms)
+    return (np.stack([f.Am for f in forms]), np.stack([f.Cm for f in forms]),  # type: ignore[union-attr]
+            np.stack([-np.linalg.solve(f.Am, f.Bm) for f in forms]))  # type: ignore[union-attr]
+
+
+def _assembled(plants: list[nicert.Plant], Yz: np.ndarray) -> np.ndarray:
+    out = []
+    for p, yz in zip(plants, Yz, strict=True):
+        prep = prepare(p)
+        Ys = prep.modal.T @ yz @ prep.modal.T.T  # type: ignore[union-attr]
+        out.append(prep.sc.unscale_Y(0.5 * (Ys + Ys.T)))
+    return np.stack(out)
+
+
 @pytest.mark.parametrize(("n", "m"), [(2, 1), (4, 1), (6, 2), (10, 1), (12, 3)],
                          ids=lambda v: str(v))
-def test_stacked_candidates_pass_the_scalar_check(n: int, m: int) -> None:
+def test_modal_candidates_pass_the_scalar_check(n: int, m: int) -> None:
     plants = [random_ni_plant(n, m, rng=100 * n + i, decades=1.0 + i % 3) for i in range(40)]
-    A, B, C, _ = _stack(plants)
-    Y, ok, poles, _ric = modal_candidates(A, B, C)
-    good = ok & _checked(plants, Y)
+    cands = [_route(p, "modal") for p in plants]
+    Y = np.stack([c.Y if c.Y is not None else np.full((n, n), np.nan) for c in cands])
+    good = _checked(plants, Y)
     assert good.sum() >= 38  # sums of modes in random coordinates: the closed form applies
     for i in np.nonzero(good)[0]:
         assert check_lemma(plants[i], Y[i]).residuals["equality"] <= 1e-9
-    np.testing.assert_allclose(np.sort_complex(poles[0]), np.sort_complex(plants[0].poles()),
-                               rtol=1e-8)
 
 
-def test_tampered_stacked_candidates_fail_the_checker() -> None:
+def test_tampered_candidates_fail_the_checker() -> None:
     plants = [random_ni_plant(6, 1, rng=i) for i in range(10)]
-    A, B, C, _ = _stack(plants)
-    Y, ok, _, _ric = modal_candidates(A, B, C)
-    assert ok.all()
+    Y = np.stack([_route(p, "modal").Y for p in plants])
     bad = Y.copy()
     bad[0] = -bad[0]
     bad[1] = bad[1] * 1.01  # breaks B + AYC^T = 0
@@ -91,25 +110,24 @@ def test_certify_many_rejects_non_plants() -> None:
 
 
 @pytest.mark.parametrize(("n", "m"), [(4, 1), (8, 2), (12, 2)], ids=lambda v: str(v))
-def test_stacked_coupled_route_on_non_proportional_damping(n: int, m: int) -> None:
+def test_coupled_solver_on_a_stack_with_non_proportional_damping(n: int, m: int) -> None:
     plants = [random_ni_plant(n, m, rng=300 + i, structure="mechanical") for i in range(20)]
-    A, B, C, _ = _stack(plants)
-    Y, ok, _poles, riccati = modal_candidates(A, B, C)
+    Yz, ok = coupled_candidates(*_modal_stack(plants))
+    Y = _assembled(plants, Yz)
     good = ok & _checked(plants, Y)
     assert good.sum() >= 19
-    assert riccati[good].all()  # coupled modes: no block-diagonal Y, the Riccati route
-    for i in np.nonzero(good)[0]:
-        assert check_lemma(plants[i], Y[i]).report.passed
+    for p in plants:  # coupled modes: no block-diagonal Y
+        y = _route(p, "modal").Y
+        assert y is None or not check_lemma(p, y).report.passed
     certs = nicert.certify_many(plants)
     assert all(c.status is nicert.Status.NI and c.verify().passed for c in certs)
     assert {c.route for c in certs} == {"modal-riccati"}
 
 
-def test_coupled_route_refuses_a_non_ni_stack() -> None:
+def test_coupled_solver_refuses_a_non_ni_stack() -> None:
     plants = [random_non_ni_plant(8, 1, rng=i, reason="phase")[0] for i in range(6)]
-    A, B, C, _ = _stack(plants)
-    Y, ok, _poles, _ric = modal_candidates(A, B, C)
-    assert not (ok & _checked(plants, Y)).any()
+    Yz, ok = coupled_candidates(*_modal_stack(plants))
+    assert not (ok & _checked(plants, _assembled(plants, Yz))).any()
 
 
 def test_verify_many_agrees_with_verify_and_rejects_tampering() -> None:
@@ -144,14 +162,14 @@ def test_ill_conditioned_benchmark_plants_are_certified(seed: int) -> None:
 
 
 # ---------------------------------------------------------------- the pipeline (issue 9)
-def test_stacked_path_survives_large_n_determinants() -> None:
-    """|det T| underflowed to 0 for n ~ 400 and the stacked path quietly declined."""
+def test_modal_route_survives_large_n_determinants() -> None:
+    """|det T| underflowed to 0 for n ~ 400 and the stacked path (now gone) quietly declined."""
     p = random_ni_plant(400, 1, rng=5)
     T = np.linalg.eig(p.A)[1]
-    assert np.abs(np.linalg.det(T)) == 0.0  # the old test would decline this plant
-    Y, ok, _poles, _ric = modal_candidates(p.A[None], p.B[None], p.C[None])
-    assert ok[0]
-    assert check_lemma(p, Y[0]).report.passed
+    assert np.abs(np.linalg.det(T)) == 0.0  # a det test would decline this plant
+    cand = _route(p, "modal")
+    assert cand.Y is not None
+    assert check_lemma(p, cand.Y).report.passed
 
 
 def test_one_eig_per_plant(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -168,8 +186,6 @@ def test_one_eig_per_plant(monkeypatch: pytest.MonkeyPatch) -> None:
     p = random_ni_plant(12, 1, rng=8)
     prep = routes.prepare(p)
     assert routes.prepare(p) is prep  # memoized per plant
-    cand = routes.stacked_candidate(p)
-    assert cand.Y is not None and check_lemma(p, cand.Y).report.passed
     for c in routes.candidates(prep):
         if c.Y is not None:
             assert check_lemma(p, c.Y).report.passed
@@ -284,10 +300,10 @@ def test_plant_caches_are_not_pickled_and_do_not_leak() -> None:
 ], ids=["cond1e4", "cond1e6"])
 def test_one_plant_modal_routes_use_b_consistent_with_the_modal_data(kw: dict) -> None:
     # with b = T^-1 (-A^-1 B) the modal-riccati Y failed the Lyapunov check here (7e-12 and
-    # 6e-10 above the rounding level) while the stacked route, which uses -Am^-1 Bm, passed
+    # 6e-10 above the rounding level) while a route that used -Am^-1 Bm passed
     p = random_ni_plant(damping=(1e-4, 1e-1), **kw)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        c = nicert.certify(p, stacked=False)
+        c = nicert.certify(p)
     assert c.is_ni, c.attempts
     assert c.verify().passed

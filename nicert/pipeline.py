@@ -33,7 +33,7 @@ import numpy as np
 from nicert.certificate import NICertificate, Status, definition_check
 from nicert.check import Tolerances, VerificationReport, Witness, check_lemma, check_witness
 from nicert.errors import NotMinimalError, ParameterError
-from nicert.lemma.routes import ROUTES, Candidate, candidates, prepare, stacked_candidate
+from nicert.lemma.routes import ROUTES, Candidate, candidates, prepare
 from nicert.plant import Plant
 from nicert.poles import pole_witness
 from nicert.realization import minimal_part
@@ -52,7 +52,6 @@ def certify(
     routes: tuple[str, ...] = ROUTES,
     reduce: bool = True,
     definition: Literal["on_failure", "always", "never"] = "on_failure",
-    stacked: bool = True,
     time_limit: float | None = None,
 ) -> NICertificate:
     """Certify that ``plant`` is negative imaginary, or show that it is not.
@@ -72,9 +71,6 @@ def certify(
         The frequency-domain test of Definition 1 always confirms an ``ni`` verdict. With
         ``"never"`` it is not run to look for a witness when no candidate passes (the result
         is then ``inconclusive``); ``"on_failure"`` and ``"always"`` run it.
-    stacked : bool
-        Try the stacked implementation of the modal routes first (see
-        :func:`nicert.lemma.routes.candidates`).
     time_limit : float, optional
         Seconds of wall time. Routes that would not finish in time are skipped, and once the
         limit has passed no further work starts: the answer is then ``inconclusive`` with
@@ -161,7 +157,7 @@ def certify(
     def accept(work: Plant, cand: Candidate, reduced_from: int | None
                ) -> NICertificate | None:
         """Adjudicate a candidate: the lemma check and the frequency test must agree."""
-        label = f"{cand.route} ({cand.variant})" if cand.variant else cand.route
+        label = cand.route
         if cand.Y is None:
             attempts.append(f"{label}: {cand.reason}")
             return None
@@ -211,13 +207,6 @@ def certify(
         return result(Status.NI, work, Y=cand.Y, margins=margins, residuals=chk.residuals,
                       route=cand.route, message="NI-lemma matrix Y verified and Definition 1 "
                       "confirmed in the frequency domain", reduced_from=reduced_from)
-
-    if stacked and "modal" in routes:
-        # the stacked modal routes prove minimality (PBH with distinct poles) and stability
-        # themselves, so they can run before the one-plant preparation
-        cert = accept(plant, stacked_candidate(plant), None)
-        if cert is not None:
-            return cert
 
     prep = prepare(plant)
     work = plant
