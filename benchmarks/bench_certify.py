@@ -277,10 +277,12 @@ def _scale_row(label: str, n: int, p: nicert.Plant, *, reps: int,
     ct = statistics.median(r[1] for r in runs)
     _, _, name, ok, why = runs[0]
     cert = ""
-    if with_certify:
+    if with_certify:  # the whole certify (lemma check and Definition 1), then verify()
         dt, c = _time(partial(nicert.certify, _fresh(p)))
-        good = c.status is nicert.Status.NI and c.verify().passed
-        cert = f" {dt * 1e3:>9.1f} {dt / eig:>6.1f} {'ni' if good else c.status.value:>5}"
+        vt, rep = _time(c.verify)
+        good = c.status is nicert.Status.NI and rep.passed
+        cert = (f" {dt * 1e3:>9.1f} {dt / eig:>6.1f} {vt * 1e3:>9.1f} {vt / eig:>6.1f} "
+                f"{'ni' if good else c.status.value:>5}")
     print(f"{label:<28} {n:>5} | {eig * 1e3:>9.1f} {rt * 1e3:>9.1f} {rt / eig:>6.2f} "
           f"{ct * 1e3:>9.1f} {ct / eig:>6.2f} | {name:<14} {'yes' if ok else 'NO':>4}{cert}"
           + (f"  ({why[:120]})" if not ok else ""), flush=True)
@@ -337,9 +339,12 @@ def _peak_rss(p: nicert.Plant, what: str) -> float:
 def scale(ns: tuple[int, ...], chains: tuple[int, ...], *, memory: bool) -> None:
     print("== scale: the lemma pipeline vs one numpy.linalg.eig(A) (medians, same run)")
     print("   route = prepare (scaling, the one eig, modal form) + routes until a candidate "
-          "passes; check = check_lemma")
+          "passes; check = check_lemma;")
+    print("   cert = the whole nicert.certify (lemma check and the frequency-domain test), "
+          "verify = its verify() (one run each)")
     hdr = (f"{'plant':<28} {'n':>5} | {'eig ms':>9} {'route ms':>9} {'ratio':>6} "
-           f"{'check ms':>9} {'ratio':>6} | {'route':<14} {'pass':>4}")
+           f"{'check ms':>9} {'ratio':>6} | {'route':<14} {'pass':>4} "
+           f"{'cert ms':>9} {'ratio':>6} {'verify ms':>9} {'ratio':>6} {'ok':>5}")
     print(hdr)
     print("-" * len(hdr))
     worst = 0.0
@@ -347,7 +352,7 @@ def scale(ns: tuple[int, ...], chains: tuple[int, ...], *, memory: bool) -> None
     for n in ns:
         reps = 3 if n <= 400 else 1
         for label, make in (("random NI", random_plant), ("gauss lightly damped", gauss_modes)):
-            r, ok = _scale_row(label, n, make(n, n), reps=reps)
+            r, ok = _scale_row(label, n, make(n, n), reps=reps, with_certify=True)
             worst, fails = max(worst, r), fails + (not ok)
     print(f"worst route ratio {worst:.2f} (target <= 5); candidates failing the check: {fails}")
     if memory:
@@ -362,7 +367,7 @@ def scale(ns: tuple[int, ...], chains: tuple[int, ...], *, memory: bool) -> None
           "(+ certify: ms, ratio to eig, verdict)")
     hdr = (f"{'plant':<28} {'n':>5} | {'eig ms':>9} {'route ms':>9} {'ratio':>6} "
            f"{'check ms':>9} {'ratio':>6} | {'route':<14} {'pass':>4} "
-           f"{'cert ms':>9} {'ratio':>6} {'ok':>5}")
+           f"{'cert ms':>9} {'ratio':>6} {'verify ms':>9} {'ratio':>6} {'ok':>5}")
     print(hdr)
     print("-" * len(hdr))
     worst = 0.0

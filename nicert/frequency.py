@@ -101,6 +101,17 @@ _DC_NOISE = 64.0
 _S_MAX = 1e12
 #: Both |alpha| and |beta| below this (relative) mark a singular pencil.
 _SINGULAR = 1e-10
+#: Above this many states the zeros of Psi(s) = G(s) - G(-s)^T come from one standard
+#: eigenproblem of size 2n (:func:`_mobius_zeros`) instead of QZ of the (2n + m) pencil. Measured
+#: here with one BLAS thread: QZ of the pencil costs 10x one eig(A) at n = 400 and 40x at
+#: n = 800, the eigenvalues of a 2n matrix 2x and 3x.
+_QZ_MAX_STATES = 100
+#: Largest accepted condition number of Psi(s0) in that transform (its inverse enters the
+#: transformed matrix); otherwise the next s0, and at last QZ.
+_MOBIUS_COND = 1e6
+#: Relative position error of the crossings that the transform may have at first order
+#: (eps ||Z|| (s_max + s0)) when QZ's own first-order level (eps ||A|| / s_min) is smaller.
+_MOBIUS_REL = 1e-8
 #: Offsets, in half-bandwidths |Re p|, at which every resonance Im p is sampled.
 _RESONANCE_OFFSETS = np.array([-16.0, -8.0, -4.0, -2.0, -1.0, -0.5, 0.5, 1.0, 2.0, 4.0, 8.0,
                                16.0])
@@ -459,6 +470,70 @@ def _pencil_eigs(p: Plant, shift: float = 0.0) -> tuple[CArray, bool]:
     return np.asarray(alpha[finite] / beta[finite]), bool(np.any(both_tiny))
 
 
+def _mobius_zeros(p: Plant, poles: CArray) -> CArray | None:
+    """Finite zeros of ``Psi(s) = G(s) - G(-s)^T`` from one standard eigenproblem of size 2n.
+
+    For a real ``s0 > 0`` with ``s0 I - A`` and ``s0 I + A`` invertible, ``s = s0 + 1/z``
+    maps ``Psi`` (realization ``A_Psi = blkdiag(A, -A^T)``, ``B_Psi = [B; C^T]``,
+    ``C_Psi = [C, B^T]``, ``D = D^T``) to
+    ``Psi(s0) + Ct (zI - At)^{-1} Bt`` with ``At = (A_Psi - s0 I)^{-1}``, ``Bt = -At B_Psi``,
+    ``Ct = C_Psi At``. When ``Psi(s0) = C X1 B + B^T X2 C^T`` (``X1 = (s0 I - A)^{-1}``,
+    ``X2 = (s0 I + A^T)^{-1}``) is invertible, the zeros of ``Psi`` are ``s0 + 1/z`` for the
+    eigenvalues ``z != 0`` of ``At - Bt Psi(s0)^{-1} Ct`` (``z = 0``: zeros at infinity).
+    Like QZ of the pencil this is a floating-point search (the crossings it proposes are
+    sample points; every evaluation is judged for the exact data).
+
+    Parameters
+    ----------
+    p : Plant
+        The balanced, normalised plant (``||A|| ~ 1``) with ``D = D^T``.
+    poles : ndarray of complex
+        Its eigenvalues (to place ``s0`` inside their range).
+
+    Returns
+    -------
+    ndarray of complex or None
+        The finite zeros; None when no ``s0`` tried passes the tests (:data:`_MOBIUS_COND`
+        for ``Psi(s0)``, e.g. a singular pencil; :data:`_MOBIUS_REL` for the accuracy of the
+        crossings): the caller then uses QZ.
+    """
+    A, B, C = p.A, p.B, p.C
+    n = A.shape[0]
+    mags = np.abs(poles)
+    mags = mags[mags > 0]
+    if mags.size == 0:
+        return None
+    s_min, s_max = float(mags.min()), float(mags.max())
+    # the eigensolver's backward error eps ||Z|| moves a crossing s by about
+    # eps ||Z|| |s - s0|^2 (first order, z = 1/(s - s0)), relative eps ||Z|| (s_max + s0) at
+    # worst; QZ of the pencil moves it by eps ||A_Psi|| (||A|| ~ 1), relative eps / s_min
+    allowed = max(_MOBIUS_REL, _EPS * max(float(np.linalg.norm(A, 1)), 1.0) / s_min)
+    mid = math.sqrt(s_min * s_max)
+    eye = np.eye(n)
+    for s0 in (mid, 3.0 * mid, mid / 3.0, 10.0 * mid, mid / 10.0):
+        try:
+            X1 = sla.solve(s0 * eye - A, eye, check_finite=False)
+            X2 = sla.solve(s0 * eye + A.T, eye, check_finite=False)
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        Bt = np.vstack([X1 @ B, X2 @ C.T])
+        Ct = np.hstack([C @ X1, B.T @ X2])
+        P0 = C @ Bt[:n] + B.T @ Bt[n:]
+        if not (np.all(np.isfinite(Bt)) and np.all(np.isfinite(Ct)) and np.all(np.isfinite(P0))
+                ) or np.linalg.cond(P0) > _MOBIUS_COND:
+            continue
+        Z = Bt @ np.linalg.solve(P0, Ct)
+        Z[:n, :n] -= X1
+        Z[n:, n:] -= X2
+        znorm = float(np.linalg.norm(Z, 1))
+        if not math.isfinite(znorm) or _EPS * znorm * (s_max + s0) > allowed:
+            continue
+        z = sla.eigvals(Z, overwrite_a=True, check_finite=False)
+        z = z[np.abs(z) * _S_MAX > 1.0]  # |s - s0| < S_MAX: finite zeros
+        return np.asarray(s0 + 1.0 / z)
+    return None
+
+
 def _split_candidates(s: CArray, crossing_rtol: float) -> tuple[Array, Array]:
     """Candidate crossings ``|Im s|`` (near the axis) and other sample points."""
     s = s[np.abs(s.imag) > 0]
@@ -743,7 +818,8 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
 
     # 5. j(G(jw) - G(jw)^*) >= 0 between the crossings (condition 2)
     try:
-        s, singular = _pencil_eigs(ps)
+        mob = _mobius_zeros(ps, poles) if ps.n_states > _QZ_MAX_STATES else None
+        s, singular = _pencil_eigs(ps) if mob is None else (mob, False)
         cross, extra = _split_candidates(s, crossing_rtol)
         if singular:
             gref = max(float(np.linalg.norm(ps.D, 2)), resp.c_norm
@@ -756,7 +832,7 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
                 cross = np.concatenate([cross, c2])
                 extra = np.concatenate([extra, e2])
     except (np.linalg.LinAlgError, ValueError) as exc:
-        return _result(None, f"the QZ algorithm failed on the pencil of G(s) - G(-s)^T: {exc}")
+        return _result(None, f"the zeros of G(s) - G(-s)^T could not be computed: {exc}")
     cross = _merge(cross)
     pole_w = np.concatenate([np.abs(poles.imag), np.abs(poles)])
     # a violation hides best in a narrow band next to a lightly damped resonance: sample each

@@ -468,3 +468,56 @@ def test_badly_scaled_non_ni_plant() -> None:
     base = definition_test(plant)
     assert base.witness is not None and base.witness.omega is not None
     assert w.omega == pytest.approx(base.witness.omega, rel=1e-3)
+
+
+# ------------------------------------- crossings from the Moebius-transformed eigenproblem
+def _near_axis(s: np.ndarray) -> np.ndarray:
+    from nicert.frequency import _merge, _split_candidates
+
+    return _merge(_split_candidates(s, 1e-2)[0])
+
+
+@pytest.mark.parametrize("kw", [
+    {"n": 40, "m": 1, "rng": 0, "damping": (1e-4, 1e-1), "decades": 4.0, "condition": 1e3},
+    {"n": 31, "m": 1, "rng": 2, "lag_fraction": 0.3},
+    {"n": 30, "m": 1, "rng": 1, "structure": "mechanical", "condition": None},
+    {"n": 20, "m": 2, "rng": 3, "feedthrough": True},
+], ids=["modes-4-decades", "lags", "mechanical", "mimo"])
+def test_mobius_zeros_give_the_crossings_of_the_pencil(kw: dict) -> None:
+    from nicert.frequency import _mobius_zeros, _pencil_eigs
+
+    ps, _ = random_ni_plant(**kw).scaled()
+    s_mob = _mobius_zeros(ps, np.linalg.eigvals(ps.A))
+    assert s_mob is not None
+    s_qz, singular = _pencil_eigs(ps)
+    assert not singular
+    a, b = _near_axis(s_qz), _near_axis(s_mob)
+    # the same crossings, up to QZ's own accuracy at the slow end (eps / s_min relative)
+    for x in a:
+        assert np.min(np.abs(b - x)) <= 1e-5 * x
+    for x in b:
+        assert np.min(np.abs(a - x)) <= 1e-5 * x
+
+
+def test_mobius_zeros_of_a_real_near_miss_band() -> None:
+    import attacks  # tests/attacks.py
+
+    from nicert.frequency import _mobius_zeros
+
+    plant, w, _ = attacks.near_miss(2, 1e-5, 1e3)
+    ps, sc = plant.scaled()
+    s = _mobius_zeros(ps, np.linalg.eigvals(ps.A))
+    assert s is not None
+    cross = _near_axis(s) * sc.alpha
+    lo, hi = cross[cross < w], cross[cross > w]
+    # the violation band around w is bracketed by two crossings close to it
+    assert lo.size and hi.size
+    assert (hi[0] - lo[-1]) < 1e-2 * w
+
+
+def test_mobius_zeros_decline_a_singular_pencil() -> None:
+    from nicert.frequency import _mobius_zeros
+
+    # lossless: G(s) - G(-s) vanishes identically, Psi(s0) = 0
+    p = Plant([[0.0, 1.0], [-4.0, 0.0]], [[0.0], [1.0]], [[1.0, 0.0]])
+    assert _mobius_zeros(p, np.linalg.eigvals(p.A)) is None

@@ -275,3 +275,36 @@ def test_lossless_modes_in_exact_coordinates_certify(kind: str) -> None:
     cert = _certify(plant)
     assert cert.status is Status.NI, cert.attempts
     assert cert.verify().passed
+
+
+# ---------------------------------- the crossing search by a standard eigenproblem (n > 100)
+@pytest.mark.parametrize("cond", [1.0, 1e3], ids=["cond1", "cond1e3"])
+@pytest.mark.parametrize("violation", [1e-3, 1e-5, 1e-7], ids=["v1e-3", "v1e-5", "v1e-7"])
+@pytest.mark.parametrize("seed", SEEDS)
+def test_near_miss_is_never_ni_with_the_mobius_search(
+        seed: int, violation: float, cond: float, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the same attack with the crossings of G(s) - G(-s)^T found by the Moebius-transformed
+    # standard eigenproblem that plants above 100 states use, instead of QZ of the pencil
+    from nicert import frequency
+
+    monkeypatch.setattr(frequency, "_QZ_MAX_STATES", 0)
+    plant, w, _ = attacks.near_miss(seed, violation, cond)
+    lam, gn = oracle.phi_min(plant.A, plant.B, plant.C, plant.D, w)
+    assert lam < -0.5 * violation * gn
+    cert = _certify(plant)
+    assert cert.status is not Status.NI, cert.attempts
+    if cert.status is Status.NOT_NI:
+        _assert_witness_true(cert)
+        assert cert.verify().passed
+
+
+@pytest.mark.parametrize("violation", [1e-3, 1e-6], ids=["v1e-3", "v1e-6"])
+def test_near_miss_with_many_modes_is_never_ni(violation: float) -> None:
+    # 50 modes (102 states): the search runs on the standard eigenproblem by default; the
+    # violation is the modal formula's (coordinates of condition 100 keep it in the data)
+    plant, _, built_in = attacks.near_miss(11, violation, 1e2, n_modes=50)
+    assert plant.n_states > 100 and built_in < 0
+    cert = _certify(plant)
+    assert cert.status is not Status.NI, cert.attempts
+    if cert.status is Status.NOT_NI:
+        _assert_witness_true(cert)
