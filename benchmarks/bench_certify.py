@@ -56,6 +56,7 @@ from naive import naive_certify  # benchmarks/naive.py
 
 import nicert
 from nicert.certificate import check_lemma
+from nicert.enclosures import _cached_block_pole_bounds
 from nicert.families import random_ni_plant, random_non_ni_plant
 from nicert.lemma.routes import candidates, prepare
 
@@ -279,6 +280,7 @@ def _scale_row(label: str, n: int, p: nicert.Plant, *, reps: int,
     cert = ""
     if with_certify:  # the whole certify (lemma check and Definition 1), then verify()
         dt, c = _time(partial(nicert.certify, _fresh(p)))
+        _cached_block_pole_bounds.cache_clear()  # verify from cold, as `nicert verify` runs
         vt, rep = _time(c.verify)
         good = c.status is nicert.Status.NI and rep.passed
         cert = (f" {dt * 1e3:>9.1f} {dt / eig:>6.1f} {vt * 1e3:>9.1f} {vt / eig:>6.1f} "

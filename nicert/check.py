@@ -345,7 +345,9 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         # evaluation (a backward error of that size in A); stability is decided below
         if delta > float_level + rounding:
             lyap_ok = False
-        poles, err, on_axis = pole_bounds_full(Ak)
+        # the poles of the block of the given A (S is an exact similarity, so the same
+        # eigenvalues; the pole screen judges the same blocks, whose bounds are then reused)
+        poles, err, on_axis = pole_bounds_full(A[np.ix_(idx, idx)])
         all_poles[idx] = poles
         all_err[idx] = err
         # poles proved neither strictly stable nor exactly on the imaginary axis
@@ -382,7 +384,7 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
                         "||S(B + AYC^T)|| (exact, enclosed) / (||SB|| + rounding level of "
                         "AYC^T / equality)"))
     # det A != 0: every pole resolved away from the origin (the poles of the blocks above:
-    # the decoupled blocks of A refine those of (A, Y), so these are pole_bounds(An))
+    # the decoupled blocks of A refine those of (A, Y), so these are pole_bounds(A))
     gap = float(np.min(np.abs(all_poles) / np.maximum(all_err, 1e-300))) if n else math.inf
     checks.append(Check("det A != 0", gap, 1.0, gap > 1.0,
                         "min |p| / (first-order error bound of p) over the poles"))

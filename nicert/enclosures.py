@@ -11,6 +11,7 @@ decisions that use them are in :mod:`nicert.check`.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -245,6 +246,25 @@ def mirror_symmetric(A: Array) -> bool:
 
 
 def block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]:
+    """Poles of one block with an error bound each, and which are proved on the axis.
+
+    See :func:`pole_bounds_full`. The answer depends on the matrix alone, and the pole
+    screen and the lemma check often judge the same block (one ``eig`` with left and right
+    eigenvectors each, about 1.2x one ``eig(A)``): the last few results are kept
+    (:func:`functools.lru_cache`, keyed by the exact bytes) and copies are returned.
+    """
+    Ac = np.ascontiguousarray(A, dtype=float)
+    w, err, axis = _cached_block_pole_bounds(Ac.shape, Ac.tobytes())
+    return w.copy(), err.copy(), axis.copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _cached_block_pole_bounds(shape: tuple[int, ...], data: bytes
+                              ) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]:
+    return _block_pole_bounds(np.frombuffer(data, dtype=float).reshape(shape).copy())
+
+
+def _block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]:
     n = A.shape[0]
     Ab, _ = sla.matrix_balance(A, permute=False, separate=True)
     w, vl, vr = sla.eig(Ab, left=True, right=True, check_finite=False)

@@ -186,7 +186,10 @@ class _Response:
         self.c_norm = float(np.linalg.norm(self.Ch, 2))
         self.d_norm = float(np.linalg.norm(self.D, 2))
         self.b_norm = float(np.linalg.norm(self.Bh, 2))
-        self.t_norm = float(np.linalg.norm(self.T, 2))
+        # an upper bound of ||T||_2 (it scales a rounding bound) without an SVD of T, which
+        # costs about one eig(A): ||T||_2 <= min(||T||_F, sqrt(||T||_1 ||T||_inf))
+        self.t_norm = min(float(np.linalg.norm(self.T)), math.sqrt(
+            float(np.linalg.norm(self.T, 1)) * float(np.linalg.norm(self.T, np.inf))))
         self.ChH: CArray = np.asarray(self.Ch.conj().T)
         self._trtrs = sla.get_lapack_funcs("trtrs", (self.T,))
         self.count = 0
@@ -293,7 +296,7 @@ class _Modal:
         n, m = plant.n_states, plant.n_io
         self.n, self.m = n, m
         with np.errstate(all="ignore"):
-            lam, V = sla.eig(A, check_finite=False)
+            lam, V = plant.eigen()  # the plant's one eig (cached; the routes use it too)
             if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(V))):
                 return
             sv = np.linalg.svd(V, compute_uv=False)
