@@ -54,7 +54,7 @@ def test_a_forged_refined_candidate_still_goes_through_the_checker() -> None:
     from nicert.lemma.routes import _split_Yz
 
     Yz = _split_Yz(rm.form.Am, rm.form.Cm, bz, rm.form.n_lossless, 1e-6)
-    Y = rm.assemble(Yz)
+    Y = rm.invert(Yz)
     assert check_lemma(p, Y).report.passed
     # a residual above the allowance for B + AYC^T (its margin plus the rounding level of
     # AYC^T, which is about 3 % of ||B|| in these coordinates: |A||Y||C|^T >> |B|) and an

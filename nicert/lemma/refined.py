@@ -49,8 +49,11 @@ class RefinedModal:
     T_lo: Array
     balance: Array
 
-    def assemble(self, Yz: Array) -> Array:
-        """``S T Yz T^T S`` in the original coordinates, rounded once to floating point."""
+    def invert(self, Yz: Array) -> Array:
+        """``S T Yz T^T S`` in the original coordinates, rounded once to floating point.
+
+        A step of :mod:`nicert.lemma.reductions` (from the given plant to these coordinates).
+        """
         old = flint.ctx.prec
         flint.ctx.prec = PREC
         try:

@@ -42,6 +42,7 @@ from nicert.lemma.coupled import coupled_candidates
 from nicert.lemma.lossless import LosslessFailure, lossless_Y
 from nicert.lemma.mechanical import MechanicalFailure, mechanical_Y
 from nicert.lemma.modal import ModalFailure, ModalForm, modal_form
+from nicert.lemma.reductions import Chain, Congruence, Rescale
 from nicert.lemma.refined import refined_modal
 from nicert.lemma.riccati import THETAS, RiccatiFailure, riccati_extremes
 from nicert.lemma.sdp import ReducedProblem, solve_reduced
@@ -115,7 +116,8 @@ def prepare(plant: Plant) -> Prepared:
     done = plant.memo.get("prepared")
     if isinstance(done, Prepared):
         return done
-    scaled, sc = plant.scaled()
+    sc = plant.scaling()
+    scaled = Rescale(sc).apply(plant)
     t0 = time.perf_counter()
     eig = scaled.eigen()
     eig_seconds = time.perf_counter() - t0
@@ -163,13 +165,16 @@ def _b(w: Prepared) -> Array:
     return w.b
 
 
-def _assemble(T: Array, Yz: Array, w: Prepared) -> Array:
-    Ys = T @ Yz @ T.T
-    return w.sc.unscale_Y(0.5 * (Ys + Ys.T))
-
-
 def _is_pd(Y: Array) -> bool:
     return bool(np.all(np.isfinite(Y)) and np.linalg.eigvalsh(0.5 * (Y + Y.T))[0] > 0)
+
+
+@dataclass(frozen=True)
+class Reduced:
+    """A route's ``Y`` in its reduced coordinates and the chain that maps it back."""
+
+    Y: Array
+    chain: Chain
 
 
 @dataclass
@@ -178,6 +183,11 @@ class _Work:
 
     prep: Prepared
     memo: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def scaled(self) -> Chain:
+        """The chain to the balanced, normalised plant (where every float route works)."""
+        return Chain((Rescale(self.prep.sc),))
 
     @property
     def modal(self) -> ModalForm:
@@ -203,18 +213,18 @@ class _Work:
         if "split" not in self.memo:
             A, C = self.prep.scaled.A, self.prep.scaled.C
             T, k = block_split(A)
-            self.memo["split"] = (T, np.linalg.solve(T, A @ T), C @ T,
-                                  np.linalg.solve(T, _b(self.prep)), k)
+            Az, bz, Cz = Congruence(T).apply(A, _b(self.prep), C)  # b = -A^-1 B maps like B
+            self.memo["split"] = (T, Az, Cz, bz, k)
         return self.memo["split"]
 
 
-def _mechanical(w: _Work) -> Array:
+def _mechanical(w: _Work) -> Reduced:
     sc = w.prep.scaled
-    return w.prep.sc.unscale_Y(mechanical_Y(sc.A, sc.B, sc.C))
+    return Reduced(mechanical_Y(sc.A, sc.B, sc.C), w.scaled)
 
 
-def _modal(w: _Work) -> Array:
-    return _assemble(w.modal.T, _modal_Yz(w.modal, w.modal_b()), w.prep)
+def _modal(w: _Work) -> Reduced:
+    return Reduced(_modal_Yz(w.modal, w.modal_b()), w.scaled.then(Congruence(w.modal.T)))
 
 
 def _modal_Yz(mf: ModalForm, Ti_b: Array) -> Array:
@@ -268,14 +278,8 @@ def _modal_Yz(mf: ModalForm, Ti_b: Array) -> Array:
     return Yz
 
 
-def _split_solve(w: Prepared, T: Array, Az: Array, Cz: Array, bz: Array, k: int,
-                 rtol: float = 1e-9) -> Array:
-    """``Y`` for a realization whose first ``k`` states are the lossless part (jointly)."""
-    return _assemble(T, _split_Yz(Az, Cz, bz, k, rtol), w)
-
-
 def _split_Yz(Az: Array, Cz: Array, bz: Array, k: int, rtol: float) -> Array:
-    """``_split_solve`` in the coordinates of ``Az`` (no assembly)."""
+    """``Y`` for a realization whose first ``k`` states are the lossless part (jointly)."""
     n = Az.shape[0]
     Yz = np.zeros((n, n))
     if k:  # jointly: repeated lossless poles (MIMO residues of rank > 1) couple their blocks
@@ -285,18 +289,19 @@ def _split_Yz(Az: Array, Cz: Array, bz: Array, k: int, rtol: float) -> Array:
     return Yz
 
 
-def _modal_riccati(w: _Work) -> Array:
+def _modal_riccati(w: _Work) -> Reduced:
     mf = w.modal
     # modal data carry the rounding of the eigendecomposition: faces at the modal tolerance
-    return _split_solve(w.prep, mf.T, mf.Am, mf.Cm, w.modal_b(), mf.n_lossless, _BLOCK_RTOL)
+    return Reduced(_split_Yz(mf.Am, mf.Cm, w.modal_b(), mf.n_lossless, _BLOCK_RTOL),
+                   w.scaled.then(Congruence(mf.T)))
 
 
-def _schur_riccati(w: _Work) -> Array:
+def _schur_riccati(w: _Work) -> Reduced:
     T, Az, Cz, bz, k = w.split()
-    return _split_solve(w.prep, T, Az, Cz, bz, k)
+    return Reduced(_split_Yz(Az, Cz, bz, k, 1e-9), w.scaled.then(Congruence(T)))
 
 
-def _modal_refined(w: _Work) -> Array:
+def _modal_refined(w: _Work) -> Reduced:
     p = w.prep.plant
     rm = refined_modal(p.A, p.B, p.C)
     mf = rm.form
@@ -305,10 +310,10 @@ def _modal_refined(w: _Work) -> Array:
         Yz = _modal_Yz(mf, bz)
     except _EXPECTED:
         Yz = _split_Yz(mf.Am, mf.Cm, bz, mf.n_lossless, _BLOCK_RTOL)
-    return rm.assemble(Yz)
+    return Reduced(Yz, Chain((rm,)))  # from the given plant, the congruence in balls
 
 
-def _sdp(w: _Work) -> Array:
+def _sdp(w: _Work) -> Reduced:
     mf = w.prep.modal
     if mf is not None:
         T, Az, Cz, bz, k = mf.T, mf.Am, mf.Cm, w.modal_b(), mf.n_lossless
@@ -327,7 +332,7 @@ def _sdp(w: _Work) -> Array:
         if res.Y is None:
             raise RiccatiFailure(f"reduced SDP: {res.status}: {res.message}")
         Yz[k:, k:] = res.Y
-    return _assemble(T, Yz, w.prep)
+    return Reduced(Yz, w.scaled.then(Congruence(T)))
 
 
 _BLOCK_RTOL = 1e-6
@@ -349,7 +354,8 @@ class Route:
     name : str
         The route's name (as in :data:`ROUTES` and in certificates).
     build : callable
-        ``build(work) -> Y`` in the plant's coordinates; raises one of the expected failures
+        ``build(work) -> Reduced``: ``Y`` in the route's reduced coordinates with the chain
+        of :mod:`nicert.lemma.reductions` that maps it back; raises one of the expected failures
         with the reason.
     cost : float
         Estimated wall-clock time in units of one ``eig(A)`` of the same plant (used with a
@@ -362,7 +368,7 @@ class Route:
     """
 
     name: str
-    build: Callable[[_Work], Array] = field(repr=False)
+    build: Callable[[_Work], Reduced] = field(repr=False)
     cost: float
     max_states: int | None = None
     needs_modal: bool = False
@@ -435,7 +441,8 @@ def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES,
             yield Candidate(name, None, prep.modal_reason)
             continue
         try:
-            Y = route.build(work)
+            red = route.build(work)
+            Y = red.chain.invert(red.Y)
         except _EXPECTED as exc:
             yield Candidate(name, None, f"{type(exc).__name__}: {exc}")
             continue
