@@ -315,7 +315,9 @@ def _peak_rss_child(path: str, what: str) -> None:
     if what == "eig":
         np.linalg.eig(p.A)
     else:  # the route: prepare + routes up to the first candidate (the check not counted)
-        next(c for c in candidates(prepare(p)) if c.Y is not None)
+        for c in candidates(prepare(p)):
+            if c.Y is not None:
+                break
     done.set()
     th.join()
     print(json.dumps({"base_kb": base, "peak_kb": peak[0]}))
@@ -357,7 +359,7 @@ def scale(ns: tuple[int, ...], chains: tuple[int, ...], *, memory: bool) -> None
             r, ok = _scale_row(label, n, make(n, n), reps=reps, with_certify=True)
             worst, fails = max(worst, r), fails + (not ok)
     print(f"worst route ratio {worst:.2f} (target <= 5); candidates failing the check: {fails}")
-    if memory:
+    if memory and ns:
         for kind, make in (("random", random_plant), ("gauss", gauss_modes)):
             n = max(ns)
             p = make(n, n)
