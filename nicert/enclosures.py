@@ -34,6 +34,11 @@ U = 2.0 ** -53
 BALL_MAX = 400
 #: Largest order for which a frequency witness is enclosed in ball arithmetic.
 WITNESS_BALL_MAX = 300
+#: Largest block with ``S A S = -A`` (an undamped mechanical model) whose poles are proved to
+#: lie on the imaginary axis by the refined Gershgorin inclusion: for such a block the
+#: first-order bounds never decide (its poles are on the axis), so without the inclusion the
+#: plant is inconclusive. About 4 s at n = 400 on this machine (a chain of 200 masses).
+AXIS_PROOF_MAX = 400
 #: Largest order for the (slow) complex ball Gaussian elimination fallback.
 ACB_MAX = 130
 #: Largest order for exact rational arithmetic (origin poles, G(0) asymmetry).
@@ -280,9 +285,9 @@ def _block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray
     # where the verdict on a pole rests on a margin of less than 64 first-order error bounds,
     # replace the first-order bound by a rigorous inclusion when one can be proved
     close = (np.abs(w.real) <= 64 * err) | (np.abs(w) <= 64 * err)
-    if np.any(close) and n <= WITNESS_BALL_MAX:
-        res = gershgorin_radii(Ab, w, vr, np.flatnonzero(close),
-                                reflect=mirror_symmetric(Ab))
+    mirror = bool(np.any(close)) and n <= AXIS_PROOF_MAX and mirror_symmetric(Ab)
+    if np.any(close) and (n <= WITNESS_BALL_MAX or mirror):
+        res = gershgorin_radii(Ab, w, vr, np.flatnonzero(close), reflect=mirror)
         if res is not None:
             centers, tight, axis = res
             proved = np.isfinite(tight)

@@ -137,3 +137,17 @@ def test_certify_chains(N: int) -> None:
         cert = nicert.certify(chain(N, damping="non-proportional", seed=N))
     assert cert.status is nicert.Status.NI
     assert cert.verify().passed
+
+
+def test_undamped_chain_above_the_witness_ball_size_certifies() -> None:
+    # 155 masses, no damping: 310 states, above WITNESS_BALL_MAX (300). Its poles are on the
+    # imaginary axis, which only the refined inclusion of a mirror-symmetric block can prove;
+    # the check failed on "poles" before AXIS_PROOF_MAX
+    from nicert.enclosures import AXIS_PROOF_MAX, WITNESS_BALL_MAX
+
+    p = chain(155, damping="none", seed=155)
+    assert WITNESS_BALL_MAX < p.n_states <= AXIS_PROOF_MAX
+    cert = nicert.certify(p)
+    assert cert.status is nicert.Status.NI, cert.attempts
+    assert cert.route == "mechanical"
+    assert cert.verify().passed
