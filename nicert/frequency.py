@@ -81,7 +81,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from nicert.check import Tolerances, Witness, check_witness, residue_check, residue_measures
-from nicert.enclosures import WITNESS_BALL_MAX, AdjointResponse, ModalEnclosure, phi_bounds
+from nicert.enclosures import AdjointResponse, ModalEnclosure, phi_bounds
 from nicert.errors import ParameterError
 from nicert.plant import Plant, Scaling
 from nicert.poles import pole_screen, pole_witness
@@ -131,7 +131,19 @@ _MAX_REFINE = 5
 #: Undecided frequencies re-evaluated in ball arithmetic before giving up, and the time they
 #: may take together (seconds).
 _MAX_BALL = 200
-#: From this many undecided frequencies on, the modal enclosure is tried before the adjoint.
+#: Cost models of the two enclosures of undecided frequencies, measured on this machine at
+#: n = 500 (SISO to 3x3): the modal enclosure's set-up (all eigenpairs refined in ball
+#: arithmetic, O(n^3)) 17.6 s, then 3 ms per frequency; the adjoint-corrected one 0.2 s per
+#: frequency (an LU and O(n^2 m) balls). The modal one goes first when it is the cheaper for
+#: the number of points, and is built only while its set-up fits in what is left of the
+#: budget.
+_MODAL_SETUP_S = 17.6
+_ADJOINT_POINT_S = 0.2
+_COST_N = 500
+#: Largest plant given the modal enclosure (its set-up alone is about 2/3 of the budget here).
+_MODAL_ENCLOSURE_MAX = 500
+#: Fewest undecided frequencies for the modal enclosure to go first (below, fixed costs
+#: that the cost model leaves out dominate).
 _MODAL_MANY = 50
 _BALL_SECONDS = 30.0
 
@@ -911,8 +923,12 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
                 kept.append(u)
         return kept
 
+    size = ps.n_states / _COST_N
+    modal_setup = _MODAL_SETUP_S * size**3
+
     def modal_enclosure() -> ModalEnclosure | None:
-        if ps.n_states > WITNESS_BALL_MAX:
+        left = _BALL_SECONDS - (time.monotonic() - t_ball)
+        if ps.n_states > _MODAL_ENCLOSURE_MAX or modal_setup > left:
             return None
         try:
             return ModalEnclosure(ps)
@@ -921,9 +937,10 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
 
     # the enclosure from refined eigenpairs costs O(n^3) ball arithmetic once, then
     # O(n m^2) per frequency; the adjoint-corrected one an LU and O(n^2 m) balls per frequency
-    # but it can fail where cond(j w I - A) u >= 1: many points go to the first, few to the
-    # second, and what the second leaves to the first
-    modal_first = len(undecided) >= _MODAL_MANY
+    # but it can fail where cond(j w I - A) u >= 1: the first goes first when it is cheaper
+    # for this many points, and takes what the second leaves
+    modal_first = (len(undecided) >= _MODAL_MANY
+                   and len(undecided) * _ADJOINT_POINT_S * size**2 >= modal_setup)
     if modal_first:
         me = modal_enclosure()
         if me is not None:
