@@ -131,20 +131,30 @@ _MAX_REFINE = 5
 #: Undecided frequencies re-evaluated in ball arithmetic before giving up, and the time they
 #: may take together (seconds).
 _MAX_BALL = 200
-#: Cost models of the two enclosures of undecided frequencies, measured on this machine at
-#: n = 500 (SISO to 3x3): the modal enclosure's set-up (all eigenpairs refined in ball
-#: arithmetic, O(n^3)) 17.6 s, then 3 ms per frequency; the adjoint-corrected one 0.2 s per
-#: frequency (an LU and O(n^2 m) balls). The modal one goes first when it is the cheaper for
-#: the number of points, and is built only while its set-up fits in what is left of the
-#: budget.
-_MODAL_SETUP_S = 17.6
-_ADJOINT_POINT_S = 0.2
+#: Cost models of the two enclosures of undecided frequencies (seconds), fitted to times
+#: measured on this machine for n = 10 ... 500 (3x3 MIMO): the modal enclosure's set-up (all
+#: eigenpairs refined in ball arithmetic) 3.6 ms at n = 10, 0.26 s at 100, 1.7 s at 200,
+#: 17.6 s at 500, then 0.2 ... 3.2 ms per frequency; the adjoint-corrected one (an LU and
+#: O(n^2 m) balls per frequency) 1.0 ms at n = 10, 10 ms at 100, 0.2 s at 500. The modal one
+#: goes first when it is the cheaper for the number of points, and is built only while its
+#: set-up fits in what is left of the budget.
 _COST_N = 500
+
+
+def _modal_setup_s(n: int) -> float:
+    return 3e-3 + 17.6 * (n / _COST_N) ** 2.5
+
+
+def _modal_point_s(n: int) -> float:
+    return 2e-4 + 3.2e-3 * (n / _COST_N)
+
+
+def _adjoint_point_s(n: int) -> float:
+    return 1e-3 + 0.2 * (n / _COST_N) ** 2
+
+
 #: Largest plant given the modal enclosure (its set-up alone is about 2/3 of the budget here).
 _MODAL_ENCLOSURE_MAX = 500
-#: Fewest undecided frequencies for the modal enclosure to go first (below, fixed costs
-#: that the cost model leaves out dominate).
-_MODAL_MANY = 50
 _BALL_SECONDS = 30.0
 
 
@@ -923,8 +933,8 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
                 kept.append(u)
         return kept
 
-    size = ps.n_states / _COST_N
-    modal_setup = _MODAL_SETUP_S * size**3
+    n_s = ps.n_states
+    modal_setup = _modal_setup_s(n_s)
 
     def modal_enclosure() -> ModalEnclosure | None:
         left = _BALL_SECONDS - (time.monotonic() - t_ball)
@@ -939,8 +949,8 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     # O(n m^2) per frequency; the adjoint-corrected one an LU and O(n^2 m) balls per frequency
     # but it can fail where cond(j w I - A) u >= 1: the first goes first when it is cheaper
     # for this many points, and takes what the second leaves
-    modal_first = (len(undecided) >= _MODAL_MANY
-                   and len(undecided) * _ADJOINT_POINT_S * size**2 >= modal_setup)
+    k_und = len(undecided)
+    modal_first = modal_setup + k_und * _modal_point_s(n_s) < k_und * _adjoint_point_s(n_s)
     if modal_first:
         me = modal_enclosure()
         if me is not None:
