@@ -59,6 +59,7 @@ from nicert.enclosures import (
     pole_bounds_full,
     pole_inclusion,
     pow2_scaling,
+    precision,
     response_sensitivity,
     sym_enclosure,
     sym_product_bound,
@@ -517,14 +518,10 @@ def _inertia_check(plant: Plant, p: complex) -> VerificationReport:
                         "Rump's test on the enclosure of A X + X A^T (value: its radius)"))
     V = np.linalg.eigh(X)[1]
     v = V[:, -1]
-    old = flint.ctx.prec
-    flint.ctx.prec = PREC
-    try:
+    with precision(PREC):
         vb = flint.arb_mat([[float(x)] for x in v])
         q = (vb.transpose() * flint.arb_mat(X.tolist()) * vb)[0, 0]
         low = float(q.mid()) - float(q.rad())
-    finally:
-        flint.ctx.prec = old
     checks.append(Check("X has a positive eigenvalue", low, 0.0, low > 0,
                         "lower end of v^T X v in ball arithmetic; with A X + X A^T > 0 the "
                         "inertia theorem gives an eigenvalue of A in Re s > 0"))
@@ -579,9 +576,7 @@ def _dc_gain_check(plant: Plant, tol: Tolerances) -> VerificationReport:
     n = plant.n_states
     if n > BALL_MAX:
         return _fail("G(0) != G(0)^T", f"ball arithmetic is limited to n <= {BALL_MAX}")
-    old = flint.ctx.prec
-    flint.ctx.prec = PREC
-    try:
+    with precision(PREC):
         try:
             X = flint.arb_mat(plant.A.tolist()).solve(flint.arb_mat(plant.B.tolist()))
         except (ZeroDivisionError, ValueError, ArithmeticError):
@@ -593,8 +588,6 @@ def _dc_gain_check(plant: Plant, tol: Tolerances) -> VerificationReport:
             for j in range(m):
                 dlt = G0[i, j] - G0[j, i]
                 low = max(low, abs(float(dlt.mid())) - float(dlt.rad()))
-    finally:
-        flint.ctx.prec = old
     scale = max(_gain_scale(plant), 1e-300)
     ok = low > tol.witness * scale
     chk = Check("G(0) != G(0)^T", low / scale, tol.witness, ok,

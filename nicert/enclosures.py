@@ -11,9 +11,10 @@ decisions that use them are in :mod:`nicert.check`.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -97,6 +98,23 @@ def rump(M: Array) -> bool:
     return True
 
 
+@contextlib.contextmanager
+def precision(bits: int) -> Iterator[None]:
+    """Arb's working precision set to ``bits`` inside the block and restored after it.
+
+    Parameters
+    ----------
+    bits : int
+        Working precision in bits (e.g. :data:`PREC`).
+    """
+    old = flint.ctx.prec
+    flint.ctx.prec = bits
+    try:
+        yield
+    finally:
+        flint.ctx.prec = old
+
+
 def preconditioned_spd(M: Array) -> bool:
     """``M > 0`` through the congruence ``Z M Z^T ~ I`` with ``Z = R^{-T}`` (``M ~ R^T R``).
 
@@ -113,13 +131,9 @@ def preconditioned_spd(M: Array) -> bool:
         return False
     if not np.all(np.isfinite(Z)):
         return False
-    old = flint.ctx.prec
-    flint.ctx.prec = PREC
-    try:
+    with precision(PREC):
         Zb = arb(Z)
         mid, rad = ball_to_numpy(Zb * arb(M) * Zb.transpose())
-    finally:
-        flint.ctx.prec = old
     mid = 0.5 * (mid + mid.T)
     r = float(np.max(np.sum(rad, axis=1))) * (1 + 4 * U)
     return rump(mid - r * np.eye(n))
@@ -132,15 +146,11 @@ def pow2_scaling(d: Array) -> Array:
 
 def ball_sym_product(A: Array, Y: Array) -> tuple[Array, Array]:
     """``A Y + Y A^T`` in ball arithmetic: midpoints (floats) and a radius bound."""
-    old = flint.ctx.prec
-    flint.ctx.prec = PREC
-    try:
+    with precision(PREC):
         fa = flint.arb_mat(A.tolist())
         fy = flint.arb_mat(Y.tolist())
         P = fa * fy
         mid, rad = ball_to_numpy(P + P.transpose())
-    finally:
-        flint.ctx.prec = old
     rad = rad + 2.0 ** -1022
     mid = 0.5 * (mid + mid.T)
     return mid, np.maximum(rad, rad.T)
@@ -336,20 +346,16 @@ def arb_eigenvalues(A: Array) -> tuple[NDArray[np.complex128], Array] | None:
     n = A.shape[0]
     if n == 0 or n > ARB_EIG_MAX or not np.all(np.isfinite(A)):
         return None
-    old = flint.ctx.prec
-    try:
-        for prec in (212, 424):
-            flint.ctx.prec = prec
+    for prec in (212, 424):
+        with precision(prec):
             try:
                 E = flint.acb_mat(arb(A)).eig()
             except ValueError:
                 continue
             c = np.array([complex(float(e.real.mid()), float(e.imag.mid())) for e in E])
             r = np.array([float(e.real.rad()) + float(e.imag.rad()) for e in E])
-            return c, (r + 2 * U * np.abs(c)) * (1 + 4 * U)
-        return None
-    finally:
-        flint.ctx.prec = old
+        return c, (r + 2 * U * np.abs(c)) * (1 + 4 * U)
+    return None
 
 
 def pole_inclusion(A: Array, p: complex) -> tuple[complex, float] | None:
@@ -540,14 +546,10 @@ def balanced_refinement(A: Array, B: Array, C: Array
     """
     Ab, (s, _) = sla.matrix_balance(A, permute=False, separate=True)
     w, V = sla.eig(Ab, check_finite=False)
-    old = flint.ctx.prec
-    flint.ctx.prec = PREC
-    try:
+    with precision(PREC):
         sd = np.asarray(s, dtype=float)
         return (sd, B / sd[:, None], C * sd[None, :],
                 refine_eigenpairs(Ab, np.asarray(w, dtype=complex), V))
-    finally:
-        flint.ctx.prec = old
 
 
 def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex128],
@@ -583,9 +585,7 @@ def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex1
         return bool(np.all((np.abs(centers[targets].real) > radius[targets])
                            | on_axis[targets]))
 
-    old = flint.ctx.prec
-    flint.ctx.prec = PREC
-    try:
+    with precision(PREC):
         ref = refine_eigenpairs(A, centers0, V, done=decided)
         if ref is None:
             return None
@@ -598,8 +598,6 @@ def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex1
         Pr, Pi = cmul(Zr, Zi, Wr, Wi)
         p_m, p_r = ball_to_numpy(Pr)
         q_m, q_r = ball_to_numpy(Pi)
-    finally:
-        flint.ctx.prec = old
     F = np.abs(np.eye(n) - (f_m + 1j * g_m)) + f_r + g_r
     rho = float(np.max(np.sum(F, axis=1)))
     if not rho < 0.5:
@@ -664,13 +662,9 @@ def equality_bound(A: Array, B: Array, C: Array, Y: Array) -> float:
         rnd = 2.0 * (k * u_ext / (1.0 - k * u_ext)) * size * (1.0 + gamma(k + 2))
         res = float(np.linalg.norm(R.astype(float))) * (1.0 + gamma(R.size + 2))
         return res + rnd
-    old = flint.ctx.prec
-    flint.ctx.prec = PREC
-    try:
+    with precision(PREC):
         Rb = arb(B) + arb(A) * (arb(Y) * arb(C.T))
         mid, rad = ball_to_numpy(Rb)
-    finally:
-        flint.ctx.prec = old
     return float(np.sqrt(np.sum((np.abs(mid) + rad) ** 2))) * (1 + 4 * U)
 
 
@@ -723,23 +717,17 @@ def verified_solve(M: NDArray[np.complex128], B: Array
     rho = float(np.max(np.sum(np.abs(E), axis=1))) + 2 * gamma(n + 2) * float(
         np.max(np.sum(np.abs(Z) @ np.abs(M) + np.eye(n), axis=1)))
     if not rho < 0.5:  # the a-priori bound is too crude: enclose I - Z M itself
-        old = flint.ctx.prec
-        flint.ctx.prec = PREC
-        try:
+        with precision(PREC):
             Fr, Fi = cmul(arb(Z.real), arb(Z.imag), arb(M.real), arb(M.imag))
             f_m, f_r = ball_to_numpy(Fr)
             g_m, g_r = ball_to_numpy(Fi)
-        finally:
-            flint.ctx.prec = old
         F = np.abs(np.eye(n) - f_m) + f_r + np.abs(g_m) + g_r
         rho = float(np.max(np.sum(F, axis=1))) * (1 + 4 * n * U)
         if not rho < 0.5:
             return None
     B = np.asarray(B, dtype=complex)
     parts = [Z @ B]
-    old = flint.ctx.prec
-    flint.ctx.prec = PREC
-    try:
+    with precision(PREC):
         Mr, Mi = arb(M.real), arb(M.imag)
         Zr, Zi = arb(Z.real), arb(Z.imag)
         x0 = max(float(np.max(np.abs(parts[0]))), 1e-300)
@@ -754,8 +742,6 @@ def verified_solve(M: NDArray[np.complex128], B: Array
             dr_m, dr_r = ball_to_numpy(Dr)
             di_m, di_r = ball_to_numpy(Di)
             parts.append(dr_m + 1j * di_m)
-    finally:
-        flint.ctx.prec = old
     rad = dr_r + di_r
     dnorm = float(np.max(np.sum(np.abs(parts[-1]) + rad, axis=0)))
     tail = rho * dnorm / (1 - rho) * (1 + 8 * U)
@@ -766,9 +752,7 @@ def acb_response(plant: Plant, omega: float
                   ) -> tuple[NDArray[np.complex128], Array] | None:
     """``G(j omega)`` by Gaussian elimination in complex ball arithmetic (slow, robust)."""
     n, m = plant.n_states, plant.n_io
-    old = flint.ctx.prec
-    flint.ctx.prec = 2 * PREC
-    try:
+    with precision(2 * PREC):
         rows = [[flint.acb(-float(plant.A[i, j]), omega if i == j else 0.0) for j in range(n)]
                 for i in range(n)]
         try:
@@ -783,8 +767,6 @@ def acb_response(plant: Plant, omega: float
                 x = Gb[i, j]
                 G[i, j] = complex(float(x.real.mid()), float(x.imag.mid()))
                 rad[i, j] = float(x.real.rad()) + float(x.imag.rad())
-    finally:
-        flint.ctx.prec = old
     rad = (rad + 2 * U * np.abs(G)) * (1 + 4 * U)
     if not (np.all(np.isfinite(G)) and np.all(np.isfinite(rad))):
         return None
@@ -801,17 +783,13 @@ def verified_response(plant: Plant, omega: float
         return acb_response(plant, omega) if n <= ACB_MAX else None
     parts, xr = enc
     C, D = plant.C, plant.D
-    old = flint.ctx.prec
-    flint.ctx.prec = PREC
-    try:
+    with precision(PREC):
         Cb = arb(C)
         Gr, Gi = arb(D), arb(np.zeros_like(D))
         for P in parts:
             Gr, Gi = Gr + Cb * arb(P.real), Gi + Cb * arb(P.imag)
         gr_m, gr_r = ball_to_numpy(Gr)
         gi_m, gi_r = ball_to_numpy(Gi)
-    finally:
-        flint.ctx.prec = old
     G = gr_m + 1j * gi_m
     rad = gr_r + gi_r + np.abs(C) @ xr * (1 + 4 * n * U)
     return G, rad
@@ -916,15 +894,11 @@ class AdjointResponse:
         self.A, self.B, self.C, self.D = plant.A, plant.B, plant.C, plant.D
         self.n, self.m = plant.n_states, plant.n_io
         self.a_norm1 = float(np.linalg.norm(self.A, 1))
-        old = flint.ctx.prec
-        flint.ctx.prec = PREC
-        try:
+        with precision(PREC):
             self._A = arb(self.A)
             self._B = arb(self.B)
             self._C = arb(self.C)
             self._D = arb(self.D)
-        finally:
-            flint.ctx.prec = old
 
     def phi_bounds(self, omega: float) -> tuple[float, float, float] | None:
         """Bounds on ``lambda_min(j(G - G^*))`` at ``omega`` and ``||G||_2`` (see the class).
@@ -944,9 +918,7 @@ class AdjointResponse:
         if info != 0 or not rcond > 0:
             return None
         inv_norm = ESTIMATE_MARGIN * math.sqrt(n) / (float(rcond) * m_norm1)
-        old = flint.ctx.prec
-        flint.ctx.prec = PREC
-        try:
+        with precision(PREC):
             w = flint.arb(float(omega))
             # X = sum of parts, refined with exact residuals R = B - M X, where
             # M P = (-w Pi - A Pr) + j (w Pr - A Pi)
@@ -982,8 +954,6 @@ class AdjointResponse:
             h_m, h_r = ball_to_numpy(Gi)
             r_up = _fro_upper(Rr) + _fro_upper(Ri)
             s_up = _fro_upper(Sr) + _fro_upper(Si)
-        finally:
-            flint.ctx.prec = old
         second = s_up * inv_norm * r_up * (1 + 8 * U)
         return phi_from_enclosure(g_m + 1j * h_m, g_r + h_r, second)
 
@@ -1032,9 +1002,7 @@ class ModalEnclosure:
         _s, Bb, Cb, ref = balanced_refinement(A, B, C)
         if ref is None:
             raise ValueError("the eigenvector matrix is numerically singular")
-        old = flint.ctx.prec
-        flint.ctx.prec = PREC
-        try:
+        with precision(PREC):
             Vr, Vi, Wr, Wi = ref.balls
             Z = ref.Z
             Zr, Zi = arb(Z.real), arb(Z.imag)
@@ -1087,8 +1055,6 @@ class ModalEnclosure:
                                    flint.arb(float(ref.lam[k].imag))
                                    + flint.arb(float(ref.lam_lo[k].imag))) for k in range(n)]
             self._D = [[flint.acb(float(plant.D[i, j])) for j in range(m)] for i in range(m)]
-        finally:
-            flint.ctx.prec = old
 
     def phi_bounds(self, omega: float) -> tuple[float, float, float] | None:
         """Bounds on ``lambda_min(j(G - G^*))`` at ``omega`` and ``||G||_2`` (see the class).
@@ -1111,9 +1077,7 @@ class ModalEnclosure:
         # (1 + 16 u): the rounding of this float evaluation of the bound itself
         extra = cvk * (self.x_err + self.e_norm * kinv / (1 - eta) * self.x_norm) * (
             1 + 16 * U)
-        old = flint.ctx.prec
-        flint.ctx.prec = PREC
-        try:
+        with precision(PREC):
             jw = flint.acb(0, float(omega))
             t = [1 / (jw - lk) for lk in self._lam]
             g_m = np.empty((m, m), dtype=complex)
@@ -1127,8 +1091,6 @@ class ModalEnclosure:
                     g_m[i, j] = complex(float(re.mid()), float(im.mid()))
                     g_r[i, j] = (float(re.rad()) + float(im.rad())
                                  + 2 * U * abs(g_m[i, j])) * (1 + 4 * U)
-        finally:
-            flint.ctx.prec = old
         if not math.isfinite(extra):
             return None
         return phi_from_enclosure(g_m, g_r, extra)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import mpmath
 import numpy as np
@@ -102,3 +103,18 @@ def assert_encloses(bounds: Callable[[float], tuple[float, float, float] | None]
             assert high - low <= 1e-9 * max(abs(lam), 1e-300) + tight * gn, (w, low, high)
         checked += 1
     return checked
+
+
+def assert_violation_enclosed(make: Callable[[Any], Any], plant: Any, omega: float) -> None:
+    """An enclosure of the scaled ``plant`` at a true violation lies wholly below zero.
+
+    ``make(scaled_plant)`` builds the enclosure (``phi_bounds(w) -> (low, high, |G|)``);
+    ``omega`` is in the plant's units. The oracle's ``lambda_min`` must be negative and inside.
+    """
+    ps, sc = plant.scaled()
+    enc = make(ps).phi_bounds(omega / sc.alpha)
+    assert enc is not None
+    low, high, _ = enc
+    lam, _ = phi_min(ps.A, ps.B, ps.C, ps.D, omega / sc.alpha)
+    assert lam < 0
+    assert low <= lam <= high < 0

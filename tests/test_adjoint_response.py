@@ -37,13 +37,7 @@ def test_enclosure_contains_the_exact_value(cond: float | None, m: int) -> None:
 def test_near_miss_violation_is_enclosed_below_zero() -> None:
     """At a near miss's violating frequency the whole enclosure lies below zero."""
     p, omega = attacks.near_miss(3, 1e-5, 1e3)[:2]
-    ps, sc = p.scaled()
-    enc = AdjointResponse(ps).phi_bounds(omega / sc.alpha)
-    assert enc is not None
-    low, high, _ = enc
-    lam, _ = oracle.phi_min(ps.A, ps.B, ps.C, ps.D, omega / sc.alpha)
-    assert lam < 0
-    assert low <= lam <= high < 0
+    oracle.assert_violation_enclosed(AdjointResponse, p, omega)
 
 
 def test_rounding_level_negative_tail_is_within_tolerance() -> None:

@@ -43,13 +43,7 @@ def test_enclosure_contains_the_exact_value(cond: float | None, m: int) -> None:
 
 def test_near_miss_violation_is_enclosed_below_zero() -> None:
     p, omega = attacks.near_miss(5, 1e-5, 1e3)[:2]
-    ps, sc = p.scaled()
-    b = ModalEnclosure(ps).phi_bounds(omega / sc.alpha)
-    assert b is not None
-    low, high, _ = b
-    lam, _ = oracle.phi_min(ps.A, ps.B, ps.C, ps.D, omega / sc.alpha)
-    assert lam < 0
-    assert low <= lam <= high < 0
+    oracle.assert_violation_enclosed(ModalEnclosure, p, omega)
 
 
 def test_refuses_at_an_eigenvalue() -> None:

@@ -17,11 +17,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import flint
 import numpy as np
 from numpy.typing import NDArray
 
-from nicert.enclosures import PREC, arb, balanced_refinement, ball_to_numpy
+from nicert.enclosures import PREC, arb, balanced_refinement, ball_to_numpy, precision
 from nicert.lemma.modal import ModalFailure, ModalForm
 
 __all__ = ["RefinedModal", "refined_modal"]
@@ -54,13 +53,9 @@ class RefinedModal:
 
         A step of :mod:`nicert.lemma.reductions` (from the given plant to these coordinates).
         """
-        old = flint.ctx.prec
-        flint.ctx.prec = PREC
-        try:
+        with precision(PREC):
             T = arb(self.form.T) + arb(self.T_lo)
             Yb = ball_to_numpy(T * arb(0.5 * (Yz + Yz.T)) * T.transpose())[0]
-        finally:
-            flint.ctx.prec = old
         s = self.balance
         Y = s[:, None] * Yb * s[None, :]
         return 0.5 * (Y + Y.T)
@@ -92,9 +87,7 @@ def refined_modal(A: Array, B: Array, C: Array, *, axis_rtol: float = 1e-9) -> R
     s, Bb, Cb, ref = balanced_refinement(A, B, C)
     if ref is None:
         raise ModalFailure("eigenvector matrix is singular (defective A)")
-    old = flint.ctx.prec
-    flint.ctx.prec = PREC
-    try:
+    with precision(PREC):
         lam = ref.lam + ref.lam_lo
         up = np.flatnonzero(ref.lam.imag > 0)
         re = np.flatnonzero(ref.lam.imag == 0)
@@ -133,8 +126,6 @@ def refined_modal(A: Array, B: Array, C: Array, *, axis_rtol: float = 1e-9) -> R
         for _ in range(_SOLVE_STEPS):
             X = X + Ti @ ball_to_numpy(Bball - T * arb(X))[0]
         Cm = ball_to_numpy(arb(Cb) * T)[0]
-    finally:
-        flint.ctx.prec = old
     Bm = X
     sc = np.ones(n)
     for st, size in blocks:
