@@ -20,6 +20,7 @@ import pytest
 import nicert
 from nicert import NICertificate, Plant, Status, Tolerances, Witness, check_witness, examples
 from nicert.errors import CertificateFormatError, ToleranceError
+from nicert.families import random_ni_plant
 
 sys.path.insert(0, str(Path(__file__).parent))
 import attacks
@@ -308,3 +309,31 @@ def test_near_miss_with_many_modes_is_never_ni(violation: float) -> None:
     assert cert.status is not Status.NI, cert.attempts
     if cert.status is Status.NOT_NI:
         _assert_witness_true(cert)
+
+
+@pytest.mark.parametrize("violation", [1e-3, 1e-6], ids=["v1e-3", "v1e-6"])
+def test_mimo_near_miss_is_never_ni_with_the_mobius_search(
+        violation: float, monkeypatch: pytest.MonkeyPatch) -> None:
+    # a two-channel plant: a near miss on one channel, an NI modal sum on the other, states
+    # mixed by a change of coordinates of condition 100; j(G - G^*) is block diagonal, so
+    # the violation stays. Psi(s0) of the transformed search is 2 x 2 here.
+    from scipy.linalg import block_diag
+
+    from nicert import frequency
+
+    monkeypatch.setattr(frequency, "_QZ_MAX_STATES", 0)
+    bad, w, _ = attacks.near_miss(4, violation, 1.0)
+    good = random_ni_plant(12, 1, rng=44, condition=None)
+    A = block_diag(bad.A, good.A)
+    B = block_diag(bad.B, good.B)
+    C = block_diag(bad.C, good.C)
+    T = attacks.coordinates(np.random.default_rng(45), A.shape[0], 1e2)
+    Ti = np.linalg.inv(T)
+    plant = Plant(T @ A @ Ti, T @ B, C @ Ti)
+    lam, gn = oracle.phi_min(plant.A, plant.B, plant.C, plant.D, w)
+    assert lam < -0.5 * violation * gn  # the stored data keep the violation
+    cert = _certify(plant)
+    assert cert.status is not Status.NI, cert.attempts
+    if cert.status is Status.NOT_NI:
+        _assert_witness_true(cert)
+        assert cert.verify().passed
