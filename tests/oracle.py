@@ -13,6 +13,8 @@ from typing import Any
 import mpmath
 import numpy as np
 
+from nicert.families import random_ni_plant
+
 mp = mpmath.mp
 
 
@@ -118,3 +120,12 @@ def assert_violation_enclosed(make: Callable[[Any], Any], plant: Any, omega: flo
     lam, _ = phi_min(ps.A, ps.B, ps.C, ps.D, omega / sc.alpha)
     assert lam < 0
     assert low <= lam <= high < 0
+
+
+def enclosure_test_plant(seed: int, m: int, cond: float | None) -> tuple[np.random.Generator, Any]:
+    """The scaled plant both enclosure suites test containment on, and the generator to probe
+    it with: 12 states, damping 1e-4..1e-2 over 3 decades, symmetric feedthrough."""
+    rng = np.random.default_rng(seed)
+    p = random_ni_plant(12, m, rng=int(rng.integers(2**31)), condition=cond,
+                        damping=(1e-4, 1e-2), decades=3.0, feedthrough=True)
+    return rng, p.scaled()[0]

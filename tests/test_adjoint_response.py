@@ -25,10 +25,7 @@ import oracle
 @pytest.mark.parametrize("cond", [None, 1e2, 1e4])
 @pytest.mark.parametrize("m", [1, 2])
 def test_enclosure_contains_the_exact_value(cond: float | None, m: int) -> None:
-    rng = np.random.default_rng(7 + m)
-    p = random_ni_plant(12, m, rng=int(rng.integers(2**31)), condition=cond,
-                        damping=(1e-4, 1e-2), decades=3.0, feedthrough=True)
-    ps, _sc = p.scaled()
+    rng, ps = oracle.enclosure_test_plant(7 + m, m, cond)
     adj = AdjointResponse(ps)
     # tight: the width is far below the floor of the frequency test
     assert oracle.assert_encloses(adj.phi_bounds, ps.A, ps.B, ps.C, ps.D, rng, 1e-12) >= 6

@@ -31,10 +31,7 @@ LONG = os.environ.get("NICERT_LONG") == "1"
 @pytest.mark.parametrize("cond", [None, 1e2, 1e4, 1e6])
 @pytest.mark.parametrize("m", [1, 2])
 def test_enclosure_contains_the_exact_value(cond: float | None, m: int) -> None:
-    rng = np.random.default_rng(17 + m)
-    p = random_ni_plant(12, m, rng=int(rng.integers(2**31)), condition=cond,
-                        damping=(1e-4, 1e-2), decades=3.0, feedthrough=True)
-    ps, _sc = p.scaled()
+    rng, ps = oracle.enclosure_test_plant(17 + m, m, cond)
     enc = ModalEnclosure(ps)
     # at 1e6 it stays sound but can be loose near a pole
     tight = 1e-11 if cond is None or cond <= 1e4 else None
