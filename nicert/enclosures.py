@@ -237,13 +237,19 @@ def pole_bounds_full(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray[n
     return poles, err, axis
 
 
-def mirror_symmetric(A: Array) -> bool:
-    """Whether ``S A S = -A`` for a diagonal ``S`` of signs (bipartite sparsity, zero diagonal)."""
+def mirror_signs(A: Array) -> NDArray[np.int64] | None:
+    """Signs ``s`` with ``S A S = -A`` for ``S = diag(s)``, or None (no such ``S``).
+
+    Such an ``S`` exists exactly when the diagonal of ``A`` is zero and its sparsity graph is
+    bipartite (a two-colouring; e.g. an undamped mechanical model ``[[0, E], [-F, 0]]`` in
+    any ordering of positions and velocities). Each connected component gets the colour
+    ``+1`` at its lowest-numbered state.
+    """
     n = A.shape[0]
-    if n % 2 or np.any(np.diag(A) != 0):
-        return False
+    if np.any(np.diag(A) != 0):
+        return None
     G = (A != 0) | (A.T != 0)
-    color = np.zeros(n, dtype=int)
+    color = np.zeros(n, dtype=np.int64)
     for start in range(n):
         if color[start]:
             continue
@@ -256,8 +262,14 @@ def mirror_symmetric(A: Array) -> bool:
                     color[j] = -color[i]
                     stack.append(int(j))
                 elif color[j] == color[i]:
-                    return False
-    return True
+                    return None
+    return color
+
+
+def mirror_symmetric(A: Array) -> bool:
+    """Whether ``S A S = -A`` for a diagonal ``S`` of signs, with ``n`` even (see
+    :func:`mirror_signs`)."""
+    return A.shape[0] % 2 == 0 and mirror_signs(A) is not None
 
 
 def block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]:
@@ -296,6 +308,10 @@ def _block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray
     # replace the first-order bound by a rigorous inclusion when one can be proved
     close = (np.abs(w.real) <= 64 * err) | (np.abs(w) <= 64 * err)
     mirror = bool(np.any(close)) and n <= AXIS_PROOF_MAX and mirror_symmetric(Ab)
+    if mirror:
+        sq = axis_by_square(Ab)
+        if sq is not None:
+            return sq[0], sq[1], np.ones(n, dtype=bool)
     if np.any(close) and (n <= WITNESS_BALL_MAX or mirror):
         res = gershgorin_radii(Ab, w, vr, np.flatnonzero(close), reflect=mirror)
         if res is not None:
@@ -310,6 +326,67 @@ def _block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray
         if enc is not None and _undecided(*enc) < _undecided(w, err):
             w, err = enc
     return w, np.asarray(err), axis
+
+
+def axis_by_square(A: Array) -> tuple[NDArray[np.complex128], Array] | None:
+    """All eigenvalues of a block with ``S A S = -A``, proved simple and on the imaginary axis.
+
+    With the colour classes ``P`` (``s = +1``) and ``Q`` (``s = -1``) of :func:`mirror_signs`
+    of equal size ``N``, ``A`` is, up to a permutation, ``[[0, E], [F, 0]]`` and
+    ``det(lambda I - A) = det(lambda^2 I - F E)``: the eigenvalues are ``+-sqrt(mu)`` for the
+    ``N`` eigenvalues ``mu`` of ``F E``. ``F E`` is enclosed in ball arithmetic and its
+    eigenvalues by the refined Gershgorin discs of :func:`gershgorin_radii` (``reflect="real"``:
+    an isolated disc centred on the real axis holds one eigenvalue of the real matrix, hence
+    a real one). When every disc is isolated and inside ``mu < 0``, the ``2N`` poles are
+    ``+-j sqrt(-mu)``, simple and exactly on the axis; the error of each is the width of
+    ``sqrt`` over its disc. Half the order of the direct inclusion and real arithmetic: about
+    a thirtieth of its cost.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        A balanced block with a zero diagonal and bipartite sparsity.
+
+    Returns
+    -------
+    (poles, err) or None
+        ``None`` when the classes differ in size or a disc is not proved isolated and negative.
+    """
+    sgn = mirror_signs(A)
+    if sgn is None:
+        return None
+    P, Q = np.flatnonzero(sgn > 0), np.flatnonzero(sgn < 0)
+    N = P.size
+    if N == 0 or Q.size != N:
+        return None
+    E, F = A[np.ix_(P, Q)], A[np.ix_(Q, P)]
+    with precision(PREC):
+        Mb = arb(F) * arb(E)  # the exact F E, enclosed
+        Mm, _ = ball_to_numpy(Mb)
+    if not np.all(np.isfinite(Mm)):
+        return None
+    try:
+        mu, Vm = sla.eig(Mm, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    res = gershgorin_radii(Mm, np.asarray(mu, dtype=complex), np.asarray(Vm, dtype=complex),
+                           np.arange(N), reflect="real", ball=Mb)
+    if res is None:
+        return None
+    centers, r_disc, real = res
+    c = centers.real
+    radius = r_disc + np.abs(centers.imag)  # the proved disc is centred at Re(centre)
+    if not (np.all(real) and np.all(np.isfinite(radius)) and np.all(c + radius < 0)):
+        return None
+    with np.errstate(invalid="ignore"):
+        om = np.sqrt(-c)
+        # mu in [c - r, c + r] (real): sqrt(-mu) in [sqrt(-c - r), sqrt(-c + r)]; the
+        # roundings of the square roots and of om itself inflate the width
+        width = (np.sqrt(-c + radius) - np.sqrt(-(c + radius))) * (1 + 8 * U) + 4 * U * om
+    if not (np.all(np.isfinite(width)) and np.all(om > width)):
+        return None
+    return (np.concatenate([1j * om, -1j * om]).astype(complex),
+            np.concatenate([width, width]))
 
 
 def _undecided(w: NDArray[np.complex128], err: Array) -> int:
@@ -424,7 +501,7 @@ class RefinedEigen:
 
 def refine_eigenpairs(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex128], *,
                       done: Callable[[NDArray[np.complex128], NDArray[np.complex128]], bool]
-                      | None = None) -> RefinedEigen | None:
+                      | None = None, ball: Any = None) -> RefinedEigen | None:
     """Refine all eigenpairs of ``A`` together (Newton's method for the decomposition).
 
     With the residual ``R = A V - V Lambda`` in ball arithmetic and ``Z ~ V^{-1}``,
@@ -450,6 +527,9 @@ def refine_eigenpairs(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex
     V : ndarray of complex, shape (n, n)
         Their eigenvectors.
     done : callable, optional
+    ball : flint.arb_mat, optional
+        An enclosure of the exact matrix when it is not the float ``A`` itself (``A`` is
+        then its midpoint); the residuals enclose every matrix in the ball.
 
     Returns
     -------
@@ -463,7 +543,7 @@ def refine_eigenpairs(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex
         Z = np.linalg.inv(V)
     except np.linalg.LinAlgError:
         return None
-    Ab = arb(A)
+    Ab = arb(A) if ball is None else ball
     lam = np.asarray(w, dtype=complex).copy()
     # pairs are coupled in Q only where |gap| > 4 |E| (safe); when that stalls short of
     # convergence, again from the start coupling every pair with |gap| > |E|, and the better
@@ -553,7 +633,7 @@ def balanced_refinement(A: Array, B: Array, C: Array
 
 
 def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex128],
-                      targets: Array, reflect: bool = False
+                      targets: Array, reflect: bool | str = False, ball: Any = None
                       ) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]] | None:
     """Refined eigenvalues and rigorous radii of isolated inclusions of ``targets`` (else ``inf``).
 
@@ -574,7 +654,10 @@ def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex1
     ``lambda -> -conj(lambda)``), disc ``i`` is also tried centred on the imaginary axis
     (radius enlarged by ``|Re centre|``): isolated, it holds one eigenvalue together with its
     mirror image, which is then the same eigenvalue -- exactly on the imaginary axis. The
-    third return value marks those proofs.
+    third return value marks those proofs. With ``reflect="real"`` (``A`` real: its spectrum
+    is symmetric under ``lambda -> conj(lambda)``) the disc is centred on the real axis
+    instead, and an isolated one proves its eigenvalue real. ``ball`` (an ``arb_mat`` with
+    midpoint ``A``) encloses the exact matrix when it is not the float ``A``.
     """
     n = A.shape[0]
     centers0 = np.asarray(w, dtype=complex)
@@ -582,11 +665,13 @@ def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex1
     def decided(Em: NDArray[np.complex128], centers: NDArray[np.complex128]) -> bool:
         # would the discs of the float estimate of E, four times enlarged, decide?
         radius, on_axis = _discs(4 * np.abs(Em), centers, targets, reflect)
+        if reflect == "real":
+            return bool(np.all(on_axis[targets]))
         return bool(np.all((np.abs(centers[targets].real) > radius[targets])
                            | on_axis[targets]))
 
     with precision(PREC):
-        ref = refine_eigenpairs(A, centers0, V, done=decided)
+        ref = refine_eigenpairs(A, centers0, V, done=decided, ball=ball)
         if ref is None:
             return None
         lam, lam_lo, Z = ref.lam, ref.lam_lo, ref.Z
@@ -610,12 +695,13 @@ def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex1
     return centers, out, axis
 
 
-def _discs(E: Array, centers: NDArray[np.complex128], targets: Array, reflect: bool
+def _discs(E: Array, centers: NDArray[np.complex128], targets: Array, reflect: bool | str
            ) -> tuple[Array, NDArray[np.bool_]]:
     """Gershgorin radii of ``targets`` for ``diag(centers) + E``, ``|E|`` bounded by ``E``.
 
     See :func:`gershgorin_radii`: ``inf`` where the scaled disc is not isolated; the second
-    value marks the discs that, centred on the imaginary axis, are isolated.
+    value marks the discs that, centred on the imaginary axis (on the real axis with
+    ``reflect="real"``), are isolated.
     """
     n = E.shape[0]
     d = np.diag(E).copy()
@@ -634,8 +720,9 @@ def _discs(E: Array, centers: NDArray[np.complex128], targets: Array, reflect: b
         if np.all(dist > ri + others):
             out[i] = ri
         if reflect:
-            ci = 1j * centers[i].imag
-            rr = ri + abs(centers[i].real)
+            real = reflect == "real"
+            ci = complex(centers[i].real) if real else 1j * centers[i].imag
+            rr = ri + abs(centers[i].imag if real else centers[i].real)
             dist = np.abs(centers - ci)
             dist[i] = np.inf
             axis[i] = bool(np.all(dist > rr + others))

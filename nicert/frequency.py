@@ -81,7 +81,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from nicert.check import Tolerances, Witness, check_witness, residue_check, residue_measures
-from nicert.enclosures import AdjointResponse, ModalEnclosure, phi_bounds
+from nicert.enclosures import AdjointResponse, ModalEnclosure, components, mirror_signs, phi_bounds
 from nicert.errors import ParameterError
 from nicert.plant import Plant, Scaling
 from nicert.poles import pole_screen, pole_witness
@@ -661,6 +661,45 @@ def _residue_witness(omega0: float, K: CArray, tol: Tolerances) -> Witness | Non
     return None
 
 
+# ---------------------------------------------------------------------- symmetry
+def even_by_signs(plant: Plant) -> bool:
+    """Whether an exact sign symmetry of a SISO realization gives ``G(-s) = G(s)``.
+
+    With ``S = diag(s)``, ``s_i = +-1``, such that ``S A S = -A`` (:func:`mirror_signs`:
+    zero diagonal, bipartite sparsity; the colouring may be flipped on each connected
+    component), ``S B = B`` and ``C S = -C``: ``-sI - A = -S (sI - A) S``, so
+    ``G(-s) - D = -C S (sI - A)^{-1} S B = G(s) - D`` as rational functions. For real data
+    ``G(-jw) = conj(G(jw))``, so ``G(jw)`` is real and ``j(G(jw) - G(jw)^*) = 0`` at every
+    ``w`` that is not a pole: condition 2 of Definition 1 holds with equality. Only zero
+    patterns and signs are used, so the conclusion is exact for the floating-point data (an
+    undamped mechanical model with collocated force input and position output, in physical
+    coordinates, has this structure).
+
+    Parameters
+    ----------
+    plant : Plant
+
+    Returns
+    -------
+    bool
+        False for MIMO plants (``G(jw)`` real does not make it symmetric) and whenever the
+        structure is absent.
+    """
+    if plant.n_io != 1:
+        return False
+    sgn = mirror_signs(plant.A)
+    if sgn is None:
+        return False
+    b = plant.B[:, 0] != 0
+    c = plant.C[0] != 0
+    for idx in components(plant.A, np.zeros_like(plant.A)):
+        sb = set(sgn[idx][b[idx]].tolist())
+        sc = set(sgn[idx][c[idx]].tolist())
+        if len(sb) > 1 or len(sc) > 1 or (sb and sb == sc):
+            return False
+    return True
+
+
 # ---------------------------------------------------------------------- the test
 def _result(is_ni: bool | None, message: str, *, witness: Witness | None = None,
             crossings: Array | None = None, min_eig: float = math.nan,
@@ -806,7 +845,9 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
         if asym0 > _dc_limit(noise0, g0, tol):
             return _result(None, "G(0) looks asymmetric but the witness was not confirmed")
 
-    # 4. residues of imaginary-axis poles (condition 3)
+    # 4. residues of imaginary-axis poles (condition 3); with G(-s) = G(s) exactly (SISO),
+    # the residue at jw is imaginary: K = jR is real, its imaginary part only rounding
+    even = even_by_signs(plant)
     poles = resp.poles
     on_axis = np.abs(poles.real) <= axis_rtol * np.abs(poles)
     axis_idx = np.where(on_axis & (poles.imag > 0))[0]
@@ -827,6 +868,8 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
         else:
             R = _cluster_residue(ps, complex(poles[k]), 1e-6 * pscale)
         K = 1j * R * kscale
+        if even:
+            K = K.real.astype(complex)
         rw = _residue_witness(omega0, K, tol)
         if rw is None:
             continue
@@ -840,8 +883,21 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
                            "contour-integral re-check did not confirm it")
         n_rounding += 1  # within the rounding bound of the re-check: Hermitian PSD
     axis_w = np.abs(poles.imag[on_axis])
+    n_axis = int(np.count_nonzero(done))
+    poles_note = (f"; {n_axis} imaginary-axis pole(s) w > 0, simple with Hermitian PSD residues"
+                  if n_axis else "")
+    if n_rounding:
+        poles_note += f" ({n_rounding} of them only within the rounding bound)"
 
-    # 5. j(G(jw) - G(jw)^*) >= 0 between the crossings (condition 2)
+    # 5. j(G(jw) - G(jw)^*) >= 0 between the crossings (condition 2): identically 0 under an
+    # exact sign symmetry; otherwise searched between the crossings
+    if even:
+        if pole_note:
+            return _result(None, pole_note, min_eig=0.0, n_evaluations=resp.count)
+        return _result(True, "NI: G(-s) = G(s) exactly by a sign symmetry of the realization "
+                       "(S A S = -A, S B = B, C S = -C), so G(jw) is real and j(G - G^*) = 0 at "
+                       f"every w that is not a pole{poles_note}", min_eig=0.0,
+                       n_evaluations=resp.count)
     try:
         mob = _mobius_zeros(ps, poles) if ps.n_states > _QZ_MAX_STATES else None
         s, singular = _pencil_eigs(ps) if mob is None else (mob, False)
@@ -1000,11 +1056,6 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     if pole_note:
         return _result(None, pole_note, crossings=cross_out, min_eig=sweep.best_rel,
                        omega_min=sweep.best_omega * sc.alpha, n_evaluations=resp.count)
-    n_axis = int(np.count_nonzero(done))
-    poles_note = (f"; {n_axis} imaginary-axis pole(s) w > 0, simple with Hermitian PSD residues"
-                  if n_axis else "")
-    if n_rounding:
-        poles_note += f" ({n_rounding} of them only within the rounding bound)"
     return _result(True, f"NI within tolerance: smallest relative eigenvalue of j(G - G^*) is "
                    f"{min_eig:.3g} at w = {omega_min:.6g} rad/s ({resp.count} frequencies, "
                    f"{cross.size} candidate crossings){poles_note}", crossings=cross_out,

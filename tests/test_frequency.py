@@ -83,7 +83,8 @@ def assert_ni(res: DefinitionResult) -> None:
     assert res.is_ni is True, res.message
     assert res.witness is None
     assert res.min_eig >= -Tolerances().witness
-    assert res.n_evaluations > 0
+    # the sweep ran, unless an exact sign symmetry makes j(G - G^*) vanish identically
+    assert res.n_evaluations > 0 or "sign symmetry" in res.message
 
 
 def assert_not_ni(plant: Plant, res: DefinitionResult, kind: str) -> Witness:

@@ -151,3 +151,61 @@ def test_undamped_chain_above_the_witness_ball_size_certifies() -> None:
     assert cert.status is nicert.Status.NI, cert.attempts
     assert cert.route == "mechanical"
     assert cert.verify().passed
+
+
+# ------------------------------------------- G(-s) = G(s) by an exact sign symmetry
+def _velocity_output(p: nicert.Plant) -> nicert.Plant:
+    """The same chain measured by velocity: ``B`` and ``C`` on the same colour class."""
+    N = p.n_states // 2
+    C = np.hstack([np.zeros((1, N)), p.C[:, :N]])
+    return nicert.Plant(p.A, p.B, C)
+
+
+def test_sign_symmetry_decides_the_undamped_siso_chain_without_a_sweep() -> None:
+    from nicert.frequency import definition_test, even_by_signs
+
+    p = chain(30, seed=4)
+    assert even_by_signs(p)
+    res = definition_test(p)
+    assert res.is_ni is True and "sign symmetry" in res.message and res.min_eig == 0.0
+    # the same plant with the state order scrambled (a permutation keeps the structure)
+    perm = np.random.default_rng(0).permutation(p.n_states)
+    q = nicert.Plant(p.A[np.ix_(perm, perm)], p.B[perm], p.C[:, perm])
+    assert even_by_signs(q)
+    cert = nicert.certify(q)
+    assert cert.is_ni and cert.verify().passed
+
+
+@pytest.mark.parametrize("case", ["velocity", "mixed-input", "damped-1e-300", "mimo",
+                                  "free-chain-velocity"])
+def test_sign_symmetry_is_not_claimed_where_it_does_not_hold(case: str) -> None:
+    from nicert.frequency import definition_test, even_by_signs
+
+    p = chain(12, seed=5)
+    N = 12
+    if case == "velocity":  # G(-s) = -G(s): G(jw) imaginary, Im G > 0 below resonance
+        q = _velocity_output(p)
+    elif case == "mixed-input":  # a force that also enters a position equation
+        B = p.B.copy()
+        B[3, 0] = 1e-3
+        q = nicert.Plant(p.A, B, p.C)
+    elif case == "damped-1e-300":  # one nonzero diagonal entry breaks S A S = -A
+        A = p.A.copy()
+        A[N + 2, N + 2] = -1e-300
+        q = nicert.Plant(A, p.B, p.C)
+    elif case == "mimo":
+        q = chain(12, seed=5, inputs=2)
+    else:
+        q = _velocity_output(chain(12, ends="free", seed=6))
+    assert not even_by_signs(q)
+    res = definition_test(q)
+    assert "sign symmetry" not in res.message
+    cert = nicert.certify(q)
+    if case in ("velocity", "free-chain-velocity", "mixed-input"):
+        # not NI (velocity: Im G(jw) = w Re G(jw) > 0 below the first resonance; mixed: a
+        # term s F^T (s^2 + P)^{-1} e_3 of relative size 1e-3): never certified
+        assert not cert.is_ni
+    elif case == "mimo":
+        assert cert.is_ni
+    else:  # damped by 1e-300: NI, but its poles are not decided at working precision
+        assert cert.status is not nicert.Status.NOT_NI

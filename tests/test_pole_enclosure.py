@@ -80,3 +80,62 @@ def test_arb_enclosures_when_the_float_decomposition_is_wrong_in_structure() -> 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         assert not nicert.certify(p).is_ni
+
+
+# ------------------------------------ undamped (mirror-symmetric) blocks through A^2
+def _undamped(P: np.ndarray, perm: np.ndarray | None = None) -> np.ndarray:
+    N = P.shape[0]
+    A = np.block([[np.zeros((N, N)), np.eye(N)], [-P, np.zeros((N, N))]])
+    if perm is not None:
+        A = A[np.ix_(perm, perm)]
+    return A
+
+
+def _chain_P(N: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    k = rng.uniform(0.5, 2.0, N + 1)
+    K = np.diag(k[:-1] + k[1:]) - np.diag(k[1:-1], 1) - np.diag(k[1:-1], -1)
+    return np.diag(1 / rng.uniform(0.5, 2.0, N)) @ K
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_axis_proof_through_the_square_contains_the_exact_poles(seed: int) -> None:
+    from nicert.enclosures import axis_by_square
+
+    N = 12 + 4 * seed
+    perm = np.random.default_rng(seed).permutation(2 * N) if seed % 2 else None
+    A = _undamped(_chain_P(N, seed), perm)
+    res = axis_by_square(A)
+    assert res is not None
+    poles, err = res
+    assert np.all(poles.real == 0) and np.all(err < 1e-10 * np.abs(poles))
+    _contained(A, poles, err)
+    exact = np.array(oracle.exact_poles(A))
+    assert np.max(np.abs(exact.real)) < 1e-40  # the oracle agrees: exactly on the axis
+    assert np.all(pole_bounds_full(A)[2])  # the pole screen uses it: all on the axis
+
+
+@pytest.mark.parametrize("case", ["softening", "flutter", "odd-classes", "repeated"])
+def test_axis_proof_through_the_square_is_refused_off_the_axis(case: str) -> None:
+    from nicert.enclosures import axis_by_square
+
+    P = _chain_P(8, 11)
+    if case == "softening":  # one negative stiffness: a real pole pair +-sqrt(mu), mu > 0
+        lmin = float(np.min(np.linalg.eigvals(P).real))
+        A = _undamped(P - 1.0001 * lmin * np.eye(8))
+    elif case == "flutter":  # circulatory coupling: mu complex, poles off the axis
+        P = P.copy()
+        P[0, 1] += 3.0
+        P[1, 0] -= 3.0
+        A = _undamped(P)
+    elif case == "odd-classes":  # colour classes of different size
+        A = np.zeros((3, 3))
+        A[0, 1] = A[0, 2] = 1.0
+        A[1, 0] = A[2, 0] = -1.0
+    else:  # two identical decoupled oscillators in one block: mu repeated, discs overlap
+        A = _undamped(np.diag([2.0, 2.0, 3.0]) + np.diag([0.0, 1e-300], 1))
+    exact = np.array(oracle.exact_poles(A))
+    res = axis_by_square(A)
+    if case in ("softening", "flutter"):
+        assert np.max(exact.real) > 1e-6  # unstable for real
+    assert res is None
