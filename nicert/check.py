@@ -11,10 +11,12 @@ What it proves, and the bound behind each comparison, is written out in
     Works in the coordinates ``S = diag(Y)^{-1/2}`` rounded to powers of two, so the change of
     coordinates is exact. ``Y > 0`` by Rump's floating-point Cholesky test (rigorous).
     ``A Y + Y A^T <= delta I`` with ``delta`` an upper bound that includes the rounding of the
-    product (ball arithmetic for ``n <= 400``, Higham's ``gamma_k`` bound above) and of the
-    symmetric eigensolver. From it, every pole ``p`` satisfies ``Re p <= mu = delta /
-    (2 lambda_min(Y))`` (exact for the data). The check demands ``delta`` at the rounding
-    level *and*, for every pole not resolved as strictly stable, ``mu <= resolution * u * |p|``
+    product (Higham's ``gamma_k`` bound on the float product; where that does not decide and
+    ``n <= 400``, ball arithmetic) and of the symmetric eigensolver. From it, every pole ``p``
+    satisfies ``Re p <= mu = delta / (2 lambda_min(Y))`` (exact for the data). The check
+    demands ``delta`` within twice the rounding level of the float product (plus the
+    eigensolver bound) *and*, for every pole not resolved as strictly stable,
+    ``mu <= resolution * u * |p|``
     (``u = 2^-53``): no pole may hide a damping ratio below ``-resolution * u``, whatever the
     scale of the other poles. Exactly decoupled blocks of ``(A, Y)`` are judged on their own.
     ``||B + A Y C^T|| + rounding <= equality ||B||`` (all in the scaled coordinates), and
@@ -266,6 +268,44 @@ def _fail(name: str, meaning: str) -> VerificationReport:
 
 # ---------------------------------------------------------------- rigorous primitives
 # ----------------------------------------------------------------------- the NI lemma
+@dataclass(frozen=True)
+class _Block:
+    """The Lyapunov and pole verdict of one block of ``(A, Y)``."""
+
+    lmax: float  # lambda_max of the evaluated A Y + Y A^T (midpoints)
+    lyap_ok: bool
+    mu: float  # the bound on Re p
+    ratio: float  # max mu / (resolution u |p|) over the poles not resolved (0: none)
+
+
+def _lyapunov_block(L: Array, E: Array, float_level: float, poles: NDArray[np.complex128],
+                    lam_low: float, tol: Tolerances) -> _Block:
+    """Judge ``A Y + Y A^T`` of one block from an enclosure ``|exact - L| <= E``.
+
+    ``delta = lambda_max(L) + max row sum of E + eigensolver bound`` is an upper bound on
+    ``lambda_max`` of the exact matrix. The block passes when ``lambda_max(L)`` exceeds 0 by
+    at most the rounding level ``float_level`` of the float evaluation (a backward error of
+    that size in ``A``): then ``delta <= float_level + max row sum of E + eigensolver bound``,
+    at most twice the rounding level (plus the eigensolver bound) for Higham's enclosure and
+    barely more than once for the ball enclosure. ``mu = max(delta, 0) / (2 lam_low)`` bounds
+    ``Re p`` of every pole.
+    """
+    k = L.shape[0]
+    ev = np.linalg.eigvalsh(L)
+    nL = float(np.max(np.abs(ev)))
+    rounding = float(np.max(np.sum(E, axis=1))) + k * U * nL * (1 + 4 * k * U)
+    delta = float(ev[-1]) + rounding
+    lyap_ok = delta <= float_level + rounding
+    if poles.size == 0:
+        return _Block(float(ev[-1]), lyap_ok, -math.inf, 0.0)
+    if not lam_low > 0:
+        return _Block(float(ev[-1]), lyap_ok, math.inf, math.inf)
+    mu = max(delta, 0.0) / (2.0 * lam_low)
+    allowed = tol.resolution * U * np.abs(poles)
+    ratio = float(np.max(mu / np.maximum(allowed, 1e-300)))
+    return _Block(float(ev[-1]), lyap_ok, mu, ratio)
+
+
 def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaCheck:
     """Decide whether ``Y`` proves the NI lemma for ``plant`` (see the module docstring).
 
@@ -334,18 +374,6 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         # the rounding level of A Y + Y A^T in floating point (what a float Y can reach)
         Lf, Ef = sym_product_bound(Ak, Yk)
         float_level = float(np.max(np.sum(Ef, axis=1)))
-        # a sharp enclosure of the exact A Y + Y A^T for the abscissa bound
-        Lk, Ek = ball_sym_product(Ak, Yk) if k <= BALL_MAX else (Lf, Ef)
-        ev = np.linalg.eigvalsh(Lk)
-        nL = float(np.max(np.abs(ev)))
-        rounding = float(np.max(np.sum(Ek, axis=1))) + k * U * nL * (1 + 4 * k * U)
-        delta = float(ev[-1]) + rounding
-        scale_k = max(float(np.linalg.norm(Ak, 2)) * float(np.linalg.norm(Yk, 2)), 1e-300)
-        worst_rel = max(worst_rel, float(ev[-1]) / scale_k)
-        # lambda_max(A Y + Y A^T) may exceed 0 by at most the rounding level of its float
-        # evaluation (a backward error of that size in A); stability is decided below
-        if delta > float_level + rounding:
-            lyap_ok = False
         # the poles of the block of the given A (S is an exact similarity, so the same
         # eigenvalues; the pole screen judges the same blocks, whose bounds are then reused)
         poles, err, on_axis = pole_bounds_full(A[np.ix_(idx, idx)])
@@ -353,21 +381,27 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         all_err[idx] = err
         # poles proved neither strictly stable nor exactly on the imaginary axis
         need = ~((poles.real + err < 0) | on_axis)
+        lam_low = lambda_min_lower(Yk) if np.any(need) else math.inf
+        # the float product with Higham's bound first; where it does not decide (a Y whose
+        # A Y + Y A^T is above the rounding level, or a pole the coarser mu does not
+        # resolve), the sharp ball enclosure of the exact A Y + Y A^T (k <= BALL_MAX)
+        bl = _lyapunov_block(Lf, Ef, float_level, poles[need], lam_low, tol)
+        if k <= BALL_MAX and not (bl.lyap_ok and bl.ratio <= 1.0):
+            Lk, Ek = ball_sym_product(Ak, Yk)
+            bl = _lyapunov_block(Lk, Ek, float_level, poles[need], lam_low, tol)
+        scale_k = max(float(np.linalg.norm(Ak, 2)) * float(np.linalg.norm(Yk, 2)), 1e-300)
+        worst_rel = max(worst_rel, bl.lmax / scale_k)
+        lyap_ok = lyap_ok and bl.lyap_ok
         if not np.any(need):
             continue
-        lam_low = lambda_min_lower(Yk)
         if lam_low <= 0:  # Y > 0 is proved, but no positive lower bound for mu
             pole_ok = False
             worst_pole = math.inf
             continue
-        mu = max(delta, 0.0) / (2.0 * lam_low)
-        mu_max = max(mu_max, mu)
-        if np.any(need):
-            allowed = tol.resolution * U * np.abs(poles[need])
-            ratio = float(np.max(mu / np.maximum(allowed, 1e-300)))
-            worst_pole = max(worst_pole, ratio)
-            if ratio > 1.0:
-                pole_ok = False
+        mu_max = max(mu_max, bl.mu)
+        worst_pole = max(worst_pole, bl.ratio)
+        if bl.ratio > 1.0:
+            pole_ok = False
     checks.append(Check("AY + YA^T <= 0", worst_rel, 0.0, lyap_ok,
                         "lambda_max(S(AY + YA^T)S) / (||An|| ||Yn||), within the rounding "
                         "bound of its evaluation"))
