@@ -30,7 +30,9 @@ What it proves, and the bound behind each comparison, is written out in
     else an isolated Gershgorin disc of the refined eigenpairs inside ``Re s > 0`` holds one,
     and the mode is controllable and observable by a PBH margin; ``pole`` at the origin: ``A`` is
     singular in exact rational arithmetic and the pole is one of ``G``. ``residue``: the
-    residue is recomputed by a contour integral of ``G`` independent of the eigenvectors.
+    pole is proved exactly on the imaginary axis by an inclusion of the given ``A``'s poles,
+    and the residue is recomputed by a contour integral of ``G`` independent of the
+    eigenvectors.
 """
 
 from __future__ import annotations
@@ -685,19 +687,24 @@ def residue_check(plant: Plant, omega: float, tol: Tolerances
     (VerificationReport, float)
         The report and the relative limit a violation had to exceed.
     """
+    # condition 3 constrains poles exactly on the axis only: a residue of a pole with
+    # damping ratio 1e-10 may be far from Hermitian, so the pole must be *proved* to lie on
+    # the axis (an exact inclusion of the given A's poles; float closeness is not enough)
+    pb, _eb, axis = pole_bounds_full(plant.A)
+    pscale = max(float(np.max(np.abs(pb))), 1e-300) if pb.size else 1e-300
+    j = int(np.argmin(np.abs(pb - 1j * omega))) if pb.size else 0
+    pdist = float(abs(pb[j] - 1j * omega)) / pscale if pb.size else math.inf
+    present = Check("j omega is a pole proved to lie on the imaginary axis", pdist, 1e-6,
+                    bool(pb.size) and pdist <= 1e-6 and bool(axis[j]),
+                    "min |p - j omega| / max |p| over the poles of A, the nearest one proved "
+                    "exactly on the axis by its inclusion")
+    if not present.passed:
+        return VerificationReport(False, (present,)), math.inf
     ps, sc = plant.scaled()
     ev = np.linalg.eigvals(ps.A)
     scale = max(float(np.max(np.abs(ev))), 1e-300)
     s0 = 1j * omega / sc.alpha
     d = np.abs(ev - s0)
-    i = int(np.argmin(d))
-    dist = float(d[i]) / scale
-    on_axis = abs(float(ev[i].real)) <= 1e-9 * scale
-    present = Check("j omega is a pole on the imaginary axis", dist, 1e-6,
-                    dist <= 1e-6 and on_axis,
-                    "min |eig(A) - j omega| / max |eig(A)|, with |Re| <= 1e-9 max |eig(A)|")
-    if not present.passed:
-        return VerificationReport(False, (present,)), math.inf
     cluster = d <= 1e-6 * scale
     others = d[~cluster]
     radius = 0.25 * float(np.min(others)) if others.size else 0.5 * abs(s0)

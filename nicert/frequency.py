@@ -84,7 +84,7 @@ from nicert.check import Tolerances, Witness, check_witness, residue_check, resi
 from nicert.enclosures import AdjointResponse, ModalEnclosure, components, mirror_signs, phi_bounds
 from nicert.errors import ParameterError
 from nicert.plant import Plant, Scaling
-from nicert.poles import pole_screen, pole_witness
+from nicert.poles import PoleScreen, pole_screen, pole_witness
 
 __all__ = ["DefinitionResult", "definition_test", "static_gain_scale"]
 
@@ -726,6 +726,25 @@ def _frequency_witness(plant: Plant, omega: float, rel: float) -> Witness:
                    omega=float(omega), eigenvalue=lam)
 
 
+def _axis_poles(poles: CArray, alpha: float, screen: PoleScreen, axis_rtol: float
+                ) -> NDArray[np.bool_]:
+    """Which computed poles (of the scaled plant) are treated as imaginary-axis poles.
+
+    Those within ``axis_rtol |p|`` of the axis, except where the pole screen proves the pole
+    strictly stable (its inclusion, of the given plant's poles ``alpha p``, lies in
+    ``Re s < 0``): a mode with damping ratio ``1e-10`` is a damped mode, whose residue
+    condition 3 does not constrain -- it is sampled by the sweep instead.
+    """
+    on_axis = np.abs(poles.real) <= axis_rtol * np.abs(poles)
+    proved_stable = screen.poles.real + screen.err < 0
+    for k in np.flatnonzero(on_axis):
+        p = poles[k] * alpha
+        j = int(np.argmin(np.abs(screen.poles - p)))
+        if proved_stable[j] and abs(screen.poles[j] - p) <= screen.err[j] + axis_rtol * abs(p):
+            on_axis[k] = False
+    return on_axis
+
+
 def _adjoint_decides(adj: AdjointResponse | ModalEnclosure, w_s: float, sc: Scaling,
                      g0: float, tol: Tolerances) -> bool:
     """Whether an enclosure of the scaled plant proves ``lambda_min >= -floor`` at ``w_s``.
@@ -849,7 +868,7 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     # the residue at jw is imaginary: K = jR is real, its imaginary part only rounding
     even = even_by_signs(plant)
     poles = resp.poles
-    on_axis = np.abs(poles.real) <= axis_rtol * np.abs(poles)
+    on_axis = _axis_poles(poles, sc.alpha, screen, axis_rtol)
     axis_idx = np.where(on_axis & (poles.imag > 0))[0]
     kscale = sc.alpha * sc.beta * sc.gamma
     n_rounding = 0
@@ -919,7 +938,7 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     # a violation hides best in a narrow band next to a lightly damped resonance: sample each
     # resonance at a few half-bandwidths too, so the search does not rest on the computed
     # crossings alone (which lose accuracy in ill-conditioned coordinates)
-    res = poles[(poles.imag > 0) & (np.abs(poles.real) > axis_rtol * np.abs(poles))]
+    res = poles[(poles.imag > 0) & ~on_axis]
     local = (np.abs(res.imag)[:, None] + np.abs(res.real)[:, None] * _RESONANCE_OFFSETS[None, :])
     base = _merge(np.concatenate([cross, extra, pole_w, local.ravel()]))
     if base.size == 0:  # pragma: no cover - a plant has at least one nonzero pole here

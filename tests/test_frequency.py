@@ -388,15 +388,22 @@ def test_recheck_refuses_other_kinds() -> None:
     assert not check_witness(examples.single_mode(), w).passed
 
 
-def test_residue_recheck_is_independent_of_coordinates() -> None:
+def test_residue_witness_needs_the_pole_proved_on_the_axis() -> None:
     plant = mimo_modes([1.0, 3.0], [0.0, 1e-3],
                        [-np.outer([1, 2], [1, 2]), np.outer([1, -0.5], [1, -0.5])])
     rng = np.random.default_rng(0)
     T = rng.standard_normal((plant.n_states,) * 2) + 3 * np.eye(plant.n_states)
     Ti = np.linalg.inv(T)
     moved = Plant(T @ plant.A @ Ti, T @ plant.B, plant.C @ Ti, plant.D)
-    w = assert_not_ni(moved, definition_test(moved), "residue")
-    assert check_witness(plant, w).passed
+    # in the structured coordinates the pole is proved on the axis: a residue witness
+    w = assert_not_ni(plant, definition_test(plant), "residue")
+    # in general coordinates no inclusion places the pole exactly on the axis, so a residue
+    # witness is not accepted there (condition 3 says nothing about a damped pole); the
+    # rounded data violate condition 2 next to it instead, and that witness is proved
+    assert not check_witness(moved, w).passed
+    res = definition_test(moved)
+    assert res.is_ni is False and res.witness is not None
+    assert check_witness(moved, res.witness).passed
 
 
 # ------------------------------------------------------------------ API contract

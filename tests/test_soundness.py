@@ -337,3 +337,26 @@ def test_mimo_near_miss_is_never_ni_with_the_mobius_search(
     if cert.status is Status.NOT_NI:
         _assert_witness_true(cert)
         assert cert.verify().passed
+
+
+# ------------------------------- a mode damped by 1e-10 is not an imaginary-axis pole
+def _near_axis_chains() -> list[Plant]:
+    """Two non-proportionally damped chains (physical coordinates, NI by construction) found
+    by a fresh probe: each has a mode with damping ratio 1e-10 (inside the float "on the axis"
+    band |Re p| <= 1e-9 |p|) whose residue is far from Hermitian, which once gave a bogus
+    residue witness."""
+    data = np.load(Path(__file__).resolve().parent / "data" / "near_axis_damped_chains.npz")
+    return [Plant(data[f"A_{k}"], data[f"B_{k}"], data[f"C_{k}"]) for k in ("a", "b")]
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_residue_witness_needs_a_pole_proved_on_the_axis(which: int) -> None:
+    plant = _near_axis_chains()[which]
+    poles = np.array(oracle.exact_poles(plant.A, dps=40))
+    near = poles[(np.abs(poles.real) <= 1e-9 * np.abs(poles)) & (poles.imag > 0)]
+    assert near.size and np.all(near.real < 0)  # the oracle: damped, not on the axis
+    for p in near:
+        w = Witness("residue", "forged", omega=float(p.imag))
+        assert not check_witness(plant, w).passed
+    cert = _certify(plant)
+    assert cert.status is Status.NI and cert.verify().passed
