@@ -119,3 +119,42 @@ def slow_unstable(seed: int, zeta_slow: float, decades: float, cond: float,
         Bm[j + 1, 0] = 1.0
         Cm[0, j] = 1.0 / w
     return _transform(Am, Bm, Cm, coordinates(rng, 2 * nm, cond))
+
+
+def mechanical_leak(seed: int, kind: str, damping: str, N: int = 6) -> Plant:
+    """A spring-mass chain (physical coordinates) with a small leak of the given ``kind``.
+
+    ``"exact"``: collocated force and position (NI). ``"velocity"``: the output also measures
+    ``eps`` times the velocity (not NI for undamped chains: ``Im G = eps w Re G > 0`` below the
+    first resonance). ``"mismatch"``: the sensor row differs from the actuator row by
+    ``eps``. ``"softening"``: the smallest stiffness eigenvalue is pushed across zero by
+    ``eps`` (unstable) or kept ``eps`` above it. ``eps`` is drawn from 1e-12 … 1e-2.
+    """
+    rng = np.random.default_rng(seed)
+    mass = rng.uniform(0.5, 2.0, N)
+    k = rng.uniform(0.5, 2.0, N + 1)
+    K = np.diag(k[:-1] + k[1:]) - np.diag(k[1:-1], 1) - np.diag(k[1:-1], -1)
+    if damping == "none":
+        Dd = np.zeros((N, N))
+    elif damping == "proportional":
+        Dd = 1e-3 * (K + np.diag(mass))
+    else:
+        c = rng.uniform(0.0, 0.05, N + 1) * (rng.random(N + 1) < 0.3)
+        Dd = np.diag(c[:-1] + c[1:]) - np.diag(c[1:-1], 1) - np.diag(c[1:-1], -1)
+    F = np.zeros((N, 1))
+    F[int(rng.integers(N)), 0] = 1.0
+    eps = 10.0 ** rng.uniform(-12, -2)
+    Fout, vel = F, 0.0
+    if kind == "velocity":
+        vel = eps
+    elif kind == "mismatch":
+        Fout = F + eps * rng.standard_normal(F.shape)
+    elif kind == "softening":
+        lam, vec = np.linalg.eigh(K)
+        K = K - lam[0] * (1 + (eps if rng.random() < 0.5 else -eps)) * np.outer(vec[:, 0],
+                                                                                vec[:, 0])
+    Mi = np.diag(1 / mass)
+    A = np.block([[np.zeros((N, N)), np.eye(N)], [-Mi @ K, -Mi @ Dd]])
+    B = np.vstack([np.zeros((N, 1)), Mi @ F])
+    C = np.hstack([Fout.T, vel * Fout.T])
+    return Plant(A, B, C)

@@ -360,3 +360,36 @@ def test_residue_witness_needs_a_pole_proved_on_the_axis(which: int) -> None:
         assert not check_witness(plant, w).passed
     cert = _certify(plant)
     assert cert.status is Status.NI and cert.verify().passed
+
+
+# ------------------------------------------------------ mechanical models with leaks
+@pytest.mark.parametrize("seed", range(24) if LONG else range(6))
+@pytest.mark.parametrize("kind", ["exact", "velocity", "mismatch", "softening"])
+def test_mechanical_leaks_get_no_false_ni_and_no_bogus_not_ni(seed: int, kind: str) -> None:
+    damping = ("none", "proportional", "non-proportional")[seed % 3]
+    plant = attacks.mechanical_leak(seed, kind, damping, N=3 + seed % 5)
+    cert = _certify(plant)
+    poles = np.array(oracle.exact_poles(plant.A, dps=40))
+    scale = float(np.max(np.abs(poles)))
+    if cert.is_ni:
+        assert cert.verify().passed
+        assert float(np.max(poles.real)) <= 1e-30 * scale or kind != "softening"
+        # no violation above the floor at the worst point of a dense float sweep (60 digits)
+        w = np.geomspace(np.min(np.abs(poles)) / 30, scale * 30, 4000)
+        G = plant.freqresp(w)[:, 0, 0]
+        i = int(np.argmax(G.imag))
+        lam, gn = oracle.phi_min(plant.A, plant.B, plant.C, plant.D, float(w[i]), dps=40)
+        g0 = abs(float(plant.dc_gain()[0, 0]))
+        assert lam >= -2e-9 * max(gn, g0)
+    elif cert.status is Status.NOT_NI:
+        assert kind != "exact"  # NI by construction
+        wit = cert.witness
+        assert wit is not None and check_witness(cert.plant, wit).passed
+        if wit.kind == "frequency":
+            lam, _ = oracle.phi_min(plant.A, plant.B, plant.C, plant.D, float(wit.omega))
+            assert lam < 0
+        elif wit.kind == "pole":
+            assert float(np.max(poles.real)) > 1e-30 * scale
+        elif wit.kind == "residue":
+            k = int(np.argmin(np.abs(poles - 1j * float(wit.omega))))
+            assert abs(poles[k].real) <= 1e-30 * abs(poles[k])
