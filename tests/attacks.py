@@ -122,39 +122,31 @@ def slow_unstable(seed: int, zeta_slow: float, decades: float, cond: float,
 
 
 def mechanical_leak(seed: int, kind: str, damping: str, N: int = 6) -> Plant:
-    """A spring-mass chain (physical coordinates) with a small leak of the given ``kind``.
+    """A spring-mass chain (:func:`chains.chain`, physical coordinates) with a small leak.
 
     ``"exact"``: collocated force and position (NI). ``"velocity"``: the output also measures
     ``eps`` times the velocity (not NI for undamped chains: ``Im G = eps w Re G > 0`` below the
     first resonance). ``"mismatch"``: the sensor row differs from the actuator row by
-    ``eps``. ``"softening"``: the smallest stiffness eigenvalue is pushed across zero by
-    ``eps`` (unstable) or kept ``eps`` above it. ``eps`` is drawn from 1e-12 … 1e-2.
+    ``eps``. ``"softening"``: the smallest eigenvalue of ``M^-1 K`` is moved across zero by
+    ``eps`` (unstable) or kept ``eps`` above it, the other modes unchanged. ``eps`` is drawn
+    from 1e-12 … 1e-2.
     """
+    from chains import chain
+
+    p = chain(N, damping=damping, seed=seed)
     rng = np.random.default_rng(seed)
-    mass = rng.uniform(0.5, 2.0, N)
-    k = rng.uniform(0.5, 2.0, N + 1)
-    K = np.diag(k[:-1] + k[1:]) - np.diag(k[1:-1], 1) - np.diag(k[1:-1], -1)
-    if damping == "none":
-        Dd = np.zeros((N, N))
-    elif damping == "proportional":
-        Dd = 1e-3 * (K + np.diag(mass))
-    else:
-        c = rng.uniform(0.0, 0.05, N + 1) * (rng.random(N + 1) < 0.3)
-        Dd = np.diag(c[:-1] + c[1:]) - np.diag(c[1:-1], 1) - np.diag(c[1:-1], -1)
-    F = np.zeros((N, 1))
-    F[int(rng.integers(N)), 0] = 1.0
+    A, B, C = p.A.copy(), p.B, p.C.copy()
     eps = 10.0 ** rng.uniform(-12, -2)
-    Fout, vel = F, 0.0
     if kind == "velocity":
-        vel = eps
+        C[:, N:] = eps * C[:, :N]
     elif kind == "mismatch":
-        Fout = F + eps * rng.standard_normal(F.shape)
-    elif kind == "softening":
-        lam, vec = np.linalg.eigh(K)
-        K = K - lam[0] * (1 + (eps if rng.random() < 0.5 else -eps)) * np.outer(vec[:, 0],
-                                                                                vec[:, 0])
-    Mi = np.diag(1 / mass)
-    A = np.block([[np.zeros((N, N)), np.eye(N)], [-Mi @ K, -Mi @ Dd]])
-    B = np.vstack([np.zeros((N, 1)), Mi @ F])
-    C = np.hstack([Fout.T, vel * Fout.T])
+        C[:, :N] += eps * rng.standard_normal((1, N))
+    elif kind == "softening":  # P = M^-1 K: shift its smallest eigenvalue mu to -+eps mu
+        P = -A[N:, :N]
+        mu, V = np.linalg.eig(P)
+        j = int(np.argmin(mu.real))
+        u = V[:, j].real
+        w = np.linalg.inv(V)[j].real
+        A[N:, :N] = -(P - mu[j].real * (1 + (eps if rng.random() < 0.5 else -eps))
+                      * np.outer(u, w))
     return Plant(A, B, C)
