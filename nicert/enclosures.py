@@ -16,7 +16,7 @@ import functools
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import flint
 import numpy as np
@@ -633,7 +633,7 @@ def balanced_refinement(A: Array, B: Array, C: Array
 
 
 def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex128],
-                      targets: Array, reflect: bool | str = False, ball: Any = None
+                      targets: Array, reflect: bool | Literal["real"] = False, ball: Any = None
                       ) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]] | None:
     """Refined eigenvalues and rigorous radii of isolated inclusions of ``targets`` (else ``inf``).
 
@@ -695,7 +695,8 @@ def gershgorin_radii(A: Array, w: NDArray[np.complex128], V: NDArray[np.complex1
     return centers, out, axis
 
 
-def _discs(E: Array, centers: NDArray[np.complex128], targets: Array, reflect: bool | str
+def _discs(E: Array, centers: NDArray[np.complex128], targets: Array,
+           reflect: bool | Literal["real"]
            ) -> tuple[Array, NDArray[np.bool_]]:
     """Gershgorin radii of ``targets`` for ``diag(centers) + E``, ``|E|`` bounded by ``E``.
 
