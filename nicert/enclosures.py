@@ -33,6 +33,9 @@ Array = NDArray[Any]
 U = 2.0 ** -53
 #: Largest order for which products are enclosed in ball arithmetic (above: gamma bounds).
 BALL_MAX = 400
+#: Above this order :func:`equality_bound` evaluates the residual in extended precision
+#: (where the platform has one) instead of ball arithmetic.
+EQUALITY_BALL_MAX = 32
 #: Largest order for which a frequency witness is enclosed in ball arithmetic.
 WITNESS_BALL_MAX = 300
 #: Largest block with ``S A S = -A`` (an undamped mechanical model) whose poles are proved to
@@ -733,13 +736,17 @@ def _discs(E: Array, centers: NDArray[np.complex128], targets: Array,
 def equality_bound(A: Array, B: Array, C: Array, Y: Array) -> float:
     """Upper bound on ``||B + A Y C^T||_F`` for the exact data.
 
-    Ball arithmetic for ``n <= BALL_MAX``; above, the residual evaluated in the platform's
-    extended precision (``numpy.longdouble``: a 64-bit significand on x86, ``O(n^2 m)``) plus
-    Higham's bound ``2 gamma_{2n+2} || |B| + |A| |Y| |C|^T ||`` for that precision's unit
-    roundoff (where ``longdouble`` is ``double``, the double bound).
+    The residual evaluated in the platform's extended precision (``numpy.longdouble``: a
+    64-bit significand on x86, ``O(n^2 m)``) plus Higham's bound
+    ``2 gamma_{2n+2} || |B| + |A| |Y| |C|^T ||`` for that precision's unit roundoff, for
+    ``n > EQUALITY_BALL_MAX`` where ``longdouble`` is wider than ``double`` and for
+    ``n > BALL_MAX`` everywhere (where ``longdouble`` is ``double``, the double bound); ball
+    arithmetic otherwise. Measured here (2026-12-21): at n = 100, 200, 400 the ball product
+    takes 11, 41, 89 ms, the extended-precision one 0.6, 1.9, 5.5 ms.
     """
     n = A.shape[0]
-    if n > BALL_MAX:
+    wide = float(np.finfo(np.longdouble).eps) < float(np.finfo(float).eps)
+    if n > BALL_MAX or (wide and n > EQUALITY_BALL_MAX):
         ld = np.longdouble
         u_ext = float(np.finfo(ld).eps) / 2
         k = 2 * n + 2

@@ -75,6 +75,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg as sla
@@ -119,13 +120,16 @@ _RESONANCE_OFFSETS = np.array([-16.0, -8.0, -4.0, -2.0, -1.0, -0.5, 0.5, 1.0, 2.
 _PROBE = 1e3
 #: Contour points of the residue re-check.
 _CONTOUR_POINTS = 32
-#: Fewest frequencies solved as one batch, rows of T per block of the batched
-#: substitution, and complex entries of X per batch.
-_BATCH_MIN = 8
-#: Up to this order one LAPACK triangular solve per frequency beats the batched sweep.
-_ONE_BY_ONE_MAX = 400
+#: Fewest frequencies solved as one batch (fewer: one LAPACK triangular solve each), rows of
+#: T per block of the batched substitution, and complex entries of X per batch. Measured
+#: here with one BLAS thread (2026-12-21): the batch is 1.7-7x faster than one solve per
+#: frequency from 32 frequencies at every n = 20..800, 5-11x at 200 frequencies; at 8 it is
+#: 0.5-1.9x.
+_BATCH_MIN = 16
 _BLOCK = 32
 _BATCH_ENTRIES = 1 << 20
+#: Frequency-mode pairs per chunk of the modal response (:class:`_Modal`).
+_MODAL_ENTRIES = 1 << 17
 #: Negative intervals refined by the minimizer before giving up on confirmation.
 _MAX_REFINE = 5
 #: Undecided frequencies re-evaluated in ball arithmetic before giving up, and the time they
@@ -195,16 +199,28 @@ class DefinitionResult:
 
 # --------------------------------------------------------------------- frequency response
 class _Response:
-    """``G(jw)`` through the complex Schur form ``A = Z T Z^*``: ``O(n^2 m)`` per frequency."""
+    """``G(jw)`` through the complex Schur form ``A = Z T Z^*``: ``O(n^2 m)`` per frequency.
+
+    The Schur form (about 2.5x one ``eig(A)``) is computed at the first call that needs it:
+    fewer than :data:`_BATCH_MIN` frequencies, before it exists, are solved by one LU
+    factorisation of ``jwI - A`` each (:meth:`_lu`), about a ninth of its cost, which is all
+    the sweep needs when the modal response decides almost every frequency.
+    """
 
     def __init__(self, plant: Plant) -> None:
-        T, Z = sla.schur(plant.A, output="complex", check_finite=False)
-        self.T: CArray = np.asarray(T)
-        self.Bh: CArray = np.asarray(Z.conj().T @ plant.B)
-        self.Ch: CArray = np.asarray(plant.C @ Z)
-        self.D: Array = plant.D
+        self.plant = plant
         self.n = plant.n_states
         self.m = plant.n_io
+        self.D: Array = plant.D
+        self.count = 0
+        self._schur: tuple[CArray, CArray] | None = None
+        self._d_norm = float(np.linalg.norm(plant.D, 2))
+
+    def _schur_form(self) -> None:
+        T, Z = sla.schur(self.plant.A, output="complex", check_finite=False)
+        self.T: CArray = np.asarray(T)
+        self.Bh: CArray = np.asarray(Z.conj().T @ self.plant.B)
+        self.Ch: CArray = np.asarray(self.plant.C @ Z)
         self.c_norm = float(np.linalg.norm(self.Ch, 2))
         self.d_norm = float(np.linalg.norm(self.D, 2))
         self.b_norm = float(np.linalg.norm(self.Bh, 2))
@@ -214,11 +230,17 @@ class _Response:
             float(np.linalg.norm(self.T, 1)) * float(np.linalg.norm(self.T, np.inf))))
         self.ChH: CArray = np.asarray(self.Ch.conj().T)
         self._trtrs = sla.get_lapack_funcs("trtrs", (self.T,))
-        self.count = 0
+        self._schur = (self.T, np.asarray(Z))
+
+    def schur(self) -> None:
+        """Compute the Schur form (``T``, ``Bh``, ``Ch``, ...) if it is not there yet."""
+        if self._schur is None:
+            self._schur_form()
 
     @property
     def poles(self) -> CArray:
-        """Eigenvalues of ``A`` (the diagonal of ``T``), shape (n,)."""
+        """Eigenvalues of ``A`` (the diagonal of ``T``, in its order), shape (n,)."""
+        self.schur()
         return np.asarray(np.diag(self.T))
 
     def __call__(self, omega: Array) -> tuple[CArray, Array]:
@@ -227,26 +249,69 @@ class _Response:
         The bound is the first-order effect of the backward errors of the Schur form and of
         the triangular solve (``||dT|| <~ eps ||T||``) and of the products with ``B``, ``C``:
         ``||Y|| ||T|| ||X|| + ||C|| ||X|| + ||Y|| ||B|| + ||D||`` with
-        ``X = (jwI - T)^{-1} B`` and ``Y = C (jwI - T)^{-1}`` (in units of ``eps``). Many
-        frequencies are solved together by one substitution sweep over the rows of ``T``
-        (``n`` BLAS calls, no ``n x n`` copy per frequency); a few one by one with LAPACK.
+        ``X = (jwI - T)^{-1} B`` and ``Y = C (jwI - T)^{-1}`` (in units of
+        ``_NOISE (n + m) eps``; :meth:`_lu` states its own). Many frequencies are solved
+        together by one substitution sweep over the rows of ``T`` (``n`` BLAS calls, no
+        ``n x n`` copy per frequency); a few one by one with LAPACK.
         """
         w = np.atleast_1d(np.asarray(omega, dtype=float))
         G = np.empty((w.size, self.m, self.m), dtype=complex)
-        nx = np.empty(w.size)
-        ny = np.empty(w.size)
+        mag = np.empty(w.size)
         with np.errstate(all="ignore"):
-            if w.size < _BATCH_MIN or self.n <= _ONE_BY_ONE_MAX:
+            if w.size < _BATCH_MIN and self._schur is None:
                 for i, wi in enumerate(w):
-                    G[i], nx[i], ny[i] = self._one(float(wi))
+                    G[i], mag[i] = self._lu(float(wi))
             else:
-                chunk = max(_BATCH_MIN, _BATCH_ENTRIES // max(self.n * self.m, 1))
-                for j in range(0, w.size, chunk):
-                    sl = slice(j, j + chunk)
-                    G[sl], nx[sl], ny[sl] = self._batch(w[sl])
-            mag = ny * self.t_norm * nx + self.c_norm * nx + ny * self.b_norm + self.d_norm
+                self.schur()
+                nx = np.empty(w.size)
+                ny = np.empty(w.size)
+                if w.size < _BATCH_MIN:
+                    for i, wi in enumerate(w):
+                        G[i], nx[i], ny[i] = self._one(float(wi))
+                else:
+                    chunk = max(_BATCH_MIN, _BATCH_ENTRIES // max(self.n * self.m, 1))
+                    for j in range(0, w.size, chunk):
+                        sl = slice(j, j + chunk)
+                        G[sl], nx[sl], ny[sl] = self._batch(w[sl])
+                mag = (ny * self.t_norm * nx + self.c_norm * nx + ny * self.b_norm
+                       + self.d_norm)
         self.count += w.size
         return G, mag
+
+    def _lu(self, w: float) -> tuple[CArray, float]:
+        """``G(jw)`` by an LU factorisation of ``M = jwI - A``, and its rounding bound.
+
+        A posteriori, from the residual ``r = B - M X~`` of the computed ``X~ = M^{-1} B``:
+        ``X - X~ = M^{-1} r``, so ``G - G~ = C M^{-1} r + (rounding of C X~ + D)``, and to
+        first order ``|G - G~| <= ||Y|| (||r~|| + gamma_{n+1} || |M||X~| + |B| ||)
+        + gamma_n || |C||X~| || + eps ||D||`` with ``Y = C M^{-1}`` (solved too) and
+        ``r~`` the residual computed in floating point (its own rounding is the
+        ``gamma_{n+1}`` term). Returned in the units of ``_NOISE (n + m) eps`` of the
+        Schur bound, so the caller scales both alike.
+        """
+        p = self.plant
+        n = self.n
+        M = (1j * w) * np.eye(n) - p.A
+        try:
+            lu, piv = sla.lu_factor(M, check_finite=False)
+        except (np.linalg.LinAlgError, ValueError):
+            return np.full((self.m, self.m), np.nan + 0j), math.nan
+        if not np.all(np.isfinite(lu)) or np.any(np.diag(lu) == 0):  # exactly singular: a pole
+            return np.full((self.m, self.m), np.nan + 0j), math.nan
+        B = p.B.astype(complex)
+        X = sla.lu_solve((lu, piv), B, check_finite=False)
+        YH = sla.lu_solve((lu, piv), p.C.T.astype(complex), trans=1, check_finite=False)
+        r = B - M @ X
+        aX = np.abs(X)
+        g1 = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
+        g0 = n * _EPS / (1 - n * _EPS)
+        err = (float(np.linalg.norm(YH)) * (float(np.linalg.norm(r)) + g1 * float(
+            np.linalg.norm(np.abs(M) @ aX + np.abs(p.B)))) + g0 * float(
+            np.linalg.norm(np.abs(p.C) @ aX)) + _EPS * self._d_norm)
+        # complex products: |fl(a b) - a b| <= sqrt(2) gamma_2 |a b|, a few eps more than the
+        # real gamma's; the Schur bound's factor 2 margin covers them, here a factor 2 too
+        mag = 2.0 * err / (_NOISE * (n + self.m) * _EPS)
+        return np.asarray(p.C @ X + self.D), mag
 
     def _one(self, w: float) -> tuple[CArray, float, float]:
         M = -self.T
@@ -305,7 +370,9 @@ class _Modal:
     eigenpairs taken as exact numbers, ``A V - V Lambda = R`` and ``G`` of the data differs
     from the modal sum by ``C^ (jw - Lambda)^{-1} V^{-1} R (jw - Lambda)^{-1} B^`` to first
     order (``C^ = C V``, ``B^ = V^{-1} B``). The bound adds that term (with
-    ``||R|| <= ||R~|| + gamma_{n+1} || |A||V| + |V||Lambda| ||``), the rounding of ``C^``
+    ``||R|| <= ||R~|| + gamma_{n+1} || |A||V| + |V||Lambda| ||``, or mode by mode through
+    ``|(V^{-1} R)_ij| <= ||w_i|| ||r_j||``, rows of ``V^{-1}`` and columns of ``R``,
+    whichever is smaller at that frequency), the rounding of ``C^``
     (``gamma_n |C||V|``), of ``B^`` (``8 n eps cond(V) ||B^||``, backward-stable LU) and of
     the sum (``gamma_n sum_i |c_i||b_i| / |jw - lambda_i|``), times 2 for the second-order
     terms. ``ok`` is False when ``V`` is too ill-conditioned (``cond(V) > 1e8``) to help.
@@ -331,31 +398,62 @@ class _Modal:
         g = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
         absV = np.abs(V)
         R = A @ V - V * lam[None, :]
-        r_norm = float(np.linalg.norm(R)) + g * float(np.linalg.norm(
-            np.abs(A) @ absV + absV * np.abs(lam)[None, :]))
+        # ||r_j|| of each column of R, with the rounding of its evaluation
+        r_col = np.linalg.norm(R, axis=0) + g * np.linalg.norm(
+            np.abs(A) @ absV + absV * np.abs(lam)[None, :], axis=0)
+        r_norm = float(np.linalg.norm(r_col))
+        cond = float(sv[0] / sv[-1])
         self.e_r = r_norm / float(sv[-1])  # ||V^{-1} R||
+        # ||w_i|| of each row of V^{-1} (the left eigenvectors), with the error of the computed
+        # inverse (8 n eps cond(V) ||V^{-1}||, as for B^): |(V^{-1} R)_ij| <= ||w_i|| ||r_j||
+        with np.errstate(all="ignore"):
+            Vi = np.linalg.inv(V)
+        w_row = np.linalg.norm(Vi, axis=1) + 8 * n * _EPS * cond / float(sv[-1])
         self.e_c = g * float(np.linalg.norm(np.abs(plant.C) @ absV))
-        self.e_b = 8 * n * _EPS * float(sv[0] / sv[-1]) * float(np.linalg.norm(Bh))
+        self.e_b = 8 * n * _EPS * cond * float(np.linalg.norm(Bh))
         self.g = g
         self.lam = lam
         self.Ch, self.Bh, self.D = Ch, Bh, plant.D
+        # W[i, a * m + b] = C^[a, i] B^[i, b]: the residue of mode i, flattened
+        self.W = (Ch.T[:, :, None] * Bh[:, None, :]).reshape(n, m * m)
         self.c_col = np.linalg.norm(Ch, axis=0)  # ||c_i||
         self.b_row = np.linalg.norm(Bh, axis=1)  # ||b_i||
-        self.ok = True
+        self.cw = self.c_col * w_row
+        self.rb = r_col * self.b_row
+        self.ok = bool(np.all(np.isfinite(self.cw)) and np.all(np.isfinite(self.rb)))
 
     def __call__(self, omega: Array) -> tuple[CArray, Array]:
-        """``G(j omega_k)``, shape (k, m, m), and the rounding bound of each, shape (k,)."""
+        """``G(j omega_k)``, shape (k, m, m), and the rounding bound of each, shape (k,).
+
+        In chunks of about :data:`_MODAL_ENTRIES` frequency-mode pairs: the ``(k, n)``
+        temporaries then stay in cache (10x faster at n = 800, 12 000 frequencies, measured
+        here).
+        """
         w = np.atleast_1d(np.asarray(omega, dtype=float))
+        G = np.empty((w.size, self.m, self.m), dtype=complex)
+        bound = np.empty(w.size)
+        step = max(8, _MODAL_ENTRIES // max(self.n, 1))
+        for j in range(0, w.size, step):
+            sl = slice(j, j + step)
+            G[sl], bound[sl] = self._chunk(w[sl])
+        self.count += w.size
+        return G, bound
+
+    def _chunk(self, w: Array) -> tuple[CArray, Array]:
         with np.errstate(all="ignore"):
             inv = 1.0 / (1j * w[:, None] - self.lam[None, :])  # (k, n)
-            G = np.einsum("ai,ki,ib->kab", self.Ch, inv, self.Bh) + self.D[None]
+            # G_k = sum_i (C^_i B^_i) / (jw_k - lambda_i): one matrix product over the modes
+            G = (inv @ self.W).reshape(w.size, self.m, self.m) + self.D[None]
             ai = np.abs(inv)
-            yc = np.sqrt((ai ** 2) @ (self.c_col ** 2))  # ||C^ (jw - Lambda)^{-1}||_F
-            xb = np.sqrt((ai ** 2) @ (self.b_row ** 2))  # ||(jw - Lambda)^{-1} B^||_F
+            a2 = ai * ai
+            yc = np.sqrt(a2 @ (self.c_col ** 2))  # ||C^ (jw - Lambda)^{-1}||_F
+            xb = np.sqrt(a2 @ (self.b_row ** 2))  # ||(jw - Lambda)^{-1} B^||_F
             s_abs = ai @ (self.c_col * self.b_row)
-            bound = 2.0 * (yc * self.e_r * xb + yc * self.e_b + self.e_c * xb + self.g * s_abs
+            # the residual term two ways: ||C^ (jw - L)^{-1}|| ||V^{-1} R|| ||(jw - L)^{-1} B^||,
+            # and mode by mode, sum_ij ||c_i|| a_i ||w_i|| ||r_j|| a_j ||b_j|| (a = |jw - L|^{-1})
+            t_r = np.minimum(yc * self.e_r * xb, (ai @ self.cw) * (ai @ self.rb))
+            bound = 2.0 * (t_r + yc * self.e_b + self.e_c * xb + self.g * s_abs
                            + self.g * float(np.linalg.norm(self.D)))
-        self.count += w.size
         return np.asarray(G), np.asarray(bound)
 
 
@@ -495,6 +593,32 @@ def _pencil_eigs(p: Plant, shift: float = 0.0) -> tuple[CArray, bool]:
     return np.asarray(alpha[finite] / beta[finite]), bool(np.any(both_tiny))
 
 
+class _Setup(NamedTuple):
+    s_min: float
+    s_max: float
+    allowed: float
+    shifts: tuple[float, ...]
+
+
+def _transform_setup(A: Array, poles: CArray) -> _Setup | None:
+    """``s_min``, ``s_max`` (pole magnitudes), the accepted crossing error and the shifts.
+
+    The eigensolver's backward error ``eps ||Z||`` moves a crossing ``s`` by about
+    ``eps ||Z|| |s - s0|^2`` (first order, ``z = 1/(s - s0)``); QZ of the pencil moves it by
+    ``eps ||A_Psi||`` (``||A|| ~ 1``), relative ``eps / s_min``: a transform is accepted up to
+    :data:`_MOBIUS_REL` or that level. The shifts ``s0`` are tried in order around the
+    geometric mean of the pole magnitudes. None when every pole is at the origin.
+    """
+    mags = np.abs(poles)
+    mags = mags[mags > 0]
+    if mags.size == 0:
+        return None
+    s_min, s_max = float(mags.min()), float(mags.max())
+    allowed = max(_MOBIUS_REL, _EPS * max(float(np.linalg.norm(A, 1)), 1.0) / s_min)
+    mid = math.sqrt(s_min * s_max)
+    return _Setup(s_min, s_max, allowed, (mid, 3.0 * mid, mid / 3.0, 10.0 * mid, mid / 10.0))
+
+
 def _mobius_zeros(p: Plant, poles: CArray) -> CArray | None:
     """Finite zeros of ``Psi(s) = G(s) - G(-s)^T`` from one standard eigenproblem of size 2n.
 
@@ -522,20 +646,13 @@ def _mobius_zeros(p: Plant, poles: CArray) -> CArray | None:
         for ``Psi(s0)``, e.g. a singular pencil; :data:`_MOBIUS_REL` for the accuracy of the
         crossings): the caller then uses QZ.
     """
+    su = _transform_setup(p.A, poles)
+    if su is None:
+        return None
     A, B, C = p.A, p.B, p.C
     n = A.shape[0]
-    mags = np.abs(poles)
-    mags = mags[mags > 0]
-    if mags.size == 0:
-        return None
-    s_min, s_max = float(mags.min()), float(mags.max())
-    # the eigensolver's backward error eps ||Z|| moves a crossing s by about
-    # eps ||Z|| |s - s0|^2 (first order, z = 1/(s - s0)), relative eps ||Z|| (s_max + s0) at
-    # worst; QZ of the pencil moves it by eps ||A_Psi|| (||A|| ~ 1), relative eps / s_min
-    allowed = max(_MOBIUS_REL, _EPS * max(float(np.linalg.norm(A, 1)), 1.0) / s_min)
-    mid = math.sqrt(s_min * s_max)
     eye = np.eye(n)
-    for s0 in (mid, 3.0 * mid, mid / 3.0, 10.0 * mid, mid / 10.0):
+    for s0 in su.shifts:
         try:
             X1 = sla.solve(s0 * eye - A, eye, check_finite=False)
             X2 = sla.solve(s0 * eye + A.T, eye, check_finite=False)
@@ -551,11 +668,84 @@ def _mobius_zeros(p: Plant, poles: CArray) -> CArray | None:
         Z[:n, :n] -= X1
         Z[n:, n:] -= X2
         znorm = float(np.linalg.norm(Z, 1))
-        if not math.isfinite(znorm) or _EPS * znorm * (s_max + s0) > allowed:
+        # relative eps ||Z|| (s_max + s0) at worst
+        if not math.isfinite(znorm) or _EPS * znorm * (su.s_max + s0) > su.allowed:
             continue
         z = sla.eigvals(Z, overwrite_a=True, check_finite=False)
         z = z[np.abs(z) * _S_MAX > 1.0]  # |s - s0| < S_MAX: finite zeros
         return np.asarray(s0 + 1.0 / z)
+    return None
+
+
+def _square_zeros(p: Plant, poles: CArray) -> CArray | None:
+    """Finite zeros of ``Psi(s) = G(s) - G(-s)`` (SISO) from one eigenproblem of size n.
+
+    For a SISO plant ``G(-s)^T = G(-s)`` and ``(sI - A)^{-1} + (sI + A)^{-1} =
+    2s (s^2 I - A^2)^{-1}``, so ``Psi(s) = 2s H(s^2)`` with ``H(lam) = C (lam I - A^2)^{-1} B``
+    (``D`` cancels): the zeros of ``Psi`` are ``s = 0`` and ``+-sqrt(lam)`` for the zeros
+    ``lam`` of ``H``, an ``n``-state system. They come from the transform of
+    :func:`_mobius_zeros` applied to ``H`` at a real ``lam0 = s0^2 > 0``:
+    ``X = (lam0 I - A^2)^{-1} = (s0 I + A)^{-1} (s0 I - A)^{-1}`` (two LU solves, ``A^2`` is
+    not formed), ``H(lam0) = C X B`` and the zeros are ``lam0 + 1/z`` for the eigenvalues
+    ``z != 0`` of ``X B H(lam0)^{-1} C X - X``. Half the order of the transform of ``Psi``
+    itself: about an eighth of its cost.
+
+    The eigensolver's backward error ``eps ||Z||`` moves ``lam`` by about
+    ``eps ||Z|| |lam - lam0|^2`` (first order), so ``s = sqrt(lam)`` by the relative
+    ``eps ||Z|| |lam - lam0|^2 / (2 |lam|)``; over ``s_min <= |s| <= s_max`` that is largest at
+    an end (convex in ``|lam|``). The zeros are accepted when it is within the level the
+    order-``2n`` transform is allowed (:data:`_MOBIUS_REL`, or QZ's ``eps ||A|| / s_min``)
+    and the sum ``C X B`` has a condition ``sum |c_i| |(X B)_i| / |H(lam0)|`` of at most
+    :data:`_MOBIUS_COND` (the bound on ``cond(Psi(s0))`` there). As there, the crossings
+    are sample points and every evaluation is judged for the exact data.
+
+    Parameters
+    ----------
+    p : Plant
+        The balanced, normalised SISO plant (``||A|| ~ 1``).
+    poles : ndarray of complex
+        Its eigenvalues (to place ``s0`` inside their range).
+
+    Returns
+    -------
+    ndarray of complex or None
+        The finite zeros ``sqrt(lam)`` (one of each pair ``+-s``, which give the same
+        frequency ``|Im s|``), without ``s = 0``; None for a MIMO plant or when no ``s0``
+        tried passes the tests (the caller then uses :func:`_mobius_zeros` or QZ).
+    """
+    if p.n_io != 1:
+        return None
+    su = _transform_setup(p.A, poles)
+    if su is None:
+        return None
+    A, B, C = p.A, p.B, p.C
+    eye = np.eye(A.shape[0])
+    for s0 in su.shifts:
+        lam0 = s0 * s0
+        try:
+            X = sla.solve(s0 * eye + A, sla.solve(s0 * eye - A, eye, check_finite=False),
+                          check_finite=False)
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        xb = X @ B
+        cx = C @ X
+        h0 = C @ xb
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(h0))):
+            continue
+        h = float(h0[0, 0])
+        # the condition of the sum C X B (its rounding, amplified) bounded as cond(Psi(s0))
+        # is for the transform of Psi
+        if not abs(h) * _MOBIUS_COND >= float((np.abs(C) @ np.abs(xb))[0, 0]) > 0:
+            continue
+        Z = np.outer(xb[:, 0] / h, cx[0]) - X
+        znorm = float(np.linalg.norm(Z, 1))
+        worst = max((r + lam0) ** 2 / r for r in (su.s_min ** 2, su.s_max ** 2))
+        if not math.isfinite(znorm) or 0.5 * _EPS * znorm * worst > su.allowed:
+            continue
+        z = sla.eigvals(Z, overwrite_a=True, check_finite=False)
+        z = z[np.abs(z) * _S_MAX * _S_MAX > 1.0]  # |lam - lam0| < S_MAX^2: finite zeros
+        s = np.sqrt((lam0 + 1.0 / z).astype(complex))
+        return np.asarray(s[s != 0])
     return None
 
 
@@ -867,8 +1057,15 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     # 4. residues of imaginary-axis poles (condition 3); with G(-s) = G(s) exactly (SISO),
     # the residue at jw is imaginary: K = jR is real, its imaginary part only rounding
     even = even_by_signs(plant)
-    poles = resp.poles
+    # the eigenvalues of the scaled plant's one eig (cached, the routes' too); the residues
+    # need the Schur form, in whose order the poles are then taken
+    poles = np.asarray(ps.eigen()[0])
+    if not np.all(np.isfinite(poles)):
+        poles = resp.poles
     on_axis = _axis_poles(poles, sc.alpha, screen, axis_rtol)
+    if np.any(on_axis):
+        poles = resp.poles
+        on_axis = _axis_poles(poles, sc.alpha, screen, axis_rtol)
     axis_idx = np.where(on_axis & (poles.imag > 0))[0]
     kscale = sc.alpha * sc.beta * sc.gamma
     n_rounding = 0
@@ -918,10 +1115,14 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
                        f"every w that is not a pole{poles_note}", min_eig=0.0,
                        n_evaluations=resp.count)
     try:
-        mob = _mobius_zeros(ps, poles) if ps.n_states > _QZ_MAX_STATES else None
+        mob = None
+        if ps.n_states > _QZ_MAX_STATES:
+            mob = _square_zeros(ps, poles)
+            mob = _mobius_zeros(ps, poles) if mob is None else mob
         s, singular = _pencil_eigs(ps) if mob is None else (mob, False)
         cross, extra = _split_candidates(s, crossing_rtol)
         if singular:
+            resp.schur()
             gref = max(float(np.linalg.norm(ps.D, 2)), resp.c_norm
                        * float(np.linalg.norm(resp.Bh, 2)) / max(float(np.min(np.abs(poles))),
                                                                  _TINY))

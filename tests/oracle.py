@@ -34,9 +34,9 @@ def max_real_pole(A: np.ndarray) -> float:
     return max(p.real for p in exact_poles(A))
 
 
-def phi_min(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, omega: float,
-            dps: int = 50) -> tuple[float, float]:
-    """``lambda_min(j(G - G^*))`` and ``||G(j omega)||_F`` at ``omega``, in ``dps`` digits."""
+def freqresp(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, omega: float,
+             dps: int = 50) -> mpmath.matrix:
+    """``G(j omega)`` of the float data taken as exact, in ``dps``-digit arithmetic."""
     with mpmath.workdps(dps):
         n = A.shape[0]
         M = mpmath.matrix(n, n)
@@ -50,7 +50,14 @@ def phi_min(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, omega: f
             col = mpmath.lu_solve(M, Bm.column(k))
             for i in range(n):
                 X[i, k] = col[i]
-        G = _mat(C) * X + _mat(D)
+        return _mat(C) * X + _mat(D)
+
+
+def phi_min(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, omega: float,
+            dps: int = 50) -> tuple[float, float]:
+    """``lambda_min(j(G - G^*))`` and ``||G(j omega)||_F`` at ``omega``, in ``dps`` digits."""
+    with mpmath.workdps(dps):
+        G = freqresp(A, B, C, D, omega, dps)
         m = G.rows
         Phi = mpmath.matrix(m, m)
         for i in range(m):

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from nicert import Plant
 from nicert.enclosures import AdjointResponse
 from nicert.families import random_ni_plant
 
@@ -80,3 +81,43 @@ def test_modal_sweep_bound_contains_the_exact_value(cond: float | None) -> None:
         for k in range(w.size):
             exact, _ = oracle.phi_min(ps.A, ps.B, ps.C, ps.D, float(w[k]))
             assert abs(lam[k] - exact) <= 2 * bound[k], (w[k], lam[k], exact, bound[k])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_modal_sweep_bound_in_gaussian_coordinates(seed: int) -> None:
+    """The mode-by-mode residual term of the modal bound, where ``V`` is far from unitary.
+
+    Lightly damped modes in plain Gaussian coordinates, with eigenpairs perturbed so that the
+    residual term dominates the bound next to each resonance: ``G`` of the data (50 digits)
+    must lie within it.
+    """
+    from nicert.frequency import _Modal
+
+    rng = np.random.default_rng(100 + seed)
+    n = 24
+    q = random_ni_plant(n, 1, rng=rng, damping=(1e-3, 1e-2), decades=2.0, condition=None)
+    T = rng.standard_normal((n, n)) / np.sqrt(n)
+    Ti = np.linalg.inv(T)
+    p = Plant(T @ q.A @ Ti, T @ q.B, q.C @ Ti, q.D)
+    ps, _sc = p.scaled()
+    poles = np.linalg.eigvals(ps.A)
+    res = poles[poles.imag > 0]
+    # eigenpairs off by about 1e-9 (relative): the residual R = A V - V L, not rounding,
+    # decides how far the modal sum is from G, and the bound must account for it
+    lam, V = ps.eigen()
+    noise = rng.standard_normal(V.shape) + 1j * rng.standard_normal(V.shape)
+    V = V + 1e-9 * noise * np.abs(V).max()
+    lam = lam * (1 + 1e-11 * rng.standard_normal(lam.shape))
+    ps = Plant(ps.A, ps.B, ps.C, ps.D)
+    ps.__dict__["_eigen"] = (lam, V)  # the cached eig that _Modal reads
+    fast = _Modal(ps)
+    assert fast.ok
+    w = np.concatenate([res.imag + off * np.abs(res.real) for off in (-1.0, 0.0, 0.5, 3.0)])
+    G, bound = fast(w)
+    worst = 0.0
+    for k in range(w.size):
+        exact = complex(oracle.freqresp(ps.A, ps.B, ps.C, ps.D, float(w[k]))[0, 0])
+        err = abs(complex(G[k, 0, 0]) - exact)
+        assert err <= bound[k], (w[k], err, bound[k])
+        worst = max(worst, err / bound[k])
+    assert worst > 1e-5  # not vacuous: within five orders of the true error

@@ -1,8 +1,9 @@
-"""``equality_bound`` above ``BALL_MAX``: an upper bound on the exact ``||B + A Y C^T||``.
+"""``equality_bound`` in extended precision: an upper bound on the exact ``||B + A Y C^T||``.
 
-Above ``BALL_MAX`` the residual is evaluated in ``numpy.longdouble`` with Higham's bound for
-that precision. It must contain the exact value (computed here in ball arithmetic, which
-``equality_bound`` uses below ``BALL_MAX``) and, where ``longdouble`` is wider than double,
+Above ``EQUALITY_BALL_MAX`` (where ``longdouble`` is wider than double) and above ``BALL_MAX``
+(everywhere) the residual is evaluated in ``numpy.longdouble`` with Higham's bound for that
+precision. It must contain the exact value (computed here in ball arithmetic, which
+``equality_bound`` uses at small orders) and, where ``longdouble`` is wider than double,
 resolve a residual far below the double rounding level of ``A Y C^T``.
 """
 
@@ -12,7 +13,16 @@ import flint
 import numpy as np
 import pytest
 
-from nicert.enclosures import BALL_MAX, PREC, U, arb, ball_to_numpy, equality_bound, gamma
+from nicert.enclosures import (
+    BALL_MAX,
+    EQUALITY_BALL_MAX,
+    PREC,
+    U,
+    arb,
+    ball_to_numpy,
+    equality_bound,
+    gamma,
+)
 
 
 def _exact_upper(A: np.ndarray, B: np.ndarray, C: np.ndarray, Y: np.ndarray) -> float:
@@ -25,10 +35,10 @@ def _exact_upper(A: np.ndarray, B: np.ndarray, C: np.ndarray, Y: np.ndarray) -> 
     return float(np.sqrt(np.sum((np.abs(mid) + rad) ** 2)))
 
 
+@pytest.mark.parametrize("n", [EQUALITY_BALL_MAX + 8, BALL_MAX + 20])
 @pytest.mark.parametrize("m", [1, 3])
-def test_bound_contains_the_exact_residual_and_resolves_it(m: int) -> None:
-    rng = np.random.default_rng(11 + m)
-    n = BALL_MAX + 20
+def test_bound_contains_the_exact_residual_and_resolves_it(m: int, n: int) -> None:
+    rng = np.random.default_rng(11 + m + n)
     A = rng.standard_normal((n, n)) * np.exp2(rng.integers(-8, 8, (n, n)))
     Y = rng.standard_normal((n, n))
     Y = Y @ Y.T

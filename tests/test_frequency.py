@@ -485,36 +485,55 @@ def _near_axis(s: np.ndarray) -> np.ndarray:
     return _merge(_split_candidates(s, 1e-2)[0])
 
 
-@pytest.mark.parametrize("kw", [
-    {"n": 40, "m": 1, "rng": 0, "damping": (1e-4, 1e-1), "decades": 4.0, "condition": 1e3},
-    {"n": 31, "m": 1, "rng": 2, "lag_fraction": 0.3},
-    {"n": 30, "m": 1, "rng": 1, "structure": "mechanical", "condition": None},
-    {"n": 20, "m": 2, "rng": 3, "feedthrough": True},
-], ids=["modes-4-decades", "lags", "mechanical", "mimo"])
-def test_mobius_zeros_give_the_crossings_of_the_pencil(kw: dict) -> None:
-    from nicert.frequency import _mobius_zeros, _pencil_eigs
+def _transform(search: str):  # type: ignore[no-untyped-def]
+    from nicert.frequency import _mobius_zeros, _square_zeros
+
+    return {"mobius": _mobius_zeros, "square": _square_zeros}[search]
+
+
+_LAGS = {"n": 31, "m": 1, "rng": 2, "lag_fraction": 0.3}
+_MECH = {"n": 30, "m": 1, "rng": 1, "structure": "mechanical", "condition": None}
+
+
+@pytest.mark.parametrize("search,kw", [
+    ("mobius", {"n": 40, "m": 1, "rng": 0, "damping": (1e-4, 1e-1), "decades": 4.0,
+                "condition": 1e3}),
+    ("mobius", _LAGS),
+    ("mobius", _MECH),
+    ("mobius", {"n": 20, "m": 2, "rng": 3, "feedthrough": True}),
+    ("square", {"n": 40, "m": 1, "rng": 5, "damping": (1e-4, 1e-1), "decades": 2.0,
+                "condition": 1e3}),
+    ("square", _LAGS),
+    ("square", _MECH),
+    ("square", {"n": 24, "m": 1, "rng": 7, "feedthrough": True, "condition": 1e2}),
+], ids=["mobius-4-decades", "mobius-lags", "mobius-mechanical", "mobius-mimo",
+        "square-2-decades", "square-lags", "square-mechanical", "square-feedthrough"])
+def test_transform_zeros_give_the_crossings_of_the_pencil(search: str, kw: dict) -> None:
+    from nicert.frequency import _pencil_eigs
 
     ps, _ = random_ni_plant(**kw).scaled()
-    s_mob = _mobius_zeros(ps, np.linalg.eigvals(ps.A))
-    assert s_mob is not None
+    s = _transform(search)(ps, np.linalg.eigvals(ps.A))
+    assert s is not None
     s_qz, singular = _pencil_eigs(ps)
     assert not singular
-    a, b = _near_axis(s_qz), _near_axis(s_mob)
-    # the same crossings, up to QZ's own accuracy at the slow end (eps / s_min relative)
+    a, b = _near_axis(s_qz), _near_axis(s)
+    assert a.size or search == "mobius"  # (the MIMO case has no crossing)
+    # the same crossings, up to QZ's own accuracy at the slow end (eps / s_min relative);
+    # the squared system (order n) may propose a few more sample points, which are harmless
     for x in a:
         assert np.min(np.abs(b - x)) <= 1e-5 * x
-    for x in b:
-        assert np.min(np.abs(a - x)) <= 1e-5 * x
+    if search == "mobius":
+        for x in b:
+            assert np.min(np.abs(a - x)) <= 1e-5 * x
 
 
-def test_mobius_zeros_of_a_real_near_miss_band() -> None:
+@pytest.mark.parametrize("search", ["mobius", "square"])
+def test_transform_zeros_of_a_real_near_miss_band(search: str) -> None:
     import attacks  # tests/attacks.py
-
-    from nicert.frequency import _mobius_zeros
 
     plant, w, _ = attacks.near_miss(2, 1e-5, 1e3)
     ps, sc = plant.scaled()
-    s = _mobius_zeros(ps, np.linalg.eigvals(ps.A))
+    s = _transform(search)(ps, np.linalg.eigvals(ps.A))
     assert s is not None
     cross = _near_axis(s) * sc.alpha
     lo, hi = cross[cross < w], cross[cross > w]
@@ -529,3 +548,44 @@ def test_mobius_zeros_decline_a_singular_pencil() -> None:
     # lossless: G(s) - G(-s) vanishes identically, Psi(s0) = 0
     p = Plant([[0.0, 1.0], [-4.0, 0.0]], [[0.0], [1.0]], [[1.0, 0.0]])
     assert _mobius_zeros(p, np.linalg.eigvals(p.A)) is None
+
+
+def test_square_zeros_decline_mimo_lossless_and_wide_spreads() -> None:
+    from nicert.frequency import _square_zeros
+
+    mimo, _ = random_ni_plant(12, 2, rng=3).scaled()
+    assert _square_zeros(mimo, np.linalg.eigvals(mimo.A)) is None
+    # lossless: H(lam) = C (lam I - A^2)^{-1} B vanishes identically
+    p = Plant([[0.0, 1.0], [-4.0, 0.0]], [[0.0], [1.0]], [[1.0, 0.0]])
+    assert _square_zeros(p, np.linalg.eigvals(p.A)) is None
+    # four decades of poles: the sum C X B cancels beyond the accepted condition; the
+    # order-2n transform is used instead
+    wide, _ = random_ni_plant(40, 1, rng=0, damping=(1e-4, 1e-1), decades=4.0,
+                              condition=1e3).scaled()
+    assert _square_zeros(wide, np.linalg.eigvals(wide.A)) is None
+
+
+# ---------------------------------- G(jw) by one LU per frequency, before any Schur form
+@pytest.mark.parametrize("seed,cond", [(0, 1.0), (1, 1e3), (2, 1e5)])
+def test_lu_response_bound_covers_the_exact_response(seed: int, cond: float) -> None:
+    import oracle  # tests/oracle.py
+
+    from nicert.frequency import _EPS, _NOISE, _Response
+
+    p = random_ni_plant(16, 1, rng=seed, damping=(1e-3, 1e-2), condition=cond)
+    ps, _ = p.scaled()
+    poles = np.linalg.eigvals(ps.A)
+    res = poles[poles.imag > 0]
+    # next to resonances (half a bandwidth off), far below and far above
+    w = np.concatenate([res.imag[:3] + 0.5 * np.abs(res.real[:3]),
+                        [1e-3 * np.min(np.abs(poles)), 1e3 * np.max(np.abs(poles))]])
+    resp = _Response(ps)
+    G, mag = resp(w)
+    assert resp._schur is None  # fewer than _BATCH_MIN frequencies: no Schur form
+    noise = _NOISE * (ps.n_states + 1) * _EPS
+    resp.schur()
+    G2, mag2 = resp(w)  # now through the Schur form
+    for k, wk in enumerate(w):
+        exact = complex(oracle.freqresp(ps.A, ps.B, ps.C, ps.D, float(wk))[0, 0])
+        assert abs(complex(G[k, 0, 0]) - exact) <= noise * mag[k]
+        assert abs(complex(G2[k, 0, 0]) - exact) <= noise * mag2[k]

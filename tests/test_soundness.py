@@ -279,16 +279,21 @@ def test_lossless_modes_in_exact_coordinates_certify(kind: str) -> None:
 
 
 # ---------------------------------- the crossing search by a standard eigenproblem (n > 100)
+@pytest.mark.parametrize("search", ["square", "order-2n"])
 @pytest.mark.parametrize("cond", [1.0, 1e3], ids=["cond1", "cond1e3"])
 @pytest.mark.parametrize("violation", [1e-3, 1e-5, 1e-7], ids=["v1e-3", "v1e-5", "v1e-7"])
 @pytest.mark.parametrize("seed", SEEDS)
 def test_near_miss_is_never_ni_with_the_mobius_search(
-        seed: int, violation: float, cond: float, monkeypatch: pytest.MonkeyPatch) -> None:
+        seed: int, violation: float, cond: float, search: str,
+        monkeypatch: pytest.MonkeyPatch) -> None:
     # the same attack with the crossings of G(s) - G(-s)^T found by the Moebius-transformed
-    # standard eigenproblem that plants above 100 states use, instead of QZ of the pencil
+    # standard eigenproblems that plants above 100 states use, instead of QZ of the pencil:
+    # of the squared SISO system (order n) or, where that declines, of Psi (order 2n)
     from nicert import frequency
 
     monkeypatch.setattr(frequency, "_QZ_MAX_STATES", 0)
+    if search == "order-2n":
+        monkeypatch.setattr(frequency, "_square_zeros", lambda p, poles: None)
     plant, w, _ = attacks.near_miss(seed, violation, cond)
     lam, gn = oracle.phi_min(plant.A, plant.B, plant.C, plant.D, w)
     assert lam < -0.5 * violation * gn
