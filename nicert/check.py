@@ -308,6 +308,12 @@ def _lyapunov_block(L: Array, E: Array, float_level: float, poles: NDArray[np.co
     return _Block(float(ev[-1]), lyap_ok, mu, ratio)
 
 
+def _norm2_upper(M: Array) -> float:
+    """``min(||M||_F, sqrt(||M||_1 ||M||_inf)) >= ||M||_2``, without an SVD."""
+    return min(float(np.linalg.norm(M)), math.sqrt(
+        float(np.linalg.norm(M, 1)) * float(np.linalg.norm(M, np.inf))))
+
+
 def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaCheck:
     """Decide whether ``Y`` proves the NI lemma for ``plant`` (see the module docstring).
 
@@ -326,7 +332,8 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         The report (checks ``Y > 0``, ``AY + YA^T <= 0``, ``poles``, ``B + AYC^T = 0``,
         ``D = D^T``), the margins (``y_min_eig``: smallest eigenvalue of the scaled ``Y``;
         ``lyapunov_max_eig``: upper bound on ``lambda_max`` of the scaled ``AY + YA^T``
-        relative to ``||An|| ||Yn||``; ``abscissa_bound``: ``mu``, the bound on ``Re p``
+        relative to upper bounds of ``||An||_2 ||Yn||_2`` (``min(||.||_F,
+        sqrt(||.||_1 ||.||_inf))``, no SVD); ``abscissa_bound``: ``mu``, the bound on ``Re p``
         this ``Y`` implies, in rad/s) and the residuals (``equality``, ``symmetry_Y``).
 
     References
@@ -391,7 +398,7 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         if k <= BALL_MAX and not (bl.lyap_ok and bl.ratio <= 1.0):
             Lk, Ek = ball_sym_product(Ak, Yk)
             bl = _lyapunov_block(Lk, Ek, float_level, poles[need], lam_low, tol)
-        scale_k = max(float(np.linalg.norm(Ak, 2)) * float(np.linalg.norm(Yk, 2)), 1e-300)
+        scale_k = max(_norm2_upper(Ak) * _norm2_upper(Yk), 1e-300)
         worst_rel = max(worst_rel, bl.lmax / scale_k)
         lyap_ok = lyap_ok and bl.lyap_ok
         if not np.any(need):
@@ -405,8 +412,8 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         if bl.ratio > 1.0:
             pole_ok = False
     checks.append(Check("AY + YA^T <= 0", worst_rel, 0.0, lyap_ok,
-                        "lambda_max(S(AY + YA^T)S) / (||An|| ||Yn||), within the rounding "
-                        "bound of its evaluation"))
+                        "lambda_max(S(AY + YA^T)S) / (||An|| ||Yn||, upper bounds), within "
+                        "the rounding bound of its evaluation"))
     checks.append(Check(
         "poles", worst_pole if worst_pole > -math.inf else 0.0, 1.0, pole_ok,
         "max over poles not resolved as stable of mu / (resolution u |p|), "

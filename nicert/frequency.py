@@ -128,8 +128,13 @@ _CONTOUR_POINTS = 32
 _BATCH_MIN = 16
 _BLOCK = 32
 _BATCH_ENTRIES = 1 << 20
+#: Frequencies solved by one LU each before the Schur form is computed instead (its cost is
+#: that of about 30 LU factorisations, measured here at n = 100..2000).
+_LU_MAX = 24
 #: Frequency-mode pairs per chunk of the modal response (:class:`_Modal`).
 _MODAL_ENTRIES = 1 << 17
+#: Residual columns that :meth:`_Modal.refine` re-evaluates in extended precision, at most.
+_REFINE_MODES = 128
 #: Negative intervals refined by the minimizer before giving up on confirmation.
 _MAX_REFINE = 5
 #: Undecided frequencies re-evaluated in ball arithmetic before giving up, and the time they
@@ -201,10 +206,11 @@ class DefinitionResult:
 class _Response:
     """``G(jw)`` through the complex Schur form ``A = Z T Z^*``: ``O(n^2 m)`` per frequency.
 
-    The Schur form (about 2.5x one ``eig(A)``) is computed at the first call that needs it:
-    fewer than :data:`_BATCH_MIN` frequencies, before it exists, are solved by one LU
-    factorisation of ``jwI - A`` each (:meth:`_lu`), about a ninth of its cost, which is all
-    the sweep needs when the modal response decides almost every frequency.
+    The Schur form (2.3-2.8x one ``eig(A)`` at n = 100..2000, measured here) is computed at
+    the first call that needs it: until then, up to :data:`_LU_MAX` frequencies in all are
+    solved by one LU factorisation of ``jwI - A`` each (:meth:`_lu`, 0.07-0.09x one
+    ``eig(A)``), which is all the sweep needs when the modal response decides almost every
+    frequency.
     """
 
     def __init__(self, plant: Plant) -> None:
@@ -214,6 +220,7 @@ class _Response:
         self.D: Array = plant.D
         self.count = 0
         self._schur: tuple[CArray, CArray] | None = None
+        self._lu_count = 0
         self._d_norm = float(np.linalg.norm(plant.D, 2))
 
     def _schur_form(self) -> None:
@@ -258,7 +265,8 @@ class _Response:
         G = np.empty((w.size, self.m, self.m), dtype=complex)
         mag = np.empty(w.size)
         with np.errstate(all="ignore"):
-            if w.size < _BATCH_MIN and self._schur is None:
+            if self._schur is None and self._lu_count + w.size <= _LU_MAX:
+                self._lu_count += w.size
                 for i, wi in enumerate(w):
                     G[i], mag[i] = self._lu(float(wi))
             else:
@@ -375,7 +383,8 @@ class _Modal:
     whichever is smaller at that frequency), the rounding of ``C^``
     (``gamma_n |C||V|``), of ``B^`` (``8 n eps cond(V) ||B^||``, backward-stable LU) and of
     the sum (``gamma_n sum_i |c_i||b_i| / |jw - lambda_i|``), times 2 for the second-order
-    terms. ``ok`` is False when ``V`` is too ill-conditioned (``cond(V) > 1e8``) to help.
+    terms. ``ok`` is False when ``V`` is too ill-conditioned (an upper bound of ``cond(V)``
+    above 1e8) to help.
     """
 
     def __init__(self, plant: Plant) -> None:
@@ -388,13 +397,24 @@ class _Modal:
             lam, V = plant.eigen()  # the plant's one eig (cached; the routes use it too)
             if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(V))):
                 return
-            sv = np.linalg.svd(V, compute_uv=False)
-            if not sv[-1] > 0 or sv[0] / sv[-1] > 1e8:
+            try:
+                lu = sla.lu_factor(V, check_finite=False)
+            except (np.linalg.LinAlgError, ValueError):
                 return
-            Bh = np.linalg.solve(V, plant.B)
+            Bh = sla.lu_solve(lu, plant.B.astype(complex), check_finite=False)
+            Vi = sla.lu_solve(lu, np.eye(n, dtype=complex), check_finite=False)
             Ch = plant.C @ V
-        if not (np.all(np.isfinite(Bh)) and np.all(np.isfinite(Ch))):
+        if not all(np.all(np.isfinite(M)) for M in (Bh, Vi, Ch)):
             return
+        # ||M||_2 <= sqrt(||M||_1 ||M||_inf) (no SVD, which costs 1.5x one eig(A) at n = 2000);
+        # the computed inverse is within 8 n eps cond(V) ||V^{-1}|| of V^{-1} (first order)
+        v_norm = math.sqrt(float(np.linalg.norm(V, 1)) * float(np.linalg.norm(V, np.inf)))
+        vi_est = math.sqrt(float(np.linalg.norm(Vi, 1)) * float(np.linalg.norm(Vi, np.inf)))
+        k_inv = 8 * n * _EPS * v_norm * vi_est
+        if not (math.isfinite(k_inv) and v_norm * vi_est <= 1e8 and k_inv < 0.5):
+            return
+        vi_norm = vi_est / (1.0 - k_inv)  # >= ||V^{-1}||_2
+        cond = v_norm * vi_norm
         g = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
         absV = np.abs(V)
         R = A @ V - V * lam[None, :]
@@ -402,13 +422,10 @@ class _Modal:
         r_col = np.linalg.norm(R, axis=0) + g * np.linalg.norm(
             np.abs(A) @ absV + absV * np.abs(lam)[None, :], axis=0)
         r_norm = float(np.linalg.norm(r_col))
-        cond = float(sv[0] / sv[-1])
-        self.e_r = r_norm / float(sv[-1])  # ||V^{-1} R||
+        self.e_r = r_norm * vi_norm  # ||V^{-1} R||
         # ||w_i|| of each row of V^{-1} (the left eigenvectors), with the error of the computed
-        # inverse (8 n eps cond(V) ||V^{-1}||, as for B^): |(V^{-1} R)_ij| <= ||w_i|| ||r_j||
-        with np.errstate(all="ignore"):
-            Vi = np.linalg.inv(V)
-        w_row = np.linalg.norm(Vi, axis=1) + 8 * n * _EPS * cond / float(sv[-1])
+        # inverse: |(V^{-1} R)_ij| <= ||w_i|| ||r_j||
+        w_row = np.linalg.norm(Vi, axis=1) + k_inv * vi_norm
         self.e_c = g * float(np.linalg.norm(np.abs(plant.C) @ absV))
         self.e_b = 8 * n * _EPS * cond * float(np.linalg.norm(Bh))
         self.g = g
@@ -419,8 +436,59 @@ class _Modal:
         self.c_col = np.linalg.norm(Ch, axis=0)  # ||c_i||
         self.b_row = np.linalg.norm(Bh, axis=1)  # ||b_i||
         self.cw = self.c_col * w_row
+        self.r_col = r_col
         self.rb = r_col * self.b_row
+        self.V = V
+        self.A = A
+        self.refined = np.zeros(n, dtype=bool)
         self.ok = bool(np.all(np.isfinite(self.cw)) and np.all(np.isfinite(self.rb)))
+
+    def refine(self, omega: Array) -> bool:
+        """Re-bound the residual columns that dominate the bound at ``omega``, more sharply.
+
+        For each frequency the two modes ``j`` with the largest ``a_j ||r_j|| ||b_j||`` (at
+        most :data:`_REFINE_MODES` columns in all, over the life of the object): ``r_j =
+        A v_j - lambda_j v_j`` is evaluated in ``numpy.longdouble`` with Higham's bound
+        ``gamma_{n+2}`` of that precision on ``|A||v_j| + |lambda_j||v_j|`` (complex products
+        by their real parts: each entry a sum of at most ``2n + 2`` rounded products), in
+        place of the double one. Where ``longdouble`` is no wider than ``double`` nothing is
+        refined. Returns whether any column was.
+        """
+        ld = np.longdouble
+        u_ext = float(np.finfo(ld).eps) / 2
+        if not u_ext < _EPS / 2:
+            return False
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        left = _REFINE_MODES - int(np.count_nonzero(self.refined))
+        if left <= 0 or w.size == 0:
+            return False
+        with np.errstate(all="ignore"):
+            ai = np.abs(1.0 / (1j * w[:, None] - self.lam[None, :]))
+            contrib = ai * self.rb[None, :]
+        top = np.argsort(-contrib, axis=1)[:, :2].ravel()
+        cols = [int(j) for j in dict.fromkeys(top.tolist()) if not self.refined[j]][:left]
+        if not cols:
+            return False
+        n = self.n
+        k = 2 * n + 2
+        g_ext = k * u_ext / (1 - k * u_ext)
+        A_ld = self.A.astype(ld)
+        absA = np.abs(self.A)
+        for j in cols:
+            v = self.V[:, j]
+            lr, li = ld(self.lam[j].real), ld(self.lam[j].imag)
+            vr, vi = v.real.astype(ld), v.imag.astype(ld)
+            rr = A_ld @ vr - (lr * vr - li * vi)
+            ri = A_ld @ vi - (lr * vi + li * vr)
+            res = math.sqrt(float(np.sum(rr * rr + ri * ri)))
+            size = float(np.linalg.norm(absA @ np.abs(v) + abs(self.lam[j]) * np.abs(v)))
+            # the bound is evaluated in double: inflate by its own relative rounding
+            r_j = (res + g_ext * size) * (1.0 + 4 * n * _EPS)
+            if r_j < self.r_col[j]:
+                self.r_col[j] = r_j
+            self.refined[j] = True
+        self.rb = self.r_col * self.b_row
+        return True
 
     def __call__(self, omega: Array) -> tuple[CArray, Array]:
         """``G(j omega_k)``, shape (k, m, m), and the rounding bound of each, shape (k,).
@@ -511,16 +579,13 @@ class _Sweep:
         w = np.atleast_1d(np.asarray(omega, dtype=float))
         if self.fast is None:
             return self._rel(w)
-        G, bound = self.fast(w)
+        G, bound, done = self._modal(w)
+        if not np.all(done) and self.fast.refine(w[~done]):
+            # residual columns of the modes that dominate the undecided frequencies, now in
+            # extended precision: their bound again
+            idx = np.flatnonzero(~done)
+            G[idx], bound[idx], done[idx] = self._modal(w[idx])
         out = np.full(w.size, np.nan)
-        good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(bound)
-        # |lambda_min(Phi + dPhi) - lambda_min(Phi)| <= ||dPhi|| <= 2 ||dG|| (Weyl), plus the
-        # rounding of Phi and of its eigenvalues
-        bound = 2.0 * bound + 8 * (self.resp.m + 2) * _EPS * np.linalg.norm(G, axis=(1, 2))
-        lam = np.full(w.size, -np.inf)
-        if np.any(good):
-            lam[good] = _phi_min(G[good]) - bound[good]
-        done = good & (lam >= 0)
         self.resp.count += int(np.count_nonzero(done))
         if np.any(done):
             Gd = G[done]
@@ -534,6 +599,19 @@ class _Sweep:
         if not np.all(done):
             out[~done] = self._rel(w[~done])
         return out
+
+    def _modal(self, w: Array) -> tuple[CArray, Array, NDArray[np.bool_]]:
+        """The modal ``G``, the bound of ``lambda_min(Phi)`` and where it proves ``>= 0``."""
+        assert self.fast is not None
+        G, bound = self.fast(w)
+        good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(bound)
+        # |lambda_min(Phi + dPhi) - lambda_min(Phi)| <= ||dPhi|| <= 2 ||dG|| (Weyl), plus the
+        # rounding of Phi and of its eigenvalues
+        bound = 2.0 * bound + 8 * (self.resp.m + 2) * _EPS * np.linalg.norm(G, axis=(1, 2))
+        lam = np.full(w.size, -np.inf)
+        if np.any(good):
+            lam[good] = _phi_min(G[good]) - bound[good]
+        return G, bound, good & (lam >= 0)
 
     def _rel(self, w: Array) -> Array:
         G, mag = self.resp(w)
@@ -772,7 +850,8 @@ def _merge(points: Array) -> Array:
 def _dc_asymmetry(p: Plant) -> tuple[float, float, float, float]:
     """``||G(0) - G(0)^T||``, the limit it must exceed, ``||G(0)||`` and ``||D||``.
 
-    Computed on the scaled plant and returned in the units of ``p``.
+    Computed on the scaled plant and returned in the units of ``p``. A SISO ``G(0)`` is
+    symmetric: its limit is not needed and not computed (``cond(A)`` costs an SVD).
     """
     ps, sc = p.scaled()
     A, B, C, D = ps.A, ps.B, ps.C, ps.D
@@ -781,9 +860,10 @@ def _dc_asymmetry(p: Plant) -> tuple[float, float, float, float]:
     G0 = D - C @ X
     asym = float(np.linalg.norm(G0 - G0.T, 2))
     g0 = float(np.linalg.norm(G0, 2))
-    cond = float(np.linalg.cond(A))
-    noise = _DC_NOISE * n * _EPS * cond * float(np.linalg.norm(C, 2)) * float(
-        np.linalg.norm(X, 2))
+    noise = 0.0
+    if ps.n_io > 1:
+        noise = _DC_NOISE * n * _EPS * float(np.linalg.cond(A)) * float(
+            np.linalg.norm(C, 2)) * float(np.linalg.norm(X, 2))
     k = sc.beta * sc.gamma
     return k * asym, k * noise, k * g0, k * float(np.linalg.norm(D, 2))
 
