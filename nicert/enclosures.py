@@ -297,6 +297,14 @@ def _cached_block_pole_bounds(shape: tuple[int, ...], data: bytes
 def _block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]:
     n = A.shape[0]
     Ab, _ = sla.matrix_balance(A, permute=False, separate=True)
+    # a block with S A S = -A has a spectrum symmetric about the imaginary axis: it is either
+    # on the axis (what the square proof shows, without the eig below) or has a pole in
+    # Re s > 0, which the eig below then resolves
+    mirror = n <= AXIS_PROOF_MAX and mirror_symmetric(Ab)
+    if mirror:
+        sq = axis_by_square(Ab)
+        if sq is not None:
+            return sq[0], sq[1], np.ones(n, dtype=bool)
     w, vl, vr = sla.eig(Ab, left=True, right=True, check_finite=False)
     num = np.linalg.norm(vl, axis=0) * np.linalg.norm(vr, axis=0)
     den = np.abs(np.sum(vl.conj() * vr, axis=0))
@@ -310,11 +318,6 @@ def _block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray
     # where the verdict on a pole rests on a margin of less than 64 first-order error bounds,
     # replace the first-order bound by a rigorous inclusion when one can be proved
     close = (np.abs(w.real) <= 64 * err) | (np.abs(w) <= 64 * err)
-    mirror = bool(np.any(close)) and n <= AXIS_PROOF_MAX and mirror_symmetric(Ab)
-    if mirror:
-        sq = axis_by_square(Ab)
-        if sq is not None:
-            return sq[0], sq[1], np.ones(n, dtype=bool)
     if np.any(close) and (n <= WITNESS_BALL_MAX or mirror):
         res = gershgorin_radii(Ab, w, vr, np.flatnonzero(close), reflect=mirror)
         if res is not None:
@@ -768,15 +771,17 @@ def arb(M: Array) -> flint.arb_mat:
 
 
 def ball_to_numpy(M: flint.arb_mat) -> tuple[Array, Array]:
+    """Midpoints rounded to double and radii that cover the rounding, shape of ``M``.
+
+    ``float`` of a ball is its midpoint within one ulp (``<= 2u |mid|``, whatever the
+    rounding direction); the radius is inflated by that and by its own rounding.
+    """
     r, c = M.nrows(), M.ncols()
-    mid = np.empty((r, c))
-    rad = np.empty((r, c))
-    for i in range(r):
-        for j in range(c):
-            x = M[i, j]
-            mid[i, j] = float(x.mid())
-            rad[i, j] = float(x.rad())
-    return mid, (rad + U * np.abs(mid)) * (1 + 4 * U)
+    entries = M.entries()
+    mid = np.fromiter(map(float, entries), dtype=float, count=r * c).reshape(r, c)
+    rad = np.fromiter(map(float, map(flint.arb.rad, entries)), dtype=float,
+                      count=r * c).reshape(r, c)
+    return mid, (rad + 2 * U * np.abs(mid)) * (1 + 4 * U)
 
 
 def cmul(Ar: Any, Ai: Any, Br: Any, Bi: Any) -> tuple[Any, Any]:

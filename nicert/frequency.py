@@ -1139,7 +1139,8 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     even = even_by_signs(plant)
     # the eigenvalues of the scaled plant's one eig (cached, the routes' too); the residues
     # need the Schur form, in whose order the poles are then taken
-    poles = np.asarray(ps.eigen()[0])
+    # (a sign-symmetric realization has its poles on the axis: the Schur form at once)
+    poles = resp.poles if even else np.asarray(ps.eigen()[0])
     if not np.all(np.isfinite(poles)):
         poles = resp.poles
     on_axis = _axis_poles(poles, sc.alpha, screen, axis_rtol)
