@@ -469,6 +469,10 @@ def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> Verific
     enc = verified_response(plant, float(w)) if n <= WITNESS_BALL_MAX else None
     if enc is not None:
         Gm, Gr = enc
+        # any v gives an upper bound of lambda_min (Rayleigh): the eigenvector of the
+        # enclosure's midpoint, which the float G of ill-conditioned data can miss
+        Pm = 1j * (Gm - Gm.conj().T)
+        v = np.linalg.eigh(0.5 * (Pm + Pm.conj().T))[1][:, 0]
         # v^* j(G - G^*) v = -2 Im(v^* G v); |error| <= 2 |v|^T Gr |v|
         q = complex(v.conj() @ Gm @ v)
         err = 2.0 * float(np.abs(v) @ Gr @ np.abs(v)) + 8 * m * U * float(

@@ -589,3 +589,20 @@ def test_lu_response_bound_covers_the_exact_response(seed: int, cond: float) -> 
         exact = complex(oracle.freqresp(ps.A, ps.B, ps.C, ps.D, float(wk))[0, 0])
         assert abs(complex(G[k, 0, 0]) - exact) <= noise * mag[k]
         assert abs(complex(G2[k, 0, 0]) - exact) <= noise * mag2[k]
+
+
+def test_frequency_witness_in_ill_conditioned_coordinates_uses_the_enclosure() -> None:
+    # cond(T) = 1e6: the float G(jw) is far off (its lambda_min -0.024 against -0.0003 for
+    # the data), so its eigenvector misses the violation; the checker takes the direction
+    # from the midpoint of the enclosure of G and proves the witness (any direction gives
+    # an upper bound of lambda_min), and the 50-digit oracle confirms it
+    import oracle  # tests/oracle.py
+
+    p = random_ni_plant(4, 2, rng=1119149444, condition=1e6, damping=(1e-4, 1e-1),
+                        decades=3.3443349855044913, feedthrough=False)
+    res = definition_test(p)
+    assert res.is_ni is False and res.witness is not None
+    assert res.witness.kind == "frequency"
+    assert check_witness(p, res.witness).passed
+    lam, gn = oracle.phi_min(p.A, p.B, p.C, p.D, float(res.witness.omega))
+    assert lam < -1e-9 * gn
