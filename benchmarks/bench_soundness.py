@@ -130,10 +130,11 @@ def cost(seed: int) -> None:
             t0 = time.perf_counter()
             np.linalg.eig(p.A)
             te.append(time.perf_counter() - t0)
+            fresh = nicert.Plant(p.A, p.B, p.C, p.D)  # nothing cached from the last repeat
             t0 = time.perf_counter()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                c = nicert.certify(p)
+                c = nicert.certify(fresh)
             tc.append(time.perf_counter() - t0)
         e, q = float(np.median(te)), float(np.median(tc))
         print(f"| {n} | {1e3 * e:.3f} | {1e3 * q:.1f} | {q / e:.0f} | {c.status} |")
