@@ -59,6 +59,7 @@ from nicert.enclosures import (
     gamma,
     is_spd,
     lambda_min_lower,
+    norm2_upper,
     pole_bounds,
     pole_bounds_full,
     pole_inclusion,
@@ -308,12 +309,6 @@ def _lyapunov_block(L: Array, E: Array, float_level: float, poles: NDArray[np.co
     return _Block(float(ev[-1]), lyap_ok, mu, ratio)
 
 
-def _norm2_upper(M: Array) -> float:
-    """``min(||M||_F, sqrt(||M||_1 ||M||_inf)) >= ||M||_2``, without an SVD."""
-    return min(float(np.linalg.norm(M)), math.sqrt(
-        float(np.linalg.norm(M, 1)) * float(np.linalg.norm(M, np.inf))))
-
-
 def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaCheck:
     """Decide whether ``Y`` proves the NI lemma for ``plant`` (see the module docstring).
 
@@ -398,7 +393,7 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         if k <= BALL_MAX and not (bl.lyap_ok and bl.ratio <= 1.0):
             Lk, Ek = ball_sym_product(Ak, Yk)
             bl = _lyapunov_block(Lk, Ek, float_level, poles[need], lam_low, tol)
-        scale_k = max(_norm2_upper(Ak) * _norm2_upper(Yk), 1e-300)
+        scale_k = max(norm2_upper(Ak) * norm2_upper(Yk), 1e-300)
         worst_rel = max(worst_rel, bl.lmax / scale_k)
         lyap_ok = lyap_ok and bl.lyap_ok
         if not np.any(need):

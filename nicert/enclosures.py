@@ -60,6 +60,12 @@ def gamma(k: int) -> float:
     return k * U / (1.0 - k * U)
 
 
+def norm2_upper(M: Array) -> float:
+    """``min(||M||_F, sqrt(||M||_1 ||M||_inf)) >= ||M||_2``, without an SVD."""
+    return min(float(np.linalg.norm(M)), math.sqrt(
+        float(np.linalg.norm(M, 1)) * float(np.linalg.norm(M, np.inf))))
+
+
 def is_spd(M: Array) -> bool:
     """Whether the symmetric floating-point matrix ``M`` is positive definite (proved).
 

@@ -82,7 +82,14 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from nicert.check import Tolerances, Witness, check_witness, residue_check, residue_measures
-from nicert.enclosures import AdjointResponse, ModalEnclosure, components, mirror_signs, phi_bounds
+from nicert.enclosures import (
+    AdjointResponse,
+    ModalEnclosure,
+    components,
+    mirror_signs,
+    norm2_upper,
+    phi_bounds,
+)
 from nicert.errors import ParameterError
 from nicert.plant import Plant, Scaling
 from nicert.poles import PoleScreen, pole_screen, pole_witness
@@ -219,9 +226,9 @@ class _Response:
         self.m = plant.n_io
         self.D: Array = plant.D
         self.count = 0
-        self._schur: tuple[CArray, CArray] | None = None
+        self._schur = False  # computed yet
         self._lu_count = 0
-        self._d_norm = float(np.linalg.norm(plant.D, 2))
+        self.d_norm = float(np.linalg.norm(plant.D, 2))
 
     def _schur_form(self) -> None:
         T, Z = sla.schur(self.plant.A, output="complex", check_finite=False)
@@ -229,19 +236,17 @@ class _Response:
         self.Bh: CArray = np.asarray(Z.conj().T @ self.plant.B)
         self.Ch: CArray = np.asarray(self.plant.C @ Z)
         self.c_norm = float(np.linalg.norm(self.Ch, 2))
-        self.d_norm = float(np.linalg.norm(self.D, 2))
         self.b_norm = float(np.linalg.norm(self.Bh, 2))
         # an upper bound of ||T||_2 (it scales a rounding bound) without an SVD of T, which
-        # costs about one eig(A): ||T||_2 <= min(||T||_F, sqrt(||T||_1 ||T||_inf))
-        self.t_norm = min(float(np.linalg.norm(self.T)), math.sqrt(
-            float(np.linalg.norm(self.T, 1)) * float(np.linalg.norm(self.T, np.inf))))
+        # costs about one eig(A)
+        self.t_norm = norm2_upper(self.T)
         self.ChH: CArray = np.asarray(self.Ch.conj().T)
         self._trtrs = sla.get_lapack_funcs("trtrs", (self.T,))
-        self._schur = (self.T, np.asarray(Z))
+        self._schur = True
 
     def schur(self) -> None:
         """Compute the Schur form (``T``, ``Bh``, ``Ch``, ...) if it is not there yet."""
-        if self._schur is None:
+        if not self._schur:
             self._schur_form()
 
     @property
@@ -265,7 +270,7 @@ class _Response:
         G = np.empty((w.size, self.m, self.m), dtype=complex)
         mag = np.empty(w.size)
         with np.errstate(all="ignore"):
-            if self._schur is None and self._lu_count + w.size <= _LU_MAX:
+            if not self._schur and self._lu_count + w.size <= _LU_MAX:
                 self._lu_count += w.size
                 for i, wi in enumerate(w):
                     G[i], mag[i] = self._lu(float(wi))
@@ -315,7 +320,7 @@ class _Response:
         g0 = n * _EPS / (1 - n * _EPS)
         err = (float(np.linalg.norm(YH)) * (float(np.linalg.norm(r)) + g1 * float(
             np.linalg.norm(np.abs(M) @ aX + np.abs(p.B)))) + g0 * float(
-            np.linalg.norm(np.abs(p.C) @ aX)) + _EPS * self._d_norm)
+            np.linalg.norm(np.abs(p.C) @ aX)) + _EPS * self.d_norm)
         # complex products: |fl(a b) - a b| <= sqrt(2) gamma_2 |a b|, a few eps more than the
         # real gamma's; the Schur bound's factor 2 margin covers them, here a factor 2 too
         mag = 2.0 * err / (_NOISE * (n + self.m) * _EPS)
@@ -406,10 +411,10 @@ class _Modal:
             Ch = plant.C @ V
         if not all(np.all(np.isfinite(M)) for M in (Bh, Vi, Ch)):
             return
-        # ||M||_2 <= sqrt(||M||_1 ||M||_inf) (no SVD, which costs 1.5x one eig(A) at n = 2000);
-        # the computed inverse is within 8 n eps cond(V) ||V^{-1}|| of V^{-1} (first order)
-        v_norm = math.sqrt(float(np.linalg.norm(V, 1)) * float(np.linalg.norm(V, np.inf)))
-        vi_est = math.sqrt(float(np.linalg.norm(Vi, 1)) * float(np.linalg.norm(Vi, np.inf)))
+        # upper bounds of the 2-norms (no SVD, which costs 1.5x one eig(A) at n = 2000); the
+        # computed inverse is within 8 n eps cond(V) ||V^{-1}|| of V^{-1} (first order)
+        v_norm = norm2_upper(V)
+        vi_est = norm2_upper(Vi)
         k_inv = 8 * n * _EPS * v_norm * vi_est
         if not (math.isfinite(k_inv) and v_norm * vi_est <= 1e8 and k_inv < 0.5):
             return

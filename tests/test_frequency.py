@@ -581,7 +581,7 @@ def test_lu_response_bound_covers_the_exact_response(seed: int, cond: float) -> 
                         [1e-3 * np.min(np.abs(poles)), 1e3 * np.max(np.abs(poles))]])
     resp = _Response(ps)
     G, mag = resp(w)
-    assert resp._schur is None  # fewer than _BATCH_MIN frequencies: no Schur form
+    assert not resp._schur  # fewer than _BATCH_MIN frequencies: no Schur form
     noise = _NOISE * (ps.n_states + 1) * _EPS
     resp.schur()
     G2, mag2 = resp(w)  # now through the Schur form
