@@ -707,7 +707,7 @@ def residue_check(plant: Plant, omega: float, tol: Tolerances
     if not present.passed:
         return VerificationReport(False, (present,)), math.inf
     ps, sc = plant.scaled()
-    ev = np.linalg.eigvals(ps.A)
+    ev = pb / sc.alpha  # the poles just enclosed, in the scaled plant's units (no second eig)
     scale = max(float(np.max(np.abs(ev))), 1e-300)
     s0 = 1j * omega / sc.alpha
     d = np.abs(ev - s0)
