@@ -59,6 +59,7 @@ from nicert.enclosures import (
     gamma,
     is_spd,
     lambda_min_lower,
+    norm2,
     norm2_upper,
     pole_bounds,
     pole_bounds_full,
@@ -440,7 +441,7 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
 # --------------------------------------------------------------------------- witnesses
 def _gain_scale(plant: Plant) -> float:
     """``max(||G(0)||, ||D||)`` in floating point (a threshold, not part of a proof)."""
-    dn = float(np.linalg.norm(plant.D, 2))
+    dn = norm2(plant.D)
     try:
         with np.errstate(all="ignore"):
             g0 = float(np.linalg.norm(plant.D - plant.C @ np.linalg.solve(plant.A, plant.B), 2))
@@ -459,7 +460,7 @@ def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> Verific
     Phi = 0.5 * (Phi + Phi.conj().T)
     lam, V = np.linalg.eigh(Phi)
     v = V[:, 0]
-    scale = max(float(np.linalg.norm(G, 2)), _gain_scale(plant), 1e-300)
+    scale = max(norm2(G), _gain_scale(plant), 1e-300)
     floor = tol.witness * scale
     enc = verified_response(plant, float(w)) if n <= WITNESS_BALL_MAX else None
     if enc is not None:
@@ -607,7 +608,7 @@ def _origin_pole_check(plant: Plant) -> VerificationReport:
 def _feedthrough_check(plant: Plant, tol: Tolerances) -> VerificationReport:
     D = plant.D
     asym = float(np.max(np.abs(D - D.T))) * (1 - 2 * U) if D.size else 0.0
-    scale = max(float(np.linalg.norm(D, 2)), _gain_scale(plant), 1e-300)
+    scale = max(norm2(D), _gain_scale(plant), 1e-300)
     ok = asym > tol.witness * scale
     chk = Check("D != D^T", asym / scale, tol.witness, ok,
                 "max |D - D^T| / max(||D||, ||G(0)||): j(G - G^*) -> j(D - D^T) as w -> oo")
@@ -647,7 +648,7 @@ def residue_measures(K: NDArray[np.complex128]) -> tuple[float, float, float]:
     ----------
     K : ndarray of complex, shape (m, m)
     """
-    nK = float(np.linalg.norm(K, 2))
+    nK = norm2(K)
     if nK == 0.0:
         return 0.0, 0.0, 0.0
     asym = float(np.linalg.norm(K - K.conj().T, 2)) / nK
@@ -662,9 +663,9 @@ def _contour_residue(ps: Plant, s0: complex, radius: float
     eye = np.eye(n)
     acc = np.zeros((m, m), dtype=complex)
     noise = 0.0
-    nA = float(np.linalg.norm(ps.A, 2))
-    nB = float(np.linalg.norm(ps.B, 2))
-    nC = float(np.linalg.norm(ps.C, 2))
+    nA = norm2(ps.A)
+    nB = norm2(ps.B)
+    nC = norm2(ps.C)
     theta = 2.0 * np.pi * (np.arange(_CONTOUR_POINTS) + 0.5) / _CONTOUR_POINTS
     for z in radius * np.exp(1j * theta):
         lu = sla.lu_factor((s0 + z) * eye - ps.A, check_finite=False)
@@ -718,7 +719,7 @@ def residue_check(plant: Plant, omega: float, tol: Tolerances
     R, noise = _contour_residue(ps, s0, radius)
     nK, asym, lmin = residue_measures(1j * R * (sc.alpha * sc.beta * sc.gamma))
     viol = max(asym, -lmin)
-    limit = max(tol.witness, 2.0 * noise / max(float(np.linalg.norm(R, 2)), 1e-300))
+    limit = max(tol.witness, 2.0 * noise / max(norm2(R), 1e-300))
     bad = Check("residue K0 is not Hermitian PSD", viol, limit, nK > 0 and viol > limit,
                 "max(||K0 - K0^*||, -lambda_min((K0 + K0^*)/2)) / ||K0|| (contour integral, "
                 "first-order rounding bound); limit: witness tolerance or rounding bound")

@@ -36,6 +36,10 @@ BALL_MAX = 400
 #: Above this order :func:`equality_bound` evaluates the residual in extended precision
 #: (where the platform has one) instead of ball arithmetic.
 EQUALITY_BALL_MAX = 32
+#: Columns per block of :func:`eigen_residuals` (its temporaries stay at ``O(n)`` columns).
+_RESIDUAL_COLUMNS = 256
+#: Largest order for which :func:`components` searches the graph in Python (above: scipy).
+_BFS_MAX = 256
 #: Largest order for which a frequency witness is enclosed in ball arithmetic.
 WITNESS_BALL_MAX = 300
 #: Largest block with ``S A S = -A`` (an undamped mechanical model) whose poles are proved to
@@ -60,10 +64,111 @@ def gamma(k: int) -> float:
     return k * U / (1.0 - k * U)
 
 
+def norm2(M: Array) -> float:
+    """``||M||_2``: the Euclidean norm for a row or a column (no SVD), else the largest
+    singular value."""
+    if M.ndim == 2 and min(M.shape) > 1:
+        return float(np.linalg.norm(M, 2))
+    return float(np.linalg.norm(M))
+
+
+def norm2_stack(M: Array) -> Array:
+    """``||M_k||_2`` of each matrix of a stack ``(k, p, q)``; ``|M_k|`` for ``1 x 1``."""
+    if M.shape[1] == 1 and M.shape[2] == 1:
+        return np.asarray(np.abs(M[:, 0, 0]))
+    return np.asarray(np.linalg.norm(M, 2, axis=(1, 2)))
+
+
 def norm2_upper(M: Array) -> float:
     """``min(||M||_F, sqrt(||M||_1 ||M||_inf)) >= ||M||_2``, without an SVD."""
     return min(float(np.linalg.norm(M)), math.sqrt(
         float(np.linalg.norm(M, 1)) * float(np.linalg.norm(M, np.inf))))
+
+
+def _split(X: Array, axis: int, s: int) -> tuple[Array, Array, Array] | None:
+    """``X = hi + lo`` exactly, ``hi`` on a grid of ``2^(e + s - 53)`` per row/column.
+
+    Rump, Ogita and Oishi's ExtractScalar (SIAM J. Sci. Comput. 31 (2008), Lemma 3.2): with
+    ``sigma = 2^(e + s)`` and ``|x| < 2^e``, ``hi = fl(fl(sigma + x) - sigma)`` is a multiple of
+    ``u sigma`` and ``lo = fl(x - hi)`` is exact with ``|lo| <= u sigma``. ``axis=1``: one
+    exponent per row; ``axis=0``: per column. Returns ``(hi, lo, e)`` or None when a grid
+    would leave the normal range.
+    """
+    xmax = np.max(np.abs(X), axis=axis)
+    _, e = np.frexp(xmax)  # 2^e > xmax (e = 0 for a zero row/column)
+    e = e.astype(float)
+    if np.any(e + s > 1000) or np.any(e + s - 53 < -960):
+        return None
+    sig = np.exp2(e + s)
+    sig = sig[:, None] if axis == 1 else sig[None, :]
+    hi = (sig + X) - sig
+    return hi, X - hi, e
+
+
+def eigen_residuals(A: Array, V: NDArray[np.complex128], lam: NDArray[np.complex128]
+                    ) -> Array | None:
+    """Upper bounds of ``||A v_j - lambda_j v_j||_2``, the float data taken as exact.
+
+    The product ``A V`` is split (:func:`_split`: rows of ``A``, columns of the real and
+    imaginary parts of ``V``, ``s = ceil((53 + log2 n) / 2) + 1`` bits) so that
+    ``A_hi V_hi`` is *exact* in floating point, whatever the summation order of the BLAS:
+    every product lies on the grid ``u^2 sigma_i tau_j`` and every partial sum is below
+    ``n 2^(e_i + f_j) (1 + 2^(s - 52))^2 <= 2^53 u^2 sigma_i tau_j``. What remains,
+    ``A_hi V_lo + A_lo V``, is ``2^(53 - s)`` times smaller and evaluated in floating point
+    with Higham's elementwise ``gamma_n (|A_hi||V_lo| + |A_lo||V|)`` (itself a product of
+    non-negative matrices, so badly scaled rows of ``A`` meeting tiny entries of ``V`` are
+    bounded as they are). The products ``lambda_j v_ij`` (``2.1 u (|Re v| + |Im v|)
+    (|Re l| + |Im l|)`` for each part) and the three sums (``u`` of their results) are the
+    other roundings; norms are inflated by ``1 + 4 n u``. The result is at the level of the
+    true residual, where the plain ``gamma_{n+1} || |A||v_j| + |lambda_j||v_j| ||`` is up to
+    1e4 times above it (Gaussian coordinates, n = 2000). Cost: five real products of
+    ``n x n`` by ``n x 2n``. None when a grid would leave the normal range (the caller
+    keeps the plain bound).
+    """
+    n = A.shape[0]
+    s = math.ceil((53 + math.log2(max(n, 2))) / 2) + 1
+    if not n * (1 + 2.0 ** (s - 52)) ** 2 <= 2.0 ** (2 * s - 53):  # pragma: no cover
+        return None
+    sa = _split(A, 1, s)
+    if sa is None:
+        return None
+    A_hi, A_lo, ea = sa
+    # the exponents of the columns of [Re V, Im V] (each block below splits its own)
+    _, ep = np.frexp(np.concatenate([np.max(np.abs(V.real), axis=0),
+                                     np.max(np.abs(V.imag), axis=0)]))
+    if (float(np.max(ep)) + s > 1000 or float(np.min(ep)) + s - 53 < -960
+            or float(np.max(ea)) + float(np.max(ep)) + math.log2(n) > 1000
+            or float(np.min(ea)) + float(np.min(ep)) + 2 * s - 106 < -1000):
+        return None
+    g = gamma(n)
+    lr, li = lam.real, lam.imag
+    w_err = 2.1 * U * (np.abs(lr) + np.abs(li)) * np.linalg.norm(
+        np.abs(V.real) + np.abs(V.imag), axis=0)
+    aA_hi, aA_lo = np.abs(A_hi), np.abs(A_lo)
+    sq = np.empty(2 * n)
+    err = np.empty(2 * n)
+    for j in range(0, 2 * n, _RESIDUAL_COLUMNS):  # in column blocks: bounded temporaries
+        c = np.arange(j, min(j + _RESIDUAL_COLUMNS, 2 * n))
+        k = c % n  # the eigenpair of each column
+        re = c < n
+        # lambda v, real part (Re l Re v - Im l Im v) or imaginary part (Im l Re v + Re l Im v)
+        Vr, Vi = V.real[:, k], V.imag[:, k]
+        W = np.where(re[None, :], Vr * lr[k] - Vi * li[k], Vr * li[k] + Vi * lr[k])
+        Pc = np.where(re[None, :], Vr, Vi)
+        sp = _split(Pc, 0, s)
+        if sp is None:  # pragma: no cover - the exponents were checked above
+            return None
+        Pc_hi, Pc_lo, _ = sp
+        S1 = A_hi @ Pc_hi - W  # A_hi P_hi is exact
+        P23 = A_hi @ Pc_lo + A_lo @ Pc  # A_lo P = A_lo P_hi + A_lo P_lo
+        Eabs = aA_hi @ np.abs(Pc_lo) + aA_lo @ np.abs(Pc)
+        R = S1 + P23
+        sq[c] = np.sum(R * R, axis=0)
+        err[c] = (g * (1.0 + 3.0 * g) * np.linalg.norm(Eabs, axis=0)  # the two products
+                  + U * np.linalg.norm(P23, axis=0)  # their sum
+                  + U * (np.linalg.norm(S1, axis=0) + np.linalg.norm(R, axis=0)))
+    out = (np.sqrt(sq[:n] + sq[n:]) + err[:n] + err[n:] + 2.0 * w_err) * (1.0 + 4.0 * n * U)
+    return out if np.all(np.isfinite(out)) else None
 
 
 def is_spd(M: Array) -> bool:
@@ -94,17 +199,98 @@ def is_spd(M: Array) -> bool:
         return False
     if rump(M):
         return True
+    if congruence_spd(M):
+        return True
     return n <= BALL_MAX and preconditioned_spd(M)
 
 
-def rump(M: Array) -> bool:
+def rump(M: Array, shift: float = 0.0) -> bool:
+    """Whether ``lambda_min(M) > shift`` is proved (``M`` symmetric, floating point).
+
+    The floating-point Cholesky factorization of ``fl(M - s I)``, ``s >= c + shift`` with
+    ``c = 2 gamma_{n+2} tr(M)``, runs to completion. Then ``R^T R = F + dF`` with
+    ``||dF|| <= gamma_{n+1} tr(F) / (1 - gamma_{n+1})`` (Higham, Theorem 10.3, and
+    ``||R||_F^2 = tr(R^T R)``), and ``F`` differs from ``M - s I`` by at most
+    ``u max F_ii / (1 - u)`` on the diagonal, so ``lambda_min(M) >= s - (n + 2) u tr(M)
+    (1 + O(n u)) > shift``: the factor two in ``c`` covers these terms and the rounding of
+    ``tr(M)``; ``4 n 2^-1022`` covers underflow (Rump 2006, Theorem 2.4).
+
+    Parameters
+    ----------
+    M : ndarray, shape (n, n)
+        Exactly symmetric, positive diagonal.
+    shift : float
+        ``>= 0``; at most ``tr(M) / n`` is meaningful.
+    """
     n = M.shape[0]
     c = 2.0 * gamma(n + 2) * float(np.sum(np.diag(M))) + 4.0 * n * 2.0 ** -1022
+    s = (c + shift) * (1.0 + 2.0 * U)  # >= c + shift whatever the rounding of the sum
     try:
-        sla.cholesky(M - c * np.eye(n), lower=True, check_finite=False)
+        sla.cholesky(M - s * np.eye(n), lower=True, check_finite=False)
     except np.linalg.LinAlgError:
         return False
     return True
+
+
+def _inverse_factor(M: Array) -> Array | None:
+    """``R^{-T}`` for the floating-point Cholesky factor ``M ~ R^T R`` (an untrusted
+    preconditioner: ``Z M Z^T ~ I``), or None when the factorization fails."""
+    n = M.shape[0]
+    try:
+        R = sla.cholesky(M, lower=False, check_finite=False)
+        Z = sla.solve_triangular(R, np.eye(n), trans="T", lower=False, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    return Z if np.all(np.isfinite(Z)) else None
+
+
+def congruence_spd(M: Array) -> bool:
+    """``M > 0`` through ``P = fl(fl(Z M) Z^T) ~ I`` in floating point with Higham's bound.
+
+    ``Z = D R^{-T}`` (``M ~ R^T R`` in floating point, ``D`` powers of two that make the
+    diagonal of ``P`` close to one) is an exact floating-point matrix, not trusted.
+    ``W = fl(Z M)`` is within ``gamma_n |Z||M|`` of ``Z M`` and ``fl(W Z^T)`` within
+    ``gamma_n |W||Z|^T`` of ``W Z^T``, so ``|P - Z M Z^T| <= gamma_n (2 + gamma_n) G`` with
+    ``G = |Z||M||Z|^T`` symmetric and non-negative: ``||P - Z M Z^T||_2 <= gamma_n (2 +
+    gamma_n) max_i (G 1)_i``. ``G 1`` costs three matrix-vector products (each computed sum
+    of non-negative terms is at least ``1 - gamma_n`` times the exact one). With the
+    rounding of the symmetrisation, this is the shift ``e`` for which :func:`rump` proves
+    ``lambda_min(fl((P + P^T) / 2)) > e``: then ``Z M Z^T > 0``, so ``Z`` is nonsingular and
+    ``M > 0`` (Sylvester's law of inertia). Cost: a Cholesky factorization, a triangular
+    inverse and two products, ``O(n^3)`` at BLAS speed, for any ``n``; it proves
+    definiteness of matrices whose condition number is far beyond the plain test's
+    ``1 / (2 n gamma_{n+2})``, up to about ``1 / (n u)`` times the preconditioner's quality.
+
+    Parameters
+    ----------
+    M : ndarray, shape (n, n)
+        Exactly symmetric, positive diagonal.
+    """
+    n = M.shape[0]
+    Z = _inverse_factor(M)
+    if Z is None:
+        return False
+    W = Z @ M
+    d = np.sum(W * Z, axis=1)  # diag(Z M Z^T), approximately
+    if not (np.all(np.isfinite(d)) and np.all(d > 0)):
+        return False
+    s = pow2_scaling(d)  # exact scaling: fl(s * (Z M)) = s * fl(Z M)
+    Z = s[:, None] * Z
+    W = s[:, None] * W
+    P = W @ Z.T
+    if not np.all(np.isfinite(P)):
+        return False
+    g = gamma(n)
+    aZ = np.abs(Z)
+    r = aZ @ (np.abs(M) @ (aZ.T @ np.ones(n)))  # G 1, each step >= (1 - g) x exact
+    prod = g * (2.0 + g) * float(np.max(r)) / (1.0 - g) ** 3
+    Ps = 0.5 * (P + P.T)  # the rounding of the sum: <= u (|P| + |P|^T) / 2
+    aP = np.abs(P)
+    sym = U * 0.5 * (float(np.max(np.sum(aP, axis=1))) + float(np.max(np.sum(aP, axis=0))))
+    sym *= 1.0 + 2.0 * g
+    under = 4.0 * n * n * 2.0 ** -1022  # underflow in the two products
+    e = (prod + sym + under) * (1.0 + 4.0 * U)
+    return rump(Ps, e)
 
 
 @contextlib.contextmanager
@@ -132,20 +318,17 @@ def preconditioned_spd(M: Array) -> bool:
     Then ``Z`` is nonsingular and ``M > 0`` (Sylvester's law of inertia). This proves
     definiteness of matrices far too ill-conditioned for the plain test.
     """
-    n = M.shape[0]
-    try:
-        R = sla.cholesky(M, lower=False, check_finite=False)
-        Z = sla.solve_triangular(R, np.eye(n), trans="T", lower=False, check_finite=False)
-    except (np.linalg.LinAlgError, ValueError):
-        return False
-    if not np.all(np.isfinite(Z)):
+    Z = _inverse_factor(M)
+    if Z is None:
         return False
     with precision(PREC):
         Zb = arb(Z)
         mid, rad = ball_to_numpy(Zb * arb(M) * Zb.transpose())
-    mid = 0.5 * (mid + mid.T)
-    r = float(np.max(np.sum(rad, axis=1))) * (1 + 4 * U)
-    return rump(mid - r * np.eye(n))
+    sym = 0.5 * (mid + mid.T)  # its rounding: <= u |mid + mid^T| / 2 entrywise
+    # ||(X - mid)|| and its transpose: the larger of the row and column sums of rad
+    r = (max(float(np.max(np.sum(rad, axis=1))), float(np.max(np.sum(rad, axis=0))))
+         + U * float(np.max(np.sum(np.abs(mid), axis=1)))) * (1 + 4 * U)
+    return rump(sym, r)
 
 
 def pow2_scaling(d: Array) -> Array:
@@ -190,11 +373,30 @@ def components(A: Array, Y: Array) -> list[Array]:
     n = G.shape[0]
     if np.count_nonzero(G) == n * n:  # dense: one block
         return [np.arange(n)]
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import connected_components
+    G = G | G.T
+    if n > _BFS_MAX:
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import connected_components
 
-    k, labels = connected_components(csr_matrix(G | G.T), directed=False)
-    return [np.flatnonzero(labels == i) for i in range(k)]
+        k, labels = connected_components(csr_matrix(G), directed=False)
+        return [np.flatnonzero(labels == i) for i in range(k)]
+    # small: a breadth-first search over the rows (building a sparse matrix costs ~1 ms)
+    rows = [np.flatnonzero(r).tolist() for r in G]
+    seen = [False] * n
+    out: list[Array] = []
+    for start in range(n):
+        if seen[start]:
+            continue
+        seen[start] = True
+        comp, stack = [start], [start]
+        while stack:
+            for j in rows[stack.pop()]:
+                if not seen[j]:
+                    seen[j] = True
+                    comp.append(j)
+                    stack.append(j)
+        out.append(np.array(sorted(comp), dtype=np.intp))
+    return out
 
 
 def pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array]:

@@ -86,7 +86,10 @@ from nicert.enclosures import (
     AdjointResponse,
     ModalEnclosure,
     components,
+    eigen_residuals,
     mirror_signs,
+    norm2,
+    norm2_stack,
     norm2_upper,
     phi_bounds,
 )
@@ -140,8 +143,6 @@ _BATCH_ENTRIES = 1 << 20
 _LU_MAX = 24
 #: Frequency-mode pairs per chunk of the modal response (:class:`_Modal`).
 _MODAL_ENTRIES = 1 << 17
-#: Residual columns that :meth:`_Modal.refine` re-evaluates in extended precision, at most.
-_REFINE_MODES = 128
 #: Negative intervals refined by the minimizer before giving up on confirmation.
 _MAX_REFINE = 5
 #: Undecided frequencies re-evaluated in ball arithmetic before giving up, and the time they
@@ -228,15 +229,15 @@ class _Response:
         self.count = 0
         self._schur = False  # computed yet
         self._lu_count = 0
-        self.d_norm = float(np.linalg.norm(plant.D, 2))
+        self.d_norm = norm2(plant.D)
 
     def _schur_form(self) -> None:
         T, Z = sla.schur(self.plant.A, output="complex", check_finite=False)
         self.T: CArray = np.asarray(T)
         self.Bh: CArray = np.asarray(Z.conj().T @ self.plant.B)
         self.Ch: CArray = np.asarray(self.plant.C @ Z)
-        self.c_norm = float(np.linalg.norm(self.Ch, 2))
-        self.b_norm = float(np.linalg.norm(self.Bh, 2))
+        self.c_norm = norm2(self.Ch)
+        self.b_norm = norm2(self.Bh)
         # an upper bound of ||T||_2 (it scales a rounding bound) without an SVD of T, which
         # costs about one eig(A)
         self.t_norm = norm2_upper(self.T)
@@ -382,8 +383,10 @@ class _Modal:
     prove ``lambda_min > 0`` at is re-evaluated through the Schur form. With the float
     eigenpairs taken as exact numbers, ``A V - V Lambda = R`` and ``G`` of the data differs
     from the modal sum by ``C^ (jw - Lambda)^{-1} V^{-1} R (jw - Lambda)^{-1} B^`` to first
-    order (``C^ = C V``, ``B^ = V^{-1} B``). The bound adds that term (with
-    ``||R|| <= ||R~|| + gamma_{n+1} || |A||V| + |V||Lambda| ||``, or mode by mode through
+    order (``C^ = C V``, ``B^ = V^{-1} B``). The bound adds that term (with ``||r_j||``, the
+    columns of ``R``, bounded by :func:`nicert.enclosures.eigen_residuals` at the level of
+    the true residual, else ``||R~|| + gamma_{n+1} || |A||V| + |V||Lambda| ||``; as
+    ``||C^ (jw - L)^{-1}|| ||V^{-1} R|| ||(jw - L)^{-1} B^||`` or mode by mode through
     ``|(V^{-1} R)_ij| <= ||w_i|| ||r_j||``, rows of ``V^{-1}`` and columns of ``R``,
     whichever is smaller at that frequency), the rounding of ``C^``
     (``gamma_n |C||V|``), of ``B^`` (``8 n eps cond(V) ||B^||``, backward-stable LU) and of
@@ -422,10 +425,15 @@ class _Modal:
         cond = v_norm * vi_norm
         g = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
         absV = np.abs(V)
-        R = A @ V - V * lam[None, :]
-        # ||r_j|| of each column of R, with the rounding of its evaluation
-        r_col = np.linalg.norm(R, axis=0) + g * np.linalg.norm(
-            np.abs(A) @ absV + absV * np.abs(lam)[None, :], axis=0)
+        # ||r_j|| of each column of R = A V - V Lambda, at the level of the true residual
+        # (an error-free split of the product); else with the rounding of a plain evaluation
+        r_split = eigen_residuals(A, V, lam)
+        if r_split is not None:
+            r_col = r_split
+        else:
+            R = A @ V - V * lam[None, :]
+            r_col = np.linalg.norm(R, axis=0) + g * np.linalg.norm(
+                np.abs(A) @ absV + absV * np.abs(lam)[None, :], axis=0)
         r_norm = float(np.linalg.norm(r_col))
         self.e_r = r_norm * vi_norm  # ||V^{-1} R||
         # ||w_i|| of each row of V^{-1} (the left eigenvectors), with the error of the computed
@@ -443,57 +451,7 @@ class _Modal:
         self.cw = self.c_col * w_row
         self.r_col = r_col
         self.rb = r_col * self.b_row
-        self.V = V
-        self.A = A
-        self.refined = np.zeros(n, dtype=bool)
         self.ok = bool(np.all(np.isfinite(self.cw)) and np.all(np.isfinite(self.rb)))
-
-    def refine(self, omega: Array) -> bool:
-        """Re-bound the residual columns that dominate the bound at ``omega``, more sharply.
-
-        For each frequency the two modes ``j`` with the largest ``a_j ||r_j|| ||b_j||`` (at
-        most :data:`_REFINE_MODES` columns in all, over the life of the object): ``r_j =
-        A v_j - lambda_j v_j`` is evaluated in ``numpy.longdouble`` with Higham's bound
-        ``gamma_{n+2}`` of that precision on ``|A||v_j| + |lambda_j||v_j|`` (complex products
-        by their real parts: each entry a sum of at most ``2n + 2`` rounded products), in
-        place of the double one. Where ``longdouble`` is no wider than ``double`` nothing is
-        refined. Returns whether any column was.
-        """
-        ld = np.longdouble
-        u_ext = float(np.finfo(ld).eps) / 2
-        if not u_ext < _EPS / 2:
-            return False
-        w = np.atleast_1d(np.asarray(omega, dtype=float))
-        left = _REFINE_MODES - int(np.count_nonzero(self.refined))
-        if left <= 0 or w.size == 0:
-            return False
-        with np.errstate(all="ignore"):
-            ai = np.abs(1.0 / (1j * w[:, None] - self.lam[None, :]))
-            contrib = ai * self.rb[None, :]
-        top = np.argsort(-contrib, axis=1)[:, :2].ravel()
-        cols = [int(j) for j in dict.fromkeys(top.tolist()) if not self.refined[j]][:left]
-        if not cols:
-            return False
-        n = self.n
-        k = 2 * n + 2
-        g_ext = k * u_ext / (1 - k * u_ext)
-        A_ld = self.A.astype(ld)
-        absA = np.abs(self.A)
-        for j in cols:
-            v = self.V[:, j]
-            lr, li = ld(self.lam[j].real), ld(self.lam[j].imag)
-            vr, vi = v.real.astype(ld), v.imag.astype(ld)
-            rr = A_ld @ vr - (lr * vr - li * vi)
-            ri = A_ld @ vi - (lr * vi + li * vr)
-            res = math.sqrt(float(np.sum(rr * rr + ri * ri)))
-            size = float(np.linalg.norm(absA @ np.abs(v) + abs(self.lam[j]) * np.abs(v)))
-            # the bound is evaluated in double: inflate by its own relative rounding
-            r_j = (res + g_ext * size) * (1.0 + 4 * n * _EPS)
-            if r_j < self.r_col[j]:
-                self.r_col[j] = r_j
-            self.refined[j] = True
-        self.rb = self.r_col * self.b_row
-        return True
 
     def __call__(self, omega: Array) -> tuple[CArray, Array]:
         """``G(j omega_k)``, shape (k, m, m), and the rounding bound of each, shape (k,).
@@ -538,7 +496,7 @@ def static_gain_scale(plant: Plant) -> float:
     dominates ``G(jw)``; measured against ``||G(jw)||`` alone that would be a "witness" of
     relative size ``1e-9`` at ``1e9`` rad/s. Measured against the static gain it is not.
     """
-    dn = float(np.linalg.norm(plant.D, 2))
+    dn = norm2(plant.D)
     try:
         g0 = float(np.linalg.norm(plant.dc_gain(), 2))
     except ZeroDivisionError:
@@ -585,16 +543,11 @@ class _Sweep:
         if self.fast is None:
             return self._rel(w)
         G, bound, done = self._modal(w)
-        if not np.all(done) and self.fast.refine(w[~done]):
-            # residual columns of the modes that dominate the undecided frequencies, now in
-            # extended precision: their bound again
-            idx = np.flatnonzero(~done)
-            G[idx], bound[idx], done[idx] = self._modal(w[idx])
         out = np.full(w.size, np.nan)
         self.resp.count += int(np.count_nonzero(done))
         if np.any(done):
             Gd = G[done]
-            gn = np.linalg.norm(Gd, 2, axis=(1, 2))
+            gn = norm2_stack(Gd)
             scale = np.maximum(np.maximum(gn, self.gain_floor), _TINY)
             out[done] = (_phi_min(Gd) + bound[done]) / scale
             k = int(np.argmin(out[done]))
@@ -625,7 +578,7 @@ class _Sweep:
         if np.any(good):
             Gg = G[good]
             lam = _phi_min(Gg)
-            gn = np.linalg.norm(Gg, 2, axis=(1, 2))
+            gn = norm2_stack(Gg)
             scale = np.maximum(np.maximum(gn, self.gain_floor), _TINY)
             rnd = self.noise * mag[good]
             hi = (lam + rnd) / scale
@@ -863,14 +816,14 @@ def _dc_asymmetry(p: Plant) -> tuple[float, float, float, float]:
     n = ps.n_states
     X = np.linalg.solve(A, B)
     G0 = D - C @ X
-    asym = float(np.linalg.norm(G0 - G0.T, 2))
-    g0 = float(np.linalg.norm(G0, 2))
+    asym = norm2(G0 - G0.T)
+    g0 = norm2(G0)
     noise = 0.0
     if ps.n_io > 1:
         noise = _DC_NOISE * n * _EPS * float(np.linalg.cond(A)) * float(
-            np.linalg.norm(C, 2)) * float(np.linalg.norm(X, 2))
+            np.linalg.norm(C, 2)) * norm2(X)
     k = sc.beta * sc.gamma
-    return k * asym, k * noise, k * g0, k * float(np.linalg.norm(D, 2))
+    return k * asym, k * noise, k * g0, k * norm2(D)
 
 
 def _dc_limit(noise: float, g0: float, tol: Tolerances) -> float:
@@ -1209,8 +1162,8 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
         cross, extra = _split_candidates(s, crossing_rtol)
         if singular:
             resp.schur()
-            gref = max(float(np.linalg.norm(ps.D, 2)), resp.c_norm
-                       * float(np.linalg.norm(resp.Bh, 2)) / max(float(np.min(np.abs(poles))),
+            gref = max(norm2(ps.D), resp.c_norm
+                       * norm2(resp.Bh) / max(float(np.min(np.abs(poles))),
                                                                  _TINY))
             gref = min(gref, 1.0 / _EPS)
             for level in (1e-2, 1e-5, 1e-8):

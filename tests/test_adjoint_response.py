@@ -114,46 +114,43 @@ def test_modal_sweep_bound_in_gaussian_coordinates(seed: int) -> None:
     assert fast.ok
     w = np.concatenate([res.imag + off * np.abs(res.real) for off in (-1.0, 0.0, 0.5, 3.0)])
     G, bound = fast(w)
-    # and again with the dominant residual columns re-evaluated in extended precision
-    assert fast.refine(w) == (np.finfo(np.longdouble).eps < np.finfo(float).eps)
-    G2, bound2 = fast(w)
     worst = 0.0
     for k in range(w.size):
         exact = complex(oracle.freqresp(ps.A, ps.B, ps.C, ps.D, float(w[k]))[0, 0])
         err = abs(complex(G[k, 0, 0]) - exact)
         assert err <= bound[k], (w[k], err, bound[k])
-        assert abs(complex(G2[k, 0, 0]) - exact) <= bound2[k] <= bound[k]
-        worst = max(worst, err / bound2[k])
+        worst = max(worst, err / bound[k])
     assert worst > 1e-5  # not vacuous: within five orders of the true error
 
 
-@pytest.mark.skipif(not np.finfo(np.longdouble).eps < np.finfo(float).eps,
-                    reason="needs a longdouble wider than double")
-def test_modal_refined_residuals_bound_the_exact_residuals() -> None:
-    """``_Modal.refine``: each re-evaluated ``||A v_j - lambda_j v_j||`` bound holds for the
-    float eigenpair taken as exact (50 digits), and is close to it."""
+@pytest.mark.parametrize(("kind", "n"), [("gauss", 24), ("gauss", 90), ("scaled", 30)])
+def test_eigen_residuals_bound_the_exact_residuals_tightly(kind: str, n: int) -> None:
+    """``eigen_residuals``: each ``||A v_j - lambda_j v_j||`` bound holds for the float
+    eigenpair taken as exact (50 digits) and is within 1 % of it, where the plain
+    ``gamma_{n+1}`` bound of a float evaluation is far above it; also for a plant whose
+    entries spanned 1e-3 .. 1e8, balanced as the frequency test balances it."""
     import mpmath
 
-    from nicert.frequency import _Modal
+    from nicert.enclosures import eigen_residuals, gamma
 
-    p = random_ni_plant(16, 1, rng=5, damping=(1e-3, 1e-2), condition=1e2)
-    ps, _ = p.scaled()
-    fast = _Modal(ps)
-    before = fast.r_col.copy()
-    poles = fast.lam
-    assert fast.refine(np.abs(poles.imag[poles.imag > 0]))
-    cols = np.flatnonzero(fast.refined)
-    assert cols.size >= 2
-    lam, V = ps.eigen()
-    u_ext = float(np.finfo(np.longdouble).eps) / 2
+    rng = np.random.default_rng(n)
+    if kind == "gauss":
+        q = random_ni_plant(n, 1, rng=rng, damping=(1e-3, 1e-2), decades=2.0, condition=None)
+        T = rng.standard_normal((n, n)) / np.sqrt(n)
+        A = T @ q.A @ np.linalg.inv(T)
+    else:  # as the frequency test sees it: balanced (Plant.scaled), entries 1e-3 .. 1e8 before
+        A = random_ni_plant(n, 1, rng=rng, condition=1e2, badly_scaled=True).scaled()[0].A
+    lam, V = np.linalg.eig(A)
+    r = eigen_residuals(A, V, lam)
+    assert r is not None
+    plain = np.linalg.norm(A @ V - V * lam, axis=0) + gamma(n + 1) * np.linalg.norm(
+        np.abs(A) @ np.abs(V) + np.abs(V) * np.abs(lam), axis=0)
+    loose = 0
     with mpmath.workdps(50):
-        Am = mpmath.matrix(ps.A.tolist())
-        for j in cols:
+        Am = mpmath.matrix(A.tolist())
+        for j in range(0, n, max(1, n // 12)):
             v = mpmath.matrix([mpmath.mpc(complex(x)) for x in V[:, j]])
-            r = Am * v - mpmath.mpc(complex(lam[j])) * v
-            exact = float(mpmath.norm(r, 2))
-            size = float(np.linalg.norm(np.abs(ps.A) @ np.abs(V[:, j])
-                                        + abs(lam[j]) * np.abs(V[:, j])))
-            k = 2 * ps.n_states + 2
-            assert exact <= fast.r_col[j] <= before[j]
-            assert fast.r_col[j] <= exact * (1 + 1e-12) + 2.0 * k * u_ext * size
+            exact = float(mpmath.norm(Am * v - mpmath.mpc(complex(lam[j])) * v, 2))
+            assert exact <= r[j] <= 1.01 * exact, (j, exact, r[j])
+            loose += plain[j] > 5 * exact
+    assert loose >= 3  # the plain bound is loose where this one is tight: not vacuous

@@ -10,7 +10,9 @@ in closed form:
   basis ``[u, u_perp]`` the Lyapunov matrix is ``[[M, p + q z], [p + q z, r + s z]]`` with a
   fixed ``M``. If ``M = 0`` (relative degree two: a forced face) the off-diagonal must vanish,
   ``z = -p / q``; otherwise ``z`` maximises the determinant, ``z = (M s - 2 p q) / (2 q^2)``,
-  the most interior point.
+  the most interior point. An ``M`` positive beyond the rounding slack (the modal data of a
+  weak mode) is moved exactly onto the face by the smallest change of ``b_k``, within a
+  caller's reach.
 
 First-order blocks have ``y_k = b_k . C_k / |C_k|^2``. Blocks the formulas do not cover are
 reported back for the general per-block solver.
@@ -62,7 +64,7 @@ def first_order_blocks(a: Array, C: Array, b: Array, *, rtol: float = 1e-6
     return y, ok
 
 
-def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6
+def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6, reach: float = 0.0
                 ) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
     """Closed-form ``Y_k`` for 2x2 mode blocks.
 
@@ -76,6 +78,10 @@ def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6
         Blocks of ``-A^{-1} B``.
     rtol : float
         Relative tolerance for ranks, the forced face ``M = 0`` and consistency.
+    reach : float
+        Largest relative change of the known part ``phi = Y_k u`` allowed to move a rank-one
+        block whose ``M`` is beyond the slack exactly onto its face ``M = 0`` (see
+        :func:`_onto_face`); 0 (the default) moves none.
 
     Returns
     -------
@@ -89,7 +95,7 @@ def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6
     """
     K, m = C.shape[0], C.shape[1]
     if m == 1:
-        return _mode_blocks_siso(A, C[:, 0, :], b[:, :, 0], rtol=rtol)
+        return _mode_blocks_siso(A, C[:, 0, :], b[:, :, 0], rtol=rtol, reach=reach)
     Ct = np.swapaxes(C, 1, 2)  # (K, 2, m)
     U, s, Vt = np.linalg.svd(Ct, full_matrices=False)
     s1 = s[:, 0]
@@ -111,13 +117,14 @@ def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6
     y12 = np.einsum("ki,ki->k", up, phi)
     a11, a12, a21, a22 = At[:, 0, 0], At[:, 0, 1], At[:, 1, 0], At[:, 1, 1]
     M = 2.0 * (a11 * y11 + a12 * y12)
+    lam = np.sqrt(np.abs(A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]))  # |lambda|
+    scale = lam * (np.abs(y11) + np.abs(y12)) + 1e-300
+    y11, y12, M, proj, beyond = _onto_face(a11, a12, y11, y12, M, scale, reach)
     p = a11 * y12 + y11 * a21 + y12 * a22
     q = a12
     sc = 2.0 * a22
-    lam = np.sqrt(np.abs(A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]))  # |lambda|
-    scale = lam * (np.abs(y11) + np.abs(y12)) + 1e-300
     # M >= 0 up to the rounding of the modal data: a forced face (see _FACE_SLACK)
-    face = (M >= -rtol * scale) & (M <= _FACE_SLACK * scale)
+    face = proj | ((M >= -rtol * scale) & (M <= _FACE_SLACK * scale))
     qsafe = np.where(np.abs(q) > 1e-300, q, 1.0)
     z_face = -p / qsafe
     z_int = (M * sc - 2.0 * p * q) / (2.0 * qsafe**2)
@@ -153,11 +160,11 @@ def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6
     ydet = Y[:, 0, 0] * Y[:, 1, 1] - Y[:, 0, 1] ** 2
     ok = ok & (lmax <= rtol * lnorm) & (Y[:, 0, 0] > 0) & (ydet > 0) & np.all(
         np.isfinite(Y.reshape(K, -1)), axis=1)
-    infeasible = ~rank2 & cons & (_FACE_SLACK * scale < M)
+    infeasible = ~rank2 & cons & beyond
     return Y, ok, infeasible
 
 
-def _mode_blocks_siso(A: Array, c: Array, b: Array, *, rtol: float
+def _mode_blocks_siso(A: Array, c: Array, b: Array, *, rtol: float, reach: float
                       ) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
     """:func:`mode_blocks` for one input and output, written out component by component.
 
@@ -179,13 +186,14 @@ def _mode_blocks_siso(A: Array, c: Array, b: Array, *, rtol: float
     y11 = u0 * p0 + u1 * p1
     y12 = -u1 * p0 + u0 * p1
     M = 2.0 * (t11 * y11 + t12 * y12)
+    lam = np.sqrt(np.abs(a00 * a11 - a01 * a10))
+    scale = lam * (np.abs(y11) + np.abs(y12)) + 1e-300
+    y11, y12, M, proj, beyond = _onto_face(t11, t12, y11, y12, M, scale, reach)
     p = t11 * y12 + y11 * t21 + y12 * t22
     q = t12
     sc = 2.0 * t22
-    lam = np.sqrt(np.abs(a00 * a11 - a01 * a10))
-    scale = lam * (np.abs(y11) + np.abs(y12)) + 1e-300
     # M >= 0 up to the rounding of the modal data: a forced face (see _FACE_SLACK)
-    face = (M >= -rtol * scale) & (M <= _FACE_SLACK * scale)
+    face = proj | ((M >= -rtol * scale) & (M <= _FACE_SLACK * scale))
     qs = np.where(np.abs(q) > 1e-300, q, 1.0)
     z = np.where(face, -p / qs, (M * sc - 2.0 * p * q) / (2.0 * qs**2))
     # Y = y11 u u^T + y12 (u v^T + v u^T) + z v v^T,  v = u_perp
@@ -205,5 +213,36 @@ def _mode_blocks_siso(A: Array, c: Array, b: Array, *, rtol: float
     ok = ((sig > 0) & (np.abs(q) > rtol * lam) & (y11 > 0) & (face | (M < 0))
           & (lmax <= rtol * (lam * ynorm + 1e-300)) & (y00 > 0) & (ydet > 0)
           & np.isfinite(z))
-    infeasible = (sig > 0) & (_FACE_SLACK * scale < M)
+    infeasible = (sig > 0) & beyond
     return Y, ok, infeasible
+
+
+def _onto_face(t11: Array, t12: Array, y11: Array, y12: Array, M: Array, scale: Array,
+               reach: float) -> tuple[Array, Array, Array, NDArray[np.bool_], NDArray[np.bool_]]:
+    """Move ``phi = Y_k u`` onto the face ``M = 0`` when ``M`` is beyond ``_FACE_SLACK``.
+
+    ``M = 2 (t11 y11 + t12 y12)`` is zero in exact arithmetic for a mode of relative degree
+    two. The modal data of a weak mode in ill-conditioned coordinates carry rounding far
+    above its own scale, and can leave ``M`` positive beyond the slack: the mode then looks
+    not NI on its own. The smallest change of ``phi`` that makes ``M`` vanish is
+    ``-(M / 2) (t11, t12) / (t11^2 + t12^2)``; it is taken when it is at most ``reach`` times
+    ``|phi|``. It changes ``b_k`` by as much, which the checker's equality test judges in the
+    assembled ``Y`` (as it judges everything else).
+
+    Returns
+    -------
+    y11, y12, M : ndarray
+        The (moved) known part and its ``M``.
+    moved : ndarray of bool
+        The modes moved onto the face.
+    beyond : ndarray of bool
+        The modes with ``M`` positive beyond ``_FACE_SLACK`` that were not moved (not NI on
+        their own within ``reach``).
+    """
+    tt = t11 * t11 + t12 * t12
+    tts = np.where(tt > 0, tt, 1.0)
+    over = _FACE_SLACK * scale < M
+    step = 0.5 * np.abs(M) / np.sqrt(tts)
+    moved = over & (tt > 0) & (step <= reach * np.hypot(y11, y12))
+    k = np.where(moved, 0.5 * M / tts, 0.0)
+    return (y11 - k * t11, y12 - k * t12, np.where(moved, 0.0, M), moved, over & ~moved)

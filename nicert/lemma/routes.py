@@ -249,7 +249,7 @@ def _modal_Yz(mf: ModalForm, Ti_b: Array) -> Array:
         Ak = mf.Am[ii[:, :, None], ii[:, None, :]]
         Ck = np.transpose(mf.Cm[:, ii], (1, 0, 2))
         bk = Ti_b[ii]
-        Yk, ok, infeasible = mode_blocks(Ak, Ck, bk, rtol=_BLOCK_RTOL)
+        Yk, ok, infeasible = mode_blocks(Ak, Ck, bk, rtol=_BLOCK_RTOL, reach=_FACE_REACH)
         if np.any(infeasible):
             raise StructureError(
                 f"{int(np.count_nonzero(infeasible))} mode(s) are not NI on their own: the "
@@ -336,6 +336,12 @@ def _sdp(w: _Work) -> Reduced:
 
 
 _BLOCK_RTOL = 1e-6
+#: How far (relative to the mode's own ``Y_k u``) a mode whose ``M`` is positive beyond the
+#: rounding slack may be moved onto its face ``M = 0`` (see ``blocks._onto_face``): ten times
+#: that slack. A weak mode's modal data in coordinates of condition 1e6 are this far off
+#: (gauss n = 2000: one mode, 1.3e-3). A heuristic of the construction, not of the verdict:
+#: the assembled ``Y`` (and so the changed ``b``) is checked independently.
+_FACE_REACH = 1e-2
 #: Largest stable part handed to the SDP fallback (its cost grows like ``n^6``).
 SDP_MAX_STATES = 30
 #: Largest plant handed to the Riccati routes: their Hamiltonian has ``2n`` states, so one
