@@ -41,10 +41,20 @@ def test_refined_route_certifies_where_the_float_modal_routes_fail(kw: dict) -> 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         c = nicert.certify(p)
-    assert c.is_ni and c.route == "modal-refined", c.attempts
-    # the float modal routes were tried and did not give a Y that passes
-    assert any(a.startswith("modal-riccati: ") for a in c.attempts)
+        alone = nicert.certify(p, routes=("modal-refined",))
+    assert c.is_ni, c.attempts
     assert c.verify().passed
+    # the refined route certifies each of them on its own
+    assert alone.is_ni and alone.route == "modal-refined", alone.attempts
+    assert alone.verify().passed
+    if kw["rng"] == 1055419595:
+        # the float modal route now certifies this one too: a weak mode's rounded data left
+        # M beyond the face slack, and it is moved onto its face (blocks._onto_face)
+        assert c.route == "modal", c.attempts
+    else:
+        assert c.route == "modal-refined", c.attempts
+        # the float modal routes were tried and did not give a Y that passes
+        assert any(a.startswith("modal-riccati: ") for a in c.attempts)
 
 
 def test_a_forged_refined_candidate_still_goes_through_the_checker() -> None:
