@@ -16,7 +16,8 @@ Three suites, each measured in one run on the same plants:
     non-proportional damping). Per plant: one ``eig(A)`` (the reference), the route time
     (``prepare`` + the routes until the first candidate that passes — the one ``eig`` is
     inside it), and the ``check_lemma`` time, separately, as ratios to ``eig(A)``; with
-    ``--memory``, the peak resident memory of ``eig(A)`` and of the route (fresh processes).
+    ``--memory``, the peak resident memory of ``eig(A)``, of the route and of the whole
+    ``certify`` (fresh processes).
 ``growth`` (issue 5)
     n = 10..500, SISO and MIMO, modal and mechanical (non-proportional damping) plants:
     median time of one ``numpy.linalg.eig(A)`` (the reference cost), of nicert's verified
@@ -314,6 +315,8 @@ def _peak_rss_child(path: str, what: str) -> None:
     th.start()
     if what == "eig":
         np.linalg.eig(p.A)
+    elif what == "certify":  # the whole certify: the lemma check and Definition 1 too
+        nicert.certify(p)
     else:  # the route: prepare + routes up to the first candidate (the check not counted)
         for c in candidates(prepare(p)):
             if c.Y is not None:
@@ -364,8 +367,10 @@ def scale(ns: tuple[int, ...], chains: tuple[int, ...], *, memory: bool) -> None
             n = max(ns)
             p = make(n, n)
             me, mr = _peak_rss(p, "eig"), _peak_rss(p, "route")
+            mc = _peak_rss(p, "certify")
             print(f"peak RSS above the plant, n = {n}, {kind}: eig {me:.0f} MB, route "
-                  f"{mr:.0f} MB, ratio {mr / max(me, 1e-9):.2f} (target <= 3)")
+                  f"{mr:.0f} MB, ratio {mr / max(me, 1e-9):.2f}; whole certify {mc:.0f} MB, "
+                  f"ratio {mc / max(me, 1e-9):.2f} (target <= 3)")
     print()
     print("== spring-mass chains in physical coordinates [q; dq/dt] "
           "(+ certify: ms, ratio to eig, verdict)")

@@ -351,7 +351,9 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         chk = Check("Y > 0", float(np.min(d)), 0.0, False, "Y has a non-positive diagonal entry")
         return LemmaCheck(_report([chk]))
     s = pow2_scaling(d)
-    Yn = s[:, None] * Ys * s[None, :]
+    Yn = Ys
+    Yn *= s[:, None]  # in place (Ys is not needed after): exact powers of two
+    Yn *= s[None, :]
     An = s[:, None] * A / s[None, :]
     Bn = s[:, None] * B
     Cn = C / s[None, :]

@@ -271,23 +271,29 @@ def congruence_spd(M: Array) -> bool:
     if Z is None:
         return False
     W = Z @ M
-    d = np.sum(W * Z, axis=1)  # diag(Z M Z^T), approximately
+    d = np.einsum("ij,ij->i", W, Z)  # diag(Z M Z^T), approximately
     if not (np.all(np.isfinite(d)) and np.all(d > 0)):
         return False
-    s = pow2_scaling(d)  # exact scaling: fl(s * (Z M)) = s * fl(Z M)
-    Z = s[:, None] * Z
-    W = s[:, None] * W
+    s = pow2_scaling(d)[:, None]  # exact scaling: fl(s * (Z M)) = s * fl(Z M)
+    Z *= s
+    W *= s
     P = W @ Z.T
+    del W  # at most four n x n arrays at a time (memory at n = 2000)
     if not np.all(np.isfinite(P)):
         return False
     g = gamma(n)
     aZ = np.abs(Z)
+    del Z
     r = aZ @ (np.abs(M) @ (aZ.T @ np.ones(n)))  # G 1, each step >= (1 - g) x exact
+    del aZ
     prod = g * (2.0 + g) * float(np.max(r)) / (1.0 - g) ** 3
-    Ps = 0.5 * (P + P.T)  # the rounding of the sum: <= u (|P| + |P|^T) / 2
-    aP = np.abs(P)
-    sym = U * 0.5 * (float(np.max(np.sum(aP, axis=1))) + float(np.max(np.sum(aP, axis=0))))
-    sym *= 1.0 + 2.0 * g
+    # the rounding of the symmetrisation: <= u (|P| + |P|^T) / 2
+    rows = float(np.max(np.sum(np.abs(P), axis=1)))
+    cols = float(np.max(np.sum(np.abs(P), axis=0)))
+    sym = U * 0.5 * (rows + cols) * (1.0 + 2.0 * g)
+    P += P.T  # in place: P + P^T is computed entry by entry, then halved (exactly)
+    P *= 0.5
+    Ps = P
     under = 4.0 * n * n * 2.0 ** -1022  # underflow in the two products
     e = (prod + sym + under) * (1.0 + 4.0 * U)
     return rump(Ps, e)
@@ -351,13 +357,12 @@ def ball_sym_product(A: Array, Y: Array) -> tuple[Array, Array]:
 def sym_product_bound(A: Array, Y: Array) -> tuple[Array, Array]:
     """``fl(A Y + Y A^T)`` and Higham's elementwise bound ``gamma_{n+2} (|A||Y| + |Y||A|^T)``."""
     n = A.shape[0]
-    P = A @ Y
-    L = P + P.T
-    L = 0.5 * (L + L.T)
-    aA, aY = np.abs(A), np.abs(Y)
-    Q = aA @ aY
-    E = 2.0 * gamma(n + 2) * (Q + Q.T)  # factor 2 covers the rounding of the bound itself
-    return L, E
+    L = A @ Y
+    L += L.T  # P + P^T, entry by entry (exactly symmetric), in place: fewer n x n temporaries
+    Q = np.abs(A) @ np.abs(Y)
+    Q += Q.T
+    Q *= 2.0 * gamma(n + 2)  # factor 2 covers the rounding of the bound itself
+    return L, Q
 
 
 def lambda_min_lower(Y: Array) -> float:

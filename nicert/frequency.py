@@ -411,6 +411,7 @@ class _Modal:
                 return
             Bh = sla.lu_solve(lu, plant.B.astype(complex), check_finite=False)
             Vi = sla.lu_solve(lu, np.eye(n, dtype=complex), check_finite=False)
+            del lu  # only norms of V^{-1} are kept: n x n temporaries freed early (memory)
             Ch = plant.C @ V
         if not all(np.all(np.isfinite(M)) for M in (Bh, Vi, Ch)):
             return
@@ -418,6 +419,8 @@ class _Modal:
         # computed inverse is within 8 n eps cond(V) ||V^{-1}|| of V^{-1} (first order)
         v_norm = norm2_upper(V)
         vi_est = norm2_upper(Vi)
+        vi_rows = np.linalg.norm(Vi, axis=1)
+        del Vi
         k_inv = 8 * n * _EPS * v_norm * vi_est
         if not (math.isfinite(k_inv) and v_norm * vi_est <= 1e8 and k_inv < 0.5):
             return
@@ -425,6 +428,7 @@ class _Modal:
         cond = v_norm * vi_norm
         g = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
         absV = np.abs(V)
+        self.e_c = g * float(np.linalg.norm(np.abs(plant.C) @ absV))
         # ||r_j|| of each column of R = A V - V Lambda, at the level of the true residual
         # (an error-free split of the product); else with the rounding of a plain evaluation
         r_split = eigen_residuals(A, V, lam)
@@ -434,12 +438,12 @@ class _Modal:
             R = A @ V - V * lam[None, :]
             r_col = np.linalg.norm(R, axis=0) + g * np.linalg.norm(
                 np.abs(A) @ absV + absV * np.abs(lam)[None, :], axis=0)
+        del absV
         r_norm = float(np.linalg.norm(r_col))
         self.e_r = r_norm * vi_norm  # ||V^{-1} R||
         # ||w_i|| of each row of V^{-1} (the left eigenvectors), with the error of the computed
         # inverse: |(V^{-1} R)_ij| <= ||w_i|| ||r_j||
-        w_row = np.linalg.norm(Vi, axis=1) + k_inv * vi_norm
-        self.e_c = g * float(np.linalg.norm(np.abs(plant.C) @ absV))
+        w_row = vi_rows + k_inv * vi_norm
         self.e_b = 8 * n * _EPS * cond * float(np.linalg.norm(Bh))
         self.g = g
         self.lam = lam
