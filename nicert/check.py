@@ -375,15 +375,16 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
     all_poles = np.empty(n, dtype=complex)
     all_err = np.empty(n)
     for idx in components(An, Yn):
-        Ak = An[np.ix_(idx, idx)]
-        Yk = Yn[np.ix_(idx, idx)]
+        whole = idx.size == n  # one block: no copies (memory at n = 2000)
+        Ak = An if whole else An[np.ix_(idx, idx)]
+        Yk = Yn if whole else Yn[np.ix_(idx, idx)]
         k = idx.size
         # the rounding level of A Y + Y A^T in floating point (what a float Y can reach)
         Lf, Ef = sym_product_bound(Ak, Yk)
         float_level = float(np.max(np.sum(Ef, axis=1)))
         # the poles of the block of the given A (S is an exact similarity, so the same
         # eigenvalues; the pole screen judges the same blocks, whose bounds are then reused)
-        poles, err, on_axis = pole_bounds_full(A[np.ix_(idx, idx)])
+        poles, err, on_axis = pole_bounds_full(A if whole else A[np.ix_(idx, idx)])
         all_poles[idx] = poles
         all_err[idx] = err
         # poles proved neither strictly stable nor exactly on the imaginary axis
@@ -393,6 +394,7 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         # A Y + Y A^T is above the rounding level, or a pole the coarser mu does not
         # resolve), the sharp ball enclosure of the exact A Y + Y A^T (k <= BALL_MAX)
         bl = _lyapunov_block(Lf, Ef, float_level, poles[need], lam_low, tol)
+        del Lf, Ef  # two n x n arrays, not needed past this block (memory at n = 2000)
         if k <= BALL_MAX and not (bl.lyap_ok and bl.ratio <= 1.0):
             Lk, Ek = ball_sym_product(Ak, Yk)
             bl = _lyapunov_block(Lk, Ek, float_level, poles[need], lam_low, tol)

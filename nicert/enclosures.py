@@ -171,6 +171,49 @@ def eigen_residuals(A: Array, V: NDArray[np.complex128], lam: NDArray[np.complex
     return out if np.all(np.isfinite(out)) else None
 
 
+def ball_product(A: Array, P: Array, *, left: bool = False) -> flint.arb_mat:
+    """The exact ``A P`` (or ``P A`` with ``left=True``) of float matrices as a ball matrix.
+
+    For a square ``A`` of any order without an ``n x n`` ball matrix (which costs about 48
+    bytes an entry plus a Python list of the entries while converting: 320 MB at n = 2000):
+    the error-free split of :func:`eigen_residuals` (rows of ``A`` and columns of ``P``;
+    for ``left``, columns of ``A`` and rows of ``P``), in blocks of ``A``, gives the exact
+    ``A_hi P_hi`` and ``A_hi P_lo + A_lo P`` with Higham's elementwise bound
+    ``gamma_n (1 + 3 gamma_n)(|A_hi||P_lo| + |A_lo||P|) + u |sum|``; the balls are
+    ``E1 + (F +- rad)``, added in ball arithmetic. Raises ``ValueError`` when a grid would
+    leave the normal range.
+    """
+    if left:
+        return ball_product(A.T, P.T).transpose()
+    n = A.shape[0]
+    s = math.ceil((53 + math.log2(max(n, 2))) / 2) + 1
+    sp = _split(P, 0, s)
+    if sp is None:
+        raise ValueError("ball_product: the split of P leaves the normal range")
+    P_hi, P_lo, ep = sp
+    g = gamma(n)
+    E1 = np.empty((n, P.shape[1]))
+    F = np.empty_like(E1)
+    rad = np.empty_like(E1)
+    aP, aP_lo = np.abs(P), np.abs(P_lo)
+    for i in range(0, n, _RESIDUAL_COLUMNS):  # rows of A in blocks: bounded temporaries
+        sl = slice(i, i + _RESIDUAL_COLUMNS)
+        sa = _split(A[sl], 1, s)
+        if sa is None or (sa[2].size and (
+                float(np.max(sa[2])) + float(np.max(ep, initial=-1074)) + math.log2(n) > 1000
+                or float(np.min(sa[2])) + float(np.min(ep, initial=0)) + 2 * s - 106 < -1000)):
+            raise ValueError("ball_product: the split of A leaves the normal range")
+        A_hi, A_lo, _ = sa
+        E1[sl] = A_hi @ P_hi  # exact
+        F[sl] = A_hi @ P_lo + A_lo @ P
+        rad[sl] = (g * (1.0 + 3.0 * g) * (np.abs(A_hi) @ aP_lo + np.abs(A_lo) @ aP)
+                   + U * np.abs(F[sl])) * (1.0 + 4.0 * U)
+    with precision(PREC):
+        balls = flint.arb_mat([[flint.arb(float(f), float(r)) for f, r in zip(fr, rr, strict=True)]
+                               for fr, rr in zip(F, rad, strict=True)])
+        return arb(E1) + balls
+
+
 def is_spd(M: Array) -> bool:
     """Whether the symmetric floating-point matrix ``M`` is positive definite (proved).
 
@@ -966,9 +1009,17 @@ def equality_bound(A: Array, B: Array, C: Array, Y: Array) -> float:
         ld = np.longdouble
         u_ext = float(np.finfo(ld).eps) / 2
         k = 2 * n + 2
-        R = np.asarray(B, dtype=ld) + np.asarray(A, dtype=ld) @ (
-            np.asarray(Y, dtype=ld) @ np.asarray(C.T, dtype=ld))
-        size = float(np.linalg.norm(np.abs(B) + np.abs(A) @ (np.abs(Y) @ np.abs(C).T)))
+        # in blocks of rows: no n x n copy in longdouble (memory at n = 2000)
+        step = _RESIDUAL_COLUMNS
+        Ct = np.asarray(C.T, dtype=ld)
+        YC = np.concatenate([np.asarray(Y[i:i + step], dtype=ld) @ Ct
+                             for i in range(0, n, step)])
+        R = np.concatenate([np.asarray(B[i:i + step], dtype=ld)
+                            + np.asarray(A[i:i + step], dtype=ld) @ YC
+                            for i in range(0, n, step)])
+        aYC = np.concatenate([np.abs(Y[i:i + step]) @ np.abs(C).T for i in range(0, n, step)])
+        size = float(np.linalg.norm(np.concatenate(
+            [np.abs(B[i:i + step]) + np.abs(A[i:i + step]) @ aYC for i in range(0, n, step)])))
         # the bound itself is evaluated in double: inflate it by its own relative error
         rnd = 2.0 * (k * u_ext / (1.0 - k * u_ext)) * size * (1.0 + gamma(k + 2))
         res = float(np.linalg.norm(R.astype(float))) * (1.0 + gamma(R.size + 2))
@@ -1207,8 +1258,10 @@ class AdjointResponse:
         self.A, self.B, self.C, self.D = plant.A, plant.B, plant.C, plant.D
         self.n, self.m = plant.n_states, plant.n_io
         self.a_norm1 = float(np.linalg.norm(self.A, 1))
+        # above BALL_MAX no n x n ball matrix: products with A by the error-free split
+        self._split = self.n > BALL_MAX
         with precision(PREC):
-            self._A = arb(self.A)
+            self._A = None if self._split else arb(self.A)
             self._B = arb(self.B)
             self._C = arb(self.C)
             self._D = arb(self.D)
@@ -1256,8 +1309,15 @@ class AdjointResponse:
                 Qr, Qi = arb(Q.real), arb(Q.imag)
                 Xr, Xi = Xr + Pr, Xi + Pi
                 Wr, Wi = Wr + Qr, Wi + Qi
-                Rr, Ri = Rr + Pi * w + self._A * Pr, Ri + self._A * Pi - Pr * w
-                Sr, Si = Sr + Qi * w + Qr * self._A, Si + Qi * self._A - Qr * w
+                if self._A is None:
+                    APr, APi = ball_product(self.A, P.real), ball_product(self.A, P.imag)
+                    QrA = ball_product(self.A, Q.real, left=True)
+                    QiA = ball_product(self.A, Q.imag, left=True)
+                else:
+                    APr, APi = self._A * Pr, self._A * Pi
+                    QrA, QiA = Qr * self._A, Qi * self._A
+                Rr, Ri = Rr + Pi * w + APr, Ri + APi - Pr * w
+                Sr, Si = Sr + Qi * w + QrA, Si + QiA - Qr * w
                 if step and _fro_upper(Rr) + _fro_upper(Ri) <= 1e-30 * _fro_upper(Xr):
                     break
             # G = D + C X + W R + S M^{-1} R (exact); the last term is bounded below

@@ -410,8 +410,14 @@ class _Modal:
             except (np.linalg.LinAlgError, ValueError):
                 return
             Bh = sla.lu_solve(lu, plant.B.astype(complex), check_finite=False)
-            Vi = sla.lu_solve(lu, np.eye(n, dtype=complex), check_finite=False)
-            del lu  # only norms of V^{-1} are kept: n x n temporaries freed early (memory)
+            # V^{-1} from the same LU, in its place (LAPACK getri: no identity, no copy;
+            # only norms of it are kept, so it is freed below: memory at n = 2000)
+            getri, getri_lwork = sla.get_lapack_funcs(("getri", "getri_lwork"), (lu[0],))
+            lwork, _ = getri_lwork(n)
+            Vi, info = getri(lu[0], lu[1], lwork=int(lwork.real), overwrite_lu=1)
+            del lu
+            if info != 0:
+                return
             Ch = plant.C @ V
         if not all(np.all(np.isfinite(M)) for M in (Bh, Vi, Ch)):
             return

@@ -154,3 +154,58 @@ def test_eigen_residuals_bound_the_exact_residuals_tightly(kind: str, n: int) ->
             assert exact <= r[j] <= 1.01 * exact, (j, exact, r[j])
             loose += plain[j] > 5 * exact
     assert loose >= 3  # the plain bound is loose where this one is tight: not vacuous
+
+
+@pytest.mark.parametrize(("n", "scaled", "left"), [(60, False, False), (60, False, True),
+                                                   (130, True, False), (130, True, True)])
+def test_ball_product_contains_the_exact_product(n: int, scaled: bool, left: bool) -> None:
+    """``ball_product``: every ball contains the exact entry of ``A P`` (``P A``), computed in
+    160-bit ball arithmetic from the same float data; and it is tight (radius near ``u``)."""
+    import flint
+
+    from nicert.enclosures import PREC, arb, ball_product, ball_to_numpy
+
+    rng = np.random.default_rng(n + left)
+    A = rng.standard_normal((n, n))
+    if scaled:  # rows and columns spanning many decades
+        d = 10.0 ** rng.uniform(-3, 8, n)
+        A = d[:, None] * A / d[None, :]
+    P = rng.standard_normal((n, 2) if not left else (2, n))
+    got = ball_product(A, P, left=left)
+    old = flint.ctx.prec
+    flint.ctx.prec = PREC
+    try:
+        exact = arb(P) * arb(A) if left else arb(A) * arb(P)
+        for i in range(exact.nrows()):
+            for j in range(exact.ncols()):
+                assert got[i, j].contains(exact[i, j]), (i, j, got[i, j], exact[i, j])
+        mid, rad = ball_to_numpy(got)
+    finally:
+        flint.ctx.prec = old
+    ref = np.abs(P) @ np.abs(A) if left else np.abs(A) @ np.abs(P)
+    assert np.all(rad <= 1e-12 * ref + 1e-300)  # far below the plain gamma_n |A||P|
+
+
+def test_adjoint_response_above_ball_max_matches_the_ball_products() -> None:
+    """Above ``BALL_MAX`` the adjoint response multiplies by ``A`` through ``ball_product``;
+    its bounds must overlap those of the Arb products on the same frequencies."""
+    from nicert.enclosures import BALL_MAX, AdjointResponse
+
+    p = random_ni_plant(BALL_MAX + 10, 1, rng=7, damping=(1e-3, 1e-2), condition=1e2)
+    ps, _ = p.scaled()
+    poles = np.linalg.eigvals(ps.A)
+    res = poles[poles.imag > 0][:3]
+    split = AdjointResponse(ps)
+    assert split._A is None
+    ref = AdjointResponse(ps)
+    ref._split = False
+    ref._A = __import__("nicert.enclosures", fromlist=["arb"]).arb(ps.A)
+    for w in np.concatenate([res.imag, res.imag + 2 * np.abs(res.real)]):
+        a, b = split.phi_bounds(float(w)), ref.phi_bounds(float(w))
+        assert a is not None and b is not None
+        lo_a, hi_a, _ = a
+        lo_b, hi_b, _ = b
+        assert lo_a <= hi_b and lo_b <= hi_a  # both enclose lambda_min: they overlap
+        # looser (the split's a priori 2^-20 gamma_n term stops the refinement earlier than
+        # exact residuals do), but far inside the 1e-9 witness floor
+        assert hi_a - lo_a <= 1e-9 * max(abs(hi_b), 1e-300)
