@@ -179,7 +179,7 @@ def test_ball_product_contains_the_exact_product(n: int, scaled: bool, left: boo
         for i in range(exact.nrows()):
             for j in range(exact.ncols()):
                 assert got[i, j].contains(exact[i, j]), (i, j, got[i, j], exact[i, j])
-        mid, rad = ball_to_numpy(got)
+        _, rad = ball_to_numpy(got)
     finally:
         flint.ctx.prec = old
     ref = np.abs(P) @ np.abs(A) if left else np.abs(A) @ np.abs(P)
