@@ -508,7 +508,7 @@ def static_gain_scale(plant: Plant) -> float:
     """
     dn = norm2(plant.D)
     try:
-        g0 = float(np.linalg.norm(plant.dc_gain(), 2))
+        g0 = norm2(plant.dc_gain())
     except ZeroDivisionError:
         g0 = 0.0
     return max(dn, g0) if math.isfinite(g0) else dn

@@ -189,7 +189,7 @@ def test_ball_product_contains_the_exact_product(n: int, scaled: bool, left: boo
 def test_adjoint_response_above_ball_max_matches_the_ball_products() -> None:
     """Above ``BALL_MAX`` the adjoint response multiplies by ``A`` through ``ball_product``;
     its bounds must overlap those of the Arb products on the same frequencies."""
-    from nicert.enclosures import BALL_MAX, AdjointResponse
+    from nicert.enclosures import BALL_MAX, AdjointResponse, arb
 
     p = random_ni_plant(BALL_MAX + 10, 1, rng=7, damping=(1e-3, 1e-2), condition=1e2)
     ps, _ = p.scaled()
@@ -199,7 +199,7 @@ def test_adjoint_response_above_ball_max_matches_the_ball_products() -> None:
     assert split._A is None
     ref = AdjointResponse(ps)
     ref._split = False
-    ref._A = __import__("nicert.enclosures", fromlist=["arb"]).arb(ps.A)
+    ref._A = arb(ps.A)
     for w in np.concatenate([res.imag, res.imag + 2 * np.abs(res.real)]):
         a, b = split.phi_bounds(float(w)), ref.phi_bounds(float(w))
         assert a is not None and b is not None
