@@ -85,6 +85,12 @@ def norm2_upper(M: Array) -> float:
         float(np.linalg.norm(M, 1)) * float(np.linalg.norm(M, np.inf))))
 
 
+def _split_bits(n: int) -> int:
+    """``s`` for :func:`_split` at inner dimension ``n``: ``A_hi V_hi`` is then exact, since
+    ``n (1 + 2^(s - 52))^2 <= 2^(2 s - 53)`` (``s = ceil((53 + log2 n) / 2) + 1``)."""
+    return math.ceil((53 + math.log2(max(n, 2))) / 2) + 1
+
+
 def _split(X: Array, axis: int, s: int) -> tuple[Array, Array, Array] | None:
     """``X = hi + lo`` exactly, ``hi`` on a grid of ``2^(e + s - 53)`` per row/column.
 
@@ -126,7 +132,7 @@ def eigen_residuals(A: Array, V: NDArray[np.complex128], lam: NDArray[np.complex
     keeps the plain bound).
     """
     n = A.shape[0]
-    s = math.ceil((53 + math.log2(max(n, 2))) / 2) + 1
+    s = _split_bits(n)
     if not n * (1 + 2.0 ** (s - 52)) ** 2 <= 2.0 ** (2 * s - 53):  # pragma: no cover
         return None
     sa = _split(A, 1, s)
@@ -186,7 +192,7 @@ def ball_product(A: Array, P: Array, *, left: bool = False) -> flint.arb_mat:
     if left:
         return ball_product(A.T, P.T).transpose()
     n = A.shape[0]
-    s = math.ceil((53 + math.log2(max(n, 2))) / 2) + 1
+    s = _split_bits(n)
     sp = _split(P, 0, s)
     if sp is None:
         raise ValueError("ball_product: the split of P leaves the normal range")
