@@ -25,7 +25,15 @@ Three suites, each measured in one run on the same plants:
     where it finishes (n <= 40), and the exponent of nicert's time growth fitted over
     n = 20..200.
 
-Run ``python benchmarks/bench_certify.py --suite core``, ``--suite scale`` or ``--suite growth``
+``small`` (issues 8 and 9, n <= 40)
+    Spring-mass chains (N = 10, 20) and random NI plants (n = 10, 20, 40): per plant, the
+    LAPACK work a sound ``certify`` cannot skip (the pole screen's ``eig`` with left and right
+    eigenvectors, the QZ of the Definition-1 pencil) and the whole ``certify`` /
+    ``certify_many`` as ratios to one ``eig(A)``, and the Python-level calls of one
+    ``certify``: where the time goes when ``eig(A)`` itself takes tens of microseconds.
+
+Run ``python benchmarks/bench_certify.py --suite core``, ``--suite scale``, ``--suite small``
+or ``--suite growth``
 (``--quick`` for a smoke run). Timings are wall-clock medians on a shared machine: compare
 ratios, not absolute times.
 """
@@ -391,9 +399,83 @@ def scale(ns: tuple[int, ...], chains: tuple[int, ...], *, memory: bool) -> None
     print(f"chains: worst route ratio {worst:.2f} (target <= 10); failing: {fails}")
 
 
+# ------------------------------------------------------------------ small n (issues 8, 9)
+def _best(fn: Callable[[], Any], repeat: int) -> float:
+    return _time(fn, repeat)[0]
+
+
+def small(count: int) -> None:
+    """Where the time of a sound certify goes at n <= 40, against one ``eig(A)``.
+
+    Per plant, each timed as the best of several runs in the same process: ``eig(A)`` (the
+    reference); the LAPACK work a sound ``certify`` does not skip -- the pole screen's
+    ``eig`` with left and right eigenvectors (of the balanced ``A``: the per-pole error
+    bounds) and the QZ of the ``(2n + m)``-square pencil of ``G(s) - G(-s)^T`` (the exact
+    frequency-domain test of Definition 1; not run for a sign-symmetric realization, whose
+    ``G(jw)`` is real); the whole ``certify``; ``certify_many`` on the row (per plant); and
+    the number of Python-level function calls of one ``certify`` (:mod:`cProfile`).
+    """
+    import cProfile
+    import pstats
+
+    import scipy.linalg as sla
+
+    from nicert.frequency import _pencil_eigs, even_by_signs
+
+    print("== small: a sound certify at n <= 40 vs one numpy.linalg.eig(A) (medians per row)")
+    print("   mandatory = eig + eig with left/right vectors (pole bounds) + pencil QZ "
+          "(Definition 1); calls = Python function calls of one certify")
+    hdr = (f"{'plant':<16} {'n':>3} | {'eig us':>7} {'eig-LR':>6} {'QZ':>5} {'mandatory':>9} | "
+           f"{'certify':>7} {'many':>6} | {'calls':>6} {'verdicts'}")
+    print(hdr)
+    print("-" * len(hdr))
+    rows: list[tuple[str, int, list[nicert.Plant]]] = []
+    for N in (10, 20):
+        rows.append((f"chain N={N}", 2 * N, [
+            spring_mass_chain(N, ends=e, damping=d, seed=N + s)
+            for e in ("grounded", "free") for d in ("none", "proportional", "non-proportional")
+            for s in range(max(1, count // 6))]))
+    for n in (10, 20, 40):
+        rows.append((f"random n={n}", n, [random_ni_plant(n, 1 + i % 2, rng=1000 * n + i,
+                                                          condition=1e2)
+                                          for i in range(count)]))
+    nicert.certify(rows[0][2][0])  # imports and caches warm
+    for label, n, plants in rows:
+        r_lr, r_qz, r_cert, r_many, calls = [], [], [], [], []
+        eigs = []
+        verdicts: Counter[str] = Counter()
+        for p in plants:
+            te = _best(lambda: np.linalg.eig(p.A), 7)  # noqa: B023 - called at once
+            Ab, _ = sla.matrix_balance(p.A, permute=False, separate=True)
+            t_lr = _best(lambda: sla.eig(Ab, left=True, right=True,  # noqa: B023
+                                         check_finite=False), 7)
+            ps, _ = p.scaled()
+            t_qz = 0.0 if even_by_signs(p) else _best(lambda: _pencil_eigs(ps), 7)  # noqa: B023
+            tc, cert = _time(lambda: nicert.certify(_fresh(p)), 3)  # noqa: B023
+            prof = cProfile.Profile()
+            prof.enable()
+            nicert.certify(_fresh(p))
+            prof.disable()
+            calls.append(pstats.Stats(prof).total_calls)
+            verdicts[cert.status.value] += 1
+            eigs.append(te)
+            r_lr.append(t_lr / te)
+            r_qz.append(t_qz / te)
+            r_cert.append(tc / te)
+        fresh = [_fresh(p) for p in plants]
+        tm = _time(partial(nicert.certify_many, fresh))[0] / len(plants)
+        r_many = [tm / statistics.median(eigs)]
+        med = statistics.median
+        mand = med([1.0 + a + b for a, b in zip(r_lr, r_qz, strict=True)])
+        print(f"{label:<16} {n:>3} | {med(eigs) * 1e6:>7.1f} {med(r_lr):>6.1f} {med(r_qz):>5.1f} "
+              f"{mand:>9.1f} | {med(r_cert):>7.1f} {r_many[0]:>6.1f} | {int(med(calls)):>6} "
+              f"{dict(verdicts)}", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--suite", choices=("core", "scale", "growth", "all"), default="all")
+    ap.add_argument("--suite", choices=("core", "scale", "growth", "small", "all"),
+                    default="all")
     ap.add_argument("--count", type=int, default=100, help="plants per row (core)")
     ap.add_argument("--naive-count", type=int, default=10, help="naive solves per row (core)")
     ap.add_argument("--quick", action="store_true", help="a small smoke run")
@@ -414,6 +496,8 @@ def main() -> None:
                                                    else (200, 400, 800, 2000))
         chains = (10, 20, 50) if args.quick else (10, 20, 50, 100, 200)
         scale(ns, chains, memory=args.memory)
+    if args.suite in ("small", "all"):
+        small(6 if args.quick else 18)
     if args.suite in ("growth", "all"):
         ns = (10, 20, 40, 100, 200) if args.quick else (10, 20, 40, 100, 200, 500)
         growth(3 if args.quick else 8, ns)

@@ -652,6 +652,12 @@ def residue_measures(K: NDArray[np.complex128]) -> tuple[float, float, float]:
     ----------
     K : ndarray of complex, shape (m, m)
     """
+    if K.shape == (1, 1):  # the same measures of a number, without norms and eigvalsh
+        k = complex(K[0, 0])
+        nK = abs(k)
+        if nK == 0.0:
+            return 0.0, 0.0, 0.0
+        return nK, 2.0 * abs(k.imag) / nK, k.real / nK
     nK = norm2(K)
     if nK == 0.0:
         return 0.0, 0.0, 0.0

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import math
 import numbers
-import warnings
 import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -524,12 +523,18 @@ class Plant:
 
     @cached_property
     def _dc_gain(self) -> Array | None:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", sla.LinAlgWarning)
-            lu = sla.lu_factor(self.A, check_finite=False)
-        if np.min(np.abs(np.diag(lu[0]))) <= 1e-14 * max(np.abs(self.A).max(), 1e-300):
+        # LAPACK's getrf/getrs directly (what lu_factor/lu_solve call, without their
+        # validation, a tenth of the cost at n = 10)
+        getrf, getrs = sla.get_lapack_funcs(("getrf", "getrs"), (self.A,))
+        lu, piv, info = getrf(self.A)
+        if info < 0:  # pragma: no cover - an illegal argument
+            raise ValueError(f"getrf: illegal argument {-info}")
+        if np.min(np.abs(np.diag(lu))) <= 1e-14 * max(np.abs(self.A).max(), 1e-300):
             return None
-        return np.asarray(self.D - self.C @ sla.lu_solve(lu, self.B, check_finite=False))
+        X, info = getrs(lu, piv, self.B)
+        if info != 0:  # pragma: no cover - an illegal argument
+            raise ValueError(f"getrs: illegal argument {-info}")
+        return np.asarray(self.D - self.C @ X)
 
     def freqresp(self, omega: ArrayLike) -> NDArray[np.complex128]:
         """Frequency response ``G(j omega)``.

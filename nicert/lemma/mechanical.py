@@ -48,6 +48,9 @@ class MechanicalFailure(ValueError):
     """The realization does not have the second-order structure (reason in the message)."""
 
 
+_PATTERN = "A, B, C do not have the pattern [[0, E], [*, *]], [0; *], [*, 0]"
+
+
 def _zero(X: Array, ref: float) -> bool:
     return X.size == 0 or float(np.max(np.abs(X))) <= ZERO_RTOL * ref
 
@@ -59,8 +62,7 @@ def _standard(A: Array, B: Array, C: Array) -> Array:
     amax = float(np.max(np.abs(A))) or 1.0
     if not (_zero(A[:p, :p], amax) and _zero(B[:p], float(np.max(np.abs(B))) or 1.0)
             and _zero(C[:, p:], float(np.max(np.abs(C))) or 1.0)):
-        raise MechanicalFailure("A, B, C do not have the pattern [[0, E], [*, *]], [0; *], "
-                                "[*, 0]")
+        raise MechanicalFailure(_PATTERN)
     E = A[:p, p:]  # dq/dt = E x2: the velocity is v = E x2
     P = -(E @ A[p:, :p])
     B2 = E @ B[p:]
@@ -130,16 +132,36 @@ def _unobserved_modes(lam: Array, reliable: NDArray[np.bool_], Phi: Array, Q: Ar
     return lam
 
 
+def _pattern_possible(A: Array, B: Array, C: Array) -> bool:
+    """Whether some ordering could pass the pattern test of :func:`_standard`.
+
+    Every ordering needs ``n / 2`` states (its positions) with a zero diagonal entry of
+    ``A``, a zero row of ``B`` and a zero column of ``C`` (zero as :func:`_zero` judges it,
+    against the largest entry of the whole matrix, which no permutation changes). A general
+    realization (e.g. random coordinates) fails this at once instead of in each ordering.
+    """
+    p = A.shape[0] // 2
+    amax = float(np.max(np.abs(A))) or 1.0
+    bmax = float(np.max(np.abs(B))) if B.size else 0.0
+    cmax = float(np.max(np.abs(C))) if C.size else 0.0
+    return (int(np.count_nonzero(np.abs(np.diagonal(A)) <= ZERO_RTOL * amax)) >= p
+            and int(np.count_nonzero(np.max(np.abs(B), axis=1, initial=0.0)
+                                     <= ZERO_RTOL * (bmax or 1.0))) >= p
+            and int(np.count_nonzero(np.max(np.abs(C), axis=0, initial=0.0)
+                                     <= ZERO_RTOL * (cmax or 1.0))) >= p)
+
+
 def _partitions(A: Array, B: Array, C: Array) -> list[Array]:
     """Orderings ``[positions, velocities]`` of the states worth trying, cheapest first."""
     n = A.shape[0]
     p = n // 2
     ar = np.arange(n)
-    orders = [ar, np.r_[ar[p:], ar[:p]], np.r_[ar[0::2], ar[1::2]], np.r_[ar[1::2], ar[0::2]]]
+    cat = np.concatenate
+    orders = [ar, cat([ar[p:], ar[:p]]), cat([ar[0::2], ar[1::2]]), cat([ar[1::2], ar[0::2]])]
     # positions: no input, no self-coupling (dq/dt depends on velocities only)
     quiet = np.all(B == 0, axis=1) & (np.diagonal(A) == 0)
     if int(np.count_nonzero(quiet)) == p:
-        orders.append(np.r_[ar[quiet], ar[~quiet]])
+        orders.append(cat([ar[quiet], ar[~quiet]]))
     return orders
 
 
@@ -174,6 +196,8 @@ def mechanical_Y(A: Array, B: Array, C: Array) -> Array:
     n = A.shape[0]
     if n % 2 or n == 0:
         raise MechanicalFailure(f"odd number of states ({n})")
+    if not _pattern_possible(A, B, C):
+        raise MechanicalFailure(_PATTERN)
     first: MechanicalFailure | None = None
     tried: set[bytes] = set()
     for perm in _partitions(A, B, C):
