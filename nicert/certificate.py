@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import enum
 import json
+import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -282,12 +283,25 @@ class NICertificate:
         if not isinstance(text, str):
             raise CertificateFormatError(f"certificate: expected text, got {type(text).__name__}")
         try:
-            data = json.loads(text)
+            data = json.loads(text, parse_int=_parse_int)
         except json.JSONDecodeError as exc:
             raise CertificateFormatError(f"certificate is not valid JSON: {exc}") from None
         except RecursionError:
             raise CertificateFormatError("certificate JSON is nested too deeply") from None
         return cls.from_dict(data)
+
+
+def _parse_int(text: str) -> int | float:
+    """A JSON integer as an ``int``, or as ``+-inf`` when it has more than 308 digits.
+
+    A 400-digit integer would otherwise reach ``float()`` or ``math.isfinite`` in some field's
+    validation and raise ``OverflowError`` (and one of more than 4300 digits ``int()``
+    itself); as ``inf`` it is refused by the field's own finiteness check, with the field's
+    name. Every integer of at most 308 digits is below ``1e308``, within the float range.
+    """
+    if len(text.lstrip("-")) > 308:
+        return -math.inf if text.startswith("-") else math.inf
+    return int(text)
 
 
 def definition_check(plant: Plant, tol: Tolerances) -> tuple[Check, Witness | None]:

@@ -84,6 +84,8 @@ __all__ = [
     "check_witness",
     "residue_check",
     "residue_measures",
+    "residue_scale",
+    "residue_violation",
 ]
 
 Array = NDArray[Any]
@@ -459,7 +461,13 @@ def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> Verific
     if w is None or not math.isfinite(w) or w <= 0:
         return _fail("frequency witness", "omega must be a finite number > 0")
     n, m = plant.n_states, plant.n_io
-    G = plant.freqresp(np.array([w]))[0]
+    try:
+        G = plant.freqresp(np.array([w]))[0]
+    except np.linalg.LinAlgError:
+        return _fail("frequency witness", "G(j omega) is not defined: j omega I - A is "
+                     "singular (omega is a pole)")
+    if not np.all(np.isfinite(G)):
+        return _fail("frequency witness", "G(j omega) is not finite (omega is at a pole)")
     Phi = 1j * (G - G.conj().T)
     Phi = 0.5 * (Phi + Phi.conj().T)
     lam, V = np.linalg.eigh(Phi)
@@ -572,14 +580,24 @@ def _inertia_check(plant: Plant, p: complex) -> VerificationReport:
     checks.append(Check("X has a positive eigenvalue", low, 0.0, low > 0,
                         "lower end of v^T X v in ball arithmetic; with A X + X A^T > 0 the "
                         "inertia theorem gives an eigenvalue of A in Re s > 0"))
-    # the unstable mode is a pole of G: PBH margins at p beyond the first-order error of p
+    # the unstable mode is a pole of G: p must be an eigenvalue resolved in Re s > 0 (the
+    # inertia theorem proves that *some* eigenvalue lies there, perhaps a hidden mode; an
+    # eigenvalue next to p that is not resolved there would let a stable, controllable and
+    # observable pole pass the PBH margins), and the PBH margins hold beyond its error
     poles, err = pole_bounds(A)
-    i = int(np.argmin(np.abs(poles - p)))
-    close = abs(poles[i] - p) <= max(err[i], 1e-300) + 1e-12 * abs(p)
-    checks.append(Check("p is an eigenvalue of A", abs(poles[i] - p), float(err[i]),
-                        bool(close), "|p - eig(A)| within the first-order error bound"))
-    e = float(err[i]) if math.isfinite(err[i]) else math.inf
-    return _report(checks + _pbh_checks(plant, complex(poles[i]), e))
+    rhp = np.flatnonzero(poles.real > err)
+    if rhp.size == 0:
+        checks.append(Check("p is an eigenvalue of A in Re s > 0", math.inf, 0.0, False,
+                            "no eigenvalue of A is resolved in Re s > 0 by its first-order "
+                            "error bound"))
+        return _report(checks)
+    i = int(rhp[np.argmin(np.abs(poles[rhp] - p))])
+    slack = float(err[i]) + 1e-12 * abs(p)
+    close = abs(poles[i] - p) <= slack
+    checks.append(Check("p is an eigenvalue of A in Re s > 0", abs(poles[i] - p), slack,
+                        bool(close), "|p - eig(A)| within the first-order error bound (+ 1e-12 "
+                        "|p|) of an eigenvalue resolved in Re s > 0 by that bound"))
+    return _report(checks + _pbh_checks(plant, complex(poles[i]), float(err[i])))
 
 
 def _origin_pole_check(plant: Plant) -> VerificationReport:
@@ -692,6 +710,15 @@ def residue_check(plant: Plant, omega: float, tol: Tolerances
                   ) -> tuple[VerificationReport, float]:
     """Re-check a residue witness at ``j omega`` by a contour integral of ``G``.
 
+    The nearest pole must be proved to lie exactly on the axis. The contour (32-point
+    trapezoidal rule on a circle of radius ``r`` about ``j omega``) holds the inclusions of
+    that pole and of the poles proved on the axis that the inclusions do not tell apart from
+    it within ``r / 4``, and every other pole's beyond ``4 r``: the rule's aliasing of a pole
+    is then below ``4^-32`` (5e-20) of its residue. The residue of such a cluster is the sum
+    of its poles' residues, and a sum of Hermitian PSD matrices is Hermitian PSD, so a
+    violation of the sum is a violation at one of its poles, all on the axis. (A damped pole
+    next to the axis pole is never summed in: its residue is unconstrained.)
+
     Parameters
     ----------
     plant : Plant
@@ -702,38 +729,91 @@ def residue_check(plant: Plant, omega: float, tol: Tolerances
     Returns
     -------
     (VerificationReport, float)
-        The report and the relative limit a violation had to exceed.
+        The report (a violation proved above ``witness`` of :func:`residue_scale`) and an
+        upper bound of the violation relative to that scale (``inf`` when the pole is not
+        proved on the axis or not isolated), which proves the residue Hermitian PSD within
+        tolerance when it is at most ``witness``.
     """
     # condition 3 constrains poles exactly on the axis only: a residue of a pole with
     # damping ratio 1e-10 may be far from Hermitian, so the pole must be *proved* to lie on
     # the axis (an exact inclusion of the given A's poles; float closeness is not enough)
-    pb, _eb, axis = pole_bounds_full(plant.A)
-    pscale = max(float(np.max(np.abs(pb))), 1e-300) if pb.size else 1e-300
-    j = int(np.argmin(np.abs(pb - 1j * omega))) if pb.size else 0
-    pdist = float(abs(pb[j] - 1j * omega)) / pscale if pb.size else math.inf
-    present = Check("j omega is a pole proved to lie on the imaginary axis", pdist, 1e-6,
-                    bool(pb.size) and pdist <= 1e-6 and bool(axis[j]),
-                    "min |p - j omega| / max |p| over the poles of A, the nearest one proved "
-                    "exactly on the axis by its inclusion")
+    pb, eb, axis = pole_bounds_full(plant.A)
+    if pb.size == 0:
+        return _fail("j omega is a pole", "A has no eigenvalues"), math.inf
+    s = 1j * omega
+    j = int(np.argmin(np.abs(pb - s)))
+    pdist = float(abs(pb[j] - s))
+    near = float(eb[j]) + 1e-6 * float(abs(pb[j]))
+    present = Check("j omega is a pole proved to lie on the imaginary axis", pdist, near,
+                    pdist <= near and bool(axis[j]),
+                    "|p - j omega| for the nearest pole p of A, within its inclusion's radius + "
+                    "1e-6 |p|, and p proved exactly on the axis by its inclusion")
     if not present.passed:
         return VerificationReport(False, (present,)), math.inf
+    # the residue is that of the poles proved on the axis that their inclusions do not tell
+    # apart from p (a sum of Hermitian PSD residues is Hermitian PSD, so a violation of the
+    # sum is one of a pole on the axis); the contour must hold exactly those: their
+    # inclusions within a quarter of its radius, every other pole's beyond four times it, so
+    # that the trapezoidal rule's aliasing of any pole is below 4^-32 of its term
     ps, sc = plant.scaled()
     ev = pb / sc.alpha  # the poles just enclosed, in the scaled plant's units (no second eig)
-    scale = max(float(np.max(np.abs(ev))), 1e-300)
-    s0 = 1j * omega / sc.alpha
+    e = eb / sc.alpha
+    s0 = s / sc.alpha
     d = np.abs(ev - s0)
-    cluster = d <= 1e-6 * scale
-    others = d[~cluster]
-    radius = 0.25 * float(np.min(others)) if others.size else 0.5 * abs(s0)
-    radius = min(radius, 0.5 * abs(s0))
+    cluster = axis & (np.abs(pb - pb[j]) <= eb + eb[j])
+    cluster[j] = True
+    r_in = float(np.max(d[cluster] + e[cluster]))
+    others = d[~cluster] - e[~cluster]
+    r_out = float(np.min(others)) if others.size else math.inf
+    radius = min(0.25 * r_out, 0.5 * abs(s0))
+    ok_r = bool(math.isfinite(radius) and radius > 0 and r_in <= 0.25 * radius)
+    isolated = Check("the pole is isolated from the other poles",
+                     r_in / radius if radius > 0 else math.inf, 0.25, ok_r,
+                     "the contour's radius r: the inclusions of the poles it holds within "
+                     "r / 4 of its centre, every other pole's beyond 4 r (and r <= |s0| / 2)")
+    if not isolated.passed:
+        return VerificationReport(False, (present, isolated)), math.inf
     R, noise = _contour_residue(ps, s0, radius)
-    nK, asym, lmin = residue_measures(1j * R * (sc.alpha * sc.beta * sc.gamma))
-    viol = max(asym, -lmin)
-    limit = max(tol.witness, 2.0 * noise / max(norm2(R), 1e-300))
-    bad = Check("residue K0 is not Hermitian PSD", viol, limit, nK > 0 and viol > limit,
-                "max(||K0 - K0^*||, -lambda_min((K0 + K0^*)/2)) / ||K0|| (contour integral, "
-                "first-order rounding bound); limit: witness tolerance or rounding bound")
-    return VerificationReport(bad.passed, (present, bad)), limit
+    kscale = sc.alpha * sc.beta * sc.gamma
+    K = 1j * R * kscale
+    viol = residue_violation(K)
+    err = 2.0 * noise * kscale  # |change of the violation| <= 2 ||K - K~|| (Weyl)
+    scale = residue_scale(K, omega, _gain_scale(plant))
+    low = (viol - err) / scale
+    bad = Check("residue K0 is not Hermitian PSD", low, tol.witness, low > tol.witness,
+                "lower end of max(||K0 - K0^*||, -lambda_min((K0 + K0^*)/2)) (contour integral "
+                "minus twice its first-order rounding bound) / max(||K0||, omega ||G(0)||)")
+    return VerificationReport(bad.passed, (present, isolated, bad)), (viol + err) / scale
+
+
+def residue_violation(K: NDArray[np.complex128]) -> float:
+    """``max(||K - K^*||, -lambda_min((K + K^*) / 2), 0)`` of a residue ``K``.
+
+    Parameters
+    ----------
+    K : ndarray of complex, shape (m, m)
+    """
+    nK, asym, lmin = residue_measures(K)
+    return max(asym, -lmin, 0.0) * nK
+
+
+def residue_scale(K: NDArray[np.complex128], omega: float, g0: float) -> float:
+    """``max(||K||, omega g0, tiny)``: the size a residue violation is judged against.
+
+    ``g0 = max(||G(0)||, ||D||)``. A residue ``K0 = lim (s - j w0) j G(s)`` of the size of
+    that of a mode of frequency ``w0`` and static gain ``g0`` (``j g0 w0^2 / (s^2 + w0^2)``
+    has ``K0 = g0 w0 / 2``) is the natural unit, as ``max(||G(jw)||, ||G(0)||, ||D||)`` is
+    for ``j(G - G^*)``: a violation below ``witness`` of it is within tolerance, as is one of
+    a lossless mode whose own residue is below the rounding level of the data.
+
+    Parameters
+    ----------
+    K : ndarray of complex, shape (m, m)
+    omega : float
+        The pole frequency (rad/s).
+    g0 : float
+    """
+    return max(norm2(K), abs(omega) * g0, 1e-300)
 
 
 def check_witness(plant: Plant, witness: Witness, tol: Tolerances | None = None

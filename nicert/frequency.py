@@ -11,8 +11,9 @@ realization, in this order, and stops at the first one that fails:
    Definition 1;
 4. the residue ``K0 = lim (s - j w0) j G(s)`` of every imaginary-axis pole ``j w0``
    (``w0 > 0``) is Hermitian and positive semidefinite (kind ``"residue"``); a simple pole
-   that repeats the eigenvalue (a lossless mode with a residue of rank > 1) is treated as
-   one cluster, whose residue is ``C P B`` with ``P`` the spectral projector;
+   that repeats the eigenvalue (a lossless mode with a residue of rank > 1; axis poles the
+   error bounds do not tell apart) is treated as one cluster, whose residue is ``C P B``
+   with ``P`` the spectral projector;
 5. ``Phi(w) = j(G(jw) - G(jw)^*) >= 0`` for all ``w > 0`` except the imaginary-axis poles
    (kind ``"frequency"``).
 
@@ -51,14 +52,18 @@ Tolerances
   ``r(w) = ||Y|| ||A|| ||X|| + ||C|| ||X|| + ||Y|| ||B|| + ||D||`` with
   ``X = (jwI - A)^{-1} B`` and ``Y = C (jwI - A)^{-1}`` bounds the first-order effect of the
   backward errors of the computation; rounding noise is never reported as a violation.
-* Residues count as not Hermitian PSD when ``||K0 - K0^*||`` or
-  ``-lambda_min((K0 + K0^*) / 2)`` exceeds ``limit ||K0||``, where ``limit`` is the larger of
-  ``Tolerances.witness`` and twice the rounding bound of the contour-integral re-check
-  (``radius`` times the mean of ``8 (n + m) eps r(s)`` on the contour; this is about
-  ``eps kappa(p) / gap`` with ``kappa(p)`` the condition number of the pole and ``gap`` the
-  distance to the next pole, ``1e-7`` for 100 states in random coordinates). The
-  eigenvector-based residue that finds the violation and the contour integral that
-  confirms it are independent computations.
+* A residue violation ``v = max(||K0 - K0^*||, -lambda_min((K0 + K0^*) / 2))`` counts when
+  it exceeds ``Tolerances.witness`` times ``max(||K0||, w0 max(||G(0)||, ||D||))``
+  (:func:`nicert.check.residue_scale`: the residue of a mode of frequency ``w0`` and the
+  plant's static gain), as ``j(G - G^*)`` is judged against ``max(||G(jw)||, ||G(0)||,
+  ||D||)``. The residue from the Schur form decides alone only where a second computation,
+  from the plant's eigenvectors (``C v_i`` times row ``i`` of ``V^{-1} B``), agrees with it
+  to half that floor and neither shows a violation; otherwise the checker's contour integral
+  decides, with its first-order rounding bound (:func:`nicert.check.residue_check`): a
+  violation proved above the floor is a witness, one bounded below it is within tolerance,
+  and anything between leaves the answer ``inconclusive``. A cluster is formed only by
+  imaginary-axis poles that the pole screen's error bounds do not tell apart (a semisimple
+  repeated pole, residue ``C P B``); a damped pole is never summed in.
 * The DC gain counts as not symmetric when ``||G(0) - G(0)^T||`` exceeds both
   ``symmetry * ||G(0)||`` and the rounding bound ``64 n eps cond(A) ||C|| ||A^{-1} B||``
   (scaled coordinates).
@@ -81,7 +86,15 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from nicert.check import Tolerances, Witness, check_witness, residue_check, residue_measures
+from nicert.check import (
+    Tolerances,
+    Witness,
+    check_witness,
+    residue_check,
+    residue_measures,
+    residue_scale,
+    residue_violation,
+)
 from nicert.enclosures import (
     AdjointResponse,
     ModalEnclosure,
@@ -864,7 +877,25 @@ def _schur_residue(resp: _Response, k: int) -> CArray:
     return np.asarray(np.outer(resp.Ch @ v, y.conj() @ resp.Bh))
 
 
-def _cluster_residue(ps: Plant, center: complex, radius: float) -> CArray:
+def _pole_errors(poles: CArray, on_axis: NDArray[np.bool_], alpha: float,
+                 screen: PoleScreen) -> Array:
+    """Error bounds of the imaginary-axis poles (scaled units), ``inf`` for the others.
+
+    The pole screen's bound of the nearest of its poles (the given plant's, divided by
+    ``alpha``) plus the distance between the two computed values.
+    """
+    out = np.full(poles.size, np.inf)
+    idx = np.flatnonzero(on_axis)
+    if idx.size:
+        P = screen.poles / alpha
+        d = np.abs(poles[idx, None] - P[None, :])
+        j = np.argmin(d, axis=1)
+        out[idx] = screen.err[j] / alpha + d[np.arange(idx.size), j]
+    return out
+
+
+def _cluster_residue(ps: Plant, center: complex, radius: float, count: int
+                     ) -> CArray | None:
     """Residue of ``C (sI - A)^{-1} B`` for the eigenvalues within ``radius`` of ``center``.
 
     For a repeated (semisimple) imaginary-axis eigenvalue the residues of the single computed
@@ -875,6 +906,8 @@ def _cluster_residue(ps: Plant, center: complex, radius: float) -> CArray:
     T, Z, k = sla.schur(ps.A, output="complex", sort=lambda x: abs(x - center) <= radius,
                         check_finite=False)
     k = int(k)
+    if k != count:  # the reordered form holds other eigenvalues, or not all of the cluster
+        return None
     Bh = Z.conj().T @ ps.B
     Ch = ps.C @ Z
     if k == ps.n_states:
@@ -884,19 +917,72 @@ def _cluster_residue(ps: Plant, center: complex, radius: float) -> CArray:
     return np.asarray(Ch[:, :k] @ (Bh[:k] + (X / scale) @ Bh[k:]))
 
 
-def _residue_witness(omega0: float, K: CArray, tol: Tolerances) -> Witness | None:
+def _residue_witness(omega0: float, K: CArray, floor: float) -> Witness | None:
+    """A residue witness when ``K`` violates condition 3 by more than ``floor``."""
     nK, asym, lmin = residue_measures(K)
     if nK == 0.0:
         return None
-    if lmin < -tol.witness:
+    if -lmin * nK > floor:
         return Witness("residue", f"the residue K0 of the pole at j{omega0:.6g} has the "
                        f"eigenvalue {lmin * nK:.3g} < 0 (relative {lmin:.3g})",
                        omega=omega0, eigenvalue=lmin * nK)
-    if asym > tol.witness:
+    if asym * nK > floor:
         return Witness("residue", f"the residue K0 of the pole at j{omega0:.6g} is not "
                        f"Hermitian (||K0 - K0^*|| / ||K0|| = {asym:.3g})",
                        omega=omega0, eigenvalue=asym * nK)
     return None
+
+
+_RESIDUE_BAD = "residue K0 is not Hermitian PSD"
+
+
+class _ModalResidues:
+    """Residues from the plant's one ``eig`` (``C v_i`` times row ``i`` of ``V^{-1} B``).
+
+    A second computation of a residue, by another algorithm than the Schur form's: where the
+    two differ by more than half the floor, neither is trusted and the contour integral
+    decides. Built on first use (``V^{-1} B`` by one LU of ``V``).
+    """
+
+    def __init__(self, ps: Plant, kscale: float) -> None:
+        self.ps = ps
+        self.kscale = kscale
+        self._data: tuple[CArray, CArray, CArray] | None = None
+        self._failed = False
+
+    def _setup(self) -> tuple[CArray, CArray, CArray] | None:
+        if self._data is None and not self._failed:
+            lam, V = self.ps.eigen()
+            try:
+                with np.errstate(all="ignore"):
+                    Bm = np.linalg.solve(V, self.ps.B.astype(complex))
+            except np.linalg.LinAlgError:
+                self._failed = True
+                return None
+            Cm = self.ps.C @ V
+            if not (np.all(np.isfinite(Bm)) and np.all(np.isfinite(Cm))):
+                self._failed = True
+                return None
+            self._data = (np.asarray(lam), np.asarray(Cm), np.asarray(Bm))
+        return self._data
+
+    def residue(self, center: complex, radius: float, count: int) -> CArray | None:
+        """``K = j C P B`` (given units) for the ``count`` eigenvalues within ``radius``."""
+        data = self._setup()
+        if data is None:
+            return None
+        lam, Cm, Bm = data
+        idx = np.flatnonzero(np.abs(lam - center) <= radius)
+        if idx.size != count:
+            return None
+        return np.asarray(1j * (Cm[:, idx] @ Bm[idx, :]) * self.kscale)
+
+
+def _radius_of(cluster: NDArray[np.bool_], dist: Array) -> float:
+    """Half-way from the cluster to the nearest pole outside it (0 for a lone pole)."""
+    inside = float(np.max(dist[cluster]))
+    outside = dist[~cluster]
+    return 0.5 * (inside + float(np.min(outside))) if outside.size else math.inf
 
 
 # ---------------------------------------------------------------------- symmetry
@@ -1117,42 +1203,80 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
         on_axis = _axis_poles(poles, sc.alpha, screen, axis_rtol)
     axis_idx = np.where(on_axis & (poles.imag > 0))[0]
     kscale = sc.alpha * sc.beta * sc.gamma
-    n_rounding = 0
-    pscale = max(float(np.max(np.abs(poles))), _TINY)
+    n_contour = 0
+    perr = _pole_errors(poles, on_axis, sc.alpha, screen)
+    g0_orig = static_gain_scale(plant)
+    modal = _ModalResidues(ps, kscale)
     done = np.zeros(poles.size, dtype=bool)
+    residue_notes: list[str] = []
+
+    def undecided_residue(cluster: NDArray[np.bool_], note: str) -> None:
+        """No verdict "NI" with this residue; the sweep samples the poles as resonances."""
+        residue_notes.append(note)
+        on_axis[cluster] = False
+
     for k in axis_idx:
         if done[k]:
             continue
-        # a cluster of eigenvalues within 1e-6 max|p| (as pole_witness groups them): a
-        # semisimple repeated pole, whose residue is the sum over the cluster
-        cluster = np.abs(poles - poles[k]) <= 1e-6 * pscale
+        # a cluster: the axis poles that the error bounds do not tell apart from this one (a
+        # semisimple repeated pole), whose residue is the sum over the cluster -- never a
+        # damped pole next to it, whose residue condition 3 does not constrain
+        dist = np.abs(poles - poles[k])
+        cluster = on_axis & (dist <= perr + perr[k])
+        cluster[k] = True
         done |= cluster
         omega0 = float(poles[k].imag * sc.alpha)
         if np.count_nonzero(cluster) == 1:
             R = _schur_residue(resp, int(k))
         else:
-            R = _cluster_residue(ps, complex(poles[k]), 1e-6 * pscale)
+            # the reordering selects the eigenvalues within ``radius`` of this one: the
+            # cluster with its error bounds, and nothing else within twice that
+            radius = 1.5 * max(float(np.max(dist[cluster])), float(np.max(perr[cluster])))
+            Rc = None
+            if math.isfinite(radius) and not np.any(~cluster & (dist <= 2.0 * radius)):
+                Rc = _cluster_residue(ps, complex(poles[k]), radius,
+                                      int(np.count_nonzero(cluster)))
+            if Rc is None:
+                undecided_residue(cluster, f"the residue of the imaginary-axis poles near "
+                                  f"j{omega0:.6g} cannot be separated from that of another "
+                                  "pole at working precision")
+                continue
+            R = Rc
         K = 1j * R * kscale
         if even:
             K = K.real.astype(complex)
-        rw = _residue_witness(omega0, K, tol)
-        if rw is None:
+        # judged against max(||K||, w0 ||G(0)||) (residue_scale); the Schur residue decides
+        # alone only when a second computation from the plant's eigenvectors agrees with it
+        # to half the floor: otherwise (and for every apparent violation) the contour
+        # integral of the checker, with its rounding bound, decides
+        floor = tol.witness * residue_scale(K, omega0, g0_orig)
+        viol = residue_violation(K)
+        K2 = modal.residue(poles[k], _radius_of(cluster, dist), int(np.count_nonzero(cluster)))
+        agree = K2 is not None and norm2((K2.real.astype(complex) if even else K2) - K) <= (
+            0.5 * floor)
+        if viol <= floor and agree:
             continue
-        report, limit = residue_check(plant, omega0, tol)
-        if report.passed and check_witness(plant, rw, tol).passed:
+        report, upper = residue_check(plant, omega0, tol)
+        rw = _residue_witness(omega0, K, floor)
+        if report.passed and rw is not None and check_witness(plant, rw, tol).passed:
             return _result(False, f"not NI: {rw.detail}", witness=rw)
-        _, asym, lmin = residue_measures(K)
-        if max(asym, -lmin) > limit:
-            return _result(None, f"the residue at j{omega0:.6g} looks indefinite or not "
-                           f"Hermitian (relative {max(asym, -lmin):.3g}), but the "
-                           "contour-integral re-check did not confirm it")
-        n_rounding += 1  # within the rounding bound of the re-check: Hermitian PSD
+        if upper <= tol.witness:  # the contour integral proves it within tolerance
+            n_contour += 1
+            continue
+        fails = "; ".join(c.name for c in report.failures() if c.name != _RESIDUE_BAD)
+        why = (f"its contour-integral re-check failed ({fails})" if fails else
+               f"the contour integral bounds the violation by {upper:.3g} of "
+               "max(||K0||, w0 ||G(0)||) only")
+        undecided_residue(cluster, f"the residue at j{omega0:.6g} is not decided at working "
+                          f"precision (apparent violation {viol:.3g}, floor {floor:.3g}): {why}")
+    if residue_notes:
+        pole_note = "; ".join([pole_note, *residue_notes] if pole_note else residue_notes)
     axis_w = np.abs(poles.imag[on_axis])
     n_axis = int(np.count_nonzero(done))
     poles_note = (f"; {n_axis} imaginary-axis pole(s) w > 0, simple with Hermitian PSD residues"
                   if n_axis else "")
-    if n_rounding:
-        poles_note += f" ({n_rounding} of them only within the rounding bound)"
+    if n_contour:
+        poles_note += f" ({n_contour} of them decided by the contour integral)"
 
     # 5. j(G(jw) - G(jw)^*) >= 0 between the crossings (condition 2): identically 0 under an
     # exact sign symmetry; otherwise searched between the crossings
@@ -1243,7 +1367,6 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
                        crossings=cross_out, min_eig=min_eig, omega_min=omega_min,
                        n_evaluations=resp.count)
     # frequencies the floating-point sweep could not decide: re-evaluate in ball arithmetic
-    g0_orig = static_gain_scale(plant)
     undecided = sorted(set(sweep.undecided))
     t_ball = time.monotonic()
 

@@ -425,6 +425,13 @@ LEAD_CLI: list[Any] = [
                  id="verify-plant-1e300"),
     pytest.param(_verify(_set("version", 99)), CertificateFormatError, "version",
                  id="verify-unknown-version"),
+    # a JSON integer of 400 digits: OverflowError in float() once, now the field's own error
+    pytest.param(_verify(_set("tolerances.equality", 10**400)), ToleranceError, "equality",
+                 id="verify-tolerance-400-digits"),
+    pytest.param(_verify(_set("Y", [[10**400, 0], [0, 1]])), CertificateFormatError, "Y",
+                 id="verify-Y-400-digits"),
+    pytest.param(_verify(_set("reduced_from", 10**400)), CertificateFormatError,
+                 "reduced_from", id="verify-reduced-from-400-digits"),
 ]
 
 

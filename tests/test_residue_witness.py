@@ -1,0 +1,139 @@
+"""Attacks on condition 3 (residues of imaginary-axis poles) and on pole witnesses.
+
+Found by a red-team pass (2026-12-21), each built here before its defence:
+
+* a damped pole next to an undamped one was summed into the undamped pole's residue (both the
+  checker's contour integral and the frequency test grouped every pole within
+  ``1e-6 max |p|``): a bogus ``residue`` witness for an NI plant, and the sum hid a negative
+  residue of a plant that is not NI;
+* a ``pole`` witness next to a stable, lightly damped pole passed when the realization also
+  had a hidden (uncontrollable, unobservable) unstable state: the inertia argument proved
+  *some* eigenvalue in ``Re s > 0`` and the PBH margins were taken at the stable one;
+* a frequency witness exactly at an undamped pole raised ``LinAlgError``, and 400-digit JSON
+  integers raised ``OverflowError``, instead of a failed check or a named error.
+
+The truth of each plant is known in closed form (stated per test).
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import nicert
+from nicert import Plant, Status
+from nicert.certificate import NICertificate
+from nicert.check import Tolerances, Witness, check_witness, residue_scale
+
+
+def _oscillators(blocks: list[tuple[float, float, float, float]]) -> Plant:
+    """``sum_i (a_i s + b_i) / (s^2 + 2 z_i w_i s + w_i^2)`` as 2-state blocks.
+
+    ``blocks``: ``(w, z, a, b)``. Each is NI exactly when ``b > 0`` and
+    ``0 <= a <= 2 z b / w`` (``Im G(jw) <= 0``); an undamped block (``z = 0``, ``a = 0``) has
+    the residue ``b / (2 w)`` at ``j w``, on the axis, in coordinates with ``S A S = -A``.
+    """
+    n = 2 * len(blocks)
+    A, B, C = np.zeros((n, n)), np.zeros((n, 1)), np.zeros((1, n))
+    for i, (w, z, a, b) in enumerate(blocks):
+        k = 2 * i
+        A[k, k + 1] = 1.0
+        A[k + 1, k] = -w * w
+        A[k + 1, k + 1] = -2.0 * z * w
+        B[k + 1, 0] = 1.0
+        C[0, k] = b
+        C[0, k + 1] = a
+    return Plant(A, B, C)
+
+
+NI_CLUSTERS = [
+    # an undamped mode at 1 rad/s and a damped one (zeta 1e-7) 1e-7 rad/s from it
+    pytest.param([(1.0, 0.0, 0.0, 1.0), (1.0, 1e-7, 1e-7, 1.0)], id="close-damped"),
+    # a fast mode makes 1e-6 max|p| span 100 rad/s: a zeta 1e-2 mode at 1.2 rad/s
+    pytest.param([(1.0, 0.0, 0.0, 1.0), (1.2, 1e-2, 1e-2 / 1.2, 1.0),
+                  (1e8, 0.5, 0.0, 1e16)], id="fast-mode"),
+    pytest.param([(1.0, 0.0, 0.0, 1.0), (1.2, 1e-2, 0.0, 1.0), (1e8, 0.5, 0.0, 1e16)],
+                 id="fast-mode-collocated"),
+]
+
+
+@pytest.mark.parametrize("blocks", NI_CLUSTERS)
+def test_a_damped_pole_is_not_summed_into_an_axis_residue(blocks: list) -> None:
+    plant = _oscillators(blocks)
+    # NI in closed form (every block NI; the only axis pole, j1, has the residue 1/2 > 0)
+    cert = nicert.certify(plant)
+    assert cert.status is not Status.NOT_NI, cert.message
+    assert cert.status is Status.NI, cert.message
+    assert cert.verify().passed
+    forged = Witness("residue", "forged", omega=1.0)
+    report = check_witness(plant, forged)
+    assert not report.passed, report.checks
+
+
+@pytest.mark.parametrize("eps", [1e-6, 1e-8, 1e-10, 1e-19])
+def test_a_negative_axis_residue_next_to_a_damped_pole(eps: float) -> None:
+    # -eps / (s^2 + 1) (on the axis, residue -eps/2 < 0: not NI) plus an NI mode with
+    # zeta 1e-8, 1e-7 rad/s above it
+    w2, z = 1.0 + 1e-7, 1e-8
+    A = np.zeros((4, 4))
+    A[0, 1], A[1, 0] = 1.0, -1.0
+    A[2, 3], A[3, 2], A[3, 3] = 1.0, -w2 * w2, -2 * z * w2
+    B = np.array([[0.0], [-eps], [0.0], [1.0]])
+    C = np.array([[1.0, 0.0, 1.0, 0.0]])
+    plant = Plant(A, B, C)
+    with warnings.catch_warnings():  # tiny eps: the mode at j1 is reduced away, or nearly
+        warnings.simplefilter("ignore")
+        cert = nicert.certify(plant)
+    if cert.status is Status.NOT_NI:
+        assert cert.verify().passed
+    # "ni" only within tolerance: the violation eps / 2 is below witness of the scale
+    g0 = abs(float(plant.dc_gain()[0, 0]))
+    floor = Tolerances().witness * residue_scale(np.array([[eps / 2]]), 1.0, g0)
+    if eps / 2 > floor:
+        assert cert.status is not Status.NI, cert.message
+    # a Y that meets the lemma within its equality margin for eps = 1e-19 (the forgery): its
+    # certificate verifies only because the violation is within tolerance
+    if eps == 1e-19:
+        Y = np.diag([eps, eps, 1 / w2**2, 1.0])
+        forged = NICertificate(status=Status.NI, plant=plant, Y=Y)
+        assert forged.verify().passed == (eps / 2 <= floor)
+
+
+def test_a_pole_witness_needs_an_unstable_pole_of_G() -> None:
+    # a mode with zeta 1e-13 (stable, NI) and a state at +1 that B and C do not reach
+    zeta = 1e-13
+    A = np.array([[-2 * zeta, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    plant = Plant(A, np.array([[1.0], [0.0], [0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    for p in (complex(1e-16, float(np.max(np.linalg.eigvals(A).imag))), 1.0 + 0j):
+        w = Witness("pole", "forged", pole_real=p.real, pole_imag=p.imag)
+        report = check_witness(plant, w)
+        assert not report.passed, (p, report.checks)
+
+
+def test_a_frequency_witness_at_a_pole_fails_cleanly() -> None:
+    plant = Plant(np.array([[0.0, 1.0], [-1.0, 0.0]]), np.array([[0.0], [1.0]]),
+                  np.array([[1.0, 0.0]]))
+    report = check_witness(plant, Witness("frequency", "forged", omega=1.0))
+    assert not report.passed
+    assert "pole" in report.checks[0].meaning
+
+
+def test_huge_integers_in_a_witness_fail_the_check(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    from nicert.cli import main
+
+    data = nicert.certify(nicert.examples.mems_nanopositioner()).to_dict()
+    data["status"] = "not_ni"
+    for witness in ({"kind": "frequency", "detail": "x", "omega": 10**400},
+                    {"kind": "pole", "detail": "x", "pole_real": 10**400, "pole_imag": 0}):
+        data["witness"] = witness
+        path = tmp_path / "c.json"
+        path.write_text(json.dumps(data))
+        code = main(["verify", str(path)])
+        captured = capsys.readouterr()
+        assert code == 1, captured.err
+        assert "Traceback" not in captured.err
