@@ -312,6 +312,30 @@ def _lyapunov_block(L: Array, E: Array, float_level: float, poles: NDArray[np.co
     return _Block(float(ev[-1]), lyap_ok, mu, ratio)
 
 
+def _scaled_exactly(A: Array, B: Array, C: Array, Y: Array, An: Array, Bn: Array, Cn: Array,
+                    s: Array) -> bool:
+    """Whether ``S A S^-1``, ``S B``, ``C S^-1`` and ``S Y S`` are exact (``S = diag(s)``).
+
+    Scaling by powers of two is exact while every result stays in the normal range; the
+    inverse scaling of an exact result gives the data back, of an inexact one (an entry
+    rounded to a subnormal or to 0) not. In blocks of rows (no ``n x n`` temporary).
+    """
+    with np.errstate(all="ignore"):
+        if not (np.array_equal(Bn / s[:, None], B) and np.array_equal(Cn * s[None, :], C)):
+            return False
+        for i in range(0, A.shape[0], _ROWS):
+            r = slice(i, i + _ROWS)
+            si = s[r, None]
+            if not np.array_equal(An[r] / si * s[None, :], A[r]):
+                return False
+            if not np.array_equal((si * Y[r] * s[None, :]) / si / s[None, :], Y[r]):
+                return False
+    return True
+
+
+_ROWS = 256
+
+
 def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaCheck:
     """Decide whether ``Y`` proves the NI lemma for ``plant`` (see the module docstring).
 
@@ -353,12 +377,17 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         chk = Check("Y > 0", float(np.min(d)), 0.0, False, "Y has a non-positive diagonal entry")
         return LemmaCheck(_report([chk]))
     s = pow2_scaling(d)
-    Yn = Ys
-    Yn *= s[:, None]  # in place (Ys is not needed after): exact powers of two
-    Yn *= s[None, :]
     An = s[:, None] * A / s[None, :]
     Bn = s[:, None] * B
     Cn = C / s[None, :]
+    # powers of two scale exactly unless a result leaves the normal range (an underflowed
+    # coupling would decouple blocks that the data couple): then no scaling at all
+    if not _scaled_exactly(A, B, C, Ys, An, Bn, Cn, s):
+        s = np.ones(n)
+        An, Bn, Cn = A, B, C
+    Yn = Ys
+    Yn *= s[:, None]  # in place (Ys is not needed after): exact, as just checked
+    Yn *= s[None, :]
     if not all(np.all(np.isfinite(M)) for M in (Yn, An, Bn, Cn)):
         return LemmaCheck(_fail("scaling", "the scaling by diag(Y) overflows"))
     # Y > 0 (Rump)
@@ -376,7 +405,7 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
     mu_max = -math.inf
     all_poles = np.empty(n, dtype=complex)
     all_err = np.empty(n)
-    for idx in components(An, Yn):
+    for idx in components(A, Y):  # the given pattern (a scaled entry may underflow to 0)
         whole = idx.size == n  # one block: no copies (memory at n = 2000)
         Ak = An if whole else An[np.ix_(idx, idx)]
         Yk = Yn if whole else Yn[np.ix_(idx, idx)]

@@ -12,8 +12,9 @@ realization, in this order, and stops at the first one that fails:
 4. the residue ``K0 = lim (s - j w0) j G(s)`` of every imaginary-axis pole ``j w0``
    (``w0 > 0``) is Hermitian and positive semidefinite (kind ``"residue"``); a simple pole
    that repeats the eigenvalue (a lossless mode with a residue of rank > 1; axis poles the
-   error bounds do not tell apart) is treated as one cluster, whose residue is ``C P B``
-   with ``P`` the spectral projector;
+   error bounds do not tell apart) is one cluster, accepted only when it is proved
+   semisimple -- each eigenvalue in its own exactly decoupled block of ``A`` -- and each
+   block's residue is Hermitian PSD;
 5. ``Phi(w) = j(G(jw) - G(jw)^*) >= 0`` for all ``w > 0`` except the imaginary-axis poles
    (kind ``"frequency"``).
 
@@ -877,6 +878,58 @@ def _schur_residue(resp: _Response, k: int) -> CArray:
     return np.asarray(np.outer(resp.Ch @ v, y.conj() @ resp.Bh))
 
 
+def _judge_blocks(given_A: Array, ps: Plant, screen: PoleScreen, alpha: float, center: complex,
+                  err: float,
+                  count: int, kscale: float, even: bool, omega0: float, g0: float,
+                  tol: Tolerances) -> tuple[str | None, CArray | None]:
+    """Judge a cluster of ``count`` axis poles block by block (reason None: every one holds).
+
+    The pole screen's eigenvalues are those of the exactly decoupled blocks of ``A`` (in the
+    states' order); the cluster must have one in each of ``count`` different blocks. In its
+    block each is simple (the others there are told apart by the error bounds), and its
+    residue, of the block's own realization, is judged as a lone pole's (the Schur residue
+    with the eigenvector residue agreeing to half the floor). Returns the reason otherwise,
+    and the sum of the blocks' residues when every one was computed.
+    """
+    scr = screen.poles / alpha
+    members = np.flatnonzero(np.abs(scr - center) <= screen.err / alpha + err)
+    where = f"the {count} imaginary-axis poles at j{omega0:.6g}"
+    if members.size != count:
+        return f"{where} are not matched by the pole screen's eigenvalues", None
+    label = np.empty(ps.n_states, dtype=np.intp)
+    blocks = components(given_A, np.zeros_like(given_A))  # the data's pattern, not the scaled
+    for b, idx in enumerate(blocks):
+        label[idx] = b
+    if np.unique(label[members]).size != count:
+        return (f"{where} are not proved semisimple (two of them in one coupled block, where "
+                "a Jordan block or two distinct poles with their own residues cannot be told "
+                "apart at working precision)"), None
+    total = np.zeros((ps.n_io, ps.n_io), dtype=complex)
+    reason: str | None = None
+    for i in members:
+        idx = blocks[label[i]]
+        ix = np.ix_(idx, idx)
+        sub = Plant(ps.A[ix], ps.B[idx], ps.C[:, idx], ps.D)
+        resp = _Response(sub)
+        p = resp.poles
+        kk = int(np.argmin(np.abs(p - scr[i])))
+        d = np.abs(p - p[kk])
+        d[kk] = np.inf
+        K = 1j * _schur_residue(resp, kk) * kscale
+        K2 = _ModalResidues(sub, kscale).residue(p[kk], 0.5 * float(np.min(d)), 1)
+        if even:
+            K = K.real.astype(complex)
+            K2 = None if K2 is None else K2.real.astype(complex)
+        total += K
+        floor = tol.witness * residue_scale(K, omega0, g0)
+        if K2 is None or norm2(K2 - K) > 0.5 * floor:
+            reason = reason or f"the residue of one of {where} is not decided at working precision"
+        elif residue_violation(K) > floor:
+            reason = reason or (f"the residue of one of {where} (in its own block) is not "
+                                "Hermitian PSD")
+    return reason, total
+
+
 def _pole_errors(poles: CArray, on_axis: NDArray[np.bool_], alpha: float,
                  screen: PoleScreen) -> Array:
     """Error bounds of the imaginary-axis poles (scaled units), ``inf`` for the others.
@@ -892,29 +945,6 @@ def _pole_errors(poles: CArray, on_axis: NDArray[np.bool_], alpha: float,
         j = np.argmin(d, axis=1)
         out[idx] = screen.err[j] / alpha + d[np.arange(idx.size), j]
     return out
-
-
-def _cluster_residue(ps: Plant, center: complex, radius: float, count: int
-                     ) -> CArray | None:
-    """Residue of ``C (sI - A)^{-1} B`` for the eigenvalues within ``radius`` of ``center``.
-
-    For a repeated (semisimple) imaginary-axis eigenvalue the residues of the single computed
-    eigenvalues are ill-defined; their sum is the spectral projector ``P`` of the cluster,
-    obtained stably from a reordered Schur form ``[[T11, T12], [0, T22]]`` (cluster in
-    ``T11``) as ``P = [[I, X], [0, 0]]`` with ``T11 X - X T22 = T12``.
-    """
-    T, Z, k = sla.schur(ps.A, output="complex", sort=lambda x: abs(x - center) <= radius,
-                        check_finite=False)
-    k = int(k)
-    if k != count:  # the reordered form holds other eigenvalues, or not all of the cluster
-        return None
-    Bh = Z.conj().T @ ps.B
-    Ch = ps.C @ Z
-    if k == ps.n_states:
-        return np.asarray(Ch @ Bh)
-    trsyl = sla.get_lapack_funcs("trsyl", (T,))
-    X, scale, _info = trsyl(T[:k, :k], T[k:, k:], T[:k, k:], isgn=-1)
-    return np.asarray(Ch[:, :k] @ (Bh[:k] + (X / scale) @ Bh[k:]))
 
 
 def _residue_witness(omega0: float, K: CArray, floor: float) -> Witness | None:
@@ -1226,22 +1256,27 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
         cluster[k] = True
         done |= cluster
         omega0 = float(poles[k].imag * sc.alpha)
-        if np.count_nonzero(cluster) == 1:
-            R = _schur_residue(resp, int(k))
-        else:
-            # the reordering selects the eigenvalues within ``radius`` of this one: the
-            # cluster with its error bounds, and nothing else within twice that
-            radius = 1.5 * max(float(np.max(dist[cluster])), float(np.max(perr[cluster])))
-            Rc = None
-            if math.isfinite(radius) and not np.any(~cluster & (dist <= 2.0 * radius)):
-                Rc = _cluster_residue(ps, complex(poles[k]), radius,
-                                      int(np.count_nonzero(cluster)))
-            if Rc is None:
-                undecided_residue(cluster, f"the residue of the imaginary-axis poles near "
-                                  f"j{omega0:.6g} cannot be separated from that of another "
-                                  "pole at working precision")
+        if np.count_nonzero(cluster) > 1:
+            # Definition 1 allows a repeated axis pole only if it is semisimple, and its
+            # residue is then the sum over the cluster; a Jordan block, or two distinct poles
+            # the error bounds do not separate (each with its own residue, the sum PSD), must
+            # not pass. Proved semisimple here when each eigenvalue of the cluster lies in its
+            # own exactly decoupled block of A, where it is simple: then each block's residue
+            # is judged (PSD residues sum to a PSD one, whether or not the poles coincide)
+            note, Ksum = _judge_blocks(plant.A, ps, screen, sc.alpha, poles[k], perr[k],
+                                       int(np.count_nonzero(cluster)), kscale, even, omega0,
+                                       g0_orig, tol)
+            if note is None:
                 continue
-            R = Rc
+            # the cluster's sum violating condition 3 means one of its poles does: a witness
+            # if the checker's contour integral proves it
+            cw = None if Ksum is None else _residue_witness(
+                omega0, Ksum, tol.witness * residue_scale(Ksum, omega0, g0_orig))
+            if cw is not None and check_witness(plant, cw, tol).passed:
+                return _result(False, f"not NI: {cw.detail}", witness=cw)
+            undecided_residue(cluster, note)
+            continue
+        R = _schur_residue(resp, int(k))
         K = 1j * R * kscale
         if even:
             K = K.real.astype(complex)

@@ -577,7 +577,10 @@ class Plant:
             ``T`` from :func:`scipy.linalg.matrix_balance` of ``[[A, B], [C, 0]]`` (only the
             state part is used, so the input/output coordinates are untouched), then
             powers of two that bring the Frobenius norms of ``A``, ``B`` and ``C`` near one
-            (every factor a power of two: the scaling is exact in floating point).
+            (every factor a power of two: the scaling is exact in floating point as long as
+            no scaled entry leaves the normal range, which is checked -- the plant must scale
+            back to the data exactly; if it does not, the exponents of ``alpha``, ``beta``,
+            ``gamma`` are halved until it does, then the state scaling alone or none is used).
         """
         return self._scaling
 
@@ -599,12 +602,43 @@ class Plant:
             v = float(np.sqrt(np.sum(X * X)))
             return float(2.0 ** round(math.log2(v))) if v > 0 and math.isfinite(v) else 1.0
 
-        alpha = fro(At)
-        Bt = self.B / t[:, None] / alpha
         Ct = self.C * t[None, :]
-        beta = fro(Bt)
+        # exact only while no scaled entry leaves the normal range (an underflowed coupling
+        # would change the plant, and decouple blocks the data couple): if it does, the
+        # exponents of the factors are halved until it does not (at the end: no scaling)
+        alpha = fro(At)
+        beta = fro(self.B / t[:, None] / alpha)
         gamma = fro(Ct)
-        return Scaling(t=t, alpha=alpha, beta=beta, gamma=gamma)
+        for _ in range(12):
+            sc = Scaling(t=t, alpha=alpha, beta=beta, gamma=gamma)
+            if self._exact(sc):  # (the scaled plant it built is kept as ``_scaled``)
+                return sc
+            alpha, beta, gamma = (float(2.0 ** math.trunc(math.log2(f) / 2))
+                                  for f in (alpha, beta, gamma))
+            if alpha == beta == gamma == 1.0:
+                break
+        for tt in (t, np.ones(n)):
+            tt.setflags(write=False)
+            sc = Scaling(t=tt, alpha=1.0, beta=1.0, gamma=1.0)
+            if self._exact(sc):
+                return sc
+        return sc  # pragma: no cover - the identity scaling is exact
+
+    def _exact(self, sc: Scaling) -> bool:
+        """Whether the plant in the coordinates of ``sc`` is exact (it scales back to the data).
+
+        If it is, it is kept as the cached scaled plant (:meth:`scaled`).
+        """
+        p = self._scaled_by(sc)
+        t = sc.t
+        with np.errstate(all="ignore"):
+            ok = bool(np.array_equal(p.A * sc.alpha * t[:, None] / t[None, :], self.A)
+                      and np.array_equal(p.B * (sc.alpha * sc.beta) * t[:, None], self.B)
+                      and np.array_equal(p.C * sc.gamma / t[None, :], self.C)
+                      and np.array_equal(p.D * (sc.beta * sc.gamma), self.D))
+        if ok:
+            self.__dict__["_scaled"] = p
+        return ok
 
     def scaled(self, sc: Scaling | None = None) -> tuple[Plant, Scaling]:
         """Return the plant in the coordinates of a scaling.

@@ -8,6 +8,7 @@ twice (controllability, then observability of the result).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -87,6 +88,26 @@ class MinimalityReport:
         return self.n_minimal == self.n_states
 
 
+def _markov_zero(A: Array, B: Array, C: Array) -> bool:
+    """Whether every Markov parameter ``C A^k B`` (``k < n``) is zero in floating point.
+
+    A nonzero one proves nothing small, but a zero test is all that is needed before saying
+    that ``G`` is constant (each power is rescaled by its largest entry against overflow).
+    """
+    v = np.array(B, dtype=float)
+    for _ in range(A.shape[0]):
+        if np.any(C @ v != 0):
+            return False
+        v = A @ v
+        top = float(np.max(np.abs(v))) if v.size else 0.0
+        if top == 0.0:
+            return True
+        if not math.isfinite(top):
+            return False
+        v /= top
+    return True
+
+
 def minimal_part(plant: Plant, *, rtol: float = 1e-10) -> tuple[Plant, MinimalityReport]:
     """Return a minimal realization of ``plant`` and a report.
 
@@ -115,6 +136,11 @@ def minimal_part(plant: Plant, *, rtol: float = 1e-10) -> tuple[Plant, Minimalit
     report = MinimalityReport(n_states=n, n_controllable=nc, n_minimal=no)
     if no == n:
         return plant, report
+    if no == 0 and not _markov_zero(A, B, C):
+        # the rank decisions found no state both controllable and observable, but a Markov
+        # parameter C A^k B is not zero: G is not constant (data too badly scaled for the
+        # rank tolerance); keep the given realization rather than claim otherwise
+        return plant, MinimalityReport(n_states=n, n_controllable=nc, n_minimal=n)
     if no == 0:
         raise NotMinimalError(
             "argument 'plant': no state is both controllable and observable, so "

@@ -137,3 +137,66 @@ def test_huge_integers_in_a_witness_fail_the_check(tmp_path: Path,
         captured = capsys.readouterr()
         assert code == 1, captured.err
         assert "Traceback" not in captured.err
+
+
+def _coupled_pair(eps: float, t: float, w: float = 1.0, lower: float | None = None) -> Plant:
+    """``A = [[R, eps I], [-t eps I, R]]`` (``R`` a rotation by 90 degrees), ``B = -A C^T``.
+
+    ``t = 0``: a Jordan block, double poles at ``+-j`` (Definition 1 fails: the poles are not
+    simple, and ``j(G - G^*)`` is unbounded below next to them). ``t > 0``: two distinct
+    simple poles ``j (1 -+ eps sqrt(t))`` (``S A S = -A``), each with a residue that is not
+    Hermitian (``||K - K^*|| ~ 1 / sqrt(t) / 2``) whose sum is ``I / 2``.
+    """
+    R = w * np.array([[0.0, 1.0], [-1.0, 0.0]])
+    low = -t * eps if lower is None else lower
+    A = np.block([[R, eps * np.eye(2)], [low * np.eye(2), R]])
+    C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    return Plant(A, -A @ C.T, C)
+
+
+TINY = 2.0 ** -1074
+
+
+@pytest.mark.parametrize(("w", "e1", "e2"), [(1e150, 1e-175, 0.0), (1e150, 1e-175, -1e-177),
+                                              (1e23, 1e-301, 0.0), (1.0, TINY, 0.0),
+                                              (1e3, 8 * TINY, -2 * TINY)])
+def test_a_coupling_that_scaling_would_underflow_still_couples(w: float, e1: float,
+                                                               e2: float) -> None:
+    # found by the third red-team pass: dividing by the frequency scale rounded the coupling
+    # to 0 (the scaling is by powers of two, exact only in the normal range), so the blocks
+    # looked decoupled and a Jordan block (e2 = 0) or a split pair passed as semisimple
+    plant = _coupled_pair(e1, 0.0, w, lower=e2)
+    ps, sc = plant.scaled()
+    t = sc.t
+    assert np.array_equal(ps.A * sc.alpha * t[:, None] / t[None, :], plant.A)  # exact
+    cert = nicert.certify(plant)
+    assert cert.status is not Status.NI, cert.message
+    forged = NICertificate(status=Status.NI, plant=plant, Y=np.eye(4))
+    assert not forged.verify().passed
+
+
+@pytest.mark.parametrize(("eps", "t"), [(1e-17, 0.0), (1e-22, 0.0), (1e-17, 1e-4),
+                                        (2e-16, 0.25)])
+def test_axis_poles_in_one_coupled_block_are_not_summed(eps: float, t: float) -> None:
+    # found by the second red-team pass: both were certified "ni" with a forged Y = I
+    plant = _coupled_pair(eps, t)
+    cert = nicert.certify(plant)
+    assert cert.status is not Status.NI, cert.message
+    if cert.status is Status.NOT_NI:
+        assert cert.verify().passed
+    forged = NICertificate(status=Status.NI, plant=plant, Y=np.eye(4))
+    assert not forged.verify().passed
+
+
+def test_a_semisimple_pole_in_decoupled_blocks_is_judged_block_by_block() -> None:
+    # two decoupled undamped blocks at the same frequency: a semisimple pole of G, NI when each
+    # block's residue is PSD; one block with a negative residue is a proved violation
+    R = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    A = np.kron(np.eye(2), R)
+    C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    good = Plant(A, np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.0], [0.0, 2.0]]), C)
+    cert = nicert.certify(good)
+    assert cert.status is Status.NI and cert.verify().passed, cert.message
+    bad = Plant(A, np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.0], [0.0, -2.0]]), C)
+    cert = nicert.certify(bad)
+    assert cert.status is Status.NOT_NI and cert.verify().passed, cert.message
