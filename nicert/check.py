@@ -475,14 +475,55 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
 
 # --------------------------------------------------------------------------- witnesses
 def _gain_scale(plant: Plant) -> float:
-    """``max(||G(0)||, ||D||)`` in floating point (a threshold, not part of a proof)."""
+    """An upper bound of ``max(||G(0)||, ||D||)``, the unit of the witness floors.
+
+    A witness must exceed ``witness`` times it, so it must not be too small: a float solve of
+    a nearly singular ``A`` can return a tiny ``G(0)`` or fail outright (a red-team pass had
+    a ``dc_gain`` witness accepted at a relative asymmetry of 2e-16 because of it). Up to
+    ``_GAIN_BALL_MAX`` states ``G(0)`` is enclosed in ball arithmetic (``inf`` when ``A``
+    cannot be inverted there); above, the float ``G(0)`` with LAPACK's condition estimate,
+    inflated by ``4 n u / rcond`` (first order), and ``inf`` when ``rcond < 1e-8``. Kept
+    per plant.
+    """
+    done = plant.memo.get("gain_upper")
+    if isinstance(done, float):
+        return done
     dn = norm2(plant.D)
-    try:
-        with np.errstate(all="ignore"):
-            g0 = float(np.linalg.norm(plant.D - plant.C @ np.linalg.solve(plant.A, plant.B), 2))
-    except np.linalg.LinAlgError:
-        g0 = 0.0
-    return max(dn, g0) if math.isfinite(g0) else dn
+    if plant.n_states <= _GAIN_BALL_MAX:
+        with precision(PREC):
+            try:
+                X = flint.arb_mat(plant.A.tolist()).solve(flint.arb_mat(plant.B.tolist()))
+            except (ZeroDivisionError, ValueError, ArithmeticError):
+                g0 = math.inf
+            else:
+                G0 = flint.arb_mat(plant.D.tolist()) - flint.arb_mat(plant.C.tolist()) * X
+                up = [abs(float(G0[i, j].mid())) + float(G0[i, j].rad())
+                      for i in range(plant.n_io) for j in range(plant.n_io)]
+                g0 = math.sqrt(sum(u * u for u in up)) * (1 + 4 * U)  # ||.||_F >= ||.||_2
+    else:
+        g0 = _float_gain_upper(plant)
+    out = max(dn, g0) if not math.isnan(g0) else math.inf
+    plant.memo["gain_upper"] = out
+    return out
+
+
+def _float_gain_upper(plant: Plant) -> float:
+    """``||G(0)||`` in floating point, inflated by its first-order error (see above)."""
+    n = plant.n_states
+    getrf, getrs, gecon = sla.get_lapack_funcs(("getrf", "getrs", "gecon"), (plant.A,))
+    with np.errstate(all="ignore"):
+        lu, piv, info = getrf(plant.A)
+        if info != 0:
+            return math.inf
+        rcond, _ = gecon(lu, float(np.linalg.norm(plant.A, 1)), norm="1")
+        if not rcond >= 1e-8:
+            return math.inf
+        X, _ = getrs(lu, piv, plant.B)
+        g0 = float(np.linalg.norm(plant.D - plant.C @ X, 2))
+    return g0 * (1.0 + 4.0 * n * U / rcond) if math.isfinite(g0) else math.inf
+
+
+_GAIN_BALL_MAX = 100
 
 
 def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> VerificationReport:

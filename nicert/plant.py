@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from nicert.errors import (
     DimensionError,
     EntryRangeError,
+    NicertError,
     NonFiniteError,
     NotRealError,
     NotSquareError,
@@ -629,7 +630,10 @@ class Plant:
 
         If it is, it is kept as the cached scaled plant (:meth:`scaled`).
         """
-        p = self._scaled_by(sc)
+        try:
+            p = self._scaled_by(sc)
+        except NicertError:  # a scaled entry beyond the accepted range (e.g. D / (beta gamma))
+            return False
         t = sc.t
         with np.errstate(all="ignore"):
             ok = bool(np.array_equal(p.A * sc.alpha * t[:, None] / t[None, :], self.A)

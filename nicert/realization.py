@@ -16,7 +16,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from nicert.errors import NotMinimalError
+from nicert.errors import NicertError, NotMinimalError
 from nicert.plant import Plant
 
 __all__ = ["MinimalityReport", "controllable_basis", "minimal_part"]
@@ -151,4 +151,7 @@ def minimal_part(plant: Plant, *, rtol: float = 1e-10) -> tuple[Plant, Minimalit
     Am = (T.T @ A @ T) * sc.alpha
     Bm = (T.T @ B) * (sc.alpha * sc.beta)
     Cm = (C @ T) * sc.gamma
-    return Plant(Am, Bm, Cm, plant.D, name=plant.name), report
+    try:
+        return Plant(Am, Bm, Cm, plant.D, name=plant.name), report
+    except NicertError:  # the reduced data leave the accepted range (entries up to ||A||_2)
+        return plant, MinimalityReport(n_states=n, n_controllable=nc, n_minimal=n)

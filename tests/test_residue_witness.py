@@ -1,6 +1,7 @@
-"""Attacks on condition 3 (residues of imaginary-axis poles) and on pole witnesses.
+"""Attacks found by five red-team passes (2026-12-21), each built here before its defence.
 
-Found by a red-team pass (2026-12-21), each built here before its defence:
+Condition 3 (residues of imaginary-axis poles), pole witnesses, the witness floors, and
+plants at the edge of the accepted range. The first pass:
 
 * a damped pole next to an undamped one was summed into the undamped pole's residue (both the
   checker's contour integral and the frequency test grouped every pole within
@@ -200,3 +201,45 @@ def test_a_semisimple_pole_in_decoupled_blocks_is_judged_block_by_block() -> Non
     bad = Plant(A, np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.0], [0.0, -2.0]]), C)
     cert = nicert.certify(bad)
     assert cert.status is Status.NOT_NI and cert.verify().passed, cert.message
+
+
+def _nearly_singular() -> np.ndarray:
+    # det = 2^-104 exactly, poles -2 and about -2.5e-32: G(0) = -A^-1 is huge (4e31) and its
+    # float solve fails (LU finds A singular)
+    d = 2.0 ** -52
+    return np.array([[-1.0, -(1.0 + d)], [-(1.0 - d), -1.0]])
+
+
+def test_witness_floors_use_an_upper_bound_of_the_static_gain() -> None:
+    # found by the fourth red-team pass: with G(0) taken as 0 (float solve failed), a DC-gain
+    # asymmetry of 2e-16 of ||G(0)|| and a feedthrough asymmetry of 2e-38 of it passed
+    A = _nearly_singular()
+    plant = Plant(A, np.eye(2), np.eye(2))
+    assert not check_witness(plant, Witness("dc_gain", "forged")).passed
+    D = np.array([[0.0, 1.0], [1.0 + 2.0 ** -20, 0.0]])
+    assert not check_witness(Plant(A, np.eye(2), np.eye(2), D),
+                             Witness("feedthrough", "forged")).passed
+    # a real asymmetry still passes
+    big = Plant(np.diag([-1.0, -2.0]), np.eye(2), np.array([[1.0, 0.5], [0.0, 1.0]]))
+    assert check_witness(big, Witness("dc_gain", "real")).passed
+
+
+@pytest.mark.parametrize("D", [1e100, 1e149])
+def test_a_large_feedthrough_next_to_tiny_b_and_c_is_certified(D: float) -> None:
+    # found by the fifth red-team pass: the scaled D (D / (beta gamma)) left the accepted
+    # range and the plant was refused with an entry that is not in the data
+    plant = Plant(np.array([[-1.0]]), np.array([[1e-100]]), np.array([[1e-100]]),
+                  np.array([[D]]))
+    cert = nicert.certify(plant)  # G = 1e-200 / (s + 1) + D: NI
+    assert cert.status is Status.NI, cert.message
+
+
+def test_a_reduction_beyond_the_entry_range_keeps_the_given_realization() -> None:
+    # (1, 1) is uncontrollable and unobservable (eigenvalue -9e149): G = 2 / (s + 1.1e150), NI;
+    # the orthogonal reduction has an entry of 1.1e150, above the accepted 1e150
+    A = np.array([[-1e150, 1e149], [1e149, -1e150]])
+    plant = Plant(A, np.array([[1.0], [-1.0]]), np.array([[1.0, -1.0]]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cert = nicert.certify(plant)
+    assert cert.status is Status.NI, cert.message
