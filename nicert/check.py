@@ -481,9 +481,8 @@ def _gain_scale(plant: Plant) -> float:
     a nearly singular ``A`` can return a tiny ``G(0)`` or fail outright (a red-team pass had
     a ``dc_gain`` witness accepted at a relative asymmetry of 2e-16 because of it). Up to
     ``_GAIN_BALL_MAX`` states ``G(0)`` is enclosed in ball arithmetic (``inf`` when ``A``
-    cannot be inverted there); above, the float ``G(0)`` with LAPACK's condition estimate,
-    inflated by ``4 n u / rcond`` (first order), and ``inf`` when ``rcond < 1e-8``. Kept
-    per plant.
+    cannot be inverted there); above, the float ``G(0)`` with its first-order error from
+    LAPACK's condition estimate (:func:`_float_gain_upper`). Kept per plant.
     """
     done = plant.memo.get("gain_upper")
     if isinstance(done, float):
@@ -508,7 +507,12 @@ def _gain_scale(plant: Plant) -> float:
 
 
 def _float_gain_upper(plant: Plant) -> float:
-    """``||G(0)||`` in floating point, inflated by its first-order error (see above)."""
+    """``||G(0)||`` from a float solve plus its first-order error (``inf`` if meaningless).
+
+    With ``e = 4 n u / rcond`` (LAPACK's estimate of the reciprocal condition number),
+    ``||X - X~|| <= e / (1 - e) ||X~||`` for ``X = A^{-1} B`` to first order, so
+    ``||G(0)|| <= ||D - C X~|| + ||C|| ||X~|| e / (1 - e) + gamma_n || |C| |X~| ||``.
+    """
     n = plant.n_states
     getrf, getrs, gecon = sla.get_lapack_funcs(("getrf", "getrs", "gecon"), (plant.A,))
     with np.errstate(all="ignore"):
@@ -516,14 +520,17 @@ def _float_gain_upper(plant: Plant) -> float:
         if info != 0:
             return math.inf
         rcond, _ = gecon(lu, float(np.linalg.norm(plant.A, 1)), norm="1")
-        if not rcond >= 1e-8:
+        e = 4.0 * n * U / rcond if rcond > 0 else math.inf
+        if not e < 0.5:
             return math.inf
         X, _ = getrs(lu, piv, plant.B)
-        g0 = float(np.linalg.norm(plant.D - plant.C @ X, 2))
-    return g0 * (1.0 + 4.0 * n * U / rcond) if math.isfinite(g0) else math.inf
+        g0 = (norm2(plant.D - plant.C @ X)
+              + float(np.linalg.norm(plant.C)) * float(np.linalg.norm(X)) * e / (1.0 - e)
+              + gamma(n) * float(np.linalg.norm(np.abs(plant.C) @ np.abs(X))))
+    return g0 * (1.0 + 4.0 * U) if math.isfinite(g0) else math.inf
 
 
-_GAIN_BALL_MAX = 100
+_GAIN_BALL_MAX = 200
 
 
 def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> VerificationReport:
@@ -719,11 +726,14 @@ def _dc_gain_check(plant: Plant, tol: Tolerances) -> VerificationReport:
         G0 = flint.arb_mat(plant.D.tolist()) - flint.arb_mat(plant.C.tolist()) * X
         m = plant.n_io
         low = 0.0
+        up = 0.0
         for i in range(m):
             for j in range(m):
                 dlt = G0[i, j] - G0[j, i]
                 low = max(low, abs(float(dlt.mid())) - float(dlt.rad()))
-    scale = max(_gain_scale(plant), 1e-300)
+                up += (abs(float(G0[i, j].mid())) + float(G0[i, j].rad())) ** 2
+    # the floor's unit from this enclosure: an upper bound of max(||G(0)||, ||D||)
+    scale = max(norm2(plant.D), math.sqrt(up) * (1 + 4 * U), 1e-300)
     ok = low > tol.witness * scale
     chk = Check("G(0) != G(0)^T", low / scale, tol.witness, ok,
                 "lower bound of max |G(0) - G(0)^T| (ball arithmetic) / max(||G(0)||, ||D||)")
@@ -800,9 +810,8 @@ def residue_check(plant: Plant, omega: float, tol: Tolerances
     -------
     (VerificationReport, float)
         The report (a violation proved above ``witness`` of :func:`residue_scale`) and an
-        upper bound of the violation relative to that scale (``inf`` when the pole is not
-        proved on the axis or not isolated), which proves the residue Hermitian PSD within
-        tolerance when it is at most ``witness``.
+        upper bound of the violation ``max(||K0 - K0^*||, -lambda_min((K0 + K0^*)/2))``
+        (``inf`` when the pole is not proved on the axis or not isolated).
     """
     # condition 3 constrains poles exactly on the axis only: a residue of a pole with
     # damping ratio 1e-10 may be far from Hermitian, so the pole must be *proved* to lie on
@@ -853,7 +862,7 @@ def residue_check(plant: Plant, omega: float, tol: Tolerances
     bad = Check("residue K0 is not Hermitian PSD", low, tol.witness, low > tol.witness,
                 "lower end of max(||K0 - K0^*||, -lambda_min((K0 + K0^*)/2)) (contour integral "
                 "minus twice its first-order rounding bound) / max(||K0||, omega ||G(0)||)")
-    return VerificationReport(bad.passed, (present, isolated, bad)), (viol + err) / scale
+    return VerificationReport(bad.passed, (present, isolated, bad)), viol + err
 
 
 def residue_violation(K: NDArray[np.complex128]) -> float:

@@ -53,16 +53,18 @@ Tolerances
   ``r(w) = ||Y|| ||A|| ||X|| + ||C|| ||X|| + ||Y|| ||B|| + ||D||`` with
   ``X = (jwI - A)^{-1} B`` and ``Y = C (jwI - A)^{-1}`` bounds the first-order effect of the
   backward errors of the computation; rounding noise is never reported as a violation.
-* A residue violation ``v = max(||K0 - K0^*||, -lambda_min((K0 + K0^*) / 2))`` counts when
-  it exceeds ``Tolerances.witness`` times ``max(||K0||, w0 max(||G(0)||, ||D||))``
+* A residue violation counts when ``-lambda_min((K0 + K0^*) / 2)`` exceeds
+  ``Tolerances.witness`` times ``max(||K0||, w0 max(||G(0)||, ||D||))``
   (:func:`nicert.check.residue_scale`: the residue of a mode of frequency ``w0`` and the
-  plant's static gain), as ``j(G - G^*)`` is judged against ``max(||G(jw)||, ||G(0)||,
-  ||D||)``. The residue from the Schur form decides alone only where a second computation,
-  from the plant's eigenvectors (``C v_i`` times row ``i`` of ``V^{-1} B``), agrees with it
-  to half that floor and neither shows a violation; otherwise the checker's contour integral
-  decides, with its first-order rounding bound (:func:`nicert.check.residue_check`): a
-  violation proved above the floor is a witness, one bounded below it is within tolerance,
-  and anything between leaves the answer ``inconclusive``. A cluster is formed only by
+  plant's static gain) for a pole proved on the axis, else ``witness ||K0||``, or when
+  ``||K0 - K0^*||`` exceeds ``witness ||K0||`` (see :func:`_residue_floors`: both are felt
+  by ``j(G - G^*)`` next to the pole). The residue from the Schur form decides alone only
+  where a second computation, from the plant's eigenvectors (``C v_i`` times row ``i`` of
+  ``V^{-1} B``), agrees with it to half that floor and neither shows a violation;
+  otherwise the checker's contour integral decides, with its first-order rounding bound
+  (:func:`nicert.check.residue_check`): a violation proved above the floor is a witness,
+  one bounded below it is within tolerance, and anything between leaves the answer
+  ``inconclusive``. A cluster is formed only by
   imaginary-axis poles that the pole screen's error bounds do not tell apart (a semisimple
   repeated pole, residue ``C P B``); a damped pole is never summed in.
 * The DC gain counts as not symmetric when ``||G(0) - G(0)^T||`` exceeds both
@@ -921,10 +923,10 @@ def _judge_blocks(given_A: Array, ps: Plant, screen: PoleScreen, alpha: float, c
             K = K.real.astype(complex)
             K2 = None if K2 is None else K2.real.astype(complex)
         total += K
-        floor = tol.witness * residue_scale(K, omega0, g0)
-        if K2 is None or norm2(K2 - K) > 0.5 * floor:
+        floors = _residue_floors(K, omega0, g0, bool(screen.axis[i]), tol.witness, even)
+        if K2 is None or norm2(K2 - K) > 0.5 * min(floors):
             reason = reason or f"the residue of one of {where} is not decided at working precision"
-        elif residue_violation(K) > floor:
+        elif _residue_exceeds(K, floors):
             reason = reason or (f"the residue of one of {where} (in its own block) is not "
                                 "Hermitian PSD")
     return reason, total
@@ -947,16 +949,54 @@ def _pole_errors(poles: CArray, on_axis: NDArray[np.bool_], alpha: float,
     return out
 
 
-def _residue_witness(omega0: float, K: CArray, floor: float) -> Witness | None:
-    """A residue witness when ``K`` violates condition 3 by more than ``floor``."""
+def _residue_floors(K: CArray, omega0: float, g0: float, proved: bool,
+                    witness: float, even: bool = False) -> tuple[float, float]:
+    """The floors of ``-lambda_min((K + K^*) / 2)`` and of ``||K - K^*||``.
+
+    Near a pole ``p = -sigma + j w0`` with the residue ``K = H + j N`` (``H``, ``N``
+    Hermitian) of ``j G``, ``j(G - G^*)`` at ``w0 + d`` is about
+    ``2 (sigma H + d N) / (sigma^2 + d^2)`` while ``||G||`` is about
+    ``||K|| / sqrt(sigma^2 + d^2)``: relative to the local gain, ``N`` counts next to every
+    pole (``d ~ sigma``, or the first floating-point frequencies off an exact axis pole) and
+    ``H`` next to one that might be damped by an amount too small to resolve. So the floor
+    of ``||K - K^*||`` is ``witness ||K||`` always, and that of the negative part of ``H`` is
+    ``witness`` times :func:`nicert.check.residue_scale` (condition 3 alone) only for a pole
+    *proved* exactly on the axis, else ``witness ||K||`` too. (Red-team passes had
+    ``Re p = -1e-40`` with ``H = -4.5e-20`` certified, ``j(G - G^*)`` at ``Im p`` twice
+    ``||G||`` below zero; and a purely anti-Hermitian residue of 1.25e-23, with
+    ``j(G - G^*)`` at the float next to ``w0`` 113 times the floor below zero.)
+
+    With an exact sign symmetry (``even``: ``G(-s) = G(s)``, so ``K`` is real and
+    ``N = 0`` exactly) the second floor is ``inf``.
+    """
+    rel = witness * max(norm2(K), _TINY)
+    return (witness * residue_scale(K, omega0, g0) if proved else rel), (
+        math.inf if even else rel)
+
+
+def _residue_exceeds(K: CArray, floors: tuple[float, float]) -> bool:
+    nK, asym, lmin = residue_measures(K)
+    return -lmin * nK > floors[0] or asym * nK > floors[1]
+
+
+def _proved_on_axis(pole: complex, alpha: float, screen: PoleScreen) -> bool:
+    """Whether the pole screen's nearest pole (of the given plant) is proved on the axis."""
+    j = int(np.argmin(np.abs(screen.poles - pole * alpha)))
+    return bool(screen.axis[j])
+
+
+def _residue_witness(omega0: float, K: CArray, floor: float,
+                     floor_asym: float | None = None) -> Witness | None:
+    """A residue witness when ``K`` violates condition 3 by more than the floors."""
     nK, asym, lmin = residue_measures(K)
     if nK == 0.0:
         return None
+    floor_asym = floor if floor_asym is None else floor_asym
     if -lmin * nK > floor:
         return Witness("residue", f"the residue K0 of the pole at j{omega0:.6g} has the "
                        f"eigenvalue {lmin * nK:.3g} < 0 (relative {lmin:.3g})",
                        omega=omega0, eigenvalue=lmin * nK)
-    if asym * nK > floor:
+    if asym * nK > floor_asym:
         return Witness("residue", f"the residue K0 of the pole at j{omega0:.6g} is not "
                        f"Hermitian (||K0 - K0^*|| / ||K0|| = {asym:.3g})",
                        omega=omega0, eigenvalue=asym * nK)
@@ -1271,7 +1311,7 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
             # the cluster's sum violating condition 3 means one of its poles does: a witness
             # if the checker's contour integral proves it
             cw = None if Ksum is None else _residue_witness(
-                omega0, Ksum, tol.witness * residue_scale(Ksum, omega0, g0_orig))
+                omega0, Ksum, *_residue_floors(Ksum, omega0, g0_orig, True, tol.witness))
             if cw is not None and check_witness(plant, cw, tol).passed:
                 return _result(False, f"not NI: {cw.detail}", witness=cw)
             undecided_residue(cluster, note)
@@ -1284,24 +1324,25 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
         # alone only when a second computation from the plant's eigenvectors agrees with it
         # to half the floor: otherwise (and for every apparent violation) the contour
         # integral of the checker, with its rounding bound, decides
-        floor = tol.witness * residue_scale(K, omega0, g0_orig)
+        floors = _residue_floors(K, omega0, g0_orig, _proved_on_axis(poles[k], sc.alpha, screen),
+                                 tol.witness, even)
         viol = residue_violation(K)
         K2 = modal.residue(poles[k], _radius_of(cluster, dist), int(np.count_nonzero(cluster)))
         agree = K2 is not None and norm2((K2.real.astype(complex) if even else K2) - K) <= (
-            0.5 * floor)
-        if viol <= floor and agree:
+            0.5 * min(floors))
+        if not _residue_exceeds(K, floors) and agree:
             continue
+        floor = floors[0]
         report, upper = residue_check(plant, omega0, tol)
-        rw = _residue_witness(omega0, K, floor)
+        rw = _residue_witness(omega0, K, *floors)
         if report.passed and rw is not None and check_witness(plant, rw, tol).passed:
             return _result(False, f"not NI: {rw.detail}", witness=rw)
-        if upper <= tol.witness:  # the contour integral proves it within tolerance
+        if upper <= min(floors):  # the contour integral proves it within tolerance
             n_contour += 1
             continue
         fails = "; ".join(c.name for c in report.failures() if c.name != _RESIDUE_BAD)
         why = (f"its contour-integral re-check failed ({fails})" if fails else
-               f"the contour integral bounds the violation by {upper:.3g} of "
-               "max(||K0||, w0 ||G(0)||) only")
+               f"the contour integral bounds the violation by {upper:.3g} only")
         undecided_residue(cluster, f"the residue at j{omega0:.6g} is not decided at working "
                           f"precision (apparent violation {viol:.3g}, floor {floor:.3g}): {why}")
     if residue_notes:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from nicert.check import Witness
-from nicert.enclosures import pole_bounds
+from nicert.enclosures import pole_bounds_full
 from nicert.plant import Plant
 
 __all__ = ["PoleScreen", "pole_screen", "pole_witness"]
@@ -39,10 +39,13 @@ class PoleScreen:
         ``|p| <= err``: not resolved away from the origin.
     unresolved : ndarray of bool
         ``|Re p| <= err`` but away from the origin: on the imaginary axis within precision.
+    axis : ndarray of bool
+        Proved to lie exactly on the imaginary axis (an inclusion of a block with
+        ``S A S = -A``, see :func:`nicert.enclosures.pole_bounds_full`).
     """
 
     def __init__(self, plant: Plant) -> None:
-        self.poles, self.err = pole_bounds(plant.A)
+        self.poles, self.err, self.axis = pole_bounds_full(plant.A)
         self.rhp = self.poles.real > self.err
         self.origin = np.abs(self.poles) <= self.err
         self.unresolved = (np.abs(self.poles.real) <= self.err) & ~self.origin

@@ -243,3 +243,39 @@ def test_a_reduction_beyond_the_entry_range_keeps_the_given_realization() -> Non
         warnings.simplefilter("ignore")
         cert = nicert.certify(plant)
     assert cert.status is Status.NI, cert.message
+
+
+@pytest.mark.parametrize("bc", [1e-10, 2e-10, 3e-10])
+def test_a_damped_pole_too_close_to_the_axis_is_not_given_the_gain_floor(bc: float) -> None:
+    # found by the sixth red-team pass: a mode with Re p = -1e-40 (no inclusion resolves it,
+    # none proves it on the axis) and the residue -bc^2 / 2 was judged like an axis pole's
+    # (against w0 ||G(0)||) and certified, while j(G - G^*) at w = 2 is -2 ||G||
+    A = np.array([[0.0, 1.0, 0.0, 0.0], [-1.0, 0.0, 0.0, 0.0],
+                  [0.0, 0.0, -1e-40, 2.0], [0.0, 0.0, -2.0, -1e-40]])
+    plant = Plant(A, np.array([[0.0], [1.0], [0.0], [bc]]), np.array([[1.0, 0.0, -bc, 0.0]]))
+    assert check_witness(plant, Witness("frequency", "true", omega=2.0)).passed
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cert = nicert.certify(plant)
+    assert cert.status is not Status.NI, cert.message
+
+
+@pytest.mark.parametrize("sigma", [-1e-40, 0.0, 1e-40])
+def test_an_anti_hermitian_residue_is_judged_against_the_residue(sigma: float) -> None:
+    # found by the seventh red-team pass: the mode b^2 (s + sigma) / ((s + sigma)^2 + 4) has
+    # the purely anti-Hermitian residue j b^2 / 2 at j2 (b = 5e-12: 1.25e-23, far below
+    # w0 ||G(0)|| = 2); judged against that gain it passed, and Y = I was accepted, while
+    # j(G - G^*) at the float next to 2 is -1.1e-7 of ||G|| (113 times the floor)
+    b = 5e-12
+    A = np.zeros((4, 4))
+    A[0, 1], A[1, 0] = 1.0, -1.0
+    A[2:, 2:] = [[sigma, 2.0], [-2.0, sigma]]
+    plant = Plant(A, np.array([[0.0], [1.0], [b], [0.0]]), np.array([[1.0, 0.0, b, 0.0]]))
+    w = float(np.nextafter(2.0, 0.0))
+    assert check_witness(plant, Witness("frequency", "true", omega=w)).passed
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cert = nicert.certify(plant)
+    assert cert.status is not Status.NI, cert.message
+    forged = NICertificate(status=Status.NI, plant=plant, Y=np.eye(4))
+    assert not forged.verify().passed
