@@ -487,23 +487,40 @@ def _gain_scale(plant: Plant) -> float:
     done = plant.memo.get("gain_upper")
     if isinstance(done, float):
         return done
-    dn = norm2(plant.D)
     if plant.n_states <= _GAIN_BALL_MAX:
+        G0 = _g0_enclosure(plant)
+        g0 = math.inf if G0 is None else _upper_norm(G0)
+    else:
+        g0 = _float_gain_upper(plant)
+    out = max(norm2(plant.D), g0) if not math.isnan(g0) else math.inf
+    plant.memo["gain_upper"] = out
+    return out
+
+
+def _g0_enclosure(plant: Plant) -> flint.arb_mat | None:
+    """``G(0) = D - C A^{-1} B`` in ball arithmetic (None when ``A`` is not invertible there).
+
+    Kept per plant: the DC-gain check and the witness floors share it.
+    """
+    key = "g0_enclosure"
+    if key not in plant.memo:
         with precision(PREC):
             try:
                 X = flint.arb_mat(plant.A.tolist()).solve(flint.arb_mat(plant.B.tolist()))
             except (ZeroDivisionError, ValueError, ArithmeticError):
-                g0 = math.inf
+                plant.memo[key] = None
             else:
-                G0 = flint.arb_mat(plant.D.tolist()) - flint.arb_mat(plant.C.tolist()) * X
-                up = [abs(float(G0[i, j].mid())) + float(G0[i, j].rad())
-                      for i in range(plant.n_io) for j in range(plant.n_io)]
-                g0 = math.sqrt(sum(u * u for u in up)) * (1 + 4 * U)  # ||.||_F >= ||.||_2
-    else:
-        g0 = _float_gain_upper(plant)
-    out = max(dn, g0) if not math.isnan(g0) else math.inf
-    plant.memo["gain_upper"] = out
-    return out
+                plant.memo[key] = (flint.arb_mat(plant.D.tolist())
+                                   - flint.arb_mat(plant.C.tolist()) * X)
+    out = plant.memo[key]
+    return out if isinstance(out, flint.arb_mat) else None
+
+
+def _upper_norm(M: flint.arb_mat) -> float:
+    """An upper bound of the 2-norm of every matrix in the ball matrix ``M`` (Frobenius)."""
+    up = [abs(float(M[i, j].mid())) + float(M[i, j].rad())
+          for i in range(M.nrows()) for j in range(M.ncols())]
+    return math.sqrt(sum(u * u for u in up)) * (1 + 4 * U)
 
 
 def _float_gain_upper(plant: Plant) -> float:
@@ -718,22 +735,18 @@ def _dc_gain_check(plant: Plant, tol: Tolerances) -> VerificationReport:
     n = plant.n_states
     if n > BALL_MAX:
         return _fail("G(0) != G(0)^T", f"ball arithmetic is limited to n <= {BALL_MAX}")
+    G0 = _g0_enclosure(plant)
+    if G0 is None:
+        return _fail("G(0) defined", "A could not be inverted in ball arithmetic")
+    m = plant.n_io
+    low = 0.0
     with precision(PREC):
-        try:
-            X = flint.arb_mat(plant.A.tolist()).solve(flint.arb_mat(plant.B.tolist()))
-        except (ZeroDivisionError, ValueError, ArithmeticError):
-            return _fail("G(0) defined", "A could not be inverted in ball arithmetic")
-        G0 = flint.arb_mat(plant.D.tolist()) - flint.arb_mat(plant.C.tolist()) * X
-        m = plant.n_io
-        low = 0.0
-        up = 0.0
         for i in range(m):
             for j in range(m):
                 dlt = G0[i, j] - G0[j, i]
                 low = max(low, abs(float(dlt.mid())) - float(dlt.rad()))
-                up += (abs(float(G0[i, j].mid())) + float(G0[i, j].rad())) ** 2
     # the floor's unit from this enclosure: an upper bound of max(||G(0)||, ||D||)
-    scale = max(norm2(plant.D), math.sqrt(up) * (1 + 4 * U), 1e-300)
+    scale = max(norm2(plant.D), _upper_norm(G0), 1e-300)
     ok = low > tol.witness * scale
     chk = Check("G(0) != G(0)^T", low / scale, tol.witness, ok,
                 "lower bound of max |G(0) - G(0)^T| (ball arithmetic) / max(||G(0)||, ||D||)")
