@@ -3,19 +3,21 @@
 Measured in this run:
 
 * ``hybrid``: :func:`nicert.simulate` of Section IV (``k_h = 0.4939``, ``omega_h = 1.1705e4``
-  rad/s, ``x0 = [0.003, 0.024]``, 30 ms), certificate computed once beforehand;
+  rad/s, ``x0 = [0.003, 0.024]``, 30 ms), certificate computed once beforehand; each mode is
+  advanced in closed form (:mod:`nicert.higs.exact`), its work counted in steps;
 * ``baseline``: a plain :func:`scipy.integrate.solve_ivp` of the *open-loop* linear plant
-  from the same ``x0`` over the same horizon, same method (DOP853), ``rtol`` and dense output
-  -- the cost floor of integrating these dynamics at all; the ratio ``hybrid / baseline`` is
-  the price of the events, the restarts and the mode decisions;
+  from the same ``x0`` over the same horizon, DOP853, ``rtol = 1e-10`` and dense output --
+  the cost of integrating these dynamics at all with a solver; the ratio ``hybrid /
+  baseline`` must stay <= 2 (issue 25) and includes the events, the restarts, the mode
+  decisions and the sampling of the trajectory;
 * ``naive``: a naive event loop (product event functions without directions, restart on the
   surface, mode from a sign test) -- bounded at ``--naive-iterations`` restarts, it shows the
   trap of the issue: zero-length events at the corner ``e = u = 0``;
 * the describing-function table: equation (5) against the first harmonic of the simulated
   HIGS driven by ``sin(w t)``, for the paper's Fig. 2 element and the MEMS element;
 * long horizons (issue 10): the MEMS loop for ``t_final = 0.3`` s and ``3`` s -- the ratio of
-  their times must stay <= 2 (the run is declared ``converged`` when ``W / W(0)`` falls
-  below the float64 range, and the rest of the horizon costs nothing);
+  their times must stay <= 2 (the run is declared ``converged`` when ``|z| <= 1e-14 |z(0)|``
+  and ``W <= 1e-28 W(0)``, and the rest of the horizon costs nothing);
 * the two-axis stage with a HIGS bank (``--mimo``): switches per channel and the W decay.
 
 Run with ``/work/venv/bin/python benchmarks/bench_simulate.py [--reps N]``.
@@ -152,7 +154,8 @@ def main() -> None:
           f"{1e3 / sigma:.4g} ms)")
     print(f"  sector violation      {traj.sector_violation():.3g}; largest x_h jump "
           f"{traj.xh_jump():.3g} (relative to the signal scale)")
-    print(f"  nfev                  hybrid {traj.nfev}, baseline {base.nfev}")  # type: ignore[attr-defined]
+    print(f"  work                  hybrid {traj.nfev} closed-form steps, baseline "
+          f"{base.nfev} rhs evaluations")  # type: ignore[attr-defined]
     print(f"  time, median wall     hybrid {w_h * 1e3:.1f} ms, baseline {w_b * 1e3:.1f} ms, "
           f"ratio {w_h / w_b:.1f}")
     print(f"  time, median CPU      hybrid {c_h * 1e3:.1f} ms, baseline {c_b * 1e3:.1f} ms, "
@@ -167,7 +170,7 @@ def main() -> None:
           f"them zero-length ({t_nv:.2f} s)")
 
     print("describing function: equation (5) vs first harmonic of the simulated HIGS "
-          "(sin input, 3 periods, rtol 1e-11)")
+          "(sin input, 3 periods, closed-form flow)")
     print("  element            w/w_h   f (Hz)     |D| eq.(5)   |D| sim      "
           "phase eq.(5)  phase sim    rel. error")
     ratios = np.array([0.01, 0.1, 0.3, 1.0, 3.0, 10.0, 100.0])
@@ -206,7 +209,7 @@ def long_horizons() -> None:
         sc = tr.check_storage()
         rows[tf] = (w, c, tr)
         print(f"MEMS t_final = {tf:g} s: {tr.status} at t = {tr.t_converged!r} s, "
-              f"{tr.n_switches} switches, nfev {tr.nfev}, W non-increasing "
+              f"{tr.n_switches} switches, {tr.nfev} steps, W non-increasing "
               f"{sc.nonincreasing} (largest rel. increase {sc.max_increase_rel:.3g}); "
               f"wall {w:.2f} s, CPU {c:.2f} s")
     print(f"  ratio 3 s / 0.3 s: wall {rows[3.0][0] / rows[0.3][0]:.2f}, CPU "

@@ -70,17 +70,18 @@ def simulate(plant: Plant, higs: HIGS | DiscreteHIGS, x0: ArrayLike, t_final: fl
     n_samples : int, optional
         Points of the uniform output grid (switching instants are added). Default 3001.
     rtol : float, optional
-        Relative tolerance of :func:`scipy.integrate.solve_ivp` (default ``1e-10``).
+        Relative tolerance of :func:`scipy.integrate.solve_ivp` (default ``1e-10``). Without
+        a disturbance every mode is a linear flow advanced in closed form, exact to rounding
+        (:mod:`nicert.higs.exact`), and ``rtol``, ``atol`` and ``method`` do not apply.
     atol : float, optional
         Fixed absolute tolerance in state units; it turns off the normalization of the
-        state. By default ``atol = 1e-3 rtol`` on the normalized state (no disturbance), or
-        ``1e-3 rtol`` times the larger of ``|z(0)|`` and the static responses to the
-        disturbance, fixed for the whole run.
+        state. By default ``1e-3 rtol`` times the larger of ``|z(0)|`` and the static
+        responses to the disturbance, fixed for the whole run.
     method : str, optional
         ``solve_ivp`` method with dense output: ``"DOP853"`` (default), ``"RK45"``,
         ``"RK23"``, ``"Radau"``, ``"BDF"`` or ``"LSODA"``.
     max_step : float, optional
-        Largest solver step in s (default unbounded).
+        Largest solver step in s, or largest closed-form step (default unbounded).
     max_switches : int, optional
         Stop with status ``max_switches`` after this many switches (default 100000).
     zeno_count : int, optional

@@ -1,12 +1,15 @@
 """Event-exact simulation of a square plant in positive feedback with a HIGS or a HIGS bank.
 
-The loop is ``dx/dt = A x + B (u + d(t))``, ``e = y = C x``, ``u = x_h`` (Fig. 4 of the
-paper); with ``m`` inputs, channel ``i`` of a :class:`~nicert.higs.element.HIGS` bank acts on
-``e_i`` and switches on its own, so the loop has ``2^m`` mode combinations. Each combination's flow
-is integrated with :func:`scipy.integrate.solve_ivp`; every channel's switching surfaces are
-*events of their own*, terminal and directional, and at every restart the modes of all
-channels are decided from the flow direction there (so several channels may switch at the
-same instant).
+The loop is ``dx/dt = A x + B (u + d(t))``, ``e = y = C x``, ``u = x_h`` (Fig. 4 of the paper);
+with ``m`` inputs, channel ``i`` of a :class:`~nicert.higs.element.HIGS` bank acts on ``e_i``
+and switches on its own, so the loop has ``2^m`` mode combinations. Each combination's flow is
+linear, ``dz/dt = M z`` on ``z = (x, x_h)``; without a disturbance it is advanced in closed
+form, exact to rounding (:mod:`nicert.higs.exact`: ``expm(M h)`` steps, the Taylor polynomial
+of the exact solution inside a step), with a disturbance ``d(t)`` it is integrated with
+:func:`scipy.integrate.solve_ivp` (``rtol``, ``atol``, ``method`` apply there only). Every
+channel's switching surfaces are *events of their own*, terminal and directional, and at every
+restart the modes of all channels are decided from the flow direction there (so several
+channels may switch at the same instant).
 
 Switching conditions (derived from ``F``, ``F1``, ``F2`` of equations (2)-(4), per channel)
 ------------------------------------------------------------------------------------------
@@ -31,15 +34,17 @@ Write ``s_i = u_i - k_i e_i``. In the sector, ``u_i`` lies between ``0`` and ``k
   other channels in their candidate modes (iterated to a fixed point: the first-order term
   does not depend on the other channels' modes, so this settles at once in practice). At the
   corner ``e_i = u_i = 0`` this gives the integrator unless the state is at rest.
-* Each located event is re-polished with ``brentq`` at relative tolerance ``4 eps`` in ``t``.
+* Each event is located with ``brentq`` at relative tolerance ``4 eps`` in ``t``: on the
+  exact solution (closed form), or re-polished on the solver's last step (``solve_ivp``). An
+  event at ``t_final`` itself ends the horizon and is not a switch.
 
 Scale
 -----
 Without a disturbance the loop is homogeneous of degree one: ``lambda z(t)`` is a solution
-whenever ``z(t)`` is. The simulator therefore integrates a *normalized* state (largest entry 1
-at every restart) and keeps the scale apart, with a fixed ``atol = 1e-3 rtol`` in those
-coordinates; nothing underflows however far the state decays, and every decision (mode,
-Zeno, convergence) is made on a scale that does not collapse with the state.
+whenever ``z(t)`` is. The simulator therefore advances a *normalized* state (largest entry 1
+at every restart) and keeps the scale apart (unless ``atol`` is given); nothing underflows
+however far the state decays, and every decision (mode, Zeno, convergence) is made on a scale
+that does not collapse with the state.
 
 * **Converged.** Once ``|z(t)| <= converge_floor |z(0)|`` (default ``1e-14``, 2-norms of
   ``z = (x, x_h)``; checked at every restart and by a terminal event inside a mode) and, when
@@ -78,6 +83,7 @@ from nicert.errors import (
     ParameterError,
 )
 from nicert.higs.element import HIGS, Mode
+from nicert.higs.exact import ExactFlow, advance, exact_flow, root
 from nicert.higs.trajectory import SimStatus, StorageCheck, Trajectory, _Segment, _storage_for
 from nicert.models.plant import Plant
 from nicert.validate import positive_frequencies, positive_int
@@ -92,6 +98,7 @@ __all__ = [
 
 Array = NDArray[np.float64]
 Disturbance = Callable[[float], Any] | float | ArrayLike | None
+_Event = Callable[[Any, Array], Any]
 
 _EPS = float(np.finfo(float).eps)
 _EVENT_BIAS = 1e-300  # breaks exact-zero ties of an event function at a restart
@@ -229,6 +236,7 @@ class _Loop:
         self.dfn = dfn
         self._flows: dict[tuple[int, ...], _Flow] = {}
         self._pw: dict[tuple[int, ...], Array] = {}
+        self._exact: dict[tuple[tuple[int, ...], float], ExactFlow] = {}
         m = self.m
         with np.errstate(over="ignore", invalid="ignore"):
             f_int = self.flow((int(Mode.INTEGRATOR),) * m)
@@ -270,6 +278,15 @@ class _Loop:
         self._flows[modes] = fl
         return fl
 
+    def exact(self, fl: _Flow, h_max: float) -> ExactFlow:
+        """The closed-form step data of a flow (no disturbance), steps of at most ``h_max``."""
+        key = (fl.modes, h_max)
+        ex = self._exact.get(key)
+        if ex is None:
+            ex = exact_flow(fl.M, h_max)
+            self._exact[key] = ex
+        return ex
+
     def rhs(self, fl: _Flow) -> Callable[[float, Array], Array]:
         M, bz = fl.M, fl.bz
         if self.dfn is None:
@@ -286,7 +303,7 @@ class _Loop:
         return z
 
     # events ---------------------------------------------------------------
-    def events(self, fl: _Flow, sgn: Array) -> list[Callable[[float, Array], float]]:
+    def events(self, fl: _Flow, sgn: Array) -> list[_Event]:
         """Terminal, directional (-1) events of every channel in the flow ``fl``.
 
         Integrator channel: ``sgn_i (k_i e_i - u_i)`` (``u_i = k_i e_i`` reached from inside
@@ -295,7 +312,7 @@ class _Loop:
         their absolute values), so rounding noise at a restart on the surface is never read
         as a crossing; the switch happens that far past the surface (~1e-14 relative).
         """
-        evs: list[Callable[[float, Array], float]] = []
+        evs: list[_Event] = []
         n = self.n
         for i in range(self.m):
             s = float(sgn[i])
@@ -406,42 +423,43 @@ class _Loop:
         return cand
 
 
-def _line_event(n: int, i: int, s: float, c: Array, ac: Array,
-                k: float) -> Callable[[float, Array], float]:
-    def line(t: float, z: Array) -> float:
-        x = z[:n]
-        u = float(z[n + i])
-        beta = _NOISE * (k * float(ac @ np.abs(x)) + abs(u)) + _EVENT_BIAS
-        return s * (k * float(c @ x) - u) + beta
+# Event functions take a state of shape (N,) (solve_ivp) or a stack (k, N) of them (the exact
+# flow evaluates a block of steps at once); ``t`` is a float, or the k times of the stack where
+# no disturbance is present (the only event reading ``t`` is the slope event, through ``d``).
+def _line_event(n: int, i: int, s: float, c: Array, ac: Array, k: float) -> _Event:
+    def line(t: Any, z: Array) -> Any:
+        x = z[..., :n]
+        u = z[..., n + i]
+        beta = _NOISE * (k * (np.abs(x) @ ac) + np.abs(u)) + _EVENT_BIAS
+        return s * (k * (x @ c) - u) + beta
 
     return line
 
 
-def _zero_event(n: int, s: float, c: Array, ac: Array) -> Callable[[float, Array], float]:
-    def zero(t: float, z: Array) -> float:
-        x = z[:n]
-        return s * float(c @ x) + _NOISE * float(ac @ np.abs(x)) + _EVENT_BIAS
+def _zero_event(n: int, s: float, c: Array, ac: Array) -> _Event:
+    def zero(t: Any, z: Array) -> Any:
+        x = z[..., :n]
+        return s * (x @ c) + _NOISE * (np.abs(x) @ ac) + _EVENT_BIAS
 
     return zero
 
 
 def _slope_event(n: int, s: float, c: Array, ac: Array, cx: Array, acx: Array, k: float,
-                 w: float, cb: Array | None, dfn: Callable[[float], Array] | None
-                 ) -> Callable[[float, Array], float]:
-    def slope(t: float, z: Array) -> float:
-        x = z[:n]
+                 w: float, cb: Array | None, dfn: Callable[[float], Array] | None) -> _Event:
+    def slope(t: Any, z: Array) -> Any:
+        x = z[..., :n]
         az = np.abs(z)
         dd = float(cb @ dfn(t)) if (cb is not None and dfn is not None) else 0.0
-        edot = float(cx @ z) + dd
-        beta = _NOISE * (w * float(ac @ az[:n]) + k * (float(acx @ az) + abs(dd)))
-        return s * (w * float(c @ x) - k * edot) + beta + _EVENT_BIAS
+        edot = z @ cx + dd
+        beta = _NOISE * (w * (az[..., :n] @ ac) + k * (az @ acx + abs(dd)))
+        return s * (w * (x @ c) - k * edot) + beta + _EVENT_BIAS
 
     return slope
 
 
-def _growth_event(limit: float) -> Callable[[float, Array], float]:
-    def grow(t: float, z: Array) -> float:
-        return limit - float(np.max(np.abs(z)))
+def _growth_event(limit: float) -> _Event:
+    def grow(t: Any, z: Array) -> Any:
+        return limit - np.max(np.abs(z), axis=-1)
 
     return grow
 
@@ -488,6 +506,7 @@ def _run(loop: _Loop, z0: Array, t_final: float, *, rtol: float, atol: float | N
     """
     from scipy.integrate import solve_ivp  # used only here: keeps `import nicert` light
     n, m = loop.n, loop.m
+    h_max = min(max_step, t_final)
     normalize = loop.dfn is None and atol is None
     t = 0.0
     ref0 = float(np.max(np.abs(z0), initial=0.0))
@@ -498,12 +517,8 @@ def _run(loop: _Loop, z0: Array, t_final: float, *, rtol: float, atol: float | N
         zt = zt / ref0
     modes = loop.decide(t, zt, (int(Mode.INTEGRATOR),) * m)
     zt = loop.consistent(zt, loop.flow(modes))
-    if atol is not None:
-        atol_s = atol
-    elif normalize:
-        atol_s = 1e-3 * rtol
-    else:
-        atol_s = 1e-3 * rtol * max(ref0, dscale, 1e-290)
+    # solve_ivp runs only with a disturbance, on the unnormalized state
+    atol_s = atol if atol is not None else 1e-3 * rtol * max(ref0, dscale, 1e-290)
     growth_ref = max(ref0, dscale)
     logW0 = None
     if P is not None and normalize and ref0 > 0:
@@ -539,29 +554,27 @@ def _run(loop: _Loop, z0: Array, t_final: float, *, rtol: float, atol: float | N
         if floor_armed:
             events.append(_terminal(_floor_event(floor * ref2 / scale)))
             i_floor = len(events) - 1
-        sol = solve_ivp(loop.rhs(fl), (t, t_final), zt, method=method, rtol=rtol, atol=atol_s,
-                        events=events, dense_output=True, max_step=max_step)
-        nfev += int(sol.nfev)
-        if sol.status == -1:
-            status = SimStatus.SOLVER_FAILED
-            message = f"solve_ivp failed at t={t:.6g}: {sol.message}"
-            break
-        t_end = float(sol.t[-1])
-        i_ev = -1
-        if sol.status == 1:
-            fired = [i for i, te in enumerate(sol.t_events) if te.size]
-            i_ev = min(fired, key=lambda i: float(sol.t_events[i][-1]))
-            t_end = _polish(events[i_ev], sol.sol, t, float(sol.t_events[i_ev][-1]))
-            y_end = np.asarray(sol.sol.interpolants[-1](t_end), dtype=float)
+        if loop.dfn is None:  # a linear flow: closed form (nicert.higs.exact)
+            t_end, y_end, i_ev, dense, work = advance(loop.exact(fl, h_max), t, zt, t_final,
+                                                      events)
         else:
-            y_end = np.asarray(sol.y[:, -1], dtype=float)
+            sol = solve_ivp(loop.rhs(fl), (t, t_final), zt, method=method, rtol=rtol,
+                            atol=atol_s, events=events, dense_output=True, max_step=max_step)
+            if sol.status == -1:
+                status = SimStatus.SOLVER_FAILED
+                message = f"solve_ivp failed at t={t:.6g}: {sol.message}"
+                break
+            t_end, y_end, i_ev, dense, work = _ivp_end(sol, events, t)
+        nfev += work
+        if t_end >= t_final:
+            i_ev = -1  # an event at t_final ends the horizon, not the segment: no switch there
         y_end = loop.consistent(y_end, fl)
-        segments.append(_Segment(t, t_end, modes, sol.sol if t_end > t else None, zt, y_end,
+        segments.append(_Segment(t, t_end, modes, dense if t_end > t else None, zt, y_end,
                                  scale))
         t, zt = t_end, y_end
         if growth_ref > 0:
             growth = max(growth, scale * float(np.max(np.abs(zt))) / growth_ref)
-        if sol.status != 1:
+        if i_ev < 0:
             break  # reached t_final
         if growth_ref > 0 and i_ev == i_growth:
             status = SimStatus.DIVERGED
@@ -641,12 +654,24 @@ def _run(loop: _Loop, z0: Array, t_final: float, *, rtol: float, atol: float | N
                       t_conv, growth)
 
 
-def _floor_event(level: float) -> Callable[[float, Array], float]:
+def _ivp_end(sol: Any, events: list[_Event], t: float
+             ) -> tuple[float, Array, int, Any, int]:
+    """End time, state, event index (-1: none), dense output and nfev of a ``solve_ivp`` run."""
+    if sol.status != 1:
+        return float(sol.t[-1]), np.asarray(sol.y[:, -1], dtype=float), -1, sol.sol, int(sol.nfev)
+    fired = [i for i, te in enumerate(sol.t_events) if te.size]
+    i_ev = min(fired, key=lambda i: float(sol.t_events[i][-1]))
+    t_end = _polish(events[i_ev], sol.sol, t, float(sol.t_events[i_ev][-1]))
+    y_end = np.asarray(sol.sol.interpolants[-1](t_end), dtype=float)
+    return t_end, y_end, i_ev, sol.sol, int(sol.nfev)
+
+
+def _floor_event(level: float) -> _Event:
     """Event: the (normalized) state's 2-norm falls to ``level``."""
     lv2 = level * level
 
-    def floor(t: float, z: Array) -> float:
-        return float(z @ z) - lv2
+    def floor(t: Any, z: Array) -> Any:
+        return np.einsum("...i,...i->...", z, z) - lv2
 
     return floor
 
@@ -683,22 +708,19 @@ def _converge(segments: list[_Segment], t: float, t_final: float, n: int, m: int
             "as the equilibrium x = 0, x_h = 0")
 
 
-def _polish(ev: Callable[[float, Array], float], dense: Any, t_start: float,
-            t_ev: float) -> float:
+def _polish(ev: _Event, dense: Any, t_start: float, t_ev: float) -> float:
     """Re-locate an event root to the resolution of ``t`` itself.
 
     ``solve_ivp`` stops ``brentq`` at an absolute ``4 eps`` in time, which is coarse for fast
     plants (a MEMS resonance at 3.7 kHz turns ``1e-15`` s into ``1e-12`` of relative error in
     ``u - k_h e``). The root is re-bracketed on the same step interpolant and solved with
-    relative tolerance ``4 eps`` only.
+    relative tolerance ``4 eps`` only (:func:`nicert.higs.exact.root`).
     """
-    from scipy.optimize import brentq
-
     # the last step's interpolant (valid on the whole step, also just past t_ev)
     last = dense.interpolants[-1] if hasattr(dense, "interpolants") else dense
 
     def f(tt: float) -> float:
-        return ev(tt, last(tt))
+        return float(ev(tt, last(tt)))
 
     delta = 8.0 * _EPS * max(abs(t_ev), 1e-300) + 1e-300
     fe = f(t_ev)
@@ -714,12 +736,11 @@ def _polish(ev: Callable[[float, Array], float], dense: Any, t_start: float,
         delta *= 4.0
     else:
         return t_ev
-    root = brentq(f, a, b, xtol=1e-300, rtol=4.0 * _EPS, maxiter=200)
-    return float(root)
+    return root(f, a, b)
 
 
-def _terminal(fn: Callable[[float, Array], float]) -> Callable[[float, Array], float]:
-    def event(t: float, y: Array) -> float:
+def _terminal(fn: _Event) -> _Event:
+    def event(t: Any, y: Array) -> Any:
         return fn(t, y)
 
     event.terminal = True  # type: ignore[attr-defined]
@@ -914,10 +935,10 @@ def describing_function_numerical(higs: HIGS, omega: ArrayLike, *, periods: int 
                                   rtol: float = 1e-11) -> NDArray[np.complex128]:
     """Describing function of a HIGS measured by simulation.
 
-    The HIGS is driven by ``e(t) = sin(w t)`` (generated by an undamped oscillator integrated
-    with the same event-exact simulator, so the zero crossings of ``e`` exercise the corner
-    ``e = u = 0``), and the first harmonic ``b1 + j a1`` of the output over the last period
-    is returned, ``u ~ b1 sin(w t) + a1 cos(w t)``.
+    The HIGS is driven by ``e(t) = sin(w t)`` (generated by an undamped oscillator run by the
+    same event-exact simulator, in closed form, so the zero crossings of ``e`` exercise the
+    corner ``e = u = 0``), and the first harmonic ``b1 + j a1`` of the output over the last
+    period is returned, ``u ~ b1 sin(w t) + a1 cos(w t)``.
 
     Parameters
     ----------
@@ -928,7 +949,9 @@ def describing_function_numerical(higs: HIGS, omega: ArrayLike, *, periods: int 
     periods : int, optional
         Periods simulated; the last one is analysed (default 3).
     rtol : float, optional
-        Solver tolerance (default ``1e-11``).
+        Kept for compatibility (default ``1e-11``): the oscillator loop has no disturbance,
+        so its modes are advanced in closed form, exact to rounding, and no solver
+        tolerance applies.
 
     Returns
     -------

@@ -142,7 +142,8 @@ class Trajectory:
     n_events : int
         Events located (switches and touches that did not change a mode).
     nfev : int
-        Right-hand-side evaluations.
+        Work of the run: closed-form steps ``expm(M h)`` of a loop without a disturbance,
+        right-hand-side evaluations of ``solve_ivp`` with one (0 for sampled-data loops).
     t_final : float
         Requested horizon.
     t_end : float
