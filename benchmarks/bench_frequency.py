@@ -37,6 +37,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -125,11 +126,14 @@ def main() -> None:
     notes: list[str] = []
     ok = True
     for n in args.sizes:
-        t_eig, t_test, t_loss, evals = [], [], [], []
+        t_eig: list[float] = []
+        t_test: list[float] = []
+        t_loss: list[float] = []
+        evals: list[int] = []
         for rep in range(args.reps):
             p = random_ni_plant(n, args.m, rng=[n, rep])
             q = lossless_plant(n, args.m, [n, rep])
-            t_eig.append(timed(lambda p=p: np.linalg.eig(p.A))[0])
+            t_eig.append(timed(partial(np.linalg.eig, p.A))[0])
             t, ev, good = run_case(p, f"n={n} rep={rep} damped", args.oracle_max, notes)
             ok &= good
             if t is not None:
