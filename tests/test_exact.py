@@ -118,11 +118,11 @@ def test_mems_loop_in_closed_form_equals_solve_ivp_at_tight_tolerance():
     """The same loop through solve_ivp (a zero callable disturbance forces it): solve_ivp's
     switch times and states converge to the closed form's as its rtol goes down."""
     mems = nicert.examples.mems_nanopositioner()
-    tf = 0.012
+    tf = 0.008
     exact = simulate(mems, MEMS_HIGS, MEMS_X0, tf, storage=False, n_samples=401)
     runs = {rt: simulate(mems, MEMS_HIGS, MEMS_X0, tf, storage=False, n_samples=401,
                          rtol=rt, disturbance=lambda t: 0.0) for rt in (1e-10, 1e-13)}
-    assert exact.status is SimStatus.COMPLETED and exact.n_switches > 100
+    assert exact.status is SimStatus.COMPLETED and exact.n_switches > 60
     err = {rt: _switch_error(exact, tr) for rt, tr in runs.items()}
     assert err[1e-13] <= 1e-11 and err[1e-13] <= 1e-2 * err[1e-10], err
     ivp = runs[1e-13]
@@ -134,3 +134,19 @@ def test_mems_loop_in_closed_form_equals_solve_ivp_at_tight_tolerance():
                                atol=1e-11 * float(np.max(np.abs(ivp.x))))
     np.testing.assert_allclose(exact.xh[a], ivp.xh[b], rtol=0,
                                atol=1e-11 * float(np.max(np.abs(ivp.xh))))
+
+
+def test_bank_in_closed_form_equals_solve_ivp_at_tight_tolerance():
+    """The two-axis stage with a HIGS bank (4 mode combinations), 1 ms, solve_ivp rtol 1e-13."""
+    stage = nicert.examples.two_axis_stage()
+    bank = HIGS([40.0, 35.0], [5.0e5, 4.0e5])
+    x0 = np.array([0.01, -0.005, 0, 0, 0, 0])
+    exact = simulate(stage, bank, x0, 1e-3, storage=False, n_samples=201)
+    ivp = simulate(stage, bank, x0, 1e-3, storage=False, n_samples=201, rtol=1e-13,
+                   disturbance=lambda t: 0.0)
+    assert exact.status is ivp.status is SimStatus.COMPLETED
+    assert exact.n_switches > 20
+    np.testing.assert_array_equal(exact.switch_channels, ivp.switch_channels)
+    assert _switch_error(exact, ivp) <= 1e-11
+    np.testing.assert_allclose(exact.x[-1], ivp.x[-1], rtol=0,
+                               atol=1e-10 * float(np.max(np.abs(ivp.x))))

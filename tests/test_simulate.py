@@ -535,3 +535,15 @@ def test_huge_omega_h_is_a_named_error(mems, omega_h):
 def test_long_horizon_is_a_named_error(mems):
     with pytest.raises(ParameterError, match="t_final"):
         simulate(mems, MEMS_HIGS, MEMS_X0, 1e6)
+
+
+def test_far_from_normal_flow_is_a_named_error_not_a_hang():
+    """A defective A with |A| = 2e7 and both poles at -1: the spectrum allows t_final = 1e3 s,
+    the closed-form step (|h B| <= 1/4 on the balanced flow) would take 8e10 steps."""
+    x = 1e7
+    p = Plant(np.array([[x - 1, x], [-x, -x - 1]]), np.array([[1.0], [0.0]]),
+              np.array([[1.0, 0.0]]))
+    with pytest.raises(ParameterError, match=r"'t_final'.*closed-form step"):
+        simulate(p, HIGS(0.1, 1.0), [1.0, 0.0], 1e3)
+    tr = simulate(p, HIGS(0.1, 1.0), [1.0, 0.0], 1e-4, storage=False, n_samples=11)
+    assert tr.completed

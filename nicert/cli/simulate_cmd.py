@@ -128,7 +128,9 @@ def register(subparsers: Any) -> None:
                    help="horizon in s (default: 0.03 for the examples, from the slowest mode "
                         "with --plant)")
     p.add_argument("--samples", type=int, default=3001, help="output samples (default 3001)")
-    p.add_argument("--rtol", type=float, default=1e-10, help="solver rtol (default 1e-10)")
+    p.add_argument("--rtol", type=float, default=1e-10,
+                   help="solve_ivp rtol (default 1e-10); the loop without a disturbance is "
+                        "advanced in closed form, exact to rounding, where it does not apply")
     p.add_argument("--step", action="store_true",
                    help="also simulate a unit-step input disturbance, open vs closed loop "
                         "(default: off; SISO)")

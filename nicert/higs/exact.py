@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ["BLOCK", "DEGREE", "THETA", "ExactFlow", "ExactSolution", "advance", "exact_flow",
-           "root"]
+           "natural_step", "root"]
 
 Array = NDArray[np.float64]
 Event = Callable[[Any, Array], Any]
@@ -88,14 +88,19 @@ class ExactFlow:
     powers: Array
 
 
-def exact_flow(M: Array, h_max: float) -> ExactFlow:
-    """The step data of ``dz/dt = M z`` with a step of at most ``h_max`` (finite, > 0)."""
+def natural_step(M: Array) -> float:
+    """``THETA / |B|_inf`` for ``B`` the balanced ``M`` (``inf`` for ``M = 0``): the step."""
     from scipy.linalg import matrix_balance
 
-    N = M.shape[0]
     Bal, _ = matrix_balance(M, permute=False)
     nb = float(np.linalg.norm(Bal, np.inf))
-    h = min(h_max, THETA / nb) if nb > 0 else h_max
+    return THETA / nb if nb > 0 else math.inf
+
+
+def exact_flow(M: Array, h_max: float) -> ExactFlow:
+    """The step data of ``dz/dt = M z`` with a step of at most ``h_max`` (finite, > 0)."""
+    N = M.shape[0]
+    h = min(h_max, natural_step(M))
     hM = h * M
     taylor = np.empty((DEGREE + 1, N, N))
     taylor[0] = np.eye(N)

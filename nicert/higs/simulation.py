@@ -83,7 +83,7 @@ from nicert.errors import (
     ParameterError,
 )
 from nicert.higs.element import HIGS, Mode
-from nicert.higs.exact import ExactFlow, advance, exact_flow, root
+from nicert.higs.exact import THETA, ExactFlow, advance, exact_flow, natural_step, root
 from nicert.higs.trajectory import SimStatus, StorageCheck, Trajectory, _Segment, _storage_for
 from nicert.models.plant import Plant
 from nicert.validate import positive_frequencies, positive_int
@@ -873,6 +873,14 @@ def _check_stiffness(loop: _Loop, tf: float) -> None:
             f"argument {who}: the loop's fastest rate is {rate:.3g} 1/s, so t_final = "
             f"{tf:.3g} s spans {rate * tf:.3g} time constants (more than {_MAX_WORK:.0e} "
             "solver steps); lower omega_h or shorten t_final")
+    if loop.dfn is None:  # the closed-form step follows the balanced norm, not the spectrum
+        h = min(natural_step(loop.flow(modes).M) for modes in
+                ((int(Mode.INTEGRATOR),) * loop.m, (int(Mode.GAIN),) * loop.m))
+        if tf / h > _MAX_WORK / THETA:
+            raise ParameterError(
+                f"argument 't_final': the loop's closed-form step is {h:.3g} s (its balanced "
+                f"flow matrix is far from normal), so t_final = {tf:.3g} s takes "
+                f"{tf / h:.3g} steps (more than {_MAX_WORK / THETA:.0e}); shorten t_final")
 
 
 def _assemble(loop: _Loop, plant: Plant, higs: HIGS, res: _RunResult, tf: float,
