@@ -44,9 +44,17 @@ def _flows() -> dict[str, np.ndarray]:
 FLOWS = _flows()
 
 
-def test_the_series_degree_meets_its_bound():
-    bound = THETA ** (DEGREE + 1) / math.factorial(DEGREE + 1) / (1 - THETA)
-    assert bound <= 1e-3 * _EPS
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_the_series_is_exact_at_the_largest_step(sign):
+    """|h M| = THETA exactly (M diagonal, already balanced): expm to rounding, not to the
+    truncation of a too short series (degree 5 would be 3e-7 off)."""
+    M = np.diag([sign * 4.0, -sign * 0.5])
+    fl = exact_flow(M, 1.0)
+    assert fl.h == THETA / 4.0 and DEGREE >= 10
+    phi = fl.powers[0]
+    want = np.array([math.exp(sign * THETA), math.exp(-sign * THETA / 8)])
+    np.testing.assert_allclose(np.diag(phi), want, rtol=4 * _EPS)
+    assert phi[0, 1] == 0.0 and phi[1, 0] == 0.0
 
 
 @pytest.mark.parametrize("name", sorted(FLOWS))

@@ -82,7 +82,7 @@ class _Segment:
     t0: float
     t1: float
     modes: tuple[int, ...]
-    sol: Any  # scipy OdeSolution, or None for zero-length / rest segments
+    sol: Any  # ExactSolution or scipy OdeSolution (dense output); None: zero-length / rest
     z0: Array  # solver state (x, x_h) at t0
     z1: Array  # solver state at t1
     scale: float = 1.0
