@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from nicert.cli.argtypes import positive_float
-from nicert.errors import CertificateFormatError
+from nicert.errors import CertificateFormatError, ParameterError
 
 __all__ = ["EXIT_CODES", "PAPER_KH", "register"]
 
@@ -65,6 +65,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--kh", type=positive_float, default=None, metavar="K",
                    help="HIGS gain k_h for the storage-matrix check (default: half the "
                         "supremum; 0.4939, the paper's value, for the built-in MEMS model)")
+    p.add_argument("--free-body", action="store_true",
+                   help="judge by the extended NI definition of Mabrok, Kallapur, Petersen "
+                        "and Lanzon (IEEE TAC 2014), which admits rigid-body modes (double "
+                        "poles at the origin with a PSD lim s^2 G(s)); default: Definition 1 "
+                        "of the paper")
     p.add_argument("--ts", type=positive_float, default=None, metavar="T",
                    help="sample time in s: certify the ZOH sampling of the plant ZOH-NI "
                         "(--json / --out then give the ZOH-NI certificate; exit 0 zoh_ni, "
@@ -132,6 +137,8 @@ def _print_closed_loop(cert: Any, kh: float | None, is_paper: bool) -> None:
         g0 = plant.dc_gain()
     except ZeroDivisionError as exc:
         print(f"G(0)           undefined: {exc}")
+        print("HIGS           not covered: Theorem 2 needs a finite G(0) (no admissible k_h, "
+              "no storage function W for a pole at the origin)")
         return
     print(f"G(0)           {_fmt_value(g0)}")
     if not cert.is_ni:
@@ -197,6 +204,9 @@ def _cmd_certify(args: argparse.Namespace) -> int:
     from nicert import Plant, certify
     from nicert.models import examples
 
+    if args.free_body and args.ts is not None:
+        raise ParameterError("argument '--free-body': cannot be combined with '--ts' (ZOH-NI "
+                             "is certified under Definition 1 only)")
     if args.plant_file is None:
         plant = examples.mems_nanopositioner()
         is_paper, source = True, "built-in MEMS model"
@@ -205,7 +215,7 @@ def _cmd_certify(args: argparse.Namespace) -> int:
         is_paper, source = False, str(args.plant_file)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        cert = certify(plant, time_limit=args.time_limit)
+        cert = certify(plant, time_limit=args.time_limit, free_body=args.free_body)
     for w in caught:
         print(f"nicert: warning: {w.message}", file=sys.stderr)
     if args.ts is not None:  # ZOH-NI certificate of the sampled plant

@@ -41,7 +41,9 @@ def _dc_gain_sym(plant: Plant) -> Array:
     except ZeroDivisionError:
         raise OriginPoleError("argument 'plant': G(0) is undefined (a pole at the origin, "
                               "A singular); Theorem 2 needs det A != 0, so there is no "
-                              "admissible gain range") from None
+                              "admissible gain range. Not covered: HIGS stability for "
+                              "free-body plants (NI under free_body=True only certifies the "
+                              "plant); see docs/soundness.md, 'Free-body NI'") from None
     return np.asarray(0.5 * (g0 + g0.T))
 
 
@@ -338,6 +340,10 @@ def storage_matrix(cert: object, k_h: float | ArrayLike) -> StorageMatrix:
     """
     Y = getattr(cert, "Y", None)
     plant = getattr(cert, "plant", None)
+    if getattr(cert, "free_body", None) is not None:
+        raise ParameterError("argument 'cert': a free-body NI certificate (extended "
+                             "definition) has no NI-lemma Y; the storage function of W "
+                             "(Theorem 2) is not covered for it")
     if Y is None or not isinstance(plant, Plant):
         raise ParameterError("argument 'cert': needs a certificate with status 'ni' (it has "
                              "no Y)")

@@ -32,9 +32,16 @@ from nicert.ni.check import (
     check_witness,
 )
 from nicert.ni.frequency import definition_test
+from nicert.ni.origin import (
+    ORIGIN_KINDS,
+    SecondOrderProof,
+    check_origin_witness,
+    check_second_order,
+)
 from nicert.ni.violation import Violation, violation_report
 
 __all__ = [
+    "GUARANTEE_FREE_BODY",
     "GUARANTEE_NI",
     "Check",
     "LemmaCheck",
@@ -73,6 +80,18 @@ GUARANTEE_NI = (
     "whose transfer function agreed with the given one within 1e-4 relative at every pole "
     "frequency and half-bandwidth, and the given realization's poles passed the same pole "
     "rule and its frequency test of Definition 1. See docs/soundness.md."
+)
+
+
+#: What a verified ``ni`` certificate with a ``free_body`` proof proves (extended definition).
+GUARANTEE_FREE_BODY = (
+    "For the realization (A, B, C, D) stored here, its floats taken as exact: G is negative "
+    "imaginary under the extended definition of Mabrok, Kallapur, Petersen and Lanzon (IEEE "
+    "TAC 2014), which admits poles at the origin of order <= 2 with lim s^2 G(s) PSD. Proved "
+    "in exact rational arithmetic, with no tolerance: the position/velocity form of (A, B, C), "
+    "D = D^T, and the stored M~ = M~^T > 0 with M~ B_v = C_0^T, K~ = -M~ X symmetric PSD and "
+    "D~ + D~^T >= 0 (D~ = -M~ Y), so that s (G(s) - D) is positive real. The HIGS results of "
+    "the seed paper (finite G(0)) do not apply. See docs/soundness.md, 'Free-body NI'."
 )
 
 
@@ -155,6 +174,9 @@ class NICertificate:
         Order of the given realization when it was not minimal and was reduced.
     attempts : tuple of str
         Routes tried, in order, with their outcome.
+    free_body : SecondOrderProof or None
+        The exact proof of an ``ni`` under the extended (free-body) definition
+        (:func:`nicert.ni.origin.check_second_order`); None for Definition 1.
     """
 
     status: Status
@@ -168,6 +190,7 @@ class NICertificate:
     tolerances: Tolerances = field(default_factory=Tolerances)
     reduced_from: int | None = None
     attempts: tuple[str, ...] = ()
+    free_body: SecondOrderProof | None = None
 
     @property
     def is_ni(self) -> bool:
@@ -202,7 +225,9 @@ class NICertificate:
     def guarantee(self) -> str:
         """What a verified certificate of this status proves (:data:`GUARANTEE_NI` for ``ni``;
         empty otherwise: a ``not_ni`` witness states its own claim)."""
-        return GUARANTEE_NI if self.status is Status.NI else ""
+        if self.status is not Status.NI:
+            return ""
+        return GUARANTEE_NI if self.free_body is None else GUARANTEE_FREE_BODY
 
     @cached_property
     def violation(self) -> Violation | None:
@@ -238,6 +263,11 @@ class NICertificate:
             (nothing was proved).
         """
         base = self.tolerances if tolerances is None else tolerances
+        if self.status is Status.NI and self.free_body is not None:
+            return check_second_order(self.plant, self.free_body)
+        if self.status is Status.NOT_NI and self.witness is not None and (
+                self.witness.kind in ORIGIN_KINDS):
+            return check_origin_witness(self.plant, self.witness.kind)
         if self.status is Status.NI:
             if self.Y is None:
                 return VerificationReport(False, (Check("Y present", 0.0, 1.0, False),))
@@ -271,6 +301,7 @@ class NICertificate:
             "reduced_from": self.reduced_from,
             "attempts": list(self.attempts),
             "guarantee": self.guarantee,
+            "free_body": None if self.free_body is None else self.free_body.to_dict(),
         }
 
     def to_json(self, *, indent: int | None = None) -> str:
@@ -337,11 +368,13 @@ class NICertificate:
         att = data.get("attempts", [])
         if not isinstance(att, list) or not all(isinstance(x, str) for x in att):
             raise CertificateFormatError("field 'attempts': expected a list of strings")
+        fb = data.get("free_body")
+        free_body = None if fb is None else SecondOrderProof.from_dict(fb, plant.n_states)
         return cls(
             status=status, plant=plant, Y=_array_or_none(data.get("Y"), "Y"), witness=witness,
             margins=margins, residuals=residuals, route=data.get("route", ""),
             message=data.get("message", ""), tolerances=tol, reduced_from=red,
-            attempts=tuple(att),
+            attempts=tuple(att), free_body=free_body,
         )
 
     @classmethod

@@ -24,11 +24,13 @@ A ``y`` is proposed from a float solve (then small entries snapped to zero), and
 When no proposal passes the exact checks, nothing is claimed and the pipeline reports the
 pole at the origin as before.
 
-What is **not** covered here: free-body modes proper (poles of ``G`` at the origin, e.g. a
-rigid-body mode). Under Definition 1 of the seed paper such a plant is not NI (the witness is
-the exact Hankel-rank test of :mod:`nicert.ni.check`). The extended definition of Mabrok,
-Kallapur, Petersen and Lanzon (IEEE TAC 59(10), 2014), which admits them, is stated in
-docs/soundness.md; nicert does not yet certify under it (:func:`origin_note`).
+Free-body modes proper (poles of ``G`` at the origin, e.g. a rigid-body mode) are not NI under
+Definition 1 of the seed paper (the witness is the exact Hankel-rank test of
+:mod:`nicert.ni.check`). Under the extended definition of Mabrok, Kallapur, Petersen and
+Lanzon (IEEE TAC 59(10), 2014), stated in docs/soundness.md,
+:func:`nicert.ni.extended.certify_free_body` (``nicert.certify(plant, free_body=True)``) decides
+them with the exact proofs and
+witnesses of :mod:`nicert.ni.origin`.
 """
 
 from __future__ import annotations
@@ -171,6 +173,6 @@ def origin_note() -> str:
     """
     return ("under Definition 1 (the seed paper's) a pole of G at the origin is not allowed; "
             "the extended free-body definition (Mabrok, Kallapur, Petersen, Lanzon, IEEE TAC "
-            "2014) admits double poles at 0 with a PSD s^2 G(s) limit, but nicert does not "
-            "certify under it yet (not covered: neither ni nor not_ni under that definition), "
-            "and the HIGS results need a finite G(0)")
+            "2014) admits double poles at 0 with a PSD s^2 G(s) limit: certify with "
+            "free_body=True (CLI: --free-body); the HIGS results need a finite G(0) either way")
+

@@ -54,6 +54,7 @@ from nicert.ni.check import (
     check_witness,
     unresolved_poles,
 )
+from nicert.ni.extended import certify_free_body
 from nicert.ni.freebody import remove_integrators
 from nicert.ni.frequency import definition_test
 from nicert.ni.lemma.given import given_candidates
@@ -389,6 +390,7 @@ def certify(
     reduce: bool = True,
     definition: Literal["on_failure", "always", "never"] = "on_failure",
     time_limit: float | None = None,
+    free_body: bool = False,
 ) -> NICertificate:
     """Certify that ``plant`` is negative imaginary, or show that it is not.
 
@@ -412,6 +414,11 @@ def certify(
         limit has passed no further work starts: the answer is then ``inconclusive`` with
         "time limit" in its message (a verdict already reached is kept). A check or frequency
         test that has started runs to its end.
+    free_body : bool
+        Judge by the extended definition of Mabrok, Kallapur, Petersen and Lanzon (IEEE TAC
+        2014), which admits rigid-body modes (double poles at the origin with a PSD
+        ``lim s^2 G(s)``): :func:`nicert.ni.freebody.certify_free_body`. Default False:
+        Definition 1 of the paper.
 
     Returns
     -------
@@ -431,6 +438,12 @@ def certify(
     Definition 1 and Lemma 1 (NI lemma) of the paper.
     """
     plant = _check_arguments(plant, definition, time_limit)
+    if free_body is not False:
+        if free_body is not True:
+            raise ParameterError(f"argument 'free_body': expected True or False, got {free_body!r}")
+        return certify_free_body(plant, tolerances or Tolerances(), lambda p: certify(
+            p, tolerances=tolerances, routes=routes, reduce=reduce, definition=definition,
+            time_limit=time_limit))
     deadline = None if time_limit is None else time.monotonic() + float(time_limit)
     run = _Run(plant, tolerances or Tolerances(), deadline)
     cert = _screen_feedthrough(run)
