@@ -135,3 +135,56 @@ def worst_violation(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
         if math.isfinite(r) and r < best:
             best, where = r, w
     return best, where, float(np.max(poles.real))
+
+
+def laurent_at_origin(A: np.ndarray, B: np.ndarray, C: np.ndarray
+                      ) -> list[list[list[flint.fmpq]]]:
+    """The principal part of ``G`` at ``s = 0``: ``[R_1, R_2, ...]`` (``R_r`` of ``1/s^r``).
+
+    Independent of nicert's spectral projector: the numerator ``C adj(sI - A) B`` and the
+    characteristic polynomial ``s^k q(s)`` by Faddeev-LeVerrier in exact rationals, then the
+    power series of each entry divided by ``q`` (``q(0) != 0``). Trailing zero coefficients
+    are kept (``R_r`` for ``r <= k``).
+    """
+    n, m = A.shape[0], B.shape[1]
+    Aq, Bq, Cq = _qmat(A), _qmat(B), _qmat(C)
+    eye = flint.fmpq_mat(n, n)
+    for i in range(n):
+        eye[i, i] = 1
+    c = [flint.fmpq(0)] * (n + 1)  # chi(s) = sum c_i s^i
+    c[n] = flint.fmpq(1)
+    Mk = flint.fmpq_mat(n, n)
+    adj = []  # adj(sI - A) = sum_k M_k s^(n - k), k = 1..n
+    for k in range(1, n + 1):
+        Mk = Aq * Mk + eye * c[n - k + 1]
+        adj.append(Mk)
+        AM = Aq * Mk
+        c[n - k] = -sum((AM[i, i] for i in range(n)), flint.fmpq(0)) / k
+    mult = next(i for i in range(n + 1) if c[i] != 0)
+    q = c[mult:]
+    num = [Cq * Mk * Bq for Mk in adj]  # coefficient of s^(n - k)
+    out = [[[flint.fmpq(0)] * m for _ in range(m)] for _ in range(mult)]
+    for i in range(m):
+        for j in range(m):
+            N = [flint.fmpq(0)] * (n + 1)
+            for k, P in enumerate(num, start=1):
+                N[n - k] = P[i, j]
+            h: list[flint.fmpq] = []
+            for ell in range(mult):
+                acc = N[ell] - sum((q[t] * h[ell - t] for t in range(1, min(ell, len(q) - 1) + 1)),
+                                   flint.fmpq(0))
+                h.append(acc / q[0])
+            for r in range(1, mult + 1):
+                out[r - 1][i][j] = h[mult - r]
+    return out
+
+
+def min_eig_exact(M: list[list[flint.fmpq]], dps: int = 60) -> float:
+    """Smallest eigenvalue of the symmetric part of a rational matrix, at ``dps`` digits."""
+    m = len(M)
+    with mpmath.workdps(dps):
+        S = mpmath.matrix(m, m)
+        for i in range(m):
+            for k in range(m):
+                S[i, k] = (_mpf(M[i][k]) + _mpf(M[k][i])) / 2
+        return float(min(mpmath.eigsy(S, eigvals_only=True)))

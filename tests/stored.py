@@ -147,12 +147,86 @@ def _eigenpairs() -> dict[str, Arrays]:
     return out
 
 
+def _chain(masses: list[float] | np.ndarray, springs: list[float] | np.ndarray,
+           damping: float = 0.0, at: tuple[int, ...] = (0,)) -> Arrays:
+    """A free-free chain (no spring to ground: K singular) with collocated force/position."""
+    p = len(masses)
+    K = np.zeros((p, p))
+    for i, k in enumerate(springs):
+        K[i, i] += k
+        K[i + 1, i + 1] += k
+        K[i, i + 1] -= k
+        K[i + 1, i] -= k
+    F = np.zeros((p, len(at)))
+    for c, i in enumerate(at):
+        F[i, c] = 1.0
+    return _plant_arrays(Plant.from_second_order(np.diag(masses), damping * K if damping
+                                                 else None, K, F, F.T))
+
+
+def _modal(blocks: list[tuple[float, float, float, float]]) -> Arrays:
+    """Modal pairs ``[q_i, v_i]``: ``q_i'' = -w2 q_i - d q_i' + b u``, ``y = sum c q_i``."""
+    n = 2 * len(blocks)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    C = np.zeros((1, n))
+    for i, (w2, d, b, c) in enumerate(blocks):
+        A[2 * i, 2 * i + 1] = 1.0
+        A[2 * i + 1, 2 * i] = -w2
+        A[2 * i + 1, 2 * i + 1] = -d
+        B[2 * i + 1, 0] = b
+        C[0, 2 * i] = c
+    return {"A": A, "B": B, "C": C, "D": np.zeros((1, 1))}
+
+
+def _rigid_mimo(R: list[list[float]]) -> Arrays:
+    """``G(s) = R / s^2`` (two states per channel, ``[q; v]``)."""
+    m = len(R)
+    A = np.zeros((2 * m, 2 * m))
+    A[:m, m:] = np.eye(m)
+    B = np.vstack([np.zeros((m, m)), np.eye(m)])
+    C = np.hstack([np.asarray(R, dtype=float), np.zeros((m, m))])
+    return {"A": A, "B": B, "C": C, "D": np.zeros((m, m))}
+
+
+def _free_body() -> dict[str, Arrays]:
+    rng = np.random.default_rng(20261222)
+    eps = 2.0 ** -40
+    out = {
+        "chain3": _chain([1.0, 2.0, 3.0], [1.0, 1.0]),
+        "chain5_pow2_damped": _chain([0.5, 1.0, 2.0, 4.0, 1.0], [1e3, 2e3, 3e3, 4e3],
+                                     damping=2.0 ** -10),
+        "chain6_random": _chain(rng.uniform(0.5, 2.0, 6), np.round(rng.uniform(1, 9, 5))),
+        "chain4_random_damped": _chain(rng.uniform(0.5, 2.0, 4), np.round(rng.uniform(1, 9, 3)),
+                                       damping=1e-2),
+        "modal_rigid": _modal([(0.0, 0.0, 1.0, 1.0), (4.0, 0.04, 1.0, 0.5),
+                               (100.0, 0.2, 2.0, 1.0)]),
+        "modal_damped_rigid": _modal([(0.0, 3.0, 1.0, 2.0), (25.0, 0.1, 1.0, 1.0)]),
+        "double_negative": _modal([(0.0, 0.0, 1.0, -1.0)]),
+        "integrator_negative": _modal([(0.0, 5.0, 1.0, -1.0)]),
+        "modal_rigid_bad_mode": _modal([(0.0, 0.0, 1.0, 1.0), (9.0, 0.3, 1.0, -1.0)]),
+        "mimo_sym": _rigid_mimo([[2.0, 1.0], [1.0, 1.0]]),
+        "mimo_asym": _rigid_mimo([[1.0, 1.0], [0.0, 1.0]]),
+        "mimo_edge_psd": _rigid_mimo([[1.0, 1.0], [1.0, 1.0 + eps]]),
+        "mimo_edge_indef": _rigid_mimo([[1.0, 1.0], [1.0, 1.0 - eps]]),
+    }
+    A3 = np.diag([1.0, 1.0], 1)
+    out["triple"] = {"A": A3, "B": np.array([[0.0], [0.0], [1.0]]),
+                     "C": np.array([[1.0, 0.0, 0.0]]), "D": np.zeros((1, 1))}
+    # a rigid mode plus a first-order lag -1/(s+1) (not in position/velocity form)
+    out["rigid_plus_lag"] = {"A": np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, -1.0]]),
+                             "B": np.array([[0.0], [1.0], [1.0]]),
+                             "C": np.array([[1.0, 0.0, -1.0]]), "D": np.zeros((1, 1))}
+    return out
+
+
 RECIPES: dict[str, Callable[[], dict[str, Arrays]]] = {
     "refined_route": _refined_route,
     "pole_enclosure": _pole_enclosure,
     "frequency_cases": _frequency,
     "indefinite": _indefinite,
     "eigenpairs": _eigenpairs,
+    "free_body": _free_body,
 }
 
 
