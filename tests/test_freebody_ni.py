@@ -10,6 +10,7 @@ the exact proofs, and an ``ni`` it contradicts is a soundness failure.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import subprocess
@@ -42,13 +43,13 @@ EXPECTED = {
     "modal_damped_rigid": "ni",        # 2/(s (s + 3)) + a damped mode
     "double_negative": "not_ni",       # -1/s^2: lim s^2 G = -1
     "integrator_negative": "not_ni",   # -1/(s (s + 5)): R1 < 0
-    "modal_rigid_bad_mode": "inconclusive",  # 1/s^2 - 1/(s^2 + 0.3 s + 9): not NI at w > 0
+    "modal_rigid_bad_mode": "not_ni",  # 1/s^2 - 1/(s^2 + 0.3 s + 9): not NI at w > 0
     "mimo_sym": "ni",                  # R / s^2 with R symmetric PD
     "mimo_asym": "not_ni",             # R / s^2 with R not symmetric
     "mimo_edge_psd": "ni",             # R = [[1, 1], [1, 1 + 2^-40]]: PD by 2^-40
     "mimo_edge_indef": "not_ni",       # R = [[1, 1], [1, 1 - 2^-40]]: indefinite by 2^-40
     "triple": "not_ni",                # 1/s^3
-    "rigid_plus_lag": "inconclusive",  # 1/s^2 - 1/(s + 1): not NI at w > 0
+    "rigid_plus_lag": "not_ni",        # 1/s^2 - 1/(s + 1): not NI at w > 0
 }
 
 
@@ -321,3 +322,28 @@ def test_higs_says_what_is_not_covered() -> None:
         admissible_kh(cert.plant)
     with pytest.raises(ParameterError, match="free-body"):
         storage_matrix(cert, 0.5)
+
+
+def test_forged_free_body_frequency_witnesses_rejected() -> None:
+    """The frequency witness of a plant with a pole at 0: edited omegas, wrong plants."""
+    bad = _certify(stored.plant("free_body", "modal_rigid_bad_mode"))
+    assert bad.witness is not None and bad.witness.kind == "free_body_frequency"
+    d = json.loads(bad.to_json())
+    assert _verdict(d)
+    # -1/(s^2 + 0.3 s + 9) violates at every w > 0; at 1e-3 rad/s by 7e-12 of ||G(jw)||
+    # (the 1/s^2 term dominates the gain), below the witness floor
+    for omega in (0.0, -1.0, 1e-3, float("inf"), float("nan")):
+        e = json.loads(json.dumps(d))
+        e["witness"]["omega"] = omega
+        with contextlib.suppress(CertificateFormatError):  # non-finite: refused by the reader
+            assert not _verdict(e), omega
+    e = json.loads(json.dumps(d))
+    e["witness"]["omega"] = 3.0  # the mode's pole: G(j3) is not defined
+    e["plant"]["A"][3][3] = 0.0
+    assert not _verdict(e)
+    # the same witness on NI free-body plants and on a plant without a pole at the origin
+    for case in ("chain3", "modal_rigid", "mimo_sym", "chain6_random"):
+        p = stored.plant("free_body", case)
+        for omega in (0.1, 1.0, 2.0, 10.0, 300.0):
+            w = Witness("free_body_frequency", "forged", omega=omega)
+            assert not NICertificate(Status.NOT_NI, p, witness=w).verify().passed, (case, omega)

@@ -267,7 +267,7 @@ class NICertificate:
             return check_second_order(self.plant, self.free_body)
         if self.status is Status.NOT_NI and self.witness is not None and (
                 self.witness.kind in ORIGIN_KINDS):
-            return check_origin_witness(self.plant, self.witness.kind)
+            return check_origin_witness(self.plant, self.witness, base.for_not_ni())
         if self.status is Status.NI:
             if self.Y is None:
                 return VerificationReport(False, (Check("Y present", 0.0, 1.0, False),))

@@ -22,6 +22,7 @@ from nicert.ni.origin import (
     ORIGIN_MAX,
     check_origin_witness,
     check_second_order,
+    frequency_witness,
     origin_part,
     origin_witness_kind,
     second_order_proof,
@@ -100,7 +101,7 @@ def certify_free_body(plant: Plant, tol: Tolerances,
     if found is not None:
         kind, detail = found
         w = Witness(kind, detail)
-        if check_origin_witness(plant, kind).passed:
+        if check_origin_witness(plant, w, tol).passed:
             return result(Status.NOT_NI, witness=w, route="origin", message=detail)
         attempts.append(f"origin: {detail}, but the re-check failed")  # pragma: no cover
     attempts.append(f"origin: pole of order {part.order} at s = 0; "
@@ -122,4 +123,8 @@ def certify_free_body(plant: Plant, tol: Tolerances,
                         "M~ with M~ B_v = C_0^T and M~ X symmetric")
     if part.order == 0:
         return fallback("G has no pole at the origin (exact)")
+    fw = frequency_witness(plant, tol)
+    if fw is not None:
+        return result(Status.NOT_NI, witness=fw, route="frequency", message=fw.detail)
+    attempts.append("frequency: no violation at w > 0 proved")
     return fallback(why)

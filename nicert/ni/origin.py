@@ -10,7 +10,10 @@ binary rationals they are (python-flint ``fmpq``) and uses no tolerance at all:
   of ``A`` onto its generalized null space along ``range(A^nu)`` (``nu`` the index).
 - :func:`is_psd` / :func:`is_pd`: exact symmetric elimination with diagonal pivoting.
 - :func:`check_origin_witness`: the exact not-NI witnesses at the origin (pole order above
-  two, ``R2`` not symmetric PSD, ``R1 + R1^T`` not PSD).
+  two, ``R2`` not symmetric PSD, ``R1 + R1^T`` not PSD), and the frequency witness of a plant
+  with a pole at the origin (``free_body_frequency``: ``lambda_min(j(G - G^*)) < 0`` at a
+  ``w > 0``, proved by the verified enclosure of ``G(jw)``, with the floor relative to
+  ``max(||G(jw)||, ||D||)`` since ``G(0)`` is undefined).
 - :func:`check_second_order`: the exact NI proof for a realization in position/velocity
   form, ``q'' = X q + Y q' + B_v u``, ``y = C_0 q + D u``, from a symmetric ``M~ > 0`` with
   ``M~ B_v = C_0^T``, ``K~ = -M~ X`` symmetric PSD and ``D~ + D~^T >= 0`` for
@@ -34,8 +37,8 @@ from numpy.typing import NDArray
 
 from nicert.errors import CertificateFormatError
 from nicert.models.plant import Plant
-from nicert.ni.check import Check, VerificationReport
-from nicert.ni.enclosures import EXACT_MAX, exact
+from nicert.ni.check import Check, Tolerances, VerificationReport, Witness
+from nicert.ni.enclosures import EXACT_MAX, exact, norm2, phi_bounds
 
 __all__ = [
     "ORIGIN_KINDS",
@@ -45,6 +48,7 @@ __all__ = [
     "SecondOrderProof",
     "check_origin_witness",
     "check_second_order",
+    "frequency_witness",
     "is_pd",
     "is_psd",
     "origin_part",
@@ -59,7 +63,7 @@ ORIGIN_MAX = EXACT_MAX
 #: ``M~`` has ``p (p + 1) / 2`` unknowns).
 SECOND_ORDER_MAX = 24
 #: Witness kinds proved exactly at the origin.
-ORIGIN_KINDS = ("origin_order", "origin_residue", "origin_r1")
+ORIGIN_KINDS = ("origin_order", "origin_residue", "origin_r1", "free_body_frequency")
 #: Longest numerator or denominator accepted in a certificate file (decimal digits).
 _DIGITS_MAX = 4000
 _RATIONAL = re.compile(r"-?[0-9]+(/[0-9]+)?")
@@ -303,20 +307,48 @@ def origin_witness_kind(part: OriginPart) -> tuple[str, str] | None:
     return None
 
 
-def check_origin_witness(plant: Plant, kind: str) -> VerificationReport:
-    """Re-check an exact not-NI witness at the origin, from the plant alone.
+def _frequency_witness_check(plant: Plant, part: OriginPart, omega: float | None,
+                             tol: Tolerances) -> VerificationReport:
+    """``lambda_min(j(G(jw) - G(jw)^*)) < -witness max(||G(jw)||, ||D||)``, proved."""
+    name = "j(G - G*) has a negative eigenvalue (pole at 0)"
+    if part.order == 0:
+        return VerificationReport(False, (Check(name, math.nan, 0.0, False, "G has no pole "
+                                                "at the origin: use the 'frequency' kind"),))
+    if omega is None or not (math.isfinite(omega) and omega > 0):
+        return VerificationReport(False, (Check(name, math.nan, 0.0, False,
+                                                "omega must be a finite number > 0"),))
+    b = phi_bounds(plant, float(omega))
+    if b is None:
+        return VerificationReport(False, (Check(name, math.nan, 0.0, False, "G(j omega) "
+                                                "could not be enclosed (a pole, or n too "
+                                                "large)"),))
+    _, high, gain = b
+    scale = max(gain, norm2(plant.D), 1e-300)
+    ok = high < -tol.witness * scale
+    return VerificationReport(ok, (Check(
+        name, high / scale, -tol.witness, ok, "upper bound of lambda_min(j(G - G^*)) with "
+        "G(j omega) enclosed for the exact data (verified solve), relative to max(||G(jw)||, "
+        "||D||) (G(0) is undefined)"),))
+
+
+def check_origin_witness(plant: Plant, witness: Witness,
+                         tol: Tolerances | None = None) -> VerificationReport:
+    """Re-check a not-NI witness of :data:`ORIGIN_KINDS` from the plant alone.
 
     Parameters
     ----------
     plant : Plant
-    kind : str
-        One of :data:`ORIGIN_KINDS`.
+    witness : Witness
+        Its ``kind`` one of :data:`ORIGIN_KINDS` (``omega`` for ``free_body_frequency``).
+    tol : Tolerances, optional
+        ``witness``: the floor of a frequency violation.
 
     Returns
     -------
     VerificationReport
         Passed when the condition ``kind`` names fails for the exact data.
     """
+    kind = witness.kind
     if kind not in ORIGIN_KINDS:
         return VerificationReport(False, (Check("witness kind", math.nan, 0.0, False,
                                                 f"unknown origin witness {kind!r}"),))
@@ -324,11 +356,74 @@ def check_origin_witness(plant: Plant, kind: str) -> VerificationReport:
     if part is None:
         return VerificationReport(False, (Check(
             kind, math.nan, 0.0, False, f"exact analysis limited to n <= {ORIGIN_MAX}"),))
+    if kind == "free_body_frequency":
+        return _frequency_witness_check(plant, part, witness.omega, tol or Tolerances())
     found = origin_witness_kind(part)
     ok = found is not None and found[0] == kind
     meaning = found[1] if found is not None else "every condition at the origin holds"
     return VerificationReport(ok, (Check(kind, float(part.order), 2.0, ok,
                                          f"exact principal part at s = 0: {meaning}"),))
+
+
+#: Frequencies per decade of the search for a ``free_body_frequency`` witness.
+_PER_DECADE = 40
+#: Candidates offered to the checker (most negative first).
+_CANDIDATES = 6
+
+
+def frequency_witness(plant: Plant, tol: Tolerances) -> Witness | None:
+    """Search ``w > 0`` for a violation of condition 2 by a plant with a pole at 0.
+
+    A float search (log grid over the pole magnitudes, and around each lightly damped pole);
+    only a candidate that :func:`check_origin_witness` proves is returned.
+
+    Parameters
+    ----------
+    plant : Plant
+    tol : Tolerances
+
+    Returns
+    -------
+    Witness or None
+    """
+    try:
+        poles = np.linalg.eigvals(plant.A)
+    except np.linalg.LinAlgError:
+        return None
+    mags = np.abs(poles)
+    big = float(np.max(mags, initial=0.0))
+    nz = mags[mags > 1e-6 * big] if big > 0 else mags[:0]
+    lo = float(np.min(nz)) / 100 if nz.size else 1e-3
+    hi = big * 100 if big > 0 else 1e3
+    ws = list(np.logspace(math.log10(lo), math.log10(hi),
+                          max(int(_PER_DECADE * math.log10(hi / lo)), 2)))
+    for p in poles:
+        if p.imag > 0:
+            sig = max(abs(p.real), 1e-12 * abs(p))
+            ws.extend(float(x) for x in p.imag + sig * np.array([-2, -1, -0.5, 0.5, 1, 2]))
+    w = np.array(sorted({x for x in ws if x > 0 and math.isfinite(x)}))
+    with np.errstate(all="ignore"):
+        try:
+            G = plant.freqresp(w)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+    Phi = 1j * (G - np.conj(np.transpose(G, (0, 2, 1))))
+    Phi = 0.5 * (Phi + np.conj(np.transpose(Phi, (0, 2, 1))))
+    if not np.all(np.isfinite(Phi)):
+        keep = np.all(np.isfinite(Phi), axis=(1, 2))
+        w, G, Phi = w[keep], G[keep], Phi[keep]
+    if w.size == 0:
+        return None
+    lam = np.linalg.eigvalsh(Phi)[:, 0] / np.maximum(np.linalg.norm(G, 2, axis=(1, 2)), 1e-300)
+    for i in np.argsort(lam)[:_CANDIDATES]:
+        if lam[i] >= -tol.witness:
+            break
+        wit = Witness("free_body_frequency", f"j(G(jw) - G(jw)^*) has a negative eigenvalue "
+                      f"at w = {w[i]:.6g} rad/s (relative {lam[i]:.3g}; G has a pole at 0)",
+                      omega=float(w[i]), eigenvalue=float(lam[i]))
+        if check_origin_witness(plant, wit, tol).passed:
+            return wit
+    return None
 
 
 # ------------------------------------------------------------------ second-order form
