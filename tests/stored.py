@@ -217,6 +217,24 @@ def _free_body() -> dict[str, Arrays]:
     out["rigid_plus_lag"] = {"A": np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, -1.0]]),
                              "B": np.array([[0.0], [1.0], [1.0]]),
                              "C": np.array([[1.0, 0.0, -1.0]]), "D": np.zeros((1, 1))}
+    # split: exact rigid-body blocks decoupled from a remainder
+    out["rigid_plus_ni_lag"] = {"A": np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0],
+                                               [0.0, 0.0, -1.0]]),
+                                "B": np.array([[0.0], [1.0], [1.0]]),
+                                "C": np.array([[1.0, 0.0, 1.0]]), "D": np.zeros((1, 1))}
+    out["integrator_plus_ni_lag"] = {"A": np.array([[0.0, 0.0], [0.0, -1.0]]),
+                                     "B": np.array([[1.0], [1.0]]),
+                                     "C": np.array([[1.0, 1.0]]), "D": np.zeros((1, 1))}
+    # 2/s - 1/(s + 1) is NI (the 1/s term dominates) but its remainder is not
+    out["r1_hides_remainder"] = {"A": np.array([[0.0, 0.0], [0.0, -1.0]]),
+                                 "B": np.array([[1.0], [1.0]]),
+                                 "C": np.array([[2.0, -1.0]]), "D": np.zeros((1, 1))}
+    rest = random_ni_plant(6, 2, rng=7, condition=1e2)
+    rig = _rigid_mimo([[2.0, 1.0], [1.0, 1.0]])
+    out["mimo_rigid_plus_ni"] = {
+        "A": np.block([[rig["A"], np.zeros((4, 6))], [np.zeros((6, 4)), rest.A]]),
+        "B": np.vstack([rig["B"], rest.B]), "C": np.hstack([rig["C"], rest.C]),
+        "D": rest.D}
     return out
 
 

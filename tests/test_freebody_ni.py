@@ -50,7 +50,13 @@ EXPECTED = {
     "mimo_edge_indef": "not_ni",       # R = [[1, 1], [1, 1 - 2^-40]]: indefinite by 2^-40
     "triple": "not_ni",                # 1/s^3
     "rigid_plus_lag": "not_ni",        # 1/s^2 - 1/(s + 1): not NI at w > 0
+    "rigid_plus_ni_lag": "ni",         # split: 1/s^2 + 1/(s + 1)
+    "integrator_plus_ni_lag": "ni",    # split: 1/s + 1/(s + 1)
+    "mimo_rigid_plus_ni": "ni",        # split: R/s^2 + a random NI plant (6 states)
+    "r1_hides_remainder": "inconclusive",  # 2/s - 1/(s + 1): NI, remainder not (not covered)
 }
+#: The oracle's verdict on the cases nicert leaves inconclusive (what is not covered).
+NOT_COVERED = {"r1_hides_remainder": "ni"}
 
 
 def _oracle(a: dict[str, np.ndarray]) -> str:
@@ -104,8 +110,8 @@ def test_verdict_against_oracle(case: str) -> None:
         assert truth == "not_ni", cert.message
     if EXPECTED[case] in ("ni", "not_ni"):
         assert truth == EXPECTED[case], f"the stored data are {truth}, expected {EXPECTED[case]}"
-    else:  # the not-covered cases are not NI: never a certificate for them
-        assert truth == "not_ni"
+    else:  # what is not covered, and the true answer there
+        assert truth == NOT_COVERED[case]
     assert cert.status.value == EXPECTED[case], (cert.message, cert.attempts)
     if cert.status is not Status.INCONCLUSIVE:
         rep = NICertificate.from_json(cert.to_json()).verify()
@@ -180,6 +186,14 @@ def _good(case: str = "chain3") -> dict:
 
 def _verdict(d: dict) -> bool:
     return NICertificate.from_dict(d).verify().passed
+
+
+def _rejected(d: dict) -> bool:
+    """A forged file is rejected by the reader (a named format error) or by verify()."""
+    try:
+        return not _verdict(d)
+    except CertificateFormatError:
+        return True
 
 
 def test_forged_plant_edits_rejected() -> None:
@@ -347,3 +361,52 @@ def test_forged_free_body_frequency_witnesses_rejected() -> None:
         for omega in (0.1, 1.0, 2.0, 10.0, 300.0):
             w = Witness("free_body_frequency", "forged", omega=omega)
             assert not NICertificate(Status.NOT_NI, p, witness=w).verify().passed, (case, omega)
+
+
+def _good_split() -> dict:
+    cert = _certify(stored.plant("free_body", "rigid_plus_ni_lag"))
+    assert cert.status is Status.NI and cert.route == "split"
+    return json.loads(cert.to_json())
+
+
+def test_forged_split_certificates_rejected() -> None:
+    d = _good_split()
+    assert _verdict(d) and d["free_body"]["origin_states"] == [0, 1]
+    bad = []
+    for (i, j), v in (((0, 2), 1e-300),   # the rest coupled into the rigid block
+                      ((2, 1), 1e-300),   # the rigid block driving the rest
+                      ((1, 1), 1e-300),   # the rigid block not nilpotent (a tiny pole)
+                      ((2, 2), 1.0)):     # the remainder unstable: Y no longer fits
+        e = json.loads(json.dumps(d))
+        e["plant"]["A"][i][j] = v
+        bad.append(e)
+    for i, v in ((0, -1.0), (2, -1.0)):  # R2 < 0; the remainder -1/(s + 1)
+        e = json.loads(json.dumps(d))
+        e["plant"]["C"][0][i] = v
+        bad.append(e)
+    e = json.loads(json.dumps(d))
+    e["free_body"]["Y"] = [[-1.0]]
+    bad.append(e)
+    e = json.loads(json.dumps(d))
+    e["free_body"]["Y"] = None  # a remainder without a Y
+    bad.append(e)
+    e = json.loads(json.dumps(d))
+    e["free_body"]["origin_states"] = [0]  # a block split in two: not decoupled
+    bad.append(e)
+    e = json.loads(json.dumps(d))
+    e["free_body"].update(origin_states=[0, 1, 2], Y=None)  # the lag called a rigid block
+    bad.append(e)
+    for k, e in enumerate(bad):
+        assert _rejected(e), k
+
+
+@pytest.mark.parametrize("value", [[], [0, 0], [0, True], [0, 9], "0,1", [0.0, 1.0]])
+def test_malformed_split_is_a_format_error(value: object) -> None:
+    d = _good_split()
+    d["free_body"]["origin_states"] = value
+    with pytest.raises(CertificateFormatError, match="free_body"):
+        NICertificate.from_dict(d)
+    d = _good_split()
+    d["free_body"]["Y"] = [[1.0, 0.0], [0.0, 1.0]]
+    with pytest.raises(CertificateFormatError, match=r"free_body\.Y"):
+        NICertificate.from_dict(d)

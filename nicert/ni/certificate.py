@@ -35,14 +35,18 @@ from nicert.ni.frequency import definition_test
 from nicert.ni.origin import (
     ORIGIN_KINDS,
     SecondOrderProof,
+    SplitProof,
     check_origin_witness,
     check_second_order,
+    check_split,
+    proof_from_dict,
 )
 from nicert.ni.violation import Violation, violation_report
 
 __all__ = [
     "GUARANTEE_FREE_BODY",
     "GUARANTEE_NI",
+    "GUARANTEE_SPLIT",
     "Check",
     "LemmaCheck",
     "NICertificate",
@@ -92,6 +96,18 @@ GUARANTEE_FREE_BODY = (
     "D = D^T, and the stored M~ = M~^T > 0 with M~ B_v = C_0^T, K~ = -M~ X symmetric PSD and "
     "D~ + D~^T >= 0 (D~ = -M~ Y), so that s (G(s) - D) is positive real. The HIGS results of "
     "the seed paper (finite G(0)) do not apply. See docs/soundness.md, 'Free-body NI'."
+)
+
+
+#: The same for a ``free_body`` proof of route ``split``.
+GUARANTEE_SPLIT = (
+    "For the realization (A, B, C, D) stored here, its floats taken as exact: G = G_0 + G_r "
+    "is negative imaginary under the extended definition of Mabrok, Kallapur, Petersen and "
+    "Lanzon (IEEE TAC 2014). Exact: the states 'origin_states' form blocks of A decoupled from "
+    "the rest and nilpotent, whose G_0 = R1/s + R2/s^2 has R2 symmetric PSD and R1 + R1^T PSD. "
+    "The remainder G_r (the other states, with D) satisfies what an 'ni' certificate of "
+    "Definition 1 guarantees, with the stored Y (see that guarantee and docs/soundness.md). "
+    "The HIGS results of the seed paper (finite G(0)) do not apply."
 )
 
 
@@ -174,9 +190,10 @@ class NICertificate:
         Order of the given realization when it was not minimal and was reduced.
     attempts : tuple of str
         Routes tried, in order, with their outcome.
-    free_body : SecondOrderProof or None
-        The exact proof of an ``ni`` under the extended (free-body) definition
-        (:func:`nicert.ni.origin.check_second_order`); None for Definition 1.
+    free_body : SecondOrderProof or SplitProof or None
+        The proof of an ``ni`` under the extended (free-body) definition
+        (:func:`nicert.ni.origin.check_second_order`, or :func:`nicert.ni.origin.check_split`
+        with the Definition-1 rules for the remainder); None for Definition 1.
     """
 
     status: Status
@@ -190,7 +207,7 @@ class NICertificate:
     tolerances: Tolerances = field(default_factory=Tolerances)
     reduced_from: int | None = None
     attempts: tuple[str, ...] = ()
-    free_body: SecondOrderProof | None = None
+    free_body: SecondOrderProof | SplitProof | None = None
 
     @property
     def is_ni(self) -> bool:
@@ -227,6 +244,8 @@ class NICertificate:
         empty otherwise: a ``not_ni`` witness states its own claim)."""
         if self.status is not Status.NI:
             return ""
+        if isinstance(self.free_body, SplitProof):
+            return GUARANTEE_SPLIT
         return GUARANTEE_NI if self.free_body is None else GUARANTEE_FREE_BODY
 
     @cached_property
@@ -263,8 +282,10 @@ class NICertificate:
             (nothing was proved).
         """
         base = self.tolerances if tolerances is None else tolerances
-        if self.status is Status.NI and self.free_body is not None:
+        if self.status is Status.NI and isinstance(self.free_body, SecondOrderProof):
             return check_second_order(self.plant, self.free_body)
+        if self.status is Status.NI and isinstance(self.free_body, SplitProof):
+            return self._verify_split(self.free_body, base.for_ni())
         if self.status is Status.NOT_NI and self.witness is not None and (
                 self.witness.kind in ORIGIN_KINDS):
             return check_origin_witness(self.plant, self.witness, base.for_not_ni())
@@ -282,6 +303,20 @@ class NICertificate:
                 return VerificationReport(False, (Check("witness present", 0.0, 1.0, False),))
             return check_witness(self.plant, self.witness, base.for_not_ni())
         return VerificationReport(False, (Check("conclusive", 0.0, 1.0, False, self.message),))
+
+    def _verify_split(self, proof: SplitProof, tol: Tolerances) -> VerificationReport:
+        """The exact checks of the split, then Definition 1 for the remainder (Y and the
+        frequency test, as for any ``ni``)."""
+        exact_part = check_split(self.plant, proof)
+        if not exact_part.passed or proof.Y is None:
+            return exact_part
+        _, rest = proof.parts(self.plant)
+        assert rest is not None  # a Y only with a remainder (check_split)
+        lemma = check_lemma(rest, proof.Y, tol).report
+        if not lemma.passed:
+            return VerificationReport(False, (*exact_part.checks, *lemma.checks))
+        chk, _ = definition_check(rest, tol)
+        return VerificationReport(chk.passed, (*exact_part.checks, *lemma.checks, chk))
 
     # ---------------------------------------------------------------- JSON
     def to_dict(self) -> dict[str, Any]:
@@ -369,7 +404,7 @@ class NICertificate:
         if not isinstance(att, list) or not all(isinstance(x, str) for x in att):
             raise CertificateFormatError("field 'attempts': expected a list of strings")
         fb = data.get("free_body")
-        free_body = None if fb is None else SecondOrderProof.from_dict(fb, plant.n_states)
+        free_body = None if fb is None else proof_from_dict(fb, plant.n_states, matrix_field)
         return cls(
             status=status, plant=plant, Y=_array_or_none(data.get("Y"), "Y"), witness=witness,
             margins=margins, residuals=residuals, route=data.get("route", ""),

@@ -20,12 +20,14 @@ from nicert.ni.certificate import NICertificate, Status
 from nicert.ni.check import Tolerances, Witness
 from nicert.ni.origin import (
     ORIGIN_MAX,
+    SplitProof,
     check_origin_witness,
     check_second_order,
     frequency_witness,
     origin_part,
     origin_witness_kind,
     second_order_proof,
+    split_states,
 )
 
 __all__ = ["carries_over", "certify_free_body"]
@@ -123,8 +125,43 @@ def certify_free_body(plant: Plant, tol: Tolerances,
                         "M~ with M~ B_v = C_0^T and M~ X symmetric")
     if part.order == 0:
         return fallback("G has no pole at the origin (exact)")
+    cert = _split(plant, tol, definition1, attempts)
+    if cert is not None:
+        return cert
+    why = f"{why} ({attempts[-1]}; the exact proofs are sufficient conditions only)"
     fw = frequency_witness(plant, tol)
     if fw is not None:
         return result(Status.NOT_NI, witness=fw, route="frequency", message=fw.detail)
     attempts.append("frequency: no violation at w > 0 proved")
     return fallback(why)
+
+
+def _split(plant: Plant, tol: Tolerances, definition1: Callable[[Plant], NICertificate],
+           attempts: list[str]) -> NICertificate | None:
+    """The split route: exact rigid-body blocks plus a remainder NI by Definition 1."""
+    S0 = split_states(plant)
+    if S0 is None:
+        attempts.append("split: no exactly decoupled nilpotent block of A")
+        return None
+    proof = SplitProof(S0, None)
+    _, rest = proof.parts(plant)
+    if rest is not None:
+        sub = definition1(rest)
+        attempts.extend(f"split remainder: {a}" for a in sub.attempts)
+        if (sub.status is not Status.NI or sub.Y is None or sub.reduced_from is not None
+                or sub.free_body is not None):
+            attempts.append(f"split: the remainder G_r ({rest.n_states} states) is "
+                            f"{sub.status.value} by Definition 1"
+                            + (" (for a reduced realization)" if sub.reduced_from else ""))
+            return None
+        proof = SplitProof(S0, sub.Y)
+    cert = NICertificate(status=Status.NI, plant=plant, tolerances=tol, free_body=proof,
+                         route="split", attempts=tuple(attempts),
+                         message="NI under the extended (free-body) definition: exact "
+                         "rigid-body blocks G_0 = R1/s + R2/s^2 plus a remainder NI by "
+                         "Definition 1")
+    rep = cert.verify()
+    if rep.passed:
+        return cert
+    attempts.append("split: " + "; ".join(f"{c.name} fails" for c in rep.failures()))
+    return None

@@ -20,6 +20,11 @@ binary rationals they are (python-flint ``fmpq``) and uses no tolerance at all:
   ``D~ = -M~ Y``. Then ``G(s) - D = C_0 (M~ s^2 + D~ s + K~)^{-1} C_0^T``, whose
   ``F(s) = s (G(s) - D)`` is positive real, so ``G`` is NI in the extended sense [derived,
   docs/soundness.md].
+- :func:`check_split`: the exact half of the split proof: exactly decoupled blocks of ``A``
+  that are exactly nilpotent carry ``G_0 = R1/s + R2/s^2`` with ``R2`` symmetric PSD and
+  ``R1 + R1^T`` PSD; the remainder ``G_r`` must then be NI by Definition 1, which
+  :meth:`nicert.NICertificate.verify` checks with the Definition-1 rules (``Y`` and the
+  frequency test).
 
 This module is part of the trusted checker: it imports no solver and no search.
 """
@@ -28,6 +33,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,7 +44,7 @@ from numpy.typing import NDArray
 from nicert.errors import CertificateFormatError
 from nicert.models.plant import Plant
 from nicert.ni.check import Check, Tolerances, VerificationReport, Witness
-from nicert.ni.enclosures import EXACT_MAX, exact, norm2, phi_bounds
+from nicert.ni.enclosures import EXACT_MAX, components, exact, norm2, phi_bounds
 
 __all__ = [
     "ORIGIN_KINDS",
@@ -46,13 +52,17 @@ __all__ = [
     "SECOND_ORDER_MAX",
     "OriginPart",
     "SecondOrderProof",
+    "SplitProof",
     "check_origin_witness",
     "check_second_order",
+    "check_split",
     "frequency_witness",
     "is_pd",
     "is_psd",
     "origin_part",
+    "proof_from_dict",
     "second_order_form",
+    "split_states",
 ]
 
 Array = NDArray[Any]
@@ -689,3 +699,177 @@ def second_order_proof(plant: Plant, guess: Array | None = None) -> SecondOrderP
         Mt[i, j] = x[c]
         Mt[j, i] = x[c]
     return SecondOrderProof(P, V, Mt)
+
+
+# ------------------------------------------------------------------ the exact split
+def _nilpotent(M: Array) -> bool:
+    """Whether the float matrix ``M`` (taken as exact) is nilpotent: ``M^k = 0``."""
+    k = M.shape[0]
+    E = exact(M)
+    P = E
+    for _ in range(k - 1):
+        if _zero(P):
+            return True
+        P = P * E
+    return _zero(P)
+
+
+def split_states(plant: Plant) -> tuple[int, ...] | None:
+    """States of the exactly decoupled, exactly nilpotent blocks of ``A``, if any.
+
+    Parameters
+    ----------
+    plant : Plant
+
+    Returns
+    -------
+    tuple of int or None
+        The union of the connected components of the pattern of ``A`` whose block is
+        nilpotent in exact arithmetic; None when there is none or the plant is too large.
+    """
+    if plant.n_states > ORIGIN_MAX:
+        return None
+    A = plant.A
+    out: list[int] = []
+    for idx in components(A, A):
+        if _nilpotent(A[np.ix_(idx, idx)]):
+            out.extend(int(i) for i in idx)
+    return tuple(sorted(out)) or None
+
+
+@dataclass(frozen=True, eq=False)
+class SplitProof:
+    """The split proof: rigid-body blocks ``origin_states``, the remainder's NI-lemma ``Y``.
+
+    Attributes
+    ----------
+    origin_states : tuple of int
+        States of the exactly decoupled nilpotent blocks (``G_0``).
+    Y : ndarray or None
+        The Definition-1 NI-lemma matrix of the remainder ``G_r`` (None when there is no
+        remainder).
+    """
+
+    origin_states: tuple[int, ...]
+    Y: Array | None
+
+    def parts(self, plant: Plant) -> tuple[Plant, Plant | None]:
+        """``G_0`` (the origin blocks, ``D = 0``) and ``G_r`` (the rest, with ``D``).
+
+        Parameters
+        ----------
+        plant : Plant
+        """
+        S0 = list(self.origin_states)
+        S1 = [i for i in range(plant.n_states) if i not in set(S0)]
+        A, B, C = plant.A, plant.B, plant.C
+        m = plant.n_io
+        G0 = Plant(A[np.ix_(S0, S0)], B[S0], C[:, S0], np.zeros((m, m)))
+        Gr = Plant(A[np.ix_(S1, S1)], B[S1], C[:, S1], plant.D) if S1 else None
+        return G0, Gr
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dictionary."""
+        return {"route": "split", "origin_states": list(self.origin_states),
+                "Y": None if self.Y is None else np.asarray(self.Y).tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], n_states: int,
+                  read_matrix: Callable[[Any, str], Array]) -> SplitProof:
+        """Validate a ``free_body`` field of route ``split``.
+
+        Parameters
+        ----------
+        data : dict
+        n_states : int
+        read_matrix : callable
+            The certificate reader's matrix field parser
+            (:func:`nicert.ni.certificate.matrix_field`).
+
+        Raises
+        ------
+        CertificateFormatError
+            Naming the field.
+        """
+        v = data.get("origin_states")
+        if (not isinstance(v, list) or not v or len(set(v)) != len(v) or not all(
+                isinstance(x, int) and not isinstance(x, bool) and 0 <= x < n_states
+                for x in v)):
+            raise CertificateFormatError("field 'free_body.origin_states': expected distinct "
+                                         "state indices")
+        Y = data.get("Y")
+        if Y is not None:
+            Y = read_matrix(Y, "free_body.Y")
+            k = n_states - len(v)
+            if Y.shape != (k, k):
+                raise CertificateFormatError(f"field 'free_body.Y': expected {k} x {k}")
+        return cls(tuple(sorted(v)), Y)
+
+
+def check_split(plant: Plant, proof: SplitProof) -> VerificationReport:
+    """The exact half of the split proof (module docstring).
+
+    Parameters
+    ----------
+    plant : Plant
+    proof : SplitProof
+
+    Returns
+    -------
+    VerificationReport
+        Checks: the blocks are exactly decoupled, the origin blocks exactly nilpotent, the
+        principal part ``G_0`` of order at most two with ``R2`` symmetric PSD and
+        ``R1 + R1^T`` PSD, and a ``Y`` exactly when there is a remainder. The remainder's
+        Definition-1 conditions are checked by the caller.
+    """
+    checks: list[Check] = []
+
+    def add(name: str, ok: bool, meaning: str) -> bool:
+        checks.append(Check(name, 0.0 if ok else 1.0, 0.0, ok, meaning))
+        return ok
+
+    n = plant.n_states
+    S0 = list(proof.origin_states)
+    S1 = [i for i in range(n) if i not in set(S0)]
+    ok = add("states", n <= ORIGIN_MAX and all(0 <= i < n for i in S0) and len(set(S0)) ==
+             len(S0) > 0 and (proof.Y is None) == (not S1),
+             f"origin states within the plant (n <= {ORIGIN_MAX}), a Y iff there is a rest")
+    if ok:
+        A = plant.A
+        ok = add("blocks decoupled", not np.any(A[np.ix_(S0, S1)]) and not np.any(
+            A[np.ix_(S1, S0)]), "A[origin, rest] = 0 and A[rest, origin] = 0 exactly")
+    if ok:
+        ok = add("origin blocks nilpotent", _nilpotent(plant.A[np.ix_(S0, S0)]),
+                 "A[origin, origin]^k = 0 in exact arithmetic")
+    if ok:
+        G0, _ = proof.parts(plant)
+        part = origin_part(G0)
+        found = None if part is None else origin_witness_kind(part)
+        add("G_0 = R1/s + R2/s^2 NI", part is not None and found is None,
+            "exact: order <= 2, R2 symmetric PSD, R1 + R1^T PSD"
+            + ("" if found is None else f" ({found[1]})"))
+    return VerificationReport(all(c.passed for c in checks), tuple(checks))
+
+
+def proof_from_dict(data: Any, n_states: int, read_matrix: Callable[[Any, str], Array]
+                    ) -> SecondOrderProof | SplitProof:
+    """The ``free_body`` field of a certificate file, validated.
+
+    Parameters
+    ----------
+    data : object
+    n_states : int
+    read_matrix : callable
+        Parser of a float matrix field (see :meth:`SplitProof.from_dict`).
+
+    Raises
+    ------
+    CertificateFormatError
+        Naming the field.
+    """
+    if isinstance(data, dict) and data.get("route") == "split":
+        return SplitProof.from_dict(data, n_states, read_matrix)
+    if isinstance(data, dict) and data.get("route") == "second_order":
+        return SecondOrderProof.from_dict(data, n_states)
+    raise CertificateFormatError("field 'free_body': expected an object with route "
+                                 "'second_order' or 'split'")
