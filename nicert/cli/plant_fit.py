@@ -338,7 +338,10 @@ def theory_warnings(plant: Any, cert: Any, gains: Sequence[float] | None) -> lis
     except ZeroDivisionError:
         origin = True
         out.append(TheoryWarning("origin_pole", "a pole at the origin: G(0) is undefined and "
-                                 "Theorem 2 (det A != 0) does not apply; no gain range, no W"))
+                                 "Theorem 2 (det A != 0) does not apply; no gain range, no W "
+                                 "(free-body NI, 'nicert certify --free-body', does not "
+                                 "change this: HIGS loops with free-body plants are not "
+                                 "covered)"))
     if np.any(plant.D):
         out.append(TheoryWarning("feedthrough", "D != 0: Theorem 2 assumes a strictly proper "
                                  "plant (D = 0)"))
