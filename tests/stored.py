@@ -229,6 +229,16 @@ def _free_body() -> dict[str, Arrays]:
     out["r1_hides_remainder"] = {"A": np.array([[0.0, 0.0], [0.0, -1.0]]),
                                  "B": np.array([[1.0], [1.0]]),
                                  "C": np.array([[2.0, -1.0]]), "D": np.zeros((1, 1))}
+    # a velocity output 1/(s + 1) integrated by an appended state: 1/(s (s + 1))
+    out["velocity_integrated"] = {"A": np.array([[-1.0, 0.0], [1.0, 0.0]]),
+                                  "B": np.array([[1.0], [0.0]]),
+                                  "C": np.array([[0.0, 1.0]]), "D": np.zeros((1, 1))}
+    # masses 2^-10 .. 2^10, springs 2^26: badly scaled, exact
+    out["chain_scaled_pow2"] = _chain([2.0 ** -10, 2.0 ** -3, 1.0, 2.0 ** 4, 2.0 ** 10],
+                                      [2.0 ** 26] * 4, damping=2.0 ** -20)
+    # two collocated actuators, random masses: the rounding of M^-1 B breaks the exact
+    # MIMO collocation
+    out["mimo_chain_random"] = _chain(rng.uniform(0.5, 2.0, 4), [3.0, 5.0, 2.0], at=(0, 3))
     rest = random_ni_plant(6, 2, rng=7, condition=1e2)
     rig = _rigid_mimo([[2.0, 1.0], [1.0, 1.0]])
     out["mimo_rigid_plus_ni"] = {

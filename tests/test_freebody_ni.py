@@ -54,9 +54,13 @@ EXPECTED = {
     "integrator_plus_ni_lag": "ni",    # split: 1/s + 1/(s + 1)
     "mimo_rigid_plus_ni": "ni",        # split: R/s^2 + a random NI plant (6 states)
     "r1_hides_remainder": "inconclusive",  # 2/s - 1/(s + 1): NI, remainder not (not covered)
+    "velocity_integrated": "ni",       # 1/(s + 1) integrated by an appended state, [v; q]
+    "chain_scaled_pow2": "ni",         # masses 2^-10 .. 2^10, springs 2^26, damped
+    "mimo_chain_random": "inconclusive",  # two actuators; rounding broke the collocation
 }
-#: The oracle's verdict on the cases nicert leaves inconclusive (what is not covered).
-NOT_COVERED = {"r1_hides_remainder": "ni"}
+#: The oracle's verdict on the cases nicert leaves inconclusive (what is not covered; "ni"
+#: from the oracle means that its grid found no violation).
+NOT_COVERED = {"r1_hides_remainder": "ni", "mimo_chain_random": "ni"}
 
 
 def _oracle(a: dict[str, np.ndarray]) -> str:

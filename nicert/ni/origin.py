@@ -440,9 +440,11 @@ def frequency_witness(plant: Plant, tol: Tolerances) -> Witness | None:
 def second_order_form(plant: Plant) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
     """Position and velocity states of a realization ``q' = v``, ``v' = X q + Y v + B_v u``.
 
-    Tried orderings: ``[q; v]`` (the one of :meth:`nicert.Plant.from_second_order`) and
-    ``[q1, v1, q2, v2, ...]`` (modal pairs). Exact: the rows of the positions in ``A`` are
-    exactly ``[0, I]``, their rows of ``B`` are zero and the output reads no velocity.
+    A position is a state whose row of ``A`` is exactly a unit vector ``e_j`` (``j`` its
+    velocity) and whose row of ``B`` is zero; the positions' velocities must be the other
+    states, one each, and the output must read no velocity (checked by :func:`_is_form`,
+    exactly). Any ordering: ``[q; v]`` as :meth:`nicert.Plant.from_second_order` builds it,
+    modal pairs ``[q1, v1, q2, v2, ...]``, or an integrator appended to a velocity state.
 
     Parameters
     ----------
@@ -455,12 +457,19 @@ def second_order_form(plant: Plant) -> tuple[tuple[int, ...], tuple[int, ...]] |
     n = plant.n_states
     if n % 2 or n == 0:
         return None
-    p = n // 2
-    for P, V in ((tuple(range(p)), tuple(range(p, n))),
-                 (tuple(range(0, n, 2)), tuple(range(1, n, 2)))):
-        if _is_form(plant, P, V):
-            return P, V
-    return None
+    A, B = plant.A, plant.B
+    vel: dict[int, int] = {}
+    for i in range(n):
+        nz = np.flatnonzero(A[i])
+        if nz.size == 1 and A[i, nz[0]] == 1.0 and nz[0] != i and not np.any(B[i]):
+            vel[i] = int(nz[0])
+    # a velocity can itself look like a position (v' = q of another pair): keep the states
+    # whose target is not a candidate, then check the partition
+    P = tuple(sorted(i for i, j in vel.items() if j not in vel))
+    V = tuple(vel[i] for i in P)
+    if 2 * len(P) != n or len(set(V)) != len(V) or not _is_form(plant, P, V):
+        return None
+    return P, V
 
 
 def _is_form(plant: Plant, P: tuple[int, ...], V: tuple[int, ...]) -> bool:
