@@ -546,6 +546,9 @@ class SecondOrderProof:
                     raise CertificateFormatError("field 'free_body.M': entries must be "
                                                  "rationals 'p/q' as strings")
                 num, _, den = x.partition("/")
+                if len(num.lstrip("-")) > _DIGITS_MAX or len(den) > _DIGITS_MAX:
+                    raise CertificateFormatError(f"field 'free_body.M': more than "
+                                                 f"{_DIGITS_MAX} digits")
                 if den and int(den) == 0:
                     raise CertificateFormatError("field 'free_body.M': zero denominator")
                 M[i, j] = flint.fmpq(int(num), int(den) if den else 1)
