@@ -27,7 +27,7 @@ from nicert import Plant
 from nicert.errors import CertificateFormatError, ParameterError
 from nicert.ni.certificate import NICertificate, Status
 from nicert.ni.check import Witness
-from nicert.ni.origin import is_pd, is_psd, origin_part
+from nicert.ni.origin import SplitProof, is_pd, is_psd, origin_part
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import oracle_exact as oe
@@ -416,3 +416,14 @@ def test_malformed_split_is_a_format_error(value: object) -> None:
     d["free_body"]["Y"] = [[1.0, 0.0], [0.0, 1.0]]
     with pytest.raises(CertificateFormatError, match=r"free_body\.Y"):
         NICertificate.from_dict(d)
+
+
+def test_split_without_remainder_needs_symmetric_d() -> None:
+    """All states rigid (no remainder, no Y): D must still be symmetric (it is G's limit at
+    high frequency); a forged split file for R/s^2 + D with D != D^T is rejected."""
+    a = stored.arrays("free_body")["mimo_sym"]
+    for D, ok in ((np.array([[0.0, 1.0], [0.0, 0.0]]), False),
+                  (np.array([[1.0, 0.5], [0.5, 1.0]]), True)):
+        p = Plant(a["A"], a["B"], a["C"], D)
+        cert = NICertificate(Status.NI, p, free_body=SplitProof((0, 1, 2, 3), None))
+        assert NICertificate.from_json(cert.to_json()).verify().passed is ok

@@ -829,7 +829,7 @@ def check_split(plant: Plant, proof: SplitProof) -> VerificationReport:
     Returns
     -------
     VerificationReport
-        Checks: the blocks are exactly decoupled, the origin blocks exactly nilpotent, the
+        Checks: ``D = D^T``, the blocks exactly decoupled, the origin blocks exactly nilpotent, the
         principal part ``G_0`` of order at most two with ``R2`` symmetric PSD and
         ``R1 + R1^T`` PSD, and a ``Y`` exactly when there is a remainder. The remainder's
         Definition-1 conditions are checked by the caller.
@@ -846,6 +846,9 @@ def check_split(plant: Plant, proof: SplitProof) -> VerificationReport:
     ok = add("states", n <= ORIGIN_MAX and all(0 <= i < n for i in S0) and len(set(S0)) ==
              len(S0) > 0 and (proof.Y is None) == (not S1),
              f"origin states within the plant (n <= {ORIGIN_MAX}), a Y iff there is a rest")
+    if ok:
+        ok = add("D = D^T", bool(np.array_equal(plant.D, plant.D.T)),
+                 "exact (with no remainder, nothing else checks D)")
     if ok:
         A = plant.A
         ok = add("blocks decoupled", not np.any(A[np.ix_(S0, S1)]) and not np.any(
