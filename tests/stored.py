@@ -147,7 +147,23 @@ def _eigenpairs() -> dict[str, Arrays]:
     return out
 
 
+def _repair() -> dict[str, Arrays]:
+    # tests/test_repair.py's cases (issue 24): G(0) asymmetry, a negative residue, integrated
+    # velocity-output structures, a far-from-NI plant; their verdicts are judged by the oracle
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import test_repair as t
+
+    out = {f"asym-1e-{k}": _plant_arrays(t.asymmetric(10.0**-k)) for k in (9, 8, 7, 6)}
+    out["asym3-1e-7"] = _plant_arrays(t.asymmetric3(1e-7))
+    out["negres-1e-4"] = _plant_arrays(t.negative_residue(1e-4))
+    out["integrated-23"] = _plant_arrays(t.integrated_modal(0.01))
+    out["integrated-269"] = _plant_arrays(t.integrated_modal(0.01, k=133))
+    out["far-0.5"] = _plant_arrays(t.negative_residue(0.5))
+    return out
+
+
 RECIPES: dict[str, Callable[[], dict[str, Arrays]]] = {
+    "repair_cases": _repair,
     "refined_route": _refined_route,
     "pole_enclosure": _pole_enclosure,
     "frequency_cases": _frequency,

@@ -34,6 +34,18 @@ def asymmetric(eps: float) -> Plant:
     return modes([1.0, 3.0, 7.0], [0.01, 0.02, 0.05], vs, vs * (1 + eps * np.array([1.0, -1.0])))
 
 
+def asymmetric3(eps: float) -> Plant:
+    """3x3, 4 modes, sensors read (1 + eps, 1 - eps, 1 + eps / 2): skew parts in 3 directions."""
+    vs = np.random.default_rng(3).standard_normal((4, 3))
+    return modes([1.0, 2.0, 4.5, 9.0], [0.01, 0.02, 0.01, 0.05], vs,
+                 vs * (1 + eps * np.array([1.0, -1.0, 0.5])))
+
+
+def negative_residue(eta: float) -> Plant:
+    """SISO: ``1 / (s^2 + 0.02 s + 1) - eta / (s^2 + 0.01 s + 25)``, in pairs ``(q, v)``."""
+    return modes([1.0, 5.0], [0.01, 0.001], np.ones((2, 1)), np.array([[1.0], [-eta]]))
+
+
 def _g0(p: Plant) -> np.ndarray:
     G = oracle.freqresp(p.A, p.B, p.C, p.D, 0.0, 50)
     return np.array([[float(G[i, j].real) for j in range(p.n_io)] for i in range(p.n_io)])

@@ -12,7 +12,8 @@ with ``R_k = R_k^T >= 0``, ``Q_l = Q_l^T >= 0``, ``zeta_k > 0``, ``a_l > 0`` and
 2. With the poles fixed the residues enter linearly: a least-squares problem with
    ``R_k >= 0`` -- bounded least squares (``scipy.optimize.lsq_linear``, BVLS) for SISO, a
    semidefinite program in cvxpy + Clarabel for MIMO (skipped when the unconstrained
-   symmetric solution is already PSD, which is then the optimum).
+   symmetric solution is already PSD, which is then the optimum):
+   :func:`nicert.ni.psdfit.fit_psd_residues`, shared with the repair's re-fit.
 3. Residues are projected onto the PSD cone and eigenvalues below ``RANK_TOL`` times the
    largest of their matrix dropped (a stated strict margin: every kept direction has a
    positive gain); a mode with nothing left is dropped.
@@ -35,7 +36,6 @@ level and the added mode lowers it by at least 20 %, up to :data:`MAX_EXTRA_MODE
 
 from __future__ import annotations
 
-import contextlib
 import math
 import warnings
 from collections.abc import Callable
@@ -52,6 +52,7 @@ from nicert.frd.peaks import peak_indices
 from nicert.frd.screen import FRDScreen, screen_frd
 from nicert.frd.vectfit import relocate_poles, starting_poles
 from nicert.models.plant import Plant
+from nicert.ni.psdfit import fit_psd_residues, ni_basis
 
 __all__ = ["FitError", "NIFit", "NILag", "NIMode", "fit_ni", "modal_plant", "modal_response"]
 
@@ -60,9 +61,6 @@ CArray = NDArray[np.complex128]
 
 #: Eigenvalues of a residue below this fraction of its largest are dropped (strict margin).
 RANK_TOL = 1e-9
-#: An unconstrained residue with ``lambda_min >= -PROJECT_TOL ||X||`` is projected onto the
-#: PSD cone instead of solving the SDP (it moves by at most that fraction of its norm).
-PROJECT_TOL = 1e-10
 #: Poles closer than this (relative) are merged before the residue fit (else the realization
 #: would be nearly non-minimal).
 MERGE_TOL = 1e-6
@@ -338,85 +336,6 @@ def _merge(poles: CArray, tol: float = MERGE_TOL, zeta_min: float = 0.0) -> CArr
     return np.asarray(kept, dtype=complex)
 
 
-def _ni_basis(s: CArray, poles: CArray) -> tuple[CArray, list[tuple[str, float, float]]]:
-    """Columns ``1/((s-a)(s-conj a))`` per pair and ``1/(s-a)`` per real pole."""
-    cols = []
-    terms: list[tuple[str, float, float]] = []
-    for a in poles:
-        if a.imag > 0:
-            w = abs(a)
-            z = -a.real / w
-            cols.append(1.0 / (s * s + 2 * z * w * s + w * w))
-            terms.append(("mode", w, z))
-        else:
-            cols.append(1.0 / (s - a.real))
-            terms.append(("lag", -a.real, 0.0))
-    return np.asarray(np.column_stack(cols), dtype=complex), terms
-
-
-def _residues(Phi: CArray, Y: CArray, w: Array, m: int, feedthrough: bool
-              ) -> tuple[list[Array], Array]:
-    """Least squares ``min sum_i w_i^2 ||sum_p Phi_ip X_p + D - Y_i||_F^2`` with ``X_p >= 0``.
-
-    ``Y`` has shape ``(N, m*m)``. Returns the ``X_p`` (each ``m x m``) and ``D``.
-    """
-    N, P = Phi.shape
-    cols: list[CArray] = [Phi]
-    if feedthrough:
-        cols.append(np.ones((N, 1), dtype=complex))
-    M = np.hstack(cols) * w[:, None]
-    Mr = np.vstack([M.real, M.imag])
-    Yw = Y * w[:, None]
-    Yr = np.vstack([Yw.real, Yw.imag])
-    Q, R = np.linalg.qr(Mr)
-    Z = Q.T @ Yr  # (P', m*m): the problem is min ||R X - Z||_F^2
-    nvar = R.shape[1]
-    if m == 1:
-        from scipy.optimize import lsq_linear
-
-        lb = np.zeros(nvar)
-        if feedthrough:
-            lb[-1] = -np.inf
-        x = lsq_linear(R, Z[:, 0], bounds=(lb, np.full(nvar, np.inf)), method="bvls",
-                       tol=1e-14, lsmr_tol=None).x
-        x = np.asarray(x)
-        Xs = [np.array([[max(float(v), 0.0)]]) for v in x[:P]]
-        D = np.array([[float(x[P])]]) if feedthrough else np.zeros((1, 1))
-        return Xs, D
-    # unconstrained symmetric solution first: if every X_p is PSD up to PROJECT_TOL of its
-    # norm, its projection onto the PSD cone is taken (within that margin of the optimum)
-    Xu = np.linalg.lstsq(R, Z, rcond=None)[0]
-    mats = [0.5 * (X.reshape(m, m) + X.reshape(m, m).T) for X in Xu]
-    if all(float(np.linalg.eigvalsh(X)[0]) >= -PROJECT_TOL * float(np.linalg.norm(X, 2))
-           for X in mats[:P]):
-        D = mats[P] if feedthrough else np.zeros((m, m))
-        return [_psd(X) for X in mats[:P]], np.asarray(D)
-    import cvxpy as cp
-
-    Xv = [cp.Variable((m, m), PSD=True) for _ in range(P)]
-    Dv = cp.Variable((m, m), symmetric=True) if feedthrough else None
-    allv = Xv + ([Dv] if Dv is not None else [])
-    rows = cp.vstack([cp.reshape(X, (1, m * m), order="F") for X in allv])
-    Zf = np.stack([Y_.reshape(m, m).reshape(-1, order="F") for Y_ in Z])
-    scale = max(float(np.max(np.abs(Zf))), 1e-300)
-    prob = cp.Problem(cp.Minimize(cp.sum_squares(R @ rows - Zf / scale)))
-    with contextlib.suppress(cp.error.SolverError), warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # "inaccurate" is judged by the checker afterwards
-        prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12,
-                   tol_feas=1e-12, max_iter=400)
-    if prob.status not in ("optimal", "optimal_inaccurate") or Xv[0].value is None:
-        out = [_psd(X) for X in mats[:P]]
-        return out, np.asarray(mats[P] if feedthrough else np.zeros((m, m)))
-    out = [_psd(np.asarray(X.value) * scale) for X in Xv]
-    D = np.asarray(Dv.value) * scale if Dv is not None else np.zeros((m, m))
-    return out, np.asarray(0.5 * (D + D.T))
-
-
-def _psd(X: Array) -> Array:
-    lam, U = np.linalg.eigh(0.5 * (X + X.T))
-    return np.asarray((U * np.clip(lam, 0, None)) @ U.T)
-
-
 # --------------------------------------------------------------------------- the fit
 @dataclass(frozen=True)
 class _Trial:
@@ -474,8 +393,8 @@ def _assemble(st: _Setup, vf_poles: CArray, iterations: int,
     s = 1j * d.omega / w0
     poles = _merge(vf_poles if margin[3] else vf_poles[vf_poles.imag > 0], margin[0],
                    margin[2])
-    Phi, terms = _ni_basis(s, poles)
-    Xs, D = _residues(Phi, _entries(d.G) / gscale, st.w, d.m, st.feedthrough)
+    Phi, terms = ni_basis(s, poles)
+    Xs, D = fit_psd_residues(Phi, _entries(d.G) / gscale, st.w, d.m, st.feedthrough)
     modes = []
     lags = []
     for (kind, wn, z), X in zip(terms, Xs, strict=True):

@@ -1,42 +1,38 @@
-"""NI repair: the nearest NI model in the modal class, with a bound on the change.
+"""NI repair: the nearest NI model found, certified, with a bound on the change.
 
 :func:`enforce_ni` brings a plant that violates NI by a little (rounding, identification or
 reduction error) to a model that :func:`nicert.certify` certifies, and says how much it
-changed. The method (docs/models.md, theory note §1 and §5):
+changed. Candidates (docs/models.md, theory note §1 and §5):
 
-1. **Exact and numerical clean-up.** Appended integrators that ``G`` does not see are removed
-   exactly (:func:`nicert.ni.freebody.remove_integrators`); a non-minimal realization is reduced
-   (:func:`nicert.ni.realization.minimal_part`).
-2. **Modal form.** ``G(s) = D + sum_k (N1_k s + N0_k) / ((s - p_k)(s - conj p_k))
-   + sum_l Q_l / (s - a_l)`` from the eigen-decomposition (``Re p < 0`` for every pole;
-   axis poles, defective or ill-conditioned eigenvectors are refused with the reason).
-3. **Projection**, term by term, onto a convex set of NI terms ([derived], checked below):
-   ``D -> (D + D^T) / 2``; ``Q_l -> `` its nearest PSD matrix (of the symmetric part);
-   ``N1_k -> `` its nearest PSD matrix ``N1'``, then
-   ``N0_k -> N0' = c N1' + psd(sym(N0_k) - c N1')`` with ``c = |p_k|^2 / (2 sigma_k)``.
-   A term ``(N1 s + N0) / (s^2 + 2 sigma s + w0^2)`` with symmetric ``N0, N1`` has
-   ``j(h - h^*) = 2 w (2 sigma N0 - (w0^2 - w^2) N1) / |d(jw)|^2``, which is PSD for every
-   ``w > 0`` iff ``N1 >= 0`` and ``2 sigma N0 >= w0^2 N1`` (linear in ``w^2``); sums of NI
-   terms are NI. Dropping the ``s`` part (``N1' = 0``, ``N0' = psd(sym(N0))``) is preferred
-   unless it costs more than :data:`PREFER_STRUCTURE` times as much. Eigen-components whose
-   contribution to ``||G||_inf`` is below :data:`DROP_RTOL` are dropped (counted in the
-   change).
-4. **Certificate**: the repaired plant goes to :func:`nicert.certify` like any other plant;
-   only an ``ni`` certificate is returned as a repair.
-5. **Change.** ``bound``: the theory's formula on the edits,
-   ``||dG||_inf <= ||dD|| + sum ||dN1_k|| / (2 sigma_k) + ||dN0_k|| s_k + sum ||dQ_l|| / |a_l|``
-   with ``s_k = sup_w 1 / |d_k(jw)| = 1 / (2 sigma_k w_k)`` when ``|p_k|^2 > 2 sigma_k^2``
-   (else ``1 / |p_k|^2``) and ``sup_w w / |d_k(jw)| = 1 / (2 sigma_k)``; it is a bound on
-   the difference of the two *modal forms* (computed in floating point). ``modal_error``:
-   the sampled maximum of ``||G_modal(jw) - G(jw)||`` (what the modal form itself missed, e.g.
-   the reduction). ``sampled``: the sampled maximum of ``||G_new(jw) - G(jw)||``. All
-   relative to the sampled ``||G||_inf`` (a lower bound of the true one, so the relative
-   figures are not understated by it). The grid is :func:`nicert.ni.violation.sample_grid` of
-   the reduced plant, whose poles the repaired plant shares (log-spaced, dense at every
-   resonance).
+* **skew correction** (:mod:`nicert.ni.skewfix`), tried when the violation is a skew
+  ``G(0)`` or ``D``: the given realization plus a skew term ``K`` with ``K(0) = skew G(0)``
+  and a symmetric ``1/s^2`` coefficient, ``D`` symmetrised. Its proved change is
+  ``||skew D|| + ||skew G(0)|| + (a term made small by the choice of K)``, against the floor
+  ``||skew G(0)||`` no NI model can beat.
+* **projection** of the modal form (:mod:`nicert.ni.modalform`): appended integrators that
+  ``G`` does not see are removed exactly (:func:`nicert.ni.freebody.remove_integrators`), a
+  non-minimal realization is reduced (:func:`nicert.ni.realization.minimal_part`), then term
+  by term onto a convex set of NI terms ([derived]): ``D -> (D + D^T) / 2``; ``Q_l -> `` its
+  nearest PSD matrix; ``N1_k -> N1'`` PSD, then ``N0_k -> N0' = c N1' + psd(sym(N0_k) - c
+  N1')`` with ``c = |p_k|^2 / (2 sigma_k)``. A term ``(N1 s + N0) / (s^2 + 2 sigma s +
+  w0^2)`` with symmetric ``N0, N1`` has ``j(h - h^*) = 2 w (2 sigma N0 - (w0^2 - w^2) N1) /
+  |d(jw)|^2``, PSD for every ``w > 0`` iff ``N1 >= 0`` and ``2 sigma N0 >= w0^2 N1``; sums of
+  NI terms are NI. Dropping the ``s`` part is preferred unless it costs more than
+  :data:`PREFER_STRUCTURE` times as much. Eigen-components below :data:`DROP_RTOL` of
+  ``||G||_inf`` are dropped (counted in the change).
+* **re-fit** (:mod:`nicert.ni.refit`): the residues on the same poles fitted again, PSD, by
+  weighted least squares to the modal form on a grid refined around every pole (weights from
+  ``band``).
 
-A weighted least-squares re-fit with the poles fixed would distribute the change better over
-frequency; it is not done here (the FRD fitter of nicert.frd is the place for it).
+Each candidate's change (:class:`Change`) is a **proved bound** on the edit (for the modal
+candidates the smaller of the theory's formula and the grid bound of
+:mod:`nicert.ni.supbound`, both on the difference of the two modal forms), plus the sampled
+error of the modal form itself (what the reduction and the float eigen-decomposition missed;
+exactly 0 for the skew correction, which keeps the given states), and never below the sampled
+change. Relative figures are relative to the sampled ``||G||_inf`` (a lower bound of the true
+one, so they are not understated by it). Candidates above ``max_change`` are refused; the
+others go to :func:`nicert.certify`, smallest change first (smallest in-band change with a
+``band``), and the first certified ``ni`` is the repair.
 """
 
 from __future__ import annotations
@@ -52,8 +48,22 @@ from numpy.typing import NDArray
 from nicert.models.plant import Plant
 from nicert.ni.certificate import NICertificate, Status
 from nicert.ni.freebody import remove_integrators
+from nicert.ni.modalform import (
+    ModalTerms,
+    OutsideMethod,
+    modal_terms,
+    psd,
+    realize,
+    residue_form,
+    sup_inv,
+    sym,
+    theory_bound,
+)
 from nicert.ni.pipeline import NotMinimalWarning, certify
 from nicert.ni.realization import minimal_part
+from nicert.ni.refit import OUTSIDE_WEIGHT, fit_grid, refit_residues
+from nicert.ni.skewfix import skew_candidates
+from nicert.ni.supbound import sup_bound
 from nicert.ni.violation import sample_grid
 
 __all__ = ["DROP_RTOL", "MAX_CHANGE", "Change", "Repair", "enforce_ni"]
@@ -74,8 +84,13 @@ PREFER_STRUCTURE = 2.0
 #: and points within ``2 |Re p|`` of every resonance (the peak and its half-power points).
 GRID_POINTS = 300
 GRID_PER_POLE = 5
-#: Largest condition number of the eigenvector matrix accepted for the modal form.
-MAX_EIG_COND = 1e10
+#: Plants with more states get a grid of ``GRID_POINTS // 3`` log-spaced points and 3 per
+#: resonance (``Plant.freqresp`` costs ``O(n^3)`` per frequency).
+FULL_GRID_STATES = 100
+#: The re-fit's residue directions below this fraction of the term's largest are dropped (a
+#: least-squares residue is full rank: noise directions would triple the states; counted in
+#: the change).
+REFIT_RANK_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -85,14 +100,26 @@ class Change:
     Attributes
     ----------
     bound : float
-        The theory's bound on ``||G_new - G_modal||_inf`` (edits of the modal residues; see
-        the module docstring), relative.
+        Proved bound on ``||G_new - G_ref||_inf``, relative, where ``G_ref`` is the modal form
+        (modal candidates) or the given realization (skew correction).
     modal_error : float
-        Sampled ``max ||G_modal(jw) - G(jw)||`` (what the modal form missed), relative.
+        Sampled ``max ||G_ref(jw) - G(jw)||`` (what the modal form missed), relative; 0 when
+        ``G_ref`` is ``G`` exactly.
     sampled : float
         Sampled ``max ||G_new(jw) - G(jw)||``, relative.
     grid : str
         The grid of the sampled figures.
+    method : str
+        The candidate: ``"skew correction"``, ``"projection"`` or ``"re-fit"``.
+    floor : float
+        The violation size (:mod:`nicert.ni.violation`), relative: no NI model changes ``G``
+        by less (a float figure; 0 when there is none).
+    band : (float, float) or None
+        The band the repair was asked to stay closest in.
+    in_band : float or None
+        Proved bound on the change over ``band`` (plus the modal error there), relative.
+    scale : float
+        The sampled ``||G||_inf`` the figures are relative to (absolute = relative * scale).
 
     Notes
     -----
@@ -104,17 +131,33 @@ class Change:
     modal_error: float
     sampled: float
     grid: str
+    method: str = ""
+    floor: float = 0.0
+    band: tuple[float, float] | None = None
+    in_band: float | None = None
+    scale: float = 0.0
 
     @property
     def value(self) -> float:
         """``max(bound + modal_error, sampled)``."""
         return max(self.bound + self.modal_error, self.sampled)
 
+    @property
+    def ratio(self) -> float:
+        """``value / floor``: how far above the smallest possible change (``inf`` without)."""
+        return self.value / self.floor if self.floor > 0 else float("inf")
+
     def summary(self) -> str:
         """One line for people."""
-        return (f"relative change {self.value:.3g} (bound on the residue edits {self.bound:.3g}"
-                f" + sampled modal-form error {self.modal_error:.3g}; sampled change "
-                f"{self.sampled:.3g} on {self.grid})")
+        band = ("" if self.in_band is None or self.band is None else
+                f"; in the band [{self.band[0]:.3g}, {self.band[1]:.3g}] rad/s "
+                f"{self.in_band:.3g}")
+        floor = (f"; {self.ratio:.3g} x the violation {self.floor:.3g}" if self.floor > 0
+                 else "")
+        return (f"{self.method + ': ' if self.method else ''}relative change {self.value:.3g}"
+                f" (proved bound on the edit {self.bound:.3g} + sampled modal-form error "
+                f"{self.modal_error:.3g}; sampled change {self.sampled:.3g} on {self.grid})"
+                f"{floor}{band}")
 
 
 @dataclass(frozen=True)
@@ -126,7 +169,7 @@ class Repair:
     status : str
         ``"unchanged"`` (already certified ``ni``), ``"repaired"``, ``"refused"`` (the nearest
         model found is further than the limit, or the plant is outside the method) or
-        ``"failed"`` (the repaired model was not certified).
+        ``"failed"`` (no candidate was certified).
     plant : Plant or None
         The repaired plant (``ni``-certified), the given one for ``"unchanged"``, else None.
     certificate : NICertificate or None
@@ -155,147 +198,67 @@ class Repair:
         return self.status in ("unchanged", "repaired")
 
 
-class _Refused(Exception):
-    pass
-
-
-@dataclass
-class _Terms:
-    """Modal terms of ``G`` (original units)."""
-
-    D: Array
-    pairs: list[tuple[complex, Array, Array]]  # (p with Im p > 0, N1, N0)
-    reals: list[tuple[float, Array]]  # (a = the real pole, Q)
-
-
-def _modal_terms(plant: Plant) -> _Terms:
-    ps, sc = plant.scaled()
-    lam, V = np.linalg.eig(ps.A)
-    if np.any(lam.real >= 0):
-        raise _Refused("a pole with Re p >= 0 (axis, origin or unstable): the modal repair "
-                       "handles strictly stable plants only")
-    cond = float(np.linalg.cond(V))
-    if not np.isfinite(cond) or cond > MAX_EIG_COND:
-        raise _Refused(f"the eigenvectors are ill-conditioned (condition {cond:.2g} > "
-                       f"{MAX_EIG_COND:.0e}): no reliable modal form")
-    W = np.linalg.solve(V, ps.B.astype(complex))  # rows: left factors of the residues
-    CV = ps.C @ V
-    k = sc.alpha * sc.beta * sc.gamma  # G(s) = beta gamma G_s(s / alpha)
+def _project(t: ModalTerms, gscale: float) -> ModalTerms:
+    """Each term onto the NI class (module docstring)."""
     pairs: list[tuple[complex, Array, Array]] = []
-    reals: list[tuple[float, Array]] = []
-    for i, li in enumerate(lam):
-        R = k * np.outer(CV[:, i], W[i])
-        p = complex(li) * sc.alpha
-        if li.imag > 0:
-            pairs.append((p, 2 * R.real, -2 * (R * np.conj(p)).real))
-        elif li.imag == 0:
-            reals.append((p.real, R.real))
-    return _Terms(D=np.array(plant.D), pairs=pairs, reals=reals)
-
-
-def _sym(X: Array) -> Array:
-    return np.asarray(0.5 * (X + X.T))
-
-
-def _psd(X: Array, drop: float) -> tuple[Array, Array, Array]:
-    """Nearest PSD matrix to ``sym(X)`` with eigenvalues below ``drop`` removed: (P, e, U)."""
-    e, U = np.linalg.eigh(_sym(X))
-    keep = e > drop
-    e, U = e[keep], U[:, keep]
-    return (U * e) @ U.T, e, U
-
-
-def _sup_inv(p: complex) -> tuple[float, float]:
-    """``sup_w 1 / |d(jw)|`` and ``sup_w w / |d(jw)|`` for ``d(s) = (s - p)(s - conj p)``."""
-    sigma, wd = -p.real, p.imag
-    w0sq = sigma * sigma + wd * wd
-    s0 = 1.0 / (2 * sigma * wd) if w0sq > 2 * sigma * sigma else 1.0 / w0sq
-    return s0, 1.0 / (2 * sigma)
-
-
-def _project(t: _Terms, gscale: float, name: str = "") -> tuple[Plant, float]:
-    """The projected (NI) plant and the bound on ``||G_new - G_modal||_inf`` (absolute)."""
-    m = t.D.shape[0]
-    Dn = _sym(t.D)
-    bound = float(np.linalg.norm(Dn - t.D, 2))
-    blocks: list[tuple[Array, Array, Array]] = []
     for p, N1, N0 in t.pairs:
         sigma, w0sq = -p.real, abs(p) ** 2
-        s0, s1 = _sup_inv(p)
+        s0, s1 = sup_inv(p)
         # (a) drop the s-term (the class of proportionally damped collocated structures:
         # one state pair per rank, the mechanical route's pattern); (b) keep its PSD part
-        N0a, _, _ = _psd(N0, DROP_RTOL * gscale / s0)
+        N0a, _, _ = psd(N0, DROP_RTOL * gscale / s0)
         cost_a = float(np.linalg.norm(N1, 2)) * s1 + float(np.linalg.norm(N0a - N0, 2)) * s0
-        N1n, _, _ = _psd(N1, DROP_RTOL * gscale / s1)
+        N1n, _, _ = psd(N1, DROP_RTOL * gscale / s1)
         c = w0sq / (2 * sigma)
-        R0, _, _ = _psd(N0 - c * N1n, DROP_RTOL * gscale / s0)
+        R0, _, _ = psd(N0 - c * N1n, DROP_RTOL * gscale / s0)
         N0n = c * N1n + R0
         cost_b = (float(np.linalg.norm(N1n - N1, 2)) * s1
                   + float(np.linalg.norm(N0n - N0, 2)) * s0)
         if cost_a <= PREFER_STRUCTURE * cost_b:
             N1n, N0n = np.zeros_like(N1), N0a
-        # the range of both (PSD), without the rounding noise of the reconstruction; the
-        # bound is taken on the realized residues U A0 U^T, U A1 U^T
-        _, e, U = _psd(N0n + N1n, DROP_RTOL * gscale / max(s0, s1))
-        r = U.shape[1]
-        A0, A1 = _sym(U.T @ N0n @ U), _sym(U.T @ N1n @ U)
-        N0r, N1r = U @ A0 @ U.T, U @ A1 @ U.T
-        bound += float(np.linalg.norm(N1r - N1, 2)) * s1 + float(np.linalg.norm(N0r - N0, 2)) * s0
-        if r == 0:
-            continue
-        Ab = np.block([[np.zeros((r, r)), np.eye(r)], [-w0sq * np.eye(r), -2 * sigma * np.eye(r)]])
-        Bb = np.vstack([np.zeros((r, m)), U.T])
-        Cb = np.hstack([U @ A0, U @ A1])
-        blocks.append((Ab, Bb, Cb))
-    for a, Q in t.reals:
-        Qn, e, U = _psd(Q, DROP_RTOL * gscale * abs(a))
-        bound += float(np.linalg.norm(Qn - Q, 2)) / abs(a)
-        if U.shape[1] == 0:
-            continue
-        L = U * np.sqrt(e)
-        blocks.append((a * np.eye(U.shape[1]), L.T, L))
-    if not blocks:
-        raise _Refused("no dynamics are left after the projection (every residue was "
-                       "negative): the nearest model in the class is constant")
-    n = sum(b[0].shape[0] for b in blocks)
-    A = np.zeros((n, n))
-    B = np.zeros((n, m))
-    C = np.zeros((m, n))
-    i = 0
-    for Ab, Bb, Cb in blocks:
-        k = Ab.shape[0]
-        A[i:i + k, i:i + k], B[i:i + k], C[:, i:i + k] = Ab, Bb, Cb
-        i += k
-    return Plant(A, B, C, Dn, name=name), bound
-
-
-def _modal_response(t: _Terms, w: Array) -> NDArray[np.complex128]:
-    s = 1j * w[:, None, None]
-    G = np.broadcast_to(t.D.astype(complex), (w.size, *t.D.shape)).copy()
-    for p, N1, N0 in t.pairs:
-        G += (N1 * s + N0) / ((s - p) * (s - np.conj(p)))
-    for a, Q in t.reals:
-        G += Q / (s - a)
-    return G
+        pairs.append((p, N1n, N0n))
+    reals = [(a, psd(Q, DROP_RTOL * gscale * abs(a))[0]) for a, Q in t.reals]
+    return ModalTerms(D=sym(t.D), pairs=pairs, reals=reals)
 
 
 def _max_norm(G: NDArray[np.complex128]) -> float:
     return float(np.max(np.linalg.norm(G, 2, axis=(1, 2))))
 
 
+@dataclass(frozen=True)
+class _Candidate:
+    plant: Plant
+    change: Change
+    detail: str
+
+    def key(self) -> float:
+        c = self.change
+        return c.in_band if c.in_band is not None else c.value
+
+
+def _weights(w: Array, band: tuple[float, float] | None) -> Array:
+    if band is None:
+        return np.ones(w.size)
+    inside = (w >= band[0]) & (w <= band[1])
+    return np.where(inside, 1.0, OUTSIDE_WEIGHT)
+
+
 def enforce_ni(plant: Plant, *, band: tuple[float, float] | None = None,
                max_change: float = MAX_CHANGE) -> Repair:
-    """The nearest NI model in the modal class, certified, with the change it took.
+    """The nearest NI model found, certified, with a proved bound on the change.
 
     Parameters
     ----------
     plant : Plant
         The plant (square, continuous time).
     band : (float, float), optional
-        A frequency band in rad/s whose points are added to the sampling grid of the change
-        (e.g. the band the model is used in); the projection itself is over all frequencies.
+        The band in rad/s where the repaired model must stay closest to the given one (e.g.
+        the band the model is used in): the re-fit weighs its points 1 and the others
+        :data:`nicert.ni.refit.OUTSIDE_WEIGHT`, the change is also bounded over the band
+        (:attr:`Change.in_band`), and the candidate with the smallest in-band change (within
+        ``max_change`` overall) is chosen.
     max_change : float
-        Refuse when the relative change (:attr:`Change.value`) exceeds this.
+        Refuse candidates whose relative change (:attr:`Change.value`) exceeds this.
 
     Returns
     -------
@@ -331,56 +294,116 @@ def enforce_ni(plant: Plant, *, band: tuple[float, float] | None = None,
         return Repair(status=status, plant=p, certificate=cert, change=change,
                       report=tuple(log), reason=reason, seconds=time.perf_counter() - t0)
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", NotMinimalWarning)
-        given = certify(plant)
+    def quiet_certify(p: Plant) -> NICertificate:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", NotMinimalWarning)
+            return certify(p)
+
+    given = quiet_certify(plant)
     log.append(f"given plant: {given.status} ({given.message})")
     if given.status is Status.NI:
-        return done("unchanged", plant, given, Change(0.0, 0.0, 0.0, "no change"))
+        return done("unchanged", plant, given,
+                    Change(0.0, 0.0, 0.0, "no change", method="none", band=band,
+                           in_band=None if band is None else 0.0))
+    kind = "" if given.witness is None else str(given.witness.kind)
     if given.violation is not None:
         log.append(f"violation: {given.violation.summary()}")
-    work = plant
-    rem = remove_integrators(work)
+    exact = plant
+    rem = remove_integrators(exact)
     if rem is not None:
         log.append(rem.detail)
-        work = rem.plant
-    work, mrep = minimal_part(work)
+        exact = rem.plant
+    work, mrep = minimal_part(exact)
     if mrep.n_minimal < mrep.n_states:
         log.append(f"reduced from {mrep.n_states} to {mrep.n_minimal} states")
-    # one grid for everything: the poles of the repaired plant are those of ``work``
-    w = sample_grid(work, points=GRID_POINTS, per_pole=GRID_PER_POLE)
+    # one grid for the sampled figures: the poles of the modal candidates are those of
+    # ``work``; a large plant's response costs O(n^3) per frequency, so it gets a coarser one
+    big = plant.n_states > FULL_GRID_STATES
+    points, per_pole = (GRID_POINTS // 3, 3) if big else (GRID_POINTS, GRID_PER_POLE)
+    w = sample_grid(work, points=points, per_pole=per_pole)
     if band is not None:
-        w = np.unique(np.concatenate([w, np.geomspace(band[0], band[1], GRID_POINTS)]))
+        w = np.unique(np.concatenate([w, np.geomspace(band[0], band[1], points)]))
     G = plant.freqresp(w)
     gscale = _max_norm(G)
     if not gscale > 0:
         return done("refused", None, None, None, "G is zero on the grid")
+    floor = given.violation.size / gscale if given.violation is not None else 0.0
+    grid = (f"{w.size} frequencies {w[0]:.3g}..{w[-1]:.3g} rad/s ({points} log-spaced, "
+            f"{per_pole} within 2 |Re p| of every resonance of the reduced plant"
+            + (", the band's points" if band is not None else "") + ")")
+    inb = None if band is None else (w >= band[0]) & (w <= band[1])
+    name = f"{plant.name} (NI repair)" if plant.name else "NI repair"
+
+    def change_of(Gnew: NDArray[np.complex128], bound: float, ref_err: Array, method: str,
+                  band_bound: float | None) -> Change:
+        d = np.linalg.norm(Gnew - G, 2, axis=(1, 2))
+        in_band = None
+        if inb is not None and band_bound is not None:
+            in_band = max(band_bound + float(np.max(ref_err[inb], initial=0.0)),
+                          float(np.max(d[inb], initial=0.0))) / gscale
+        return Change(bound=bound / gscale, modal_error=float(np.max(ref_err)) / gscale,
+                      sampled=float(np.max(d)) / gscale, grid=grid, method=method,
+                      floor=floor, band=band, in_band=in_band, scale=gscale)
+
+    cands: list[_Candidate] = []
+    refusals: list[str] = []
+    if kind in ("dc_gain", "feedthrough") and exact.poles().real.max() < 0:
+        zero = np.zeros(w.size)  # the skew correction keeps the (exactly reduced) states
+        for fix in skew_candidates(exact, name=name):
+            # G_new = G + K exactly (block diagonal): K's response, not the whole plant's
+            ch = change_of(G + fix.correction.freqresp(w), fix.bound, zero, "skew correction",
+                           None if band is None else fix.bound)
+            cands.append(_Candidate(fix.plant, ch, fix.detail))
     try:
-        terms = _modal_terms(work)
-        new, bound = _project(terms, gscale, f"{plant.name} (NI repair)" if plant.name
-                              else "NI repair")
-    except _Refused as exc:
-        log.append(f"refused: {exc}")
-        return done("refused", None, None, None, str(exc))
-    modal_error = _max_norm(_modal_response(terms, w) - G) / gscale
-    sampled = _max_norm(new.freqresp(w) - G) / gscale
-    change = Change(bound=bound / gscale, modal_error=modal_error, sampled=sampled,
-                    grid=f"{w.size} frequencies {w[0]:.3g}..{w[-1]:.3g} rad/s ({GRID_POINTS} "
-                    f"log-spaced, {GRID_PER_POLE} within 2 |Re p| of every resonance of the "
-                    "reduced plant, whose poles the repaired one shares)")
-    log.append(f"projected: {len(terms.pairs)} pole pair(s), {len(terms.reals)} real pole(s); "
-               f"{new.n_states} states; {change.summary()}")
-    if change.value > max_change:
-        reason = (f"the nearest NI model found changes G by {change.value:.3g} relative, above "
-                  f"the limit {max_change:.3g}: the plant is far from NI (check the model, its "
-                  "collocation and units, rather than repair it)")
+        terms = modal_terms(work)
+        ref_err = np.linalg.norm(terms.response(w) - G, 2, axis=(1, 2))
+        drop = DROP_RTOL * gscale
+        proposals = [("projection", _project(terms, gscale))]
+        wf = fit_grid(terms, band)
+        proposals.append(("re-fit", refit_residues(terms, wf, _weights(wf, band),
+                                                   feedthrough=bool(np.any(terms.D)))))
+        for method, prop in proposals:
+            try:
+                new, real = realize(prop, drop, name, 0.0 if method == "projection"
+                                    else REFIT_RANK_RTOL)
+            except OutsideMethod as exc:
+                refusals.append(f"{method}: {exc}")
+                continue
+            dD, poles, res = residue_form(terms, real)
+            sb = sup_bound(dD, poles, res)
+            bound = min(theory_bound(terms, real), sb.bound)
+            bb = None if band is None else sup_bound(dD, poles, res, band=band).bound
+            # the realization's response is that of its terms (block diagonal, exact algebra)
+            ch = change_of(real.response(w), bound, ref_err, method, bb)
+            cands.append(_Candidate(new, ch, f"{method}: {len(terms.pairs)} pole pair(s), "
+                                    f"{len(terms.reals)} real pole(s); {new.n_states} "
+                                    f"states; grid bound on {sb.points} points"))
+    except OutsideMethod as exc:
+        refusals.append(f"modal form: {exc}")
+    for c in cands:
+        log.append(f"candidate {c.detail}; {c.change.summary()}")
+    if not cands:
+        reason = "; ".join(refusals) or "no candidate"
         log.append(f"refused: {reason}")
-        return done("refused", None, None, change, reason)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", NotMinimalWarning)
-        cert = certify(new)
-    log.append(f"repaired plant: {cert.status} via {cert.route or '--'} ({cert.message})")
-    if cert.status is not Status.NI:
-        return done("failed", None, cert, change,
-                    f"the projected model was not certified: {cert.status}: {cert.message}")
-    return done("repaired", new, cert, change)
+        return done("refused", None, None, None, reason)
+    cands.sort(key=_Candidate.key)
+    within = [c for c in cands if c.change.value <= max_change]
+    if not within:
+        best = min(cands, key=lambda c: c.change.value)
+        reason = (f"the nearest NI model found changes G by {best.change.value:.3g} relative, "
+                  f"above the limit {max_change:.3g}: the plant is far from NI (check the "
+                  "model, its collocation and units, rather than repair it)")
+        log.append(f"refused: {reason}")
+        return done("refused", None, None, best.change, reason)
+    last: tuple[_Candidate, NICertificate] | None = None
+    for c in within:
+        cert = quiet_certify(c.plant)
+        log.append(f"{c.change.method}: {cert.status} via {cert.route or '--'} "
+                   f"({cert.message})")
+        if cert.status is Status.NI:
+            return done("repaired", c.plant, cert, c.change)
+        last = (c, cert)
+    assert last is not None
+    return done("failed", None, last[1], last[0].change,
+                f"no candidate was certified; the last ({last[0].change.method}): "
+                f"{last[1].status}: {last[1].message}")
