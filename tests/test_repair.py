@@ -191,3 +191,18 @@ def test_feedthrough_asymmetry_and_lags(check_ni: Callable[[NICertificate], None
     assert rep.change.value <= 2 * cert.violation.size / (
         float(np.max(np.linalg.norm(p.freqresp(nicert.ni.violation.sample_grid(p)), 2,
                                     axis=(1, 2)))))
+
+
+def test_cli_repair_band_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    src = tmp_path / "p.json"
+    negative_residue(1e-4).save(src)
+    out = tmp_path / "fixed.json"
+    assert main(["repair", str(src), "--out", str(out), "--band", "0.01", "0.5", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    ch = res["change"]
+    assert res["status"] == "repaired" and ch["band"] == [0.01, 0.5]
+    assert 0 < ch["in_band"] <= ch["value"] and ch["ratio"] <= 2.0
+    assert nicert.certify(Plant.from_file(out)).status is Status.NI
+    assert main(["repair", str(src), "--band", "0.5", "0.01"]) == 2

@@ -29,8 +29,9 @@ def register(subparsers: Any) -> None:
 
     p = subparsers.add_parser(
         "repair", help="the nearest NI model of a plant that violates NI by a little",
-        description="Run nicert.enforce_ni: project the modal residues of the plant onto NI "
-                    "terms, symmetrise D, certify the result and bound the change. Exit code "
+        description="Run nicert.enforce_ni: a skew correction of G(0) and D, a projection of "
+                    "the modal residues onto NI terms and a PSD re-fit with the poles fixed; "
+                    "the certified candidate with the smallest proved change wins. Exit code "
                     "0 repaired (or already ni), 1 refused or not certified, 2 error.")
     p.add_argument("plant_file", metavar="PLANT", help="plant file (.json/.npz/.mat)")
     p.add_argument("--out", metavar="FIXED.json", default=None,
@@ -41,7 +42,9 @@ def register(subparsers: Any) -> None:
                    help=f"refuse when the relative change exceeds this (default {MAX_CHANGE})")
     p.add_argument("--band", type=positive_float, nargs=2, default=None,
                    metavar=("W_LO", "W_HI"),
-                   help="add this band (rad/s) to the grid the change is sampled on")
+                   help="the band (rad/s) where the repaired model must stay closest: the "
+                        "re-fit weighs it 1 (elsewhere 0.01), the change is also bounded over "
+                        "it, and the smallest in-band change wins")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=_cmd_repair)
 
@@ -70,7 +73,10 @@ def _cmd_repair(args: argparse.Namespace) -> int:
             "change": None if change is None else {
                 "value": change.value, "bound": change.bound,
                 "modal_error": change.modal_error, "sampled": change.sampled,
-                "grid": change.grid},
+                "grid": change.grid, "method": change.method, "violation": change.floor,
+                "ratio": change.ratio if change.floor > 0 else None,
+                "band": None if change.band is None else list(change.band),
+                "in_band": change.in_band, "scale": change.scale},
             "certificate": None if rep.certificate is None else str(rep.certificate.status),
             "report": list(rep.report)}, indent=2))
     else:
