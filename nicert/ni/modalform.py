@@ -30,6 +30,9 @@ __all__ = ["MAX_EIG_COND", "ModalTerms", "OutsideMethod", "modal_terms", "realiz
 
 Array = NDArray[Any]
 
+#: Rounds the float evaluation of :func:`theory_bound` up: a few roundings per term and the
+#: backward-stable 2-norms (relative error far below 1e-12 for the matrix sizes here).
+ROUND_UP = 1.0 + 1e-12
 #: Largest condition number of the eigenvector matrix accepted for the modal form.
 MAX_EIG_COND = 1e10
 
@@ -226,7 +229,7 @@ def theory_bound(old: ModalTerms, new: ModalTerms) -> float:
         bound += float(np.linalg.norm(M1 - N1, 2)) * s1 + float(np.linalg.norm(M0 - N0, 2)) * s0
     for (a, Q), (_, P) in zip(old.reals, new.reals, strict=True):
         bound += float(np.linalg.norm(P - Q, 2)) / abs(a)
-    return bound
+    return bound * ROUND_UP
 
 
 def residue_form(old: ModalTerms, new: ModalTerms) -> tuple[Array, Array, Array]:

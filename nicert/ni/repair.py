@@ -84,6 +84,9 @@ PREFER_STRUCTURE = 2.0
 #: and points within ``2 |Re p|`` of every resonance (the peak and its half-power points).
 GRID_POINTS = 300
 GRID_PER_POLE = 5
+#: At most this many skew corrections go to ``certify`` (the next is a different ``w_c`` or
+#: damping; beyond two the causes of a failure are elsewhere).
+SKEW_TRIES = 2
 #: Plants with more states get a grid of ``GRID_POINTS // 3`` log-spaced points and 3 per
 #: resonance (``Plant.freqresp`` costs ``O(n^3)`` per frequency).
 FULL_GRID_STATES = 100
@@ -351,7 +354,7 @@ def enforce_ni(plant: Plant, *, band: tuple[float, float] | None = None,
         zero = np.zeros(w.size)  # the skew correction keeps the (exactly reduced) states
         for fix in skew_candidates(exact, name=name):
             # G_new = G + K exactly (block diagonal): K's response, not the whole plant's
-            ch = change_of(G + fix.correction.freqresp(w), fix.bound, zero, "skew correction",
+            ch = change_of(G + fix.change(w), fix.bound, zero, "skew correction",
                            None if band is None else fix.bound)
             cands.append(_Candidate(fix.plant, ch, fix.detail))
     try:
@@ -396,7 +399,12 @@ def enforce_ni(plant: Plant, *, band: tuple[float, float] | None = None,
         log.append(f"refused: {reason}")
         return done("refused", None, None, best.change, reason)
     last: tuple[_Candidate, NICertificate] | None = None
+    skew_tried = 0
     for c in within:
+        if c.change.method == "skew correction":
+            if skew_tried >= SKEW_TRIES:
+                continue
+            skew_tried += 1
         cert = quiet_certify(c.plant)
         log.append(f"{c.change.method}: {cert.status} via {cert.route or '--'} "
                    f"({cert.message})")

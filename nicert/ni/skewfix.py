@@ -73,15 +73,35 @@ class SkewFix:
         ``max(||skew G(0)||_2, ||skew D||_2)`` (floats): no NI model is closer.
     detail : str
         The parameters, for the report.
-    correction : Plant
-        ``G' - G`` alone: ``K`` with the feedthrough ``(D + D^T) / 2 - D``.
+    d_feed : ndarray, shape (m, m)
+        ``(D + D^T) / 2 - D`` as stored.
+    K : Plant or None
+        The correction term (``None`` when only ``D`` is changed): ``G' - G = d_feed - K``.
     """
 
     plant: Plant
     bound: float
     floor: float
     detail: str
-    correction: Plant
+    d_feed: Array
+    K: Plant | None
+
+    def change(self, omega: Array) -> NDArray[np.complex128]:
+        """``G'(j omega) - G(j omega)``, shape ``(k, m, m)`` (from the correction alone).
+
+        Parameters
+        ----------
+        omega : ndarray, shape (k,)
+            Frequencies in rad/s.
+
+        Returns
+        -------
+        ndarray of complex
+        """
+        out = np.broadcast_to(self.d_feed.astype(complex), (omega.size, *self.d_feed.shape)).copy()
+        if self.K is not None:
+            out -= self.K.freqresp(omega)
+        return out
 
 
 def _skew(X: Array) -> Array:
@@ -120,10 +140,10 @@ def _build(plant: Plant, S0: Array, S2: Array, Dsym: Array, wc: float, zeta: flo
     B = np.vstack([plant.B, Z, eye])
     C = np.hstack([plant.C, -X0, -X1])
     new = Plant(A, B, C, Dsym, name=name)
-    corr = Plant(Ac, np.vstack([Z, eye]), np.hstack([-X0, -X1]), Dsym - plant.D)
+    K = Plant(Ac, np.vstack([Z, eye]), np.hstack([X0, X1]))
     # X0, X1, gamma and beta are the stored floats: the realized K is exactly
     # (X1 s + X0) / (s^2 + beta s + gamma), so the bound is about the stored plant
-    return new, corr, _norm_up(X0) / gamma + _norm_up(X1) / beta
+    return new, K, _norm_up(X0) / gamma + _norm_up(X1) / beta
 
 
 def skew_candidates(plant: Plant, *, max_tries: int = 4, name: str = "") -> list[SkewFix]:
@@ -165,13 +185,16 @@ def skew_candidates(plant: Plant, *, max_tries: int = 4, name: str = "") -> list
     t = float(np.sum(S0 * S2)) / s2 if s2 > 0 else 0.0
     if t > 0:
         wcs.insert(0, float(np.clip(1.0 / np.sqrt(t), lo / 10, hi * 10)))
-    out = []
     Dsym = np.asarray(0.5 * (D + D.T))  # exactly symmetric in floats
     dd = _dd_bound(D, Dsym) if np.any(skD) else 0.0
+    if not np.any(S0) and not np.any(S2):  # only D is skew: symmetrise it, nothing else
+        return [SkewFix(plant=Plant(plant.A, plant.B, plant.C, Dsym, name=name), bound=dd,
+                        floor=floor, detail="D symmetrised", d_feed=Dsym - D, K=None)]
+    out = []
     for wc in wcs[:max_tries]:
         for zeta in ZETAS:
-            new, corr, kb = _build(plant, S0, S2, Dsym, wc, zeta, name)
-            out.append(SkewFix(plant=new, bound=dd + kb, floor=floor, correction=corr,
+            new, K, kb = _build(plant, S0, S2, Dsym, wc, zeta, name)
+            out.append(SkewFix(plant=new, bound=dd + kb, floor=floor, d_feed=Dsym - D, K=K,
                                detail=f"skew correction (X1 s + X0) / (s^2 + 2 zeta w_c s + "
                                       f"w_c^2), w_c = {wc:.4g} rad/s, zeta = {zeta:g}"))
     out.sort(key=lambda f: f.bound)
