@@ -4,10 +4,11 @@ The cases are ``tests/data/repair_cases.npz`` (recipe ``repair_cases`` of ``test
 judged by the oracle in ``tests/test_repair_stored.py``). Columns:
 
 ``violation``
-    the size the violation report gives the given plant's witness (``cert.violation.size``:
-    ``||skew G(0)||`` for a skew ``G(0)``, ``max -lambda_min(j(G - G^*)) / 2`` sampled for a
-    frequency witness), relative to the sampled ``||G||_inf`` of the repair's grid. No NI model
-    changes ``G`` by less.
+    ``Repair.change.floor``: the larger of the size the violation report gives the given
+    plant's witness (``||skew G(0)||`` for a skew ``G(0)``, ``max -lambda_min(j(G - G^*)) / 2``
+    sampled for a frequency witness) and that maximum on the repair's grid, relative to the
+    sampled ``||G||_inf`` there. No NI model changes ``G`` by less. (Code without
+    ``Change.floor``: ``cert.violation.size`` over the bench's own sampled ``||G||_inf``.)
 ``change``
     ``Repair.change.value``: a proved bound on the edit plus the sampled modal-form error,
     never below the sampled change, relative to the same ``||G||_inf``.
@@ -86,6 +87,8 @@ def main() -> None:
         scale = (getattr(ch, "scale", 0.0) if ch is not None else 0.0) or _gscale(p)
         viol = given.violation
         vrel = viol.size / scale if viol is not None and scale > 0 else float("nan")
+        # the repair's own floor also covers a plant without a proved witness (sampled)
+        vrel = getattr(ch, "floor", 0.0) or vrel
         val = ch.value if ch is not None else float("nan")
         ratio = val / vrel if vrel > 0 else float("nan")
         cert = "--"

@@ -157,7 +157,10 @@ def _repair() -> dict[str, Arrays]:
     out["asym3-1e-7"] = _plant_arrays(t.asymmetric3(1e-7))
     out["negres-1e-4"] = _plant_arrays(t.negative_residue(1e-4))
     out["integrated-23"] = _plant_arrays(t.integrated_modal(0.01))
-    out["integrated-269"] = _plant_arrays(t.integrated_modal(0.01, k=133))
+    # 133 modes 0.07 rad/s apart: with eta = 0.01 the neighbours' positive part masks the
+    # negative residue (NI on a fine grid, certify inconclusive); eta = 0.07 violates by 0.4 %
+    out["integrated-269-masked"] = _plant_arrays(t.integrated_modal(0.01, k=133))
+    out["integrated-269"] = _plant_arrays(t.integrated_modal(0.07, k=133))
     out["far-0.5"] = _plant_arrays(t.negative_residue(0.5))
     return out
 

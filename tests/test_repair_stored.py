@@ -147,12 +147,64 @@ def test_frequency_violations_within_2x(name: str, check_ni: Callable[[NICertifi
     assert rep.change.value * rep.change.scale <= 2.0 * floor
 
 
+def _integrated_G(p: Plant, w: float) -> np.ndarray:
+    """``G(jw)`` of an integrated structure ``[[A, 0], [Cv, 0]]``, ``[B; 0]``, ``[0, I]`` with
+    ``A`` block diagonal in 2 x 2 blocks (asserted), in 40 digits: ``G = Cv (jw - A)^-1 B / jw``
+    block by block (exact algebra on the stored floats)."""
+    m = p.n_io
+    n = p.n_states - m
+    A, B, C = p.A, p.B, p.C
+    np.testing.assert_array_equal(A[:, n:], 0.0)
+    np.testing.assert_array_equal(B[n:], 0.0)
+    np.testing.assert_array_equal(C, np.hstack([np.zeros((m, n)), np.eye(m)]))
+    np.testing.assert_array_equal(p.D, 0.0)
+    blocks = np.kron(np.eye(n // 2), np.ones((2, 2)))
+    np.testing.assert_array_equal(A[:n, :n] * (1 - blocks), 0.0)
+    Cv = A[n:, :n]
+    with mpmath.workdps(DPS):
+        s = mpmath.mpc(0, w)
+        G = [[mpmath.mpc(0)] * m for _ in range(m)]
+        for k in range(0, n, 2):
+            a, b, c, d = (mpmath.mpf(float(x)) for x in A[k:k + 2, k:k + 2].ravel())
+            det = (s - a) * (s - d) - b * c
+            inv = [[(s - d) / det, b / det], [c / det, (s - a) / det]]
+            for i in range(m):
+                for j in range(m):
+                    G[i][j] += sum(mpmath.mpf(float(Cv[i, k + r])) * inv[r][q]
+                                   * mpmath.mpf(float(B[k + q, j]))
+                                   for r in range(2) for q in range(2))
+        return np.array([[complex(G[i][j] / s) for j in range(m)] for i in range(m)])
+
+
 def test_integrated_269_states(check_ni: Callable[[NICertificate], None]) -> None:
     p = _case("integrated-269")
+    cert = certify(p)
+    assert cert.status is Status.NOT_NI and cert.witness is not None
+    # the oracle: j(G - G^*) has a negative eigenvalue at the witness frequency
+    G = _integrated_G(p, float(cert.witness.omega))
+    assert float(np.linalg.eigvalsh(1j * (G - G.conj().T))[0]) < 0
     rep = enforce_ni(p)
     _repaired(rep, check_ni)
     assert rep.change is not None and rep.change.value <= 0.1
-    assert rep.change.method in ("projection", "re-fit")
+    assert rep.change.floor > 0 and rep.change.ratio >= 1.0
+    assert rep.plant is not None
+    # the bound against the oracle at the frequencies where the float change is largest
+    wq = np.linspace(1.2, 1.35, 301)
+    d = np.linalg.norm(rep.plant.freqresp(wq) - p.freqresp(wq), 2, axis=(1, 2))
+    for x in wq[np.argsort(d)[-3:]]:
+        dG = rep.plant.freqresp(np.array([x]))[0] - _integrated_G(p, float(x))
+        assert rep.change.value * rep.change.scale >= float(np.linalg.norm(dG, 2)) * (1 - 1e-9)
+
+
+def test_masked_violation_is_said_to_be_maybe_ni(check_ni: Callable[[NICertificate], None]
+                                                 ) -> None:
+    # neighbours mask the negative residue: no violation on a fine grid, certify inconclusive
+    p = _case("integrated-269-masked")
+    rep = enforce_ni(p)
+    if rep.status == "unchanged":
+        pytest.skip("certified ni as given on this machine")
+    _repaired(rep, check_ni)
+    assert any("may well be NI" in line for line in rep.report), rep.report
 
 
 def test_far_from_ni_is_refused_with_the_reason() -> None:

@@ -25,8 +25,8 @@ from numpy.typing import NDArray
 
 from nicert.models.plant import Plant
 
-__all__ = ["MAX_EIG_COND", "ModalTerms", "OutsideMethod", "modal_terms", "realize",
-           "residue_form", "theory_bound"]
+__all__ = ["MAX_EIG_COND", "ModalTerms", "OutsideMethod", "blend", "modal_terms", "realize",
+           "realize_general", "residue_form", "theory_bound"]
 
 Array = NDArray[Any]
 
@@ -200,6 +200,67 @@ def realize(t: ModalTerms, drop: float, name: str = "", rel_drop: float = 0.0
     if not blocks:
         raise OutsideMethod("no dynamics are left after the projection (every residue was "
                             "negative): the nearest model in the class is constant")
+    return _assemble(blocks, m, Dn, name), ModalTerms(D=Dn, pairs=pairs, reals=reals)
+
+
+def realize_general(t: ModalTerms, drop: float, name: str = "") -> tuple[Plant, ModalTerms]:
+    """Realize modal terms with any real residues (not only NI ones), state pairs per rank.
+
+    Per pair, ``V`` spans the row space of ``[N0; N1]`` (right singular vectors above
+    ``drop`` over the term's peak factor): ``z'' = -w0^2 z - 2 sigma z' + V^T u``,
+    ``y = N0 V z + N1 V z'``; per real pole ``V`` of ``Q``: ``x' = a x + V^T u``, ``y = Q V x``.
+
+    Parameters
+    ----------
+    t : ModalTerms
+    drop : float
+        Absolute gain below which a direction is dropped.
+    name : str
+        Plant label.
+
+    Returns
+    -------
+    plant : Plant
+    realized : ModalTerms
+        The terms of the realization (``N V V^T``), same poles and order.
+
+    Raises
+    ------
+    OutsideMethod
+        If nothing is left to realize.
+    """
+    m = t.D.shape[0]
+    blocks: list[tuple[Array, Array, Array]] = []
+    pairs: list[tuple[complex, Array, Array]] = []
+    reals: list[tuple[float, Array]] = []
+
+    def rows(M: Array, tol: float) -> Array:
+        _, sv, Vt = np.linalg.svd(M, full_matrices=False)
+        return np.asarray(Vt[sv > tol].T)
+
+    for p, N1, N0 in t.pairs:
+        sigma, w0sq = -p.real, abs(p) ** 2
+        s0, s1 = sup_inv(p)
+        V = rows(np.vstack([N0, N1]), drop / max(s0, s1))
+        r = V.shape[1]
+        C0, C1 = N0 @ V, N1 @ V
+        pairs.append((p, C1 @ V.T, C0 @ V.T))
+        if r:
+            Ab = np.block([[np.zeros((r, r)), np.eye(r)],
+                           [-w0sq * np.eye(r), -2 * sigma * np.eye(r)]])
+            blocks.append((Ab, np.vstack([np.zeros((r, m)), V.T]), np.hstack([C0, C1])))
+    for a, Q in t.reals:
+        V = rows(Q, drop * abs(a))
+        reals.append((a, (Q @ V) @ V.T))
+        if V.shape[1]:
+            blocks.append((a * np.eye(V.shape[1]), V.T, Q @ V))
+    if not blocks:
+        raise OutsideMethod("no dynamics are left: every residue is below the drop level")
+    return _assemble(blocks, m, t.D, name), ModalTerms(D=np.array(t.D), pairs=pairs,
+                                                       reals=reals)
+
+
+def _assemble(blocks: list[tuple[Array, Array, Array]], m: int, D: Array, name: str) -> Plant:
     n = sum(b[0].shape[0] for b in blocks)
     A = np.zeros((n, n))
     B = np.zeros((n, m))
@@ -209,7 +270,7 @@ def realize(t: ModalTerms, drop: float, name: str = "", rel_drop: float = 0.0
         k = Ab.shape[0]
         A[i:i + k, i:i + k], B[i:i + k], C[:, i:i + k] = Ab, Bb, Cb
         i += k
-    return Plant(A, B, C, Dn, name=name), ModalTerms(D=Dn, pairs=pairs, reals=reals)
+    return Plant(A, B, C, D, name=name)
 
 
 def theory_bound(old: ModalTerms, new: ModalTerms) -> float:
@@ -230,6 +291,28 @@ def theory_bound(old: ModalTerms, new: ModalTerms) -> float:
     for (a, Q), (_, P) in zip(old.reals, new.reals, strict=True):
         bound += float(np.linalg.norm(P - Q, 2)) / abs(a)
     return bound * ROUND_UP
+
+
+def blend(old: ModalTerms, new: ModalTerms, theta: float) -> ModalTerms:
+    """``old + theta (new - old)`` term by term, with ``D`` symmetric for every ``theta``.
+
+    Parameters
+    ----------
+    old, new : ModalTerms
+        On the same poles.
+    theta : float
+        In ``[0, 1]``.
+
+    Returns
+    -------
+    ModalTerms
+    """
+    Ds = sym(old.D)
+    pairs = [(p, N1 + theta * (M1 - N1), N0 + theta * (M0 - N0))
+             for (p, N1, N0), (_, M1, M0) in zip(old.pairs, new.pairs, strict=True)]
+    reals = [(a, Q + theta * (P - Q)) for (a, Q), (_, P) in zip(old.reals, new.reals,
+                                                                   strict=True)]
+    return ModalTerms(D=np.asarray(Ds + theta * (new.D - Ds)), pairs=pairs, reals=reals)
 
 
 def residue_form(old: ModalTerms, new: ModalTerms) -> tuple[Array, Array, Array]:

@@ -51,9 +51,11 @@ from nicert.ni.freebody import remove_integrators
 from nicert.ni.modalform import (
     ModalTerms,
     OutsideMethod,
+    blend,
     modal_terms,
     psd,
     realize,
+    realize_general,
     residue_form,
     sup_inv,
     sym,
@@ -64,7 +66,7 @@ from nicert.ni.realization import minimal_part
 from nicert.ni.refit import OUTSIDE_WEIGHT, fit_grid, refit_residues
 from nicert.ni.skewfix import skew_candidates
 from nicert.ni.supbound import sup_bound
-from nicert.ni.violation import sample_grid
+from nicert.ni.violation import _lam_min, sample_grid  # the report's own lambda_min
 
 __all__ = ["DROP_RTOL", "MAX_CHANGE", "Change", "Repair", "enforce_ni"]
 
@@ -84,6 +86,18 @@ PREFER_STRUCTURE = 2.0
 #: and points within ``2 |Re p|`` of every resonance (the peak and its half-power points).
 GRID_POINTS = 300
 GRID_PER_POLE = 5
+#: The re-fit is skipped for more modal terms than this (an SDP with one PSD variable per
+#: term; 133 terms of 3 x 3 take about 6 s here).
+REFIT_MAX_TERMS = 200
+#: A blend is tried when ``j(G - G^*) >= 0`` holds on the dense grid from ``theta`` below this
+#: (beyond, it gains little over the candidate itself) ...
+BLEND_MAX = 0.9
+#: ... at ``theta + f (1 - theta)`` for these ``f``: margins for what the grid does not see
+#: (the sampled ``theta`` makes ``lambda_min`` touch 0 on the grid, between points it dips).
+BLEND_STEPS = (0.1, 0.4)
+#: Blends are tried up to this many states (measured: at 266 states the routes were
+#: inconclusive on every blend tried, after 5 s each).
+BLEND_MAX_STATES = 100
 #: At most this many skew corrections go to ``certify`` (the next is a different ``w_c`` or
 #: damping; beyond two the causes of a failure are elsewhere).
 SKEW_TRIES = 2
@@ -115,8 +129,9 @@ class Change:
     method : str
         The candidate: ``"skew correction"``, ``"projection"`` or ``"re-fit"``.
     floor : float
-        The violation size (:mod:`nicert.ni.violation`), relative: no NI model changes ``G``
-        by less (a float figure; 0 when there is none).
+        The violation size, relative: the larger of the violation report's
+        (:mod:`nicert.ni.violation`) and ``max -lambda_min(j(G - G^*)) / 2`` on the grid. No
+        NI model changes ``G`` by less (float figures; 0 when no violation is seen).
     band : (float, float) or None
         The band the repair was asked to stay closest in.
     in_band : float or None
@@ -222,6 +237,35 @@ def _project(t: ModalTerms, gscale: float) -> ModalTerms:
         pairs.append((p, N1n, N0n))
     reals = [(a, psd(Q, DROP_RTOL * gscale * abs(a))[0]) for a, Q in t.reals]
     return ModalTerms(D=sym(t.D), pairs=pairs, reals=reals)
+
+
+def _smallest_theta(terms: ModalTerms, target: ModalTerms, w: Array) -> float | None:
+    """Smallest ``theta`` with ``j(G_theta - G_theta^*) >= 0`` at every ``w`` (bisection).
+
+    ``G_theta = blend(terms, target, theta)`` is affine in ``theta``, so ``lambda_min`` at
+    each frequency is concave in it, and so is its minimum over ``w``: the ``theta`` where it
+    is ``>= 0`` form an interval, ending at 1 when the target is NI on the grid (else None).
+    """
+    G0 = blend(terms, target, 0.0).response(w)
+    dG = target.response(w) - G0
+
+    def low(theta: float) -> float:
+        return float(np.min(_lam_min(G0 + theta * dG)))
+
+    if low(1.0) < 0:
+        return None
+    lo, hi = 0.0, 1.0
+    if low(0.0) >= 0:
+        return 0.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if low(mid) >= 0 else (mid, hi)
+    return hi
+
+
+def _sampled_violation(G: NDArray[np.complex128]) -> float:
+    """``max(0, max_i -lambda_min(j(G_i - G_i^*)) / 2)``: a lower bound on any NI change."""
+    return max(0.0, -float(np.min(_lam_min(G))) / 2)
 
 
 def _max_norm(G: NDArray[np.complex128]) -> float:
@@ -330,7 +374,10 @@ def enforce_ni(plant: Plant, *, band: tuple[float, float] | None = None,
     gscale = _max_norm(G)
     if not gscale > 0:
         return done("refused", None, None, None, "G is zero on the grid")
-    floor = given.violation.size / gscale if given.violation is not None else 0.0
+    # the floor: no NI model is closer than -lambda_min(j(G - G^*)) / 2 at any frequency
+    # (sampled here, as in the violation report), nor than the report's size
+    floor = max(given.violation.size if given.violation is not None else 0.0,
+                _sampled_violation(G)) / gscale
     grid = (f"{w.size} frequencies {w[0]:.3g}..{w[-1]:.3g} rad/s ({points} log-spaced, "
             f"{per_pole} within 2 |Re p| of every resonance of the reduced plant"
             + (", the band's points" if band is not None else "") + ")")
@@ -362,9 +409,28 @@ def enforce_ni(plant: Plant, *, band: tuple[float, float] | None = None,
         ref_err = np.linalg.norm(terms.response(w) - G, 2, axis=(1, 2))
         drop = DROP_RTOL * gscale
         proposals = [("projection", _project(terms, gscale))]
-        wf = fit_grid(terms, band)
-        proposals.append(("re-fit", refit_residues(terms, wf, _weights(wf, band),
-                                                   feedthrough=bool(np.any(terms.D)))))
+        n_terms = len(terms.pairs) + len(terms.reals)
+        if n_terms <= REFIT_MAX_TERMS:
+            wf = fit_grid(terms, band)
+            proposals.append(("re-fit", refit_residues(terms, wf, _weights(wf, band),
+                                                       feedthrough=bool(np.any(terms.D)))))
+        else:
+            log.append(f"re-fit skipped: {n_terms} modal terms > {REFIT_MAX_TERMS}")
+        reached: list[tuple[float, ModalTerms]] = []
+
+        def add(method: str, new: Plant, real: ModalTerms) -> _Candidate:
+            dD, poles, res = residue_form(terms, real)
+            sb = sup_bound(dD, poles, res)
+            bound = min(theory_bound(terms, real), sb.bound)
+            bb = None if band is None else sup_bound(dD, poles, res, band=band).bound
+            # the realization's response is that of its terms (block diagonal, exact algebra)
+            c = _Candidate(new, change_of(real.response(w), bound, ref_err, method, bb),
+                           f"{method}: {len(terms.pairs)} pole pair(s), {len(terms.reals)} "
+                           f"real pole(s); {new.n_states} states; grid bound on {sb.points} "
+                           "points")
+            cands.append(c)
+            return c
+
         for method, prop in proposals:
             try:
                 new, real = realize(prop, drop, name, 0.0 if method == "projection"
@@ -372,15 +438,32 @@ def enforce_ni(plant: Plant, *, band: tuple[float, float] | None = None,
             except OutsideMethod as exc:
                 refusals.append(f"{method}: {exc}")
                 continue
-            dD, poles, res = residue_form(terms, real)
-            sb = sup_bound(dD, poles, res)
-            bound = min(theory_bound(terms, real), sb.bound)
-            bb = None if band is None else sup_bound(dD, poles, res, band=band).bound
-            # the realization's response is that of its terms (block diagonal, exact algebra)
-            ch = change_of(real.response(w), bound, ref_err, method, bb)
-            cands.append(_Candidate(new, ch, f"{method}: {len(terms.pairs)} pole pair(s), "
-                                    f"{len(terms.reals)} real pole(s); {new.n_states} "
-                                    f"states; grid bound on {sb.points} points"))
+            c = add(method, new, real)
+            reached.append((c.key(), real))
+        # blend: the given modal form moved only part of the way to the best NI candidate
+        if reached:
+            target = min(reached, key=lambda kr: kr[0])[1]
+            wd = fit_grid(terms, band)
+            theta = _smallest_theta(terms, target, wd)
+            if theta == 0.0:
+                log.append(f"no violation on {wd.size} frequencies (lambda_min(j(G - G^*)) >= "
+                           "0 there): the given plant may well be NI, which certify could not "
+                           "prove; the candidates below are certifiable models near it")
+            elif theta is not None and theta < BLEND_MAX and work.n_states > BLEND_MAX_STATES:
+                log.append(f"blend skipped: {work.n_states} states > {BLEND_MAX_STATES} (a "
+                           "blend keeps part of a negative residue, which only the LMI routes "
+                           "prove, and they do not reach this size)")
+            elif theta is not None and theta < BLEND_MAX:
+                log.append(f"blend: j(G - G^*) >= 0 on {wd.size} frequencies from theta = "
+                           f"{theta:.3g} of the way to the best candidate")
+                for frac in BLEND_STEPS:
+                    th = theta + frac * (1.0 - theta)
+                    try:
+                        new, real = realize_general(blend(terms, target, th), drop, name)
+                    except OutsideMethod as exc:
+                        refusals.append(f"blend: {exc}")
+                        continue
+                    add(f"blend {th:.3g}", new, real)
     except OutsideMethod as exc:
         refusals.append(f"modal form: {exc}")
     for c in cands:

@@ -10,7 +10,8 @@ with constant ``L_I = sum_k ||R_k|| / dist(p_k, jI)^2`` (the derivative of
 with ``f`` the value at the ends. Beyond the last point ``w_N``,
 ``||dG(jw)|| <= ||dD|| + sum_k ||R_k|| / dist(p_k, j[w_N, inf))``. The grid is refined by
 bisection until every interval's overshoot ``(b - a) L_I / 2`` is below :data:`RTOL` of the
-sampled maximum (or :data:`MAX_POINTS` is reached: the bound stays rigorous, only looser).
+sampled maximum (or :data:`MAX_POINTS` or :data:`MAX_ROUNDS` is reached: the bound stays
+rigorous, only looser).
 
 **Rounding.** ``f(w_i)`` is evaluated in floating point: ``K + 1`` terms, each with a relative
 error below ``8 u`` (a complex division and a product), summed with a relative error below
@@ -37,6 +38,8 @@ Array = NDArray[Any]
 RTOL = 0.01
 #: Largest number of grid points.
 MAX_POINTS = 200_000
+#: Largest number of bisection rounds (each halves every interval still too coarse).
+MAX_ROUNDS = 60
 _U = 2.0**-53
 
 
@@ -127,13 +130,14 @@ def sup_bound(dD: Array, poles: Array, residues: Array, *,
                                                      2.0, 4.0]))
     w: Array = np.unique(np.clip(np.concatenate(pts), lo, top))
     f, err = _values(w, dD, p, R, rnorm)
-    while True:
+    for _ in range(MAX_ROUNDS + 1):
         fu = f + err
         a, b = w[:-1], w[1:]
         over = 0.5 * (b - a) * _lipschitz(a, b, p, rnorm)
         target = rtol * float(np.max(fu))
         split = over > target
-        if not np.any(split) or w.size + int(np.count_nonzero(split)) > max_points:
+        if (not np.any(split) or w.size + int(np.count_nonzero(split)) > max_points
+                or _ == MAX_ROUNDS):
             break
         mid = 0.5 * (a[split] + b[split])
         fm, em = _values(mid, dD, p, R, rnorm)
