@@ -38,7 +38,7 @@ from nicert import Plant
 
 DATA = Path(__file__).resolve().parent.parent / "tests" / "data" / "repair_cases.npz"
 CASES = ["asym-1e-9", "asym-1e-8", "asym-1e-7", "asym-1e-6", "asym3-1e-7", "negres-1e-4",
-         "integrated-23", "integrated-269", "far-0.5"]
+         "integrated-23", "integrated-269", "integrated-269-masked", "far-0.5"]
 BANDS = {"negres-1e-4": (0.01, 0.5), "integrated-23": (0.5, 3.0)}
 
 
@@ -74,7 +74,7 @@ def main() -> None:
     ap.add_argument("--band-rows", action="store_true")
     args = ap.parse_args()
     _quiet(nicert.enforce_ni, load("negres-1e-4"))  # warm-up: imports, first solver calls
-    print(f"{'case':<15} {'n':>4} {'given':<13} {'violation':>10} {'result':<10} "
+    print(f"{'case':<21} {'n':>4} {'given':<13} {'violation':>10} {'result':<10} "
           f"{'method':<16} {'change':>10} {'ratio':>6} {'certificate':<22} {'seconds':>8} "
           f"{'x certify':>9}")
     for case in args.cases:
@@ -97,8 +97,8 @@ def main() -> None:
             cert = f"ni ({rep.certificate.route}{', verify ok' if ok else ', VERIFY FAILED'})"
         kind = f"{given.status}" + (f" ({viol.kind})" if viol is not None else "")
         method = getattr(ch, "method", "") or "-"
-        print(f"{case:<15} {p.n_states:>4} {kind[:13]:<13} {vrel:>10.3g} {rep.status:<10} "
-              f"{method:<16} {val:>10.3g} {ratio:>6.3g} {cert:<22} {rep.seconds:>8.2f} "
+        print(f"{case:<21} {p.n_states:>4} {kind[:13]:<13} {vrel:>10.3g} {rep.status:<10} "
+              f"{method[:16]:<16} {val:>10.3g} {ratio:>6.3g} {cert:<22} {rep.seconds:>8.2f} "
               f"{rep.seconds / base:>9.1f}")
     if args.band_rows:
         print()

@@ -23,6 +23,13 @@ changed. Candidates (docs/models.md, theory note §1 and §5):
 * **re-fit** (:mod:`nicert.ni.refit`): the residues on the same poles fitted again, PSD, by
   weighted least squares to the modal form on a grid refined around every pole (weights from
   ``band``).
+* **blend**: ``G_theta = G + theta (G_best - G)`` toward the best of the two (term by term,
+  ``D`` symmetrised). NI is convex in ``G`` for fixed stable poles, and ``lambda_min(j(G_theta
+  - G_theta^*))`` is concave in ``theta`` at each frequency, so the smallest ``theta`` that
+  makes it ``>= 0`` on a dense grid is found by bisection (:func:`_smallest_theta`); it is
+  tried with the margins :data:`BLEND_STEPS`. The change is ``theta`` times the candidate's:
+  a residue that neighbouring modes partly mask is only reduced as far as needed, where the
+  projection removes it whole. ``certify`` decides; up to :data:`BLEND_MAX_STATES` states.
 
 Each candidate's change (:class:`Change`) is a **proved bound** on the edit (for the modal
 candidates the smaller of the theory's formula and the grid bound of
