@@ -105,6 +105,10 @@ BLEND_STEPS = (0.1, 0.4)
 #: Blends are tried up to this many states (measured: at 266 states the routes were
 #: inconclusive on every blend tried, after 5 s each).
 BLEND_MAX_STATES = 100
+#: The skew screen's allowance: ``lambda_min`` above ``-SCREEN_RTOL ||G||_inf`` counts as
+#: ``>= 0`` (float evaluation of ``G(jw)`` near ``w = 0`` cancels to about ``1e-16`` of it; an
+#: ordering only).
+SCREEN_RTOL = 1e-13
 #: At most this many skew corrections go to ``certify`` (the next is a different ``w_c`` or
 #: damping; beyond two the causes of a failure are elsewhere).
 SKEW_TRIES = 2
@@ -284,10 +288,14 @@ class _Candidate:
     plant: Plant
     change: Change
     detail: str
+    screened: bool = True  # j(G' - G'^*) >= 0 on the dense grid (skew corrections: sampled)
 
     def key(self) -> float:
         c = self.change
         return c.in_band if c.in_band is not None else c.value
+
+    def order(self) -> tuple[bool, float]:
+        return (not self.screened, self.key())
 
 
 def _weights(w: Array, band: tuple[float, float] | None) -> Array:
@@ -404,15 +412,26 @@ def enforce_ni(plant: Plant, *, band: tuple[float, float] | None = None,
 
     cands: list[_Candidate] = []
     refusals: list[str] = []
-    if kind in ("dc_gain", "feedthrough") and exact.poles().real.max() < 0:
-        zero = np.zeros(w.size)  # the skew correction keeps the (exactly reduced) states
-        for fix in skew_candidates(exact, name=name):
-            # G_new = G + K exactly (block diagonal): K's response, not the whole plant's
-            ch = change_of(G + fix.change(w), fix.bound, zero, "skew correction",
-                           None if band is None else fix.bound)
-            cands.append(_Candidate(fix.plant, ch, fix.detail))
+    terms: ModalTerms | None = None
     try:
         terms = modal_terms(work)
+    except OutsideMethod as exc:
+        refusals.append(f"modal form: {exc}")
+    if kind in ("dc_gain", "feedthrough") and exact.poles().real.max() < 0:
+        zero = np.zeros(w.size)  # the skew correction keeps the (exactly reduced) states
+        # screen on a dense grid (the modal form's response is cheap): a correction whose
+        # sampled lambda_min(j(G' - G'^*)) is negative goes after those without (an ordering
+        # only: certify decides)
+        wd = w if terms is None else fit_grid(terms, band)
+        Gd = G if terms is None else terms.response(wd)
+        for fix in skew_candidates(exact, name=name):
+            low = float(np.min(_lam_min(Gd + fix.change(wd))))
+            # G_new = G + (D' - D) - K exactly (block diagonal): K's response, not the plant's
+            ch = change_of(G + fix.change(w), fix.bound, zero, "skew correction",
+                           None if band is None else fix.bound)
+            cands.append(_Candidate(fix.plant, ch, f"{fix.detail}; sampled lambda_min {low:.3g}",
+                                    screened=low >= -SCREEN_RTOL * gscale))
+    if terms is not None:
         ref_err = np.linalg.norm(terms.response(w) - G, 2, axis=(1, 2))
         drop = DROP_RTOL * gscale
         proposals = [("projection", _project(terms, gscale))]
@@ -471,15 +490,13 @@ def enforce_ni(plant: Plant, *, band: tuple[float, float] | None = None,
                         refusals.append(f"blend: {exc}")
                         continue
                     add(f"blend {th:.3g}", new, real)
-    except OutsideMethod as exc:
-        refusals.append(f"modal form: {exc}")
     for c in cands:
         log.append(f"candidate {c.detail}; {c.change.summary()}")
     if not cands:
         reason = "; ".join(refusals) or "no candidate"
         log.append(f"refused: {reason}")
         return done("refused", None, None, None, reason)
-    cands.sort(key=_Candidate.key)
+    cands.sort(key=_Candidate.order)
     within = [c for c in cands if c.change.value <= max_change]
     if not within:
         best = min(cands, key=lambda c: c.change.value)

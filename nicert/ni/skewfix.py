@@ -146,7 +146,7 @@ def _build(plant: Plant, S0: Array, S2: Array, Dsym: Array, wc: float, zeta: flo
     return new, K, _norm_up(X0) / gamma + _norm_up(X1) / beta
 
 
-def skew_candidates(plant: Plant, *, max_tries: int = 4, name: str = "") -> list[SkewFix]:
+def skew_candidates(plant: Plant, *, max_tries: int = 6, name: str = "") -> list[SkewFix]:
     """Skew corrections of a strictly stable plant, best bound first.
 
     Parameters
@@ -154,7 +154,8 @@ def skew_candidates(plant: Plant, *, max_tries: int = 4, name: str = "") -> list
     plant : Plant
         A plant with every pole in ``Re s < 0`` (``G(0)`` exists).
     max_tries : int
-        How many corner frequencies ``w_c`` (times the damping ratios of :data:`ZETAS`).
+        How many corner frequencies ``w_c`` (times the damping ratios of :data:`ZETAS`): the
+        least-squares one, then 5 log-spaced over the poles' magnitudes.
     name : str
         Label of the repaired plants.
 
@@ -179,7 +180,7 @@ def skew_candidates(plant: Plant, *, max_tries: int = 4, name: str = "") -> list
         return []
     mag = np.abs(plant.poles())
     lo, hi = float(np.min(mag)), float(np.max(mag))
-    wcs = [np.sqrt(lo * hi), hi, lo]
+    wcs = [float(x) for x in np.geomspace(lo, hi, 5)] if hi > lo else [lo]
     # gamma making S0 - S2 / gamma smallest (least squares in 1 / gamma), if positive
     s2 = float(np.sum(S2 * S2))
     t = float(np.sum(S0 * S2)) / s2 if s2 > 0 else 0.0
