@@ -259,18 +259,21 @@ def _smallest_theta(terms: ModalTerms, target: ModalTerms, w: Array) -> float | 
     """
     G0 = blend(terms, target, 0.0).response(w)
     dG = target.response(w) - G0
+    # lambda_min of a float j(G - G^*) where the exact one is 0 comes out near
+    # -1e-16 ||G||: such values count as >= 0 (a choice of theta only: certify decides)
+    tol = SCREEN_RTOL * float(np.max(np.linalg.norm(G0, 2, axis=(1, 2))))
 
-    def low(theta: float) -> float:
-        return float(np.min(_lam_min(G0 + theta * dG)))
+    def ok(theta: float) -> bool:
+        return float(np.min(_lam_min(G0 + theta * dG))) >= -tol
 
-    if low(1.0) < 0:
+    if not ok(1.0):
         return None
     lo, hi = 0.0, 1.0
-    if low(0.0) >= 0:
+    if ok(0.0):
         return 0.0
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if low(mid) >= 0 else (mid, hi)
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
     return hi
 
 
