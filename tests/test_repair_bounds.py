@@ -131,6 +131,11 @@ def test_skew_correction_bound_is_above_the_exact_change(m: int) -> None:
                            for j in range(m)] for i in range(m)])
         assert best.bound >= float(np.linalg.norm(M, 2))
     assert best.bound <= 1.3 * best.floor  # near the smallest possible change
+    # the closed form the repair samples is the realized plant's change
+    wf = np.geomspace(1e-2, 1e3, 50)
+    direct = best.plant.freqresp(wf) - p.freqresp(wf)
+    np.testing.assert_allclose(best.change(wf), direct, rtol=0,
+                               atol=1e-12 * float(np.max(np.abs(p.freqresp(wf)))))
 
 
 def test_skew_d_only_symmetrises_d() -> None:

@@ -99,8 +99,11 @@ class SkewFix:
         ndarray of complex
         """
         out = np.broadcast_to(self.d_feed.astype(complex), (omega.size, *self.d_feed.shape)).copy()
-        if self.K is not None:
-            out -= self.K.freqresp(omega)
+        if self.K is not None:  # K = (X1 s + X0) / (s^2 + beta s + gamma), its stored floats
+            m = self.d_feed.shape[0]
+            gamma, beta = -self.K.A[m, 0], -self.K.A[m, m]
+            s = 1j * omega[:, None, None]
+            out -= (self.K.C[:, m:] * s + self.K.C[:, :m]) / (s * s + beta * s + gamma)
         return out
 
 
