@@ -206,3 +206,24 @@ def test_cli_repair_band_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert 0 < ch["in_band"] <= ch["value"] and ch["ratio"] <= 2.0
     assert nicert.certify(Plant.from_file(out)).status is Status.NI
     assert main(["repair", str(src), "--band", "0.5", "0.01"]) == 2
+
+
+def test_no_certified_candidate_fails_with_the_reason(monkeypatch: pytest.MonkeyPatch) -> None:
+    import nicert.ni.repair as repair_mod
+
+    p = negative_residue(1e-4)
+    real = repair_mod.certify
+    calls: list[int] = []
+
+    def given_only(plant: Plant) -> NICertificate:
+        calls.append(plant.n_states)
+        cert = real(plant)
+        if len(calls) == 1:
+            return cert  # the given plant's own verdict
+        # every candidate: the checker's verdict on a plant it cannot prove (the given one)
+        return real(p)
+
+    monkeypatch.setattr(repair_mod, "certify", given_only)
+    rep = enforce_ni(p)
+    assert rep.status == "failed" and not rep.ok and rep.plant is None
+    assert "no candidate was certified" in rep.reason and len(calls) >= 2
