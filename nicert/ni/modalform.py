@@ -17,6 +17,7 @@ with ``s_k = sup_w 1 / |d_k(jw)| = 1 / (2 sigma_k w_k)`` when ``|p_k|^2 > 2 sigm
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,14 +26,19 @@ from numpy.typing import NDArray
 
 from nicert.models.plant import Plant
 
-__all__ = ["MAX_EIG_COND", "ModalTerms", "OutsideMethod", "blend", "modal_terms", "realize",
-           "realize_general", "residue_form", "theory_bound"]
+__all__ = ["MAX_EIG_COND", "PREFER_STRUCTURE", "ModalTerms", "OutsideMethod", "blend",
+           "modal_terms", "project", "realize", "realize_general", "residue_form",
+           "smallest_theta", "theory_bound"]
 
 Array = NDArray[Any]
 
 #: Rounds the float evaluation of :func:`theory_bound` up: a few roundings per term and the
 #: backward-stable 2-norms (relative error far below 1e-12 for the matrix sizes here).
 ROUND_UP = 1.0 + 1e-12
+#: A pair's term keeps no ``s`` part (option (a) of :func:`project`) unless that costs more
+#: than this factor times the change of keeping its PSD part: a term without it is realized
+#: by one state pair per rank in the mechanical pattern, which the routes certify best.
+PREFER_STRUCTURE = 2.0
 #: Largest condition number of the eigenvector matrix accepted for the modal form.
 MAX_EIG_COND = 1e10
 
@@ -313,6 +319,89 @@ def blend(old: ModalTerms, new: ModalTerms, theta: float) -> ModalTerms:
     reals = [(a, Q + theta * (P - Q)) for (a, Q), (_, P) in zip(old.reals, new.reals,
                                                                    strict=True)]
     return ModalTerms(D=np.asarray(Ds + theta * (new.D - Ds)), pairs=pairs, reals=reals)
+
+
+def project(t: ModalTerms, drop: float) -> ModalTerms:
+    """Each term onto the NI class, the nearest term by term (:mod:`nicert.ni.repair`).
+
+    ``D -> sym(D)``; ``Q -> psd(Q)``; a pair keeps no ``s`` part (``N0 -> psd(N0)``) unless
+    that costs more than :data:`PREFER_STRUCTURE` times keeping its PSD part ``N1' =
+    psd(N1)``, ``N0' = c N1' + psd(sym(N0) - c N1')``, ``c = |p|^2 / (2 sigma)``.
+
+    Parameters
+    ----------
+    t : ModalTerms
+    drop : float
+        Absolute gain below which an eigen-direction is dropped (eigenvalue times the term's
+        peak factor).
+
+    Returns
+    -------
+    ModalTerms
+    """
+    pairs: list[tuple[complex, Array, Array]] = []
+    for p, N1, N0 in t.pairs:
+        sigma, w0sq = -p.real, abs(p) ** 2
+        s0, s1 = sup_inv(p)
+        # (a) drop the s-term (the class of proportionally damped collocated structures:
+        # one state pair per rank, the mechanical route's pattern); (b) keep its PSD part
+        N0a, _, _ = psd(N0, drop / s0)
+        cost_a = float(np.linalg.norm(N1, 2)) * s1 + float(np.linalg.norm(N0a - N0, 2)) * s0
+        N1n, _, _ = psd(N1, drop / s1)
+        c = w0sq / (2 * sigma)
+        R0, _, _ = psd(N0 - c * N1n, drop / s0)
+        N0n = c * N1n + R0
+        cost_b = (float(np.linalg.norm(N1n - N1, 2)) * s1
+                  + float(np.linalg.norm(N0n - N0, 2)) * s0)
+        if cost_a <= PREFER_STRUCTURE * cost_b:
+            N1n, N0n = np.zeros_like(N1), N0a
+        pairs.append((p, N1n, N0n))
+    reals = [(a, psd(Q, drop * abs(a))[0]) for a, Q in t.reals]
+    return ModalTerms(D=sym(t.D), pairs=pairs, reals=reals)
+
+
+def smallest_theta(terms: ModalTerms, target: ModalTerms, w: Array,
+                   lam_min: Callable[[NDArray[np.complex128]], Array], rtol: float
+                   ) -> float | None:
+    """Smallest ``theta`` with ``j(G_theta - G_theta^*) >= 0`` at every ``w`` (bisection).
+
+    ``G_theta = blend(terms, target, theta)`` is affine in ``theta``, so ``lambda_min`` at
+    each frequency is concave in it, and so is its minimum over ``w``: the ``theta`` where it
+    is ``>= 0`` form an interval, ending at 1 when the target is NI on the grid (else None).
+
+    Parameters
+    ----------
+    terms, target : ModalTerms
+        On the same poles.
+    w : ndarray, shape (N,)
+        Frequencies (rad/s).
+    lam_min : callable
+        ``lambda_min(j(G_i - G_i^*))`` per point of a ``(N, m, m)`` response.
+    rtol : float
+        Values above ``-rtol max ||G||`` count as ``>= 0``.
+
+    Returns
+    -------
+    float or None
+    """
+    G0 = blend(terms, target, 0.0).response(w)
+    dG = target.response(w) - G0
+    # lambda_min of a float j(G - G^*) where the exact one is 0 comes out near
+    # -1e-16 ||G||: such values count as >= 0 (a choice of theta only: certify decides)
+    tol = rtol * float(np.max(np.linalg.norm(G0, 2, axis=(1, 2))))
+
+    def ok(theta: float) -> bool:
+        return float(np.min(lam_min(G0 + theta * dG))) >= -tol
+
+    if not ok(1.0):
+        return None
+    lo, hi = 0.0, 1.0
+    if ok(0.0):
+        return 0.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return hi
 
 
 def residue_form(old: ModalTerms, new: ModalTerms) -> tuple[Array, Array, Array]:

@@ -18,16 +18,17 @@ changed. Candidates (docs/models.md, theory note §1 and §5):
   w0^2)`` with symmetric ``N0, N1`` has ``j(h - h^*) = 2 w (2 sigma N0 - (w0^2 - w^2) N1) /
   |d(jw)|^2``, PSD for every ``w > 0`` iff ``N1 >= 0`` and ``2 sigma N0 >= w0^2 N1``; sums of
   NI terms are NI. Dropping the ``s`` part is preferred unless it costs more than
-  :data:`PREFER_STRUCTURE` times as much. Eigen-components below :data:`DROP_RTOL` of
-  ``||G||_inf`` are dropped (counted in the change).
+  :data:`nicert.ni.modalform.PREFER_STRUCTURE` times as much. Eigen-components below
+  :data:`DROP_RTOL` of ``||G||_inf`` are dropped (counted in the change).
 * **re-fit** (:mod:`nicert.ni.refit`): the residues on the same poles fitted again, PSD, by
   weighted least squares to the modal form on a grid refined around every pole (weights from
   ``band``).
 * **blend**: ``G_theta = G + theta (G_best - G)`` toward the best of the two (term by term,
   ``D`` symmetrised). NI is convex in ``G`` for fixed stable poles, and ``lambda_min(j(G_theta
   - G_theta^*))`` is concave in ``theta`` at each frequency, so the smallest ``theta`` that
-  makes it ``>= 0`` on a dense grid is found by bisection (:func:`_smallest_theta`); it is
-  tried with the margins :data:`BLEND_STEPS`. The change is ``theta`` times the candidate's:
+  makes it ``>= 0`` on a dense grid is found by bisection
+  (:func:`nicert.ni.modalform.smallest_theta`); it is tried with the margins
+  :data:`BLEND_STEPS`. The change is ``theta`` times the candidate's:
   a residue that neighbouring modes partly mask is only reduced as far as needed, where the
   projection removes it whole. ``certify`` decides; up to :data:`BLEND_MAX_STATES` states.
 
@@ -60,12 +61,11 @@ from nicert.ni.modalform import (
     OutsideMethod,
     blend,
     modal_terms,
-    psd,
+    project,
     realize,
     realize_general,
     residue_form,
-    sup_inv,
-    sym,
+    smallest_theta,
     theory_bound,
 )
 from nicert.ni.pipeline import NotMinimalWarning, certify
@@ -85,10 +85,6 @@ MAX_CHANGE = 0.1
 #: Eigen-components of a residue whose contribution to ``||G||_inf`` is below this fraction
 #: are dropped (rank truncation of rounding noise; counted in the change).
 DROP_RTOL = 1e-13
-#: A pair's term keeps no ``s`` part (option (a) of :func:`_project`) unless that costs more
-#: than this factor times the change of keeping its PSD part: a term without it is realized
-#: by one state pair per rank in the mechanical pattern, which the routes certify best.
-PREFER_STRUCTURE = 2.0
 #: The sampling grid of the change (:func:`nicert.ni.violation.sample_grid`): log-spaced points,
 #: and points within ``2 |Re p|`` of every resonance (the peak and its half-power points).
 GRID_POINTS = 300
@@ -225,56 +221,6 @@ class Repair:
     def ok(self) -> bool:
         """Whether :attr:`plant` is certified ``ni``."""
         return self.status in ("unchanged", "repaired")
-
-
-def _project(t: ModalTerms, gscale: float) -> ModalTerms:
-    """Each term onto the NI class (module docstring)."""
-    pairs: list[tuple[complex, Array, Array]] = []
-    for p, N1, N0 in t.pairs:
-        sigma, w0sq = -p.real, abs(p) ** 2
-        s0, s1 = sup_inv(p)
-        # (a) drop the s-term (the class of proportionally damped collocated structures:
-        # one state pair per rank, the mechanical route's pattern); (b) keep its PSD part
-        N0a, _, _ = psd(N0, DROP_RTOL * gscale / s0)
-        cost_a = float(np.linalg.norm(N1, 2)) * s1 + float(np.linalg.norm(N0a - N0, 2)) * s0
-        N1n, _, _ = psd(N1, DROP_RTOL * gscale / s1)
-        c = w0sq / (2 * sigma)
-        R0, _, _ = psd(N0 - c * N1n, DROP_RTOL * gscale / s0)
-        N0n = c * N1n + R0
-        cost_b = (float(np.linalg.norm(N1n - N1, 2)) * s1
-                  + float(np.linalg.norm(N0n - N0, 2)) * s0)
-        if cost_a <= PREFER_STRUCTURE * cost_b:
-            N1n, N0n = np.zeros_like(N1), N0a
-        pairs.append((p, N1n, N0n))
-    reals = [(a, psd(Q, DROP_RTOL * gscale * abs(a))[0]) for a, Q in t.reals]
-    return ModalTerms(D=sym(t.D), pairs=pairs, reals=reals)
-
-
-def _smallest_theta(terms: ModalTerms, target: ModalTerms, w: Array) -> float | None:
-    """Smallest ``theta`` with ``j(G_theta - G_theta^*) >= 0`` at every ``w`` (bisection).
-
-    ``G_theta = blend(terms, target, theta)`` is affine in ``theta``, so ``lambda_min`` at
-    each frequency is concave in it, and so is its minimum over ``w``: the ``theta`` where it
-    is ``>= 0`` form an interval, ending at 1 when the target is NI on the grid (else None).
-    """
-    G0 = blend(terms, target, 0.0).response(w)
-    dG = target.response(w) - G0
-    # lambda_min of a float j(G - G^*) where the exact one is 0 comes out near
-    # -1e-16 ||G||: such values count as >= 0 (a choice of theta only: certify decides)
-    tol = SCREEN_RTOL * float(np.max(np.linalg.norm(G0, 2, axis=(1, 2))))
-
-    def ok(theta: float) -> bool:
-        return float(np.min(_lam_min(G0 + theta * dG))) >= -tol
-
-    if not ok(1.0):
-        return None
-    lo, hi = 0.0, 1.0
-    if ok(0.0):
-        return 0.0
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
-    return hi
 
 
 def _sampled_violation(G: NDArray[np.complex128]) -> float:
@@ -437,7 +383,7 @@ def enforce_ni(plant: Plant, *, band: tuple[float, float] | None = None,
     if terms is not None:
         ref_err = np.linalg.norm(terms.response(w) - G, 2, axis=(1, 2))
         drop = DROP_RTOL * gscale
-        proposals = [("projection", _project(terms, gscale))]
+        proposals = [("projection", project(terms, DROP_RTOL * gscale))]
         n_terms = len(terms.pairs) + len(terms.reals)
         if n_terms <= REFIT_MAX_TERMS:
             wf = fit_grid(terms, band)
@@ -473,7 +419,7 @@ def enforce_ni(plant: Plant, *, band: tuple[float, float] | None = None,
         if reached:
             target = min(reached, key=lambda kr: kr[0])[1]
             wd = fit_grid(terms, band)
-            theta = _smallest_theta(terms, target, wd)
+            theta = smallest_theta(terms, target, wd, _lam_min, SCREEN_RTOL)
             if theta == 0.0:
                 log.append(f"no violation on {wd.size} frequencies (lambda_min(j(G - G^*)) >= "
                            "0 there): the given plant may well be NI, which certify could not "
