@@ -34,6 +34,18 @@ def asymmetric(eps: float) -> Plant:
     return modes([1.0, 3.0, 7.0], [0.01, 0.02, 0.05], vs, vs * (1 + eps * np.array([1.0, -1.0])))
 
 
+def asymmetric3(eps: float) -> Plant:
+    """3x3, 4 modes, sensors read (1 + eps, 1 - eps, 1 + eps / 2): skew parts in 3 directions."""
+    vs = np.random.default_rng(3).standard_normal((4, 3))
+    return modes([1.0, 2.0, 4.5, 9.0], [0.01, 0.02, 0.01, 0.05], vs,
+                 vs * (1 + eps * np.array([1.0, -1.0, 0.5])))
+
+
+def negative_residue(eta: float) -> Plant:
+    """SISO: ``1 / (s^2 + 0.02 s + 1) - eta / (s^2 + 0.01 s + 25)``, in pairs ``(q, v)``."""
+    return modes([1.0, 5.0], [0.01, 0.001], np.ones((2, 1)), np.array([[1.0], [-eta]]))
+
+
 def _g0(p: Plant) -> np.ndarray:
     G = oracle.freqresp(p.A, p.B, p.C, p.D, 0.0, 50)
     return np.array([[float(G[i, j].real) for j in range(p.n_io)] for i in range(p.n_io)])
@@ -179,3 +191,39 @@ def test_feedthrough_asymmetry_and_lags(check_ni: Callable[[NICertificate], None
     assert rep.change.value <= 2 * cert.violation.size / (
         float(np.max(np.linalg.norm(p.freqresp(nicert.ni.violation.sample_grid(p)), 2,
                                     axis=(1, 2)))))
+
+
+def test_cli_repair_band_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    src = tmp_path / "p.json"
+    negative_residue(1e-4).save(src)
+    out = tmp_path / "fixed.json"
+    assert main(["repair", str(src), "--out", str(out), "--band", "0.01", "0.5", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    ch = res["change"]
+    assert res["status"] == "repaired" and ch["band"] == [0.01, 0.5]
+    assert 0 < ch["in_band"] <= ch["value"] and ch["ratio"] <= 2.0
+    assert nicert.certify(Plant.from_file(out)).status is Status.NI
+    assert main(["repair", str(src), "--band", "0.5", "0.01"]) == 2
+
+
+def test_no_certified_candidate_fails_with_the_reason(monkeypatch: pytest.MonkeyPatch) -> None:
+    import nicert.ni.repair as repair_mod
+
+    p = negative_residue(1e-4)
+    real = repair_mod.certify
+    calls: list[int] = []
+
+    def given_only(plant: Plant) -> NICertificate:
+        calls.append(plant.n_states)
+        cert = real(plant)
+        if len(calls) == 1:
+            return cert  # the given plant's own verdict
+        # every candidate: the checker's verdict on a plant it cannot prove (the given one)
+        return real(p)
+
+    monkeypatch.setattr(repair_mod, "certify", given_only)
+    rep = enforce_ni(p)
+    assert rep.status == "failed" and not rep.ok and rep.plant is None
+    assert "no candidate was certified" in rep.reason and len(calls) >= 2
