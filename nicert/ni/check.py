@@ -63,12 +63,14 @@ from nicert.ni.enclosures import (
     is_spd,
     lambda_min_lower,
     norm2,
+    norm2_stack,
     norm2_upper,
     pole_bounds,
     pole_bounds_full,
     pole_inclusion,
     pow2_scaling,
     precision,
+    response_enclosures,
     response_sensitivity,
     sym_enclosure,
     sym_product_bound,
@@ -83,6 +85,8 @@ __all__ = [
     "Witness",
     "check_lemma",
     "check_witness",
+    "frequency_checks",
+    "gain_scales",
     "modal_rows",
     "relative_residual",
     "residue_check",
@@ -725,12 +729,17 @@ def _gain_scale(plant: Plant) -> float:
     ``omega = 0`` (``G(0) = D + C (-A)^{-1} B``, the verified solve the frequency witness
     uses), and the ball solve of :func:`_g0_enclosure` only where that returns none: measured
     here (one BLAS thread, 2026-12-22) the verified solve is 4x faster at n = 40, 5x at 100 and
-    9x at 200, equal at 20 and 4x slower at 10. Kept per plant.
+    9x at 200, equal at 20 and 4x slower at 10. Before either, up to ``_GAIN_BALL_MAX``
+    states, the float-only enclosure of :func:`gain_scales` (the one a stack of plants
+    shares); the ball enclosures only where it does not hold. Kept per plant.
     """
     done = plant.memo.get("gain_upper")
     if isinstance(done, float):
         return done
     if plant.n_states <= _GAIN_BALL_MAX:
+        first = float(gain_scales([plant])[0])
+        if math.isfinite(first):
+            return first
         enc = verified_response(plant, 0.0) if plant.n_states >= _GAIN_VERIFIED_MIN else None
         if enc is not None and np.all(np.isfinite(enc[0])) and np.all(np.isfinite(enc[1])):
             # entrywise |mid| + rad bounds every matrix of the enclosure: Frobenius >= 2-norm
@@ -743,6 +752,56 @@ def _gain_scale(plant: Plant) -> float:
         g0 = _float_gain_upper(plant)
     out = max(norm2(plant.D), g0) if not math.isnan(g0) else math.inf
     plant.memo["gain_upper"] = out
+    return out
+
+
+def gain_scales(plants: list[Plant]) -> Array:
+    """``max(||D||, ||G(0)||)`` bounded above for plants of one size, from floats alone.
+
+    ``G(0)`` is enclosed by :func:`nicert.ni.enclosures.response_enclosures` at
+    ``omega = 0`` for the whole stack; entrywise ``|mid| + rad`` bounds every matrix of the
+    enclosure, so its Frobenius norm (times ``1 + gamma_{m^2+4}`` for its rounding) bounds
+    ``||G(0)||_2``. A member whose enclosure does not hold, or is wider than
+    ``_GAIN_FLOAT_RTOL`` of ``||G(0)||`` (the bound is the unit of the witness floors and must
+    not raise them by more than that), gets NaN: the caller falls back to ball arithmetic
+    (:func:`_gain_scale`). A finite value is kept in the plant's memo, where
+    :func:`_gain_scale` finds it.
+
+    Parameters
+    ----------
+    plants : list of Plant
+        All with the same ``n`` and ``m``.
+
+    Returns
+    -------
+    ndarray, shape (k,)
+    """
+    out = np.full(len(plants), math.nan)
+    todo = []
+    for i, p in enumerate(plants):
+        done = p.memo.get("gain_upper")
+        if isinstance(done, float):
+            out[i] = done
+        else:
+            todo.append(i)
+    if not todo:
+        return out
+    sub = [plants[i] for i in todo]
+    A = np.stack([p.A for p in sub])
+    B = np.stack([p.B for p in sub])
+    C = np.stack([p.C for p in sub])
+    D = np.stack([p.D for p in sub])
+    G, rad, ok = response_enclosures(A, B, C, D, np.zeros(len(sub)))
+    m = D.shape[1]
+    with np.errstate(all="ignore"):
+        g0 = np.linalg.norm(np.abs(G) + rad, axis=(1, 2)) * (1 + gamma(m * m + 4))
+        val = np.maximum(norm2_stack(D), g0)
+        tight = (np.linalg.norm(rad, axis=(1, 2))
+                 <= _GAIN_FLOAT_RTOL * np.linalg.norm(G, axis=(1, 2)))
+    for j, i in enumerate(todo):
+        if ok[j] and tight[j] and math.isfinite(float(val[j])):
+            out[i] = float(val[j])
+            sub[j].memo["gain_upper"] = out[i]
     return out
 
 
@@ -797,7 +856,81 @@ def _float_gain_upper(plant: Plant) -> float:
 
 
 _GAIN_BALL_MAX = 200
+#: The float-only bound of :func:`gain_scales` is used when its radius is at most this
+#: fraction of ``||G(0)||_F``: it then raises a witness floor by no more than that.
+_GAIN_FLOAT_RTOL = 1e-9
 _GAIN_VERIFIED_MIN = 24
+
+
+def rayleigh_uppers(Gm: NDArray[np.complex128], Gr: Array) -> Array:
+    """Upper bounds of ``v^* j(G - G^*) v / v^* v`` over enclosures ``Gm +- Gr`` (a stack).
+
+    ``v`` is the eigenvector of the smallest eigenvalue of the midpoint's ``j(G - G^*)``; any
+    ``v`` gives an upper bound of ``lambda_min`` (Rayleigh). ``v^* j(G - G^*) v =
+    -2 Im(v^* G v)`` with ``|error| <= 2 |v|^T Gr |v|`` plus the rounding of the quadratic
+    form, ``8 m u |v|^T |Gm| |v|``.
+
+    Parameters
+    ----------
+    Gm : ndarray of complex, shape (k, m, m)
+    Gr : ndarray, shape (k, m, m)
+
+    Returns
+    -------
+    ndarray, shape (k,)
+    """
+    m = Gm.shape[1]
+    Pm = 1j * (Gm - np.conj(np.swapaxes(Gm, 1, 2)))
+    v = np.linalg.eigh(0.5 * (Pm + np.conj(np.swapaxes(Pm, 1, 2))))[1][:, :, 0]
+    av = np.abs(v)
+    q = np.einsum("ki,kij,kj->k", v.conj(), Gm, v)
+    err = 2.0 * np.einsum("ki,kij,kj->k", av, Gr, av) + 8 * m * U * np.einsum(
+        "ki,kij,kj->k", av, np.abs(Gm), av)
+    vv = np.sum(av * av, axis=1)
+    return np.asarray((-2.0 * q.imag + err) / np.maximum(vv * (1 - 4 * m * U), 1e-300))
+
+
+def frequency_checks(plants: list[Plant], omega: Array, witness: float
+                     ) -> tuple[NDArray[np.bool_], Array, NDArray[np.complex128]]:
+    """The frequency-witness proof for plants of one size, in floats alone.
+
+    ``G_k(j omega_k)`` enclosed by :func:`nicert.ni.enclosures.response_enclosures` and the
+    Rayleigh bound of :func:`rayleigh_uppers` must lie below ``-witness * scale``, ``scale =
+    max(||G(jw)||, ||G(0)||, ||D||)`` (the last two bounded above, :func:`gain_scales`).
+    :func:`check_witness` runs it on a stack of one first; a member it does not prove goes
+    to the ball enclosure there.
+
+    Parameters
+    ----------
+    plants : list of Plant
+        All with the same ``n`` and ``m``.
+    omega : ndarray, shape (k,)
+        Finite frequencies > 0 (rad/s).
+    witness : float
+        The relative witness floor (:attr:`Tolerances.witness`).
+
+    Returns
+    -------
+    passed : ndarray of bool, shape (k,)
+    value : ndarray, shape (k,)
+        The proved upper bound over ``scale`` (NaN where the enclosure does not hold).
+    G : ndarray of complex, shape (k, m, m)
+        The enclosures' midpoints (zero where they do not hold).
+    """
+    A = np.stack([p.A for p in plants])
+    B = np.stack([p.B for p in plants])
+    C = np.stack([p.C for p in plants])
+    D = np.stack([p.D for p in plants])
+    Gm, Gr, ok = response_enclosures(A, B, C, D, np.asarray(omega, dtype=float))
+    Gm[~ok], Gr[~ok] = 0.0, 0.0
+    gain = np.array([_gain_scale(p) if math.isnan(g) else g
+                     for p, g in zip(plants, gain_scales(plants), strict=True)])
+    with np.errstate(all="ignore"):
+        scale = np.maximum(np.maximum(norm2_stack(Gm), gain), 1e-300)
+        upper = rayleigh_uppers(Gm, Gr)
+        value = np.where(ok, upper / scale, math.nan)
+    passed = ok & np.isfinite(upper) & np.isfinite(scale) & (upper < -witness * scale)
+    return passed, value, Gm
 
 
 def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> VerificationReport:
@@ -805,6 +938,13 @@ def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> Verific
     if w is None or not math.isfinite(w) or w <= 0:
         return _fail("frequency witness", "omega must be a finite number > 0")
     n, m = plant.n_states, plant.n_io
+    passed, fvalue, _ = frequency_checks([plant], np.array([float(w)]), tol.witness)
+    if passed[0]:
+        chk = Check("j(G - G*) has a negative eigenvalue", float(fvalue[0]), -tol.witness, True,
+                    "upper end of v^* j(G - G^*) v / v^* v with G(j omega) enclosed for the "
+                    "exact data (float a-priori bounds), below -witness * max(||G(jw)||, "
+                    "||G(0)||, ||D||)")
+        return VerificationReport(True, (chk,))
     try:
         G = plant.freqresp(np.array([w]))[0]
     except np.linalg.LinAlgError:
@@ -814,8 +954,7 @@ def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> Verific
         return _fail("frequency witness", "G(j omega) is not finite (omega is at a pole)")
     Phi = 1j * (G - G.conj().T)
     Phi = 0.5 * (Phi + Phi.conj().T)
-    lam, V = np.linalg.eigh(Phi)
-    v = V[:, 0]
+    lam = np.linalg.eigvalsh(Phi)
     scale = max(norm2(G), _gain_scale(plant), 1e-300)
     floor = tol.witness * scale
     enc = verified_response(plant, float(w)) if n <= WITNESS_BALL_MAX else None
@@ -823,13 +962,7 @@ def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> Verific
         Gm, Gr = enc
         # any v gives an upper bound of lambda_min (Rayleigh): the eigenvector of the
         # enclosure's midpoint, which the float G of ill-conditioned data can miss
-        Pm = 1j * (Gm - Gm.conj().T)
-        v = np.linalg.eigh(0.5 * (Pm + Pm.conj().T))[1][:, 0]
-        # v^* j(G - G^*) v = -2 Im(v^* G v); |error| <= 2 |v|^T Gr |v|
-        q = complex(v.conj() @ Gm @ v)
-        err = 2.0 * float(np.abs(v) @ Gr @ np.abs(v)) + 8 * m * U * float(
-            np.abs(v) @ np.abs(Gm) @ np.abs(v))
-        upper = (-2.0 * q.imag + err) / max(float(np.vdot(v, v).real) * (1 - 4 * m * U), 1e-300)
+        upper = float(rayleigh_uppers(Gm[None], Gr[None])[0])
         ok = math.isfinite(upper) and upper < -floor
         meaning = ("upper end of v^* j(G - G^*) v / v^* v with G(j omega) enclosed for the "
                    "exact data (verified solve), below -witness * max(||G(jw)||, ||G(0)||, ||D||)")

@@ -1065,6 +1065,99 @@ def cmul(Ar: Any, Ai: Any, Br: Any, Bi: Any) -> tuple[Any, Any]:
     return Ar * Br - Ai * Bi, Ar * Bi + Ai * Br
 
 
+def approximate_inverses(M: NDArray[np.complex128]) -> tuple[NDArray[np.complex128], Array]:
+    """``Z_k ~ M_k^{-1}`` and ``rho_k >= ||I - Z_k M_k||_inf`` for a stack ``(k, n, n)``.
+
+    ``rho`` is the float ``||I - Z M||_inf`` plus Higham's bound ``2 gamma_{n+2} |Z| |M|`` on
+    the rounding of the complex product and the subtraction (the bound of
+    :func:`verified_solve`). A member that is singular in floating point, or whose inverse
+    is not finite, has ``rho = inf`` (its ``Z`` is then zero); ``rho`` is NaN where the
+    product overflowed.
+
+    Parameters
+    ----------
+    M : ndarray of complex, shape (k, n, n)
+    """
+    k, n, _ = M.shape
+    try:
+        Z = np.linalg.inv(M)
+    except np.linalg.LinAlgError:  # one member singular: the others one by one
+        Z = np.zeros_like(M)
+        for i in range(k):
+            try:
+                Z[i] = np.linalg.inv(M[i])
+            except np.linalg.LinAlgError:
+                Z[i] = np.nan
+    bad = ~np.all(np.isfinite(Z), axis=(1, 2))
+    Z[bad] = 0.0
+    eye = np.eye(n)
+    E = eye - Z @ M
+    rho = np.max(np.sum(np.abs(E), axis=2), axis=1) + 2 * gamma(n + 2) * np.max(
+        np.sum(np.abs(Z) @ np.abs(M) + eye, axis=2), axis=1)
+    rho[bad] = math.inf
+    return np.asarray(Z, dtype=complex), np.asarray(rho)
+
+
+def response_enclosures(A: Array, B: Array, C: Array, D: Array, omega: Array
+                        ) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]:
+    """``G_k(j omega_k)`` of each member of a stack, enclosed for the exact data in floats.
+
+    With ``M = j omega I - A`` (exact in floating point), ``Z ~ M^{-1}`` and
+    ``rho >= ||I - Z M||_inf`` (:func:`approximate_inverses`): ``X~ = Z B``, the residual
+    ``R = B - M X~`` in floats with its rounding bound ``2 gamma_{n+3} (|B| + |M| |X~|)``,
+    the correction ``Z R`` with its own, and the Neumann tail
+    ``||M^{-1} R - Z R||_inf <= rho / (1 - rho) ||Z R||_inf`` (per column) give
+    ``X = M^{-1} B`` in ``X~ + Z R +- rad``; then ``G = D + C X`` with Higham's bound on its
+    product. Every bound is multiplied by ``1 + gamma_{2n+8}`` for the rounding of the bounds
+    themselves (absolute values, sums). The rigorous but float-only counterpart of
+    :func:`verified_response` (no ball arithmetic): its radius is about ``n u cond(M)``
+    times ``|G|``, so it decides where ``M`` is reasonably conditioned; a member with
+    ``rho >= 1/2`` or a non-finite value is marked not ``ok``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (k, n, n)
+    B : ndarray, shape (k, n, m)
+    C : ndarray, shape (k, m, n)
+    D : ndarray, shape (k, m, m)
+    omega : ndarray, shape (k,)
+        Finite frequencies in rad/s (``0`` gives ``G(0)``).
+
+    Returns
+    -------
+    G : ndarray of complex, shape (k, m, m)
+        Midpoints.
+    rad : ndarray, shape (k, m, m)
+        Entrywise radii: ``|G_exact - G| <= rad``.
+    ok : ndarray of bool, shape (k,)
+        Whether the member's enclosure holds (``rho < 1/2`` and every value finite).
+    """
+    n = A.shape[1]
+    w = np.asarray(omega, dtype=float)
+    M = (1j * w)[:, None, None] * np.eye(n) - A  # exact: -A and omega on the diagonal
+    Z, rho = approximate_inverses(M)
+    ok = rho < 0.5  # False for NaN too
+    slack = 1.0 + gamma(2 * n + 8)
+    Bc = B.astype(complex)
+    aM, aZ = np.abs(M), np.abs(Z)
+    with np.errstate(all="ignore"):
+        X = Z @ Bc
+        R = Bc - M @ X
+        r_rad = 2 * gamma(n + 3) * (np.abs(Bc) + aM @ np.abs(X)) * slack
+        DX = Z @ R
+        zr = (aZ @ r_rad + 2 * gamma(n + 2) * (aZ @ np.abs(R))) * slack  # |Z R_exact - DX|
+        zr_up = (np.abs(DX) + zr) * slack
+        r = np.where(ok, rho, 0.0)
+        tail = (r / (1.0 - r))[:, None, None] * np.max(zr_up, axis=1, keepdims=True) * slack
+        Xm = X + DX
+        x_rad = (zr + tail + 2 * U * np.abs(Xm)) * slack
+        G = D + C @ Xm
+        g_rad = (2 * gamma(n + 2) * (np.abs(D) + np.abs(C) @ np.abs(Xm))
+                 + np.abs(C) @ x_rad) * slack
+    ok &= np.all(np.isfinite(G), axis=(1, 2)) & np.all(np.isfinite(g_rad), axis=(1, 2))
+    return G, g_rad, ok
+
+
 def verified_solve(M: NDArray[np.complex128], B: Array
                    ) -> tuple[list[NDArray[Any]], Array] | None:
     """Enclose ``X = M^{-1} B`` (``M`` complex, exact data) as ``sum(parts) +- rad``.
@@ -1083,15 +1176,10 @@ def verified_solve(M: NDArray[np.complex128], B: Array
         Real or complex.
     """
     n = M.shape[0]
-    try:
-        Z = np.linalg.inv(M)
-    except np.linalg.LinAlgError:
+    Zs, rhos = approximate_inverses(M[None])
+    Z, rho = Zs[0], float(rhos[0])
+    if rho == math.inf:  # singular in floating point, or the inverse not finite
         return None
-    if not np.all(np.isfinite(Z)):
-        return None
-    E = np.eye(n) - Z @ M
-    rho = float(np.max(np.sum(np.abs(E), axis=1))) + 2 * gamma(n + 2) * float(
-        np.max(np.sum(np.abs(Z) @ np.abs(M) + np.eye(n), axis=1)))
     if not rho < 0.5:  # the a-priori bound is too crude: enclose I - Z M itself
         with precision(PREC):
             Fr, Fi = cmul(arb(Z.real), arb(Z.imag), arb(M.real), arb(M.imag))

@@ -133,7 +133,7 @@ from nicert.ni.enclosures import (
 )
 from nicert.ni.poles import PoleScreen, pole_screen, pole_witness, resonance_samples
 
-__all__ = ["DefinitionResult", "definition_test", "static_gain_scale"]
+__all__ = ["DefinitionResult", "definition_test", "frequency_witness", "static_gain_scale"]
 
 Array = NDArray[np.float64]
 CArray = NDArray[np.complex128]
@@ -1198,14 +1198,37 @@ def _frequency_witness(plant: Plant, omega: float, rel: float) -> Witness:
     try:
         with np.errstate(all="ignore"):
             G = plant.freqresp([omega])[0]
+    except (np.linalg.LinAlgError, ValueError):
+        G = np.full((plant.n_io, plant.n_io), math.nan + 0j)
+    return frequency_witness(G, omega, rel)
+
+
+def frequency_witness(G: CArray, omega: float, rel: float) -> Witness:
+    """A frequency witness at ``omega`` from a float ``G(j omega)`` (its text and eigenvalue).
+
+    Parameters
+    ----------
+    G : ndarray of complex, shape (m, m)
+        The response at ``omega`` (NaN where it could not be computed).
+    omega : float
+        Rad/s.
+    rel : float
+        The relative eigenvalue the search found (for the text).
+
+    Returns
+    -------
+    Witness
+        Of kind ``"frequency"``, for :func:`nicert.check_witness` to judge.
+    """
+    try:
         lam = float(_phi_min(G[None])[0]) if np.all(np.isfinite(G)) else math.nan
     except (np.linalg.LinAlgError, ValueError):
-        G, lam = np.full((plant.n_io, plant.n_io), math.nan + 0j), math.nan
+        lam = math.nan
     if not lam < 0:
         # the float value is wrong in sign (ill-conditioned data); the checker decides on an
         # enclosure for the exact data, so the text states only that
         what = "j(G(jw) - G(jw)^*) has a negative eigenvalue (float value unreliable here)"
-    elif plant.is_siso:
+    elif G.shape == (1, 1):
         what = f"Im G(jw) = {G[0, 0].imag:.3g} > 0"
     else:
         what = f"j(G(jw) - G(jw)^*) has the eigenvalue {lam:.3g} < 0"

@@ -28,7 +28,9 @@ Order of work, cheapest decisive test first (each stage a function below; each c
 With ``definition="never"`` stage 5 is skipped: the frequency test then runs only to confirm
 a candidate, and a plant without one is ``inconclusive``.
 
-:func:`certify_many` is :func:`certify` applied to each plant: one pipeline, one verdict.
+:func:`certify_many` gives each plant the verdict of :func:`certify`: plants of one size go
+through the stacked not-NI stage of :mod:`nicert.ni.stack` first, the rest through
+:func:`certify`.
 """
 
 from __future__ import annotations
@@ -60,6 +62,7 @@ from nicert.ni.lemma.given import given_candidates
 from nicert.ni.lemma.routes import ROUTES, Candidate, Prepared, candidates, prepare
 from nicert.ni.poles import pole_witness
 from nicert.ni.realization import REDUCTION_RTOL, minimal_part, reduction_agrees
+from nicert.ni.stack import not_ni_stacked
 
 __all__ = ["NotMinimalWarning", "certify", "certify_many", "verify_many"]
 
@@ -456,7 +459,12 @@ def certify_many(
     tolerances: Tolerances | None = None,
     definition: Literal["on_failure", "always", "never"] = "on_failure",
 ) -> list[NICertificate]:
-    """Certify many plants: :func:`certify` on each, so every verdict is the same.
+    """Certify many plants, with the verdict :func:`certify` gives each.
+
+    Plants of one size are first taken through the stacked not-NI stage
+    (:func:`nicert.ni.stack.not_ni_stacked`: a frequency witness searched and proved for the
+    whole stack as arrays); every member it does not decide, and every NI member, goes to
+    :func:`certify`.
 
     Parameters
     ----------
@@ -478,7 +486,11 @@ def certify_many(
     for i, p in enumerate(plants):
         if not isinstance(p, Plant):
             raise TypeError(f"argument 'plants': item {i} is a {type(p).__name__}, not a Plant")
-    return [certify(p, tolerances=tolerances, definition=definition) for p in plants]
+    stacked: list[NICertificate | None] = [None] * len(plants)
+    if definition != "never":  # certify seeks no witness then: no stacked one either
+        stacked = not_ni_stacked(plants, tolerances or Tolerances())
+    return [c if c is not None else certify(p, tolerances=tolerances, definition=definition)
+            for p, c in zip(plants, stacked, strict=True)]
 
 
 def verify_many(certs: Sequence[NICertificate]) -> list[VerificationReport]:

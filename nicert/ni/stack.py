@@ -1,0 +1,164 @@
+"""Stacked not-NI stage of :func:`nicert.certify_many`: a frequency witness for many plants.
+
+Plants of one size ``(n, m)`` are decided together as numpy arrays (batched LAPACK on the
+stack, error bounds as array expressions), so the Python overhead of a per-plant pipeline is
+paid once per stack, not once per plant:
+
+1. routing (no verdict): a member goes on only if ``D = D^T`` exactly, its float poles lie
+   clearly in ``Re s < 0`` (``Re p < -STABLE_RTOL |p|``), every mode is clearly visible in
+   ``C`` and ``B`` (no numerical reduction would be needed), and, for ``m > 1``, its float
+   ``G(0)`` is clearly symmetric. Everything else is left to :func:`nicert.certify`, whose
+   earlier stages (the feedthrough, integrator, minimality, pole and ``G(0)`` screens) would
+   decide it there;
+2. the search: ``G(jw)`` in modal form (one batched ``eig`` and ``solve``) at the float
+   poles' moduli and imaginary parts, where a mode of negative gain shows;
+   ``lambda_min(j(G - G^*))`` relative to ``max(||G(jw)||, ||G(0)||, ||D||)``;
+3. the proof: the deepest sample of a member, if below ``-2 witness``, is proposed as a
+   ``frequency`` witness and proved by :func:`nicert.ni.check.frequency_checks` on the
+   stack: the same function :func:`nicert.check_witness` runs (on a stack of one) before its
+   ball enclosure, so ``verify()`` of the certificate repeats the proof.
+
+A member the stage does not prove returns ``None`` and goes to :func:`nicert.certify`. A
+proved witness is a proof that the given plant is not NI, whatever the routes would find;
+the routing keeps to plants where :func:`nicert.certify` reaches its own frequency-domain
+witness (so the answer matches it, which ``tests/test_stack.py`` asserts). NI members are
+not decided here: they all go to :func:`nicert.certify`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from nicert.models.plant import Plant
+from nicert.ni.certificate import NICertificate, Status
+from nicert.ni.check import Tolerances, frequency_checks, gain_scales
+from nicert.ni.frequency import frequency_witness
+
+__all__ = ["STABLE_RTOL", "not_ni_stacked"]
+
+Array = NDArray[Any]
+
+#: Routing: a float pole ``p`` is clearly stable when ``Re p < -STABLE_RTOL |p|`` (the
+#: certify pipeline's pole screen treats ``|Re p| <= 1e-9 |p|`` as on the axis).
+STABLE_RTOL = 1e-6
+#: Routing: a mode whose float residue ``||C v_k|| ||w_k B||`` is below this fraction of the
+#: largest one may be removed by a numerical reduction in :func:`nicert.certify`.
+VISIBLE_RTOL = 1e-6
+#: Proposal: a sample is proposed when its relative eigenvalue is below ``-PROPOSE``
+#: times the witness floor (the early proposal of :func:`nicert.ni.frequency.definition_test`).
+PROPOSE = 2.0
+
+
+def not_ni_stacked(plants: Sequence[Plant], tol: Tolerances) -> list[NICertificate | None]:
+    """A proved not-NI certificate for each plant the stacked stage decides, else ``None``.
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+    tol : Tolerances
+        Those of the certificates (the witness floor of the proof).
+
+    Returns
+    -------
+    list of NICertificate or None
+        In the order of ``plants``; ``None`` for a member left to :func:`nicert.certify`.
+    """
+    out: list[NICertificate | None] = [None] * len(plants)
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, p in enumerate(plants):
+        groups.setdefault((p.n_states, p.n_io), []).append(i)
+    for idx in groups.values():
+        for i, cert in zip(idx, _group([plants[i] for i in idx], tol), strict=True):
+            out[i] = cert
+    return out
+
+
+def _eig(A: Array) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """Batched ``eig``; a member LAPACK fails on is marked not ``ok``."""
+    try:
+        lam, V = np.linalg.eig(A)
+    except np.linalg.LinAlgError:
+        k, n, _ = A.shape
+        lam, V = np.zeros((k, n), complex), np.zeros((k, n, n), complex)
+        for i in range(k):
+            try:
+                lam[i], V[i] = np.linalg.eig(A[i])
+            except np.linalg.LinAlgError:
+                lam[i], V[i] = np.nan, np.nan
+    ok = np.all(np.isfinite(lam), axis=1) & np.all(np.isfinite(V), axis=(1, 2))
+    return lam, V, ok
+
+
+def _solve(V: Array, B: Array) -> tuple[Array, NDArray[np.bool_]]:
+    """Batched ``solve``; a member singular in floating point is marked not ``ok``."""
+    try:
+        X = np.linalg.solve(V, B)
+    except np.linalg.LinAlgError:
+        X = np.zeros(B.shape, complex)
+        for i in range(V.shape[0]):
+            try:
+                X[i] = np.linalg.solve(V[i], B[i])
+            except np.linalg.LinAlgError:
+                X[i] = np.nan
+    return X, np.all(np.isfinite(X), axis=(1, 2))
+
+
+def _phi_min(G: Array) -> Array:
+    """``lambda_min(j(G - G^*))`` for a stack ``(..., m, m)``."""
+    if G.shape[-1] == 1:
+        return np.asarray(-2.0 * G[..., 0, 0].imag)
+    Phi = 1j * (G - np.conj(np.swapaxes(G, -1, -2)))
+    return np.asarray(np.linalg.eigvalsh(0.5 * (Phi + np.conj(np.swapaxes(Phi, -1, -2))))[..., 0])
+
+
+def _group(plants: list[Plant], tol: Tolerances) -> list[NICertificate | None]:
+    """The stage on plants of one size."""
+    out: list[NICertificate | None] = [None] * len(plants)
+    A = np.stack([p.A for p in plants])
+    B = np.stack([p.B for p in plants])
+    C = np.stack([p.C for p in plants])
+    D = np.stack([p.D for p in plants])
+    m = D.shape[1]
+    keep = np.all(D == np.swapaxes(D, 1, 2), axis=(1, 2))
+    with np.errstate(all="ignore"):
+        lam, V, ok = _eig(A)
+        keep &= ok & np.all(lam.real < -STABLE_RTOL * np.abs(lam), axis=1)
+        V[~keep], lam[~keep] = np.eye(A.shape[1]), -1.0
+        WB, ok = _solve(V, B.astype(complex))
+        keep &= ok
+        CV = C @ V
+        res = np.linalg.norm(CV, axis=1) * np.linalg.norm(WB, axis=2)  # (k, n)
+        keep &= np.all(res > VISIBLE_RTOL * np.max(res, axis=1, keepdims=True), axis=1)
+        G0 = D - np.einsum("kaj,kj,kjb->kab", CV, 1.0 / lam, WB)
+        g0 = np.linalg.norm(G0, axis=(1, 2))
+        if m > 1:
+            asym = np.linalg.norm(G0 - np.swapaxes(G0, 1, 2), axis=(1, 2))
+            keep &= asym <= 0.1 * tol.witness * g0
+        om = np.concatenate([np.abs(lam), np.abs(lam.imag)], axis=1)  # (k, F)
+        om[om <= 0] = np.nan
+        G = D[:, None] + np.einsum("kaj,kfj,kjb->kfab", CV,
+                                   1.0 / (1j * om[:, :, None] - lam[:, None, :]), WB)
+        gn = np.linalg.norm(G, axis=(2, 3))
+        scale = np.maximum(np.maximum(gn, g0[:, None]), np.linalg.norm(D, axis=(1, 2))[:, None])
+        rel = _phi_min(G) / scale
+    rel[~np.isfinite(rel)] = np.inf
+    best = np.argmin(rel, axis=1)
+    rows = np.arange(len(plants))
+    depth = rel[rows, best]
+    cand = np.where(keep & (depth < -PROPOSE * tol.witness))[0]
+    if cand.size == 0:
+        return out
+    sub = [plants[i] for i in cand]
+    gain_scales(sub)  # G(0) of the stack at once (kept in each plant's memo)
+    omega = om[cand, best[cand]]
+    passed, _value, Gm = frequency_checks(sub, omega, tol.witness)
+    for j in np.where(passed)[0]:
+        i = int(cand[j])
+        w = frequency_witness(Gm[j], float(omega[j]), float(depth[i]))
+        out[i] = NICertificate(status=Status.NOT_NI, plant=plants[i], witness=w,
+                               route="frequency", message=w.detail, tolerances=tol)
+    return out
