@@ -36,9 +36,11 @@ Three suites, each measured in one run on the same plants:
     NI plants and not-NI plants of the same sizes (n = 10, 20, 40, 100; the not-NI ones are
     the same family with one mode of negative gain, ``random_non_ni_plant(...,
     reason="negative_residue")``): the whole ``certify`` per plant (best of 3 from cold, the
-    two kinds timed interleaved), and ``certify_many`` on stacks of 1, 10 and 100 plants (per
-    plant), as ratios to one ``eig(A)`` of plants of the size (median over both kinds, best
-    of 7 each, same run), and the ratio not-NI / NI of the median ``certify`` times.
+    two kinds timed interleaved), and ``certify_many`` on stacks of 1, 10, 100 and 1000
+    plants (per plant), as ratios to one ``eig(A)`` of plants of the size (median over both
+    kinds, best of 7 each, same run), the ratio not-NI / NI of the median ``certify`` times,
+    and how many members of the largest stack the stacked stage of ``certify_many``
+    (:mod:`nicert.ni.stack`) decides itself (the rest go to ``certify``).
 
 Run ``python benchmarks/bench_certify.py --suite core``, ``--suite scale``, ``--suite small``
 or ``--suite growth``
@@ -75,8 +77,10 @@ from naive import naive_certify  # benchmarks/naive.py
 import nicert
 from nicert.models.families import random_ni_plant, random_non_ni_plant
 from nicert.ni.certificate import check_lemma
+from nicert.ni.check import Tolerances
 from nicert.ni.enclosures import _cached_block_pole_bounds
 from nicert.ni.lemma.routes import candidates, prepare
+from nicert.ni.stack import not_ni_stacked
 
 warnings.simplefilter("ignore")
 
@@ -503,8 +507,10 @@ def stack(ns: tuple[int, ...], stacks: tuple[int, ...]) -> None:
     """
     print("== stack: certify / certify_many per plant vs one eig(A) (best of 7), NI and not NI")
     head = " ".join(f"many({s:>4})" for s in stacks)
-    print(f"   n kind   |  eig us   certify  {head} | verdicts")
-    print("-" * (40 + 10 * len(stacks)))
+    print("   stacked = members the stacked stage decides (largest stack); verdicts = certify's "
+          "on the first 20")
+    print(f"   n kind   |  eig us   certify  {head} |   stacked | verdicts")
+    print("-" * (52 + 10 * len(stacks)))
     nicert.certify(random_ni_plant(10, 1, rng=0))  # imports and caches warm
     big = max(stacks)
     for n in ns:
@@ -528,11 +534,15 @@ def stack(ns: tuple[int, ...], stacks: tuple[int, ...]) -> None:
             many = []
             for s in stacks:
                 fresh = [_fresh(p) for p in plants[:s]]
+                _cached_block_pole_bounds.cache_clear()
                 many.append(_time(partial(nicert.certify_many, fresh))[0] / s)
+            # what the stacked stage decides on the largest stack (the rest goes to certify)
+            decided = sum(c is not None for c in not_ni_stacked(
+                [_fresh(p) for p in plants], Tolerances()))
             per_kind[kind] = one
             cells = " ".join(f"{m / eig:>9.1f}x" for m in many)
             print(f"{n:>4} {kind:<6} | {eig * 1e6:>7.1f} {one / eig:>8.1f}x {cells} | "
-                  f"{dict(verdicts)}", flush=True)
+                  f"{decided:>4}/{len(plants):<4} | {dict(verdicts)}", flush=True)
         print(f"{n:>4} not-NI / NI certify ratio: {per_kind['not-ni'] / per_kind['ni']:.2f}",
               flush=True)
 
@@ -565,7 +575,7 @@ def main() -> None:
         small(6 if args.quick else 18)
     if args.suite in ("stack", "all"):
         stack((10, 20) if args.quick else (10, 20, 40, 100),
-              (1, 10) if args.quick else (1, 10, 100))
+              (1, 10) if args.quick else (1, 10, 100, 1000))
     if args.suite in ("growth", "all"):
         ns = (10, 20, 40, 100, 200) if args.quick else (10, 20, 40, 100, 200, 500)
         growth(3 if args.quick else 8, ns)

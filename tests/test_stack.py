@@ -178,3 +178,13 @@ def test_frequency_check_singular_and_hostile_frequencies() -> None:
     passed, _, _ = frequency_checks([p, p], np.array([2.0, 1e300]), 1e-9)
     assert not passed.any()
     assert not check_witness(p, Witness("frequency", "at the pole", omega=2.0)).passed
+
+
+def test_response_enclosure_holds_through_underflow() -> None:
+    """G(jw) of order 1e-320 (subnormal): the absolute underflow term keeps it enclosed."""
+    p = random_ni_plant(4, 1, rng=5, condition=1e2)
+    A, B, C, D = p.A[None], (p.B * 1e-160)[None], (p.C * 1e-160)[None], p.D[None]
+    for w in (1.0, 1e3):
+        G, rad, ok = response_enclosures(A, B, C, D, np.array([w]))
+        assert ok[0]
+        assert _exact_within(A[0], B[0], C[0], D[0], w, G[0], rad[0])

@@ -737,9 +737,9 @@ def _gain_scale(plant: Plant) -> float:
     if isinstance(done, float):
         return done
     if plant.n_states <= _GAIN_BALL_MAX:
-        first = float(gain_scales([plant])[0])
-        if math.isfinite(first):
-            return first
+        first, tight = gain_scales([plant])
+        if tight[0]:
+            return float(first[0])
         enc = verified_response(plant, 0.0) if plant.n_states >= _GAIN_VERIFIED_MIN else None
         if enc is not None and np.all(np.isfinite(enc[0])) and np.all(np.isfinite(enc[1])):
             # entrywise |mid| + rad bounds every matrix of the enclosure: Frobenius >= 2-norm
@@ -755,17 +755,17 @@ def _gain_scale(plant: Plant) -> float:
     return out
 
 
-def gain_scales(plants: list[Plant]) -> Array:
+def gain_scales(plants: list[Plant]) -> tuple[Array, NDArray[np.bool_]]:
     """``max(||D||, ||G(0)||)`` bounded above for plants of one size, from floats alone.
 
     ``G(0)`` is enclosed by :func:`nicert.ni.enclosures.response_enclosures` at
     ``omega = 0`` for the whole stack; entrywise ``|mid| + rad`` bounds every matrix of the
     enclosure, so its Frobenius norm (times ``1 + gamma_{m^2+4}`` for its rounding) bounds
-    ``||G(0)||_2``. A member whose enclosure does not hold, or is wider than
-    ``_GAIN_FLOAT_RTOL`` of ``||G(0)||`` (the bound is the unit of the witness floors and must
-    not raise them by more than that), gets NaN: the caller falls back to ball arithmetic
-    (:func:`_gain_scale`). A finite value is kept in the plant's memo, where
-    :func:`_gain_scale` finds it.
+    ``||G(0)||_2``. Where the enclosure does not hold the value is NaN. A bound whose radius
+    is at most ``_GAIN_FLOAT_RTOL`` of ``||G(0)||`` is *tight* (as the unit of the witness
+    floors it raises them by no more than that) and is kept in the plant's memo, where
+    :func:`_gain_scale` finds it; a looser one is still an upper bound, which makes a
+    witness floor stricter, never weaker.
 
     Parameters
     ----------
@@ -774,18 +774,20 @@ def gain_scales(plants: list[Plant]) -> Array:
 
     Returns
     -------
-    ndarray, shape (k,)
+    value : ndarray, shape (k,)
+    tight : ndarray of bool, shape (k,)
     """
     out = np.full(len(plants), math.nan)
+    tight = np.zeros(len(plants), dtype=bool)
     todo = []
     for i, p in enumerate(plants):
         done = p.memo.get("gain_upper")
         if isinstance(done, float):
-            out[i] = done
+            out[i], tight[i] = done, True
         else:
             todo.append(i)
     if not todo:
-        return out
+        return out, tight
     sub = [plants[i] for i in todo]
     A = np.stack([p.A for p in sub])
     B = np.stack([p.B for p in sub])
@@ -796,13 +798,15 @@ def gain_scales(plants: list[Plant]) -> Array:
     with np.errstate(all="ignore"):
         g0 = np.linalg.norm(np.abs(G) + rad, axis=(1, 2)) * (1 + gamma(m * m + 4))
         val = np.maximum(norm2_stack(D), g0)
-        tight = (np.linalg.norm(rad, axis=(1, 2))
+        close = (np.linalg.norm(rad, axis=(1, 2))
                  <= _GAIN_FLOAT_RTOL * np.linalg.norm(G, axis=(1, 2)))
     for j, i in enumerate(todo):
-        if ok[j] and tight[j] and math.isfinite(float(val[j])):
+        if ok[j] and math.isfinite(float(val[j])):
             out[i] = float(val[j])
-            sub[j].memo["gain_upper"] = out[i]
-    return out
+            if close[j]:
+                tight[i] = True
+                sub[j].memo["gain_upper"] = out[i]
+    return out, tight
 
 
 def _g0_enclosure(plant: Plant) -> flint.arb_mat | None:
@@ -896,7 +900,8 @@ def frequency_checks(plants: list[Plant], omega: Array, witness: float
 
     ``G_k(j omega_k)`` enclosed by :func:`nicert.ni.enclosures.response_enclosures` and the
     Rayleigh bound of :func:`rayleigh_uppers` must lie below ``-witness * scale``, ``scale =
-    max(||G(jw)||, ||G(0)||, ||D||)`` (the last two bounded above, :func:`gain_scales`).
+    max(||G(jw)||, ||G(0)||, ||D||)`` (the last two bounded above, :func:`gain_scales`, tight
+    or not: a larger scale only makes the floor stricter).
     :func:`check_witness` runs it on a stack of one first; a member it does not prove goes
     to the ball enclosure there.
 
@@ -924,7 +929,7 @@ def frequency_checks(plants: list[Plant], omega: Array, witness: float
     Gm, Gr, ok = response_enclosures(A, B, C, D, np.asarray(omega, dtype=float))
     Gm[~ok], Gr[~ok] = 0.0, 0.0
     gain = np.array([_gain_scale(p) if math.isnan(g) else g
-                     for p, g in zip(plants, gain_scales(plants), strict=True)])
+                     for p, g in zip(plants, gain_scales(plants)[0], strict=True)])
     with np.errstate(all="ignore"):
         scale = np.maximum(np.maximum(norm2_stack(Gm), gain), 1e-300)
         upper = rayleigh_uppers(Gm, Gr)

@@ -1109,10 +1109,10 @@ def response_enclosures(A: Array, B: Array, C: Array, D: Array, omega: Array
     ``||M^{-1} R - Z R||_inf <= rho / (1 - rho) ||Z R||_inf`` (per column) give
     ``X = M^{-1} B`` in ``X~ + Z R +- rad``; then ``G = D + C X`` with Higham's bound on its
     product. Every bound is multiplied by ``1 + gamma_{2n+8}`` for the rounding of the bounds
-    themselves (absolute values, sums). The rigorous but float-only counterpart of
-    :func:`verified_response` (no ball arithmetic): its radius is about ``n u cond(M)``
-    times ``|G|``, so it decides where ``M`` is reasonably conditioned; a member with
-    ``rho >= 1/2`` or a non-finite value is marked not ``ok``.
+    themselves (absolute values, sums) and has an absolute term for underflow. The rigorous
+    but float-only counterpart of :func:`verified_response` (no ball arithmetic): its
+    radius is about ``n u cond(M)`` times ``|G|``, so it decides where ``M`` is reasonably
+    conditioned; a member with ``rho >= 1/2`` or a non-finite value is marked not ``ok``.
 
     Parameters
     ----------
@@ -1138,22 +1138,25 @@ def response_enclosures(A: Array, B: Array, C: Array, D: Array, omega: Array
     Z, rho = approximate_inverses(M)
     ok = rho < 0.5  # False for NaN too
     slack = 1.0 + gamma(2 * n + 8)
+    # Higham's bounds hold without underflow; each of the <= 2 n + 4 operations behind an
+    # entry can add an absolute error of a few subnormal units besides
+    eta = 8.0 * (2 * n + 4) * 2.0 ** -1074
     Bc = B.astype(complex)
     aM, aZ = np.abs(M), np.abs(Z)
     with np.errstate(all="ignore"):
         X = Z @ Bc
         R = Bc - M @ X
-        r_rad = 2 * gamma(n + 3) * (np.abs(Bc) + aM @ np.abs(X)) * slack
+        r_rad = (2 * gamma(n + 3) * (np.abs(Bc) + aM @ np.abs(X)) + eta) * slack
         DX = Z @ R
-        zr = (aZ @ r_rad + 2 * gamma(n + 2) * (aZ @ np.abs(R))) * slack  # |Z R_exact - DX|
+        zr = (aZ @ r_rad + 2 * gamma(n + 2) * (aZ @ np.abs(R)) + eta) * slack  # |Z R - DX|
         zr_up = (np.abs(DX) + zr) * slack
         r = np.where(ok, rho, 0.0)
         tail = (r / (1.0 - r))[:, None, None] * np.max(zr_up, axis=1, keepdims=True) * slack
         Xm = X + DX
-        x_rad = (zr + tail + 2 * U * np.abs(Xm)) * slack
+        x_rad = (zr + tail + 2 * U * np.abs(Xm) + eta) * slack
         G = D + C @ Xm
         g_rad = (2 * gamma(n + 2) * (np.abs(D) + np.abs(C) @ np.abs(Xm))
-                 + np.abs(C) @ x_rad) * slack
+                 + np.abs(C) @ x_rad + eta) * slack
     ok &= np.all(np.isfinite(G), axis=(1, 2)) & np.all(np.isfinite(g_rad), axis=(1, 2))
     return G, g_rad, ok
 

@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from nicert.models.plant import Plant
 from nicert.ni.certificate import NICertificate, Status
-from nicert.ni.check import Tolerances, frequency_checks, gain_scales
+from nicert.ni.check import Tolerances, frequency_checks
 from nicert.ni.frequency import frequency_witness
 
 __all__ = ["STABLE_RTOL", "not_ni_stacked"]
@@ -153,7 +153,6 @@ def _group(plants: list[Plant], tol: Tolerances) -> list[NICertificate | None]:
     if cand.size == 0:
         return out
     sub = [plants[i] for i in cand]
-    gain_scales(sub)  # G(0) of the stack at once (kept in each plant's memo)
     omega = om[cand, best[cand]]
     passed, _value, Gm = frequency_checks(sub, omega, tol.witness)
     for j in np.where(passed)[0]:
