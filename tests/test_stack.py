@@ -188,3 +188,49 @@ def test_response_enclosure_holds_through_underflow() -> None:
         G, rad, ok = response_enclosures(A, B, C, D, np.array([w]))
         assert ok[0]
         assert _exact_within(A[0], B[0], C[0], D[0], w, G[0], rad[0])
+
+
+def _with_negative_mode(p: nicert.Plant, eps: float, w0: float, zeta: float) -> nicert.Plant:
+    """``p`` plus ``-eps / (s^2 + 2 zeta w0 s + w0^2)`` on the first channel (not NI by
+    ``j(G - G^*) ~ -eps / (zeta w0^2)`` at ``w0``)."""
+    n, m = p.n_states, p.n_io
+    A = np.zeros((n + 2, n + 2))
+    A[:n, :n] = p.A
+    A[n:, n:] = [[0.0, 1.0], [-w0 * w0, -2 * zeta * w0]]
+    B = np.vstack([p.B, np.zeros((2, m))])
+    B[n + 1, 0] = 1.0
+    C = np.hstack([p.C, np.zeros((m, 2))])
+    C[0, n] = -eps
+    return nicert.Plant(A, B, C, p.D, name=f"negative-mode(eps={eps:g})")
+
+
+@pytest.mark.parametrize("m", [1, 2])
+def test_violations_at_the_edge_of_the_stacked_proof_get_certifys_verdict(m: int) -> None:
+    """The gain of a negative mode bisected to where the stage's proof starts to hold: on
+    both sides, and where certify is inconclusive, the stack and certify agree."""
+    base = random_ni_plant(6, m, rng=31 + m, condition=None, damping=(1e-2, 1e-1))
+    zeta, w0 = 1e-2, 1.3
+    tol = Tolerances()
+
+    def proved(eps: float) -> bool:
+        return not_ni_stacked([_with_negative_mode(base, eps, w0, zeta)], tol)[0] is not None
+
+    lo, hi = 1e-9, 1.0
+    assert not proved(lo) and proved(hi)
+    for _ in range(40):
+        mid = float(np.sqrt(lo * hi))
+        lo, hi = (mid, hi) if not proved(mid) else (lo, mid)
+    plants = [_with_negative_mode(base, e, w0, zeta)
+              for e in (lo * 0.9, lo, hi, hi * 1.1, hi * 3.0)]
+    many = _agree(plants)
+    assert many[2].status is nicert.Status.NOT_NI
+
+
+@pytest.mark.parametrize("cond", [1e4, 1e6])
+def test_ill_conditioned_and_badly_scaled_members_agree(cond: float) -> None:
+    plants = [random_non_ni_plant(n, 1 + i % 2, rng=900 + i, reason="negative_residue",
+                                  condition=cond, decades=3.0)[0]
+              for i, n in enumerate((6, 10, 20, 6, 10, 20))]
+    plants += [random_ni_plant(n, 1, rng=950 + n, condition=cond, badly_scaled=True)
+               for n in (6, 10)]
+    _agree(plants)

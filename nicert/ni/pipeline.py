@@ -13,7 +13,9 @@ Order of work, cheapest decisive test first (each stage a function below; each c
 4. pole screen (Definition 1, condition 1): a pole resolved in ``Re s > 0`` or not resolved
    away from the origin is proposed as a witness and reported only when
    :func:`nicert.ni.check.check_witness` proves it;
-5. the frequency-domain test of Definition 1 (:func:`nicert.ni.frequency.definition_test`):
+5. the frequency-domain test of Definition 1 (the stacked witness search of
+   :mod:`nicert.ni.stack` on a stack of one first, then
+   :func:`nicert.ni.frequency.definition_test`):
    a violation that :func:`~nicert.ni.check.check_witness` proves gives ``not_ni`` at once; a
    test that cannot decide gives ``inconclusive`` (no candidate could be confirmed). Every
    ``ni`` needs this test, so an NI plant pays nothing for running it first, and a plant
@@ -62,7 +64,7 @@ from nicert.ni.lemma.given import given_candidates
 from nicert.ni.lemma.routes import ROUTES, Candidate, Prepared, candidates, prepare
 from nicert.ni.poles import pole_witness
 from nicert.ni.realization import REDUCTION_RTOL, minimal_part, reduction_agrees
-from nicert.ni.stack import not_ni_stacked
+from nicert.ni.stack import frequency_witnesses, not_ni_stacked
 
 __all__ = ["NotMinimalWarning", "certify", "certify_many", "verify_many"]
 
@@ -264,9 +266,17 @@ def _frequency_first(run: _Run, w: _Work) -> NICertificate | None:
     """Stage 5: the Definition-1 test before any NI-lemma route (verdict first).
 
     Every ``ni`` needs this test anyway, so an NI plant pays nothing extra; a plant it proves
-    not NI skips the routes (down to the SDP). When it neither passes nor proves a witness, no
-    candidate could be confirmed, and the verdict is ``inconclusive`` without the routes.
+    not NI skips the routes (down to the SDP). For the given realization the stacked
+    frequency-witness stage of :mod:`nicert.ni.stack` goes first (on a stack of one, a few array
+    operations): a clear violation it proves ends the test. When it neither passes nor proves a
+    witness, no candidate could be confirmed, and the verdict is ``inconclusive`` without the
+    routes.
     """
+    if w.plant is run.plant:  # the stacked stage on a stack of one: a clear violation
+        quick = frequency_witnesses([run.plant], run.tol)[0]
+        if quick is not None:
+            return run.result(Status.NOT_NI, run.plant, witness=quick, route="frequency",
+                              message=quick.detail)
     fchk, wit = run.definition(w.plant)
     if wit is not None:
         if run.given_proves(wit, w.plant):

@@ -5,11 +5,11 @@ stack, error bounds as array expressions), so the Python overhead of a per-plant
 paid once per stack, not once per plant:
 
 1. routing (no verdict): a member goes on only if ``D = D^T`` exactly, its float poles lie
-   clearly in ``Re s < 0`` (``Re p < -STABLE_RTOL |p|``), every mode is clearly visible in
-   ``C`` and ``B`` (no numerical reduction would be needed), and, for ``m > 1``, its float
-   ``G(0)`` is clearly symmetric. Everything else is left to :func:`nicert.certify`, whose
-   earlier stages (the feedthrough, integrator, minimality, pole and ``G(0)`` screens) would
-   decide it there;
+   clearly in ``Re s < 0`` (``Re p < -STABLE_RTOL |p|``) and clearly distinct, every mode is clearly
+   visible in ``C`` and ``B`` (no numerical reduction would be needed), and, for ``m > 1``, its
+   float ``G(0)`` is clearly symmetric. Everything else is left to :func:`nicert.certify`, whose
+   earlier stages (the feedthrough, integrator, minimality, pole and ``G(0)`` screens) would decide
+   it there;
 2. the search: ``G(jw)`` in modal form (one batched ``eig`` and ``solve``) at the float
    poles' moduli and imaginary parts, where a mode of negative gain shows;
    ``lambda_min(j(G - G^*))`` relative to ``max(||G(jw)||, ||G(0)||, ||D||)``;
@@ -18,7 +18,9 @@ paid once per stack, not once per plant:
    stack: the same function :func:`nicert.check_witness` runs (on a stack of one) before its
    ball enclosure, so ``verify()`` of the certificate repeats the proof.
 
-A member the stage does not prove returns ``None`` and goes to :func:`nicert.certify`. A
+:func:`nicert.certify` runs the stage on a stack of one (:func:`frequency_witnesses`) before
+its own Definition-1 test. A member the stage does not prove returns ``None`` and goes to
+:func:`nicert.certify`. A
 proved witness is a proof that the given plant is not NI, whatever the routes would find;
 the routing keeps to plants where :func:`nicert.certify` reaches its own frequency-domain
 witness (so the answer matches it, which ``tests/test_stack.py`` asserts). NI members are
@@ -35,19 +37,25 @@ from numpy.typing import NDArray
 
 from nicert.models.plant import Plant
 from nicert.ni.certificate import NICertificate, Status
-from nicert.ni.check import Tolerances, frequency_checks
+from nicert.ni.check import Tolerances, Witness, frequency_checks
 from nicert.ni.frequency import frequency_witness
 
-__all__ = ["STABLE_RTOL", "not_ni_stacked"]
+__all__ = ["DISTINCT_RTOL", "STABLE_RTOL", "VISIBLE_RTOL", "frequency_witnesses",
+           "not_ni_stacked"]
 
 Array = NDArray[Any]
 
 #: Routing: a float pole ``p`` is clearly stable when ``Re p < -STABLE_RTOL |p|`` (the
 #: certify pipeline's pole screen treats ``|Re p| <= 1e-9 |p|`` as on the axis).
 STABLE_RTOL = 1e-6
-#: Routing: a mode whose float residue ``||C v_k|| ||w_k B||`` is below this fraction of the
-#: largest one may be removed by a numerical reduction in :func:`nicert.certify`.
-VISIBLE_RTOL = 1e-6
+#: Routing: mode ``k`` (right and left eigenvectors ``v_k``, ``w_k``) is clearly visible
+#: when ``||w_k B|| > VISIBLE_RTOL ||w_k|| ||B||`` and ``||C v_k|| > VISIBLE_RTOL ||v_k||
+#: ||C||``: the PBH test of :mod:`nicert.ni.lemma.modal` (at ``1e-10``) with a margin of 100,
+#: so :func:`nicert.certify` finds the realization minimal and reduces nothing.
+VISIBLE_RTOL = 1e-8
+#: Routing: the float poles are clearly distinct (gaps above this fraction of the largest
+#: ``|p|``; the modal form asks ``1e-8`` of its scale).
+DISTINCT_RTOL = 1e-6
 #: Proposal: a sample is proposed when its relative eigenvalue is below ``-PROPOSE``
 #: times the witness floor (the early proposal of :func:`nicert.ni.frequency.definition_test`).
 PROPOSE = 2.0
@@ -67,13 +75,39 @@ def not_ni_stacked(plants: Sequence[Plant], tol: Tolerances) -> list[NICertifica
     list of NICertificate or None
         In the order of ``plants``; ``None`` for a member left to :func:`nicert.certify`.
     """
-    out: list[NICertificate | None] = [None] * len(plants)
+    return [None if w is None else NICertificate(
+        status=Status.NOT_NI, plant=p, witness=w, route="frequency", message=w.detail,
+        tolerances=tol) for p, w in zip(plants, frequency_witnesses(plants, tol), strict=True)]
+
+
+def frequency_witnesses(plants: Sequence[Plant], tol: Tolerances) -> list[Witness | None]:
+    """A ``frequency`` witness proved for each plant the stacked stage decides, else ``None``.
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+    tol : Tolerances
+        The witness floor of the proof.
+
+    Returns
+    -------
+    list of Witness or None
+        In the order of ``plants``; each witness passes :func:`nicert.check_witness`. The
+        answer is kept in each plant's memo (per witness floor), so :func:`nicert.certify`
+        of a member :func:`nicert.certify_many` already searched does not search again.
+    """
+    key = f"stacked_witness:{tol.witness!r}"  # the answer depends on the floor alone
+    out: list[Witness | None] = [None] * len(plants)
     groups: dict[tuple[int, int], list[int]] = {}
     for i, p in enumerate(plants):
-        groups.setdefault((p.n_states, p.n_io), []).append(i)
+        if key in p.memo:  # already searched (certify after certify_many's stage)
+            out[i] = p.memo[key]
+        else:
+            groups.setdefault((p.n_states, p.n_io), []).append(i)
     for idx in groups.values():
-        for i, cert in zip(idx, _group([plants[i] for i in idx], tol), strict=True):
-            out[i] = cert
+        for i, w in zip(idx, _group([plants[i] for i in idx], tol), strict=True):
+            out[i] = w
+            plants[i].memo[key] = w
     return out
 
 
@@ -115,9 +149,9 @@ def _phi_min(G: Array) -> Array:
     return np.asarray(np.linalg.eigvalsh(0.5 * (Phi + np.conj(np.swapaxes(Phi, -1, -2))))[..., 0])
 
 
-def _group(plants: list[Plant], tol: Tolerances) -> list[NICertificate | None]:
+def _group(plants: list[Plant], tol: Tolerances) -> list[Witness | None]:
     """The stage on plants of one size."""
-    out: list[NICertificate | None] = [None] * len(plants)
+    out: list[Witness | None] = [None] * len(plants)
     A = np.stack([p.A for p in plants])
     B = np.stack([p.B for p in plants])
     C = np.stack([p.C for p in plants])
@@ -128,11 +162,19 @@ def _group(plants: list[Plant], tol: Tolerances) -> list[NICertificate | None]:
         lam, V, ok = _eig(A)
         keep &= ok & np.all(lam.real < -STABLE_RTOL * np.abs(lam), axis=1)
         V[~keep], lam[~keep] = np.eye(A.shape[1]), -1.0
-        WB, ok = _solve(V, B.astype(complex))
+        Vi, ok = _solve(V, np.broadcast_to(np.eye(A.shape[1], dtype=complex), V.shape))
         keep &= ok
-        CV = C @ V
-        res = np.linalg.norm(CV, axis=1) * np.linalg.norm(WB, axis=2)  # (k, n)
-        keep &= np.all(res > VISIBLE_RTOL * np.max(res, axis=1, keepdims=True), axis=1)
+        WB, CV = Vi @ B, C @ V
+        # the PBH test of the modal form (nicert.ni.lemma.modal), with a margin: each mode
+        # clearly controllable and observable, the poles clearly distinct
+        nB = np.linalg.norm(B, axis=(1, 2))[:, None]
+        nC = np.linalg.norm(C, axis=(1, 2))[:, None]
+        b = np.linalg.norm(WB, axis=2) / (np.linalg.norm(Vi, axis=2) * nB)
+        c = np.linalg.norm(CV, axis=1) / (np.linalg.norm(V, axis=1) * nC)
+        keep &= np.all((b > VISIBLE_RTOL) & (c > VISIBLE_RTOL), axis=1)
+        srt = np.sort_complex(lam)
+        gap = np.min(np.abs(np.diff(srt, axis=1)), axis=1, initial=np.inf)
+        keep &= gap > DISTINCT_RTOL * np.max(np.abs(lam), axis=1)
         G0 = D - np.einsum("kaj,kj,kjb->kab", CV, 1.0 / lam, WB)
         g0 = np.linalg.norm(G0, axis=(1, 2))
         if m > 1:
@@ -157,7 +199,5 @@ def _group(plants: list[Plant], tol: Tolerances) -> list[NICertificate | None]:
     passed, _value, Gm = frequency_checks(sub, omega, tol.witness)
     for j in np.where(passed)[0]:
         i = int(cand[j])
-        w = frequency_witness(Gm[j], float(omega[j]), float(depth[i]))
-        out[i] = NICertificate(status=Status.NOT_NI, plant=plants[i], witness=w,
-                               route="frequency", message=w.detail, tolerances=tol)
+        out[i] = frequency_witness(Gm[j], float(omega[j]), float(depth[i]))
     return out
