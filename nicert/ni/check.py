@@ -24,7 +24,9 @@ What it proves, and the bound behind each comparison, is written out in
     ``D = D^T`` exactly.
 ``check_witness(plant, witness)``
     ``feedthrough``: ``D != D^T`` exactly. ``dc_gain``: ``G(0) != G(0)^T`` in exact rational
-    arithmetic. ``frequency``: ``G(j omega)`` enclosed in ball arithmetic and
+    arithmetic. ``frequency``: ``G(j omega)`` enclosed for the exact data (first by float
+    a-priori bounds, :func:`nicert.ni.enclosures.response_enclosures`, the proof a stack of
+    plants shares; where that does not decide, in ball arithmetic) and
     ``v^* j(G - G^*) v < -witness * scale ||v||^2`` proved for an explicit ``v``. ``pole``
     (right half plane): a symmetric ``X`` with ``A X + X A^T > 0`` (proved) and
     ``v^T X v > 0`` (proved) shows an eigenvalue in ``Re s > 0`` by the inertia theorem, or
