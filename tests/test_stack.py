@@ -234,3 +234,36 @@ def test_ill_conditioned_and_badly_scaled_members_agree(cond: float) -> None:
     plants += [random_ni_plant(n, 1, rng=950 + n, condition=cond, badly_scaled=True)
                for n in (6, 10)]
     _agree(plants)
+
+
+def test_hostile_members_of_one_size_leave_the_stack() -> None:
+    """A defective A, a pole at the origin, D != D^T, an unobservable copy of a mode, an
+    unstable mode, among clear not-NI members of the same size: each gets certify's verdict
+    (the batched eig and solve fall back member by member)."""
+    bad = random_non_ni_plant(6, 1, rng=3, reason="negative_residue", condition=1e2)[0]
+    jordan = np.array([[-1.0, 1.0], [0.0, -1.0]])
+    A = np.zeros((6, 6))
+    A[:2, :2] = A[2:4, 2:4] = jordan
+    A[4:, 4:] = [[0.0, 1.0], [-4.0, -0.1]]
+    B = np.ones((6, 1))
+    C = np.ones((1, 6))
+    defective = nicert.Plant(A, B, C, name="defective")
+    A0 = bad.A.copy()
+    A0[:, 0] = 0.0
+    origin = nicert.Plant(A0, bad.B, bad.C, name="origin")
+    asym = nicert.Plant(bad.A, np.hstack([bad.B, bad.B]), np.vstack([bad.C, -bad.C]),
+                        np.array([[0.0, 1e-3], [0.0, 0.0]]), name="asymmetric D")
+    A2 = bad.A.copy()
+    A2[0, 0] += 5.0 * float(np.max(np.abs(bad.A)))  # a mode in Re s > 0
+    unstable = nicert.Plant(A2, bad.B, bad.C, name="unstable")
+    Au = np.zeros((6, 6))
+    Au[:4, :4] = random_ni_plant(4, 1, rng=9, condition=None).A
+    Au[4:, 4:] = [[0.0, 1.0], [-9.0, -0.3]]
+    small = random_ni_plant(4, 1, rng=9, condition=None)
+    hidden = nicert.Plant(Au, np.vstack([small.B, [[0.0], [1.0]]]),
+                          np.hstack([small.C, [[0.0, 0.0]]]), name="unobservable mode")
+    plants = [bad, defective, origin, unstable, hidden, bad]
+    stacked = not_ni_stacked([_fresh(p) for p in plants], Tolerances())
+    assert [s is None for s in stacked] == [False, True, True, True, True, False]
+    _agree(plants)
+    _agree([asym, asym])

@@ -930,8 +930,10 @@ def frequency_checks(plants: list[Plant], omega: Array, witness: float
     D = np.stack([p.D for p in plants])
     Gm, Gr, ok = response_enclosures(A, B, C, D, np.asarray(omega, dtype=float))
     Gm[~ok], Gr[~ok] = 0.0, 0.0
+    first = (gain_scales(plants)[0] if plants and plants[0].n_states <= _GAIN_BALL_MAX
+             else np.full(len(plants), math.nan))
     gain = np.array([_gain_scale(p) if math.isnan(g) else g
-                     for p, g in zip(plants, gain_scales(plants)[0], strict=True)])
+                     for p, g in zip(plants, first, strict=True)])
     with np.errstate(all="ignore"):
         scale = np.maximum(np.maximum(norm2_stack(Gm), gain), 1e-300)
         upper = rayleigh_uppers(Gm, Gr)
@@ -945,7 +947,9 @@ def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> Verific
     if w is None or not math.isfinite(w) or w <= 0:
         return _fail("frequency witness", "omega must be a finite number > 0")
     n, m = plant.n_states, plant.n_io
-    passed, fvalue, _ = frequency_checks([plant], np.array([float(w)]), tol.witness)
+    passed, fvalue = np.zeros(1, dtype=bool), np.zeros(1)
+    if n <= WITNESS_BALL_MAX:  # above, the float inverse would cost more than the rest
+        passed, fvalue, _ = frequency_checks([plant], np.array([float(w)]), tol.witness)
     if passed[0]:
         chk = Check("j(G - G*) has a negative eigenvalue", float(fvalue[0]), -tol.witness, True,
                     "upper end of v^* j(G - G^*) v / v^* v with G(j omega) enclosed for the "

@@ -64,7 +64,7 @@ from nicert.ni.lemma.given import given_candidates
 from nicert.ni.lemma.routes import ROUTES, Candidate, Prepared, candidates, prepare
 from nicert.ni.poles import pole_witness
 from nicert.ni.realization import REDUCTION_RTOL, minimal_part, reduction_agrees
-from nicert.ni.stack import frequency_witnesses, not_ni_stacked
+from nicert.ni.stack import SINGLE_MAX, frequency_witnesses, not_ni_stacked
 
 __all__ = ["NotMinimalWarning", "certify", "certify_many", "verify_many"]
 
@@ -268,11 +268,12 @@ def _frequency_first(run: _Run, w: _Work) -> NICertificate | None:
     Every ``ni`` needs this test anyway, so an NI plant pays nothing extra; a plant it proves
     not NI skips the routes (down to the SDP). For the given realization the stacked
     frequency-witness stage of :mod:`nicert.ni.stack` goes first (on a stack of one, a few array
-    operations): a clear violation it proves ends the test. When it neither passes nor proves a
+    operations, up to ``SINGLE_MAX`` states): a clear violation it proves ends the test. When
+    the test neither passes nor proves a
     witness, no candidate could be confirmed, and the verdict is ``inconclusive`` without the
     routes.
     """
-    if w.plant is run.plant:  # the stacked stage on a stack of one: a clear violation
+    if w.plant is run.plant and w.plant.n_states <= SINGLE_MAX:  # the stacked stage
         quick = frequency_witnesses([run.plant], run.tol)[0]
         if quick is not None:
             return run.result(Status.NOT_NI, run.plant, witness=quick, route="frequency",

@@ -4,7 +4,8 @@ Plants of one size ``(n, m)`` are decided together as numpy arrays (batched LAPA
 stack, error bounds as array expressions), so the Python overhead of a per-plant pipeline is
 paid once per stack, not once per plant:
 
-1. routing (no verdict): a member goes on only if ``D = D^T`` exactly, its float poles lie
+1. routing (no verdict): a member goes on only if it has at most ``STACK_MAX`` states,
+   ``D = D^T`` exactly, its float poles lie
    clearly in ``Re s < 0`` (``Re p < -STABLE_RTOL |p|``) and clearly distinct, every mode is clearly
    visible in ``C`` and ``B`` (no numerical reduction would be needed), and, for ``m > 1``, its
    float ``G(0)`` is clearly symmetric. Everything else is left to :func:`nicert.certify`, whose
@@ -38,10 +39,11 @@ from numpy.typing import NDArray
 from nicert.models.plant import Plant
 from nicert.ni.certificate import NICertificate, Status
 from nicert.ni.check import Tolerances, Witness, frequency_checks
+from nicert.ni.enclosures import WITNESS_BALL_MAX
 from nicert.ni.frequency import frequency_witness
 
-__all__ = ["DISTINCT_RTOL", "STABLE_RTOL", "VISIBLE_RTOL", "frequency_witnesses",
-           "not_ni_stacked"]
+__all__ = ["DISTINCT_RTOL", "SINGLE_MAX", "STABLE_RTOL", "STACK_MAX", "VISIBLE_RTOL",
+           "frequency_witnesses", "not_ni_stacked"]
 
 Array = NDArray[Any]
 
@@ -59,6 +61,14 @@ DISTINCT_RTOL = 1e-6
 #: Proposal: a sample is proposed when its relative eigenvalue is below ``-PROPOSE``
 #: times the witness floor (the early proposal of :func:`nicert.ni.frequency.definition_test`).
 PROPOSE = 2.0
+#: Members above this order go to :func:`nicert.certify` (there the ``O(n^3)`` float
+#: enclosure would cost more than the Python overhead the stack saves; it is also the
+#: checker's limit, :data:`nicert.ni.enclosures.WITNESS_BALL_MAX`).
+STACK_MAX = WITNESS_BALL_MAX
+#: :func:`nicert.certify` runs the stage on a stack of one up to this order: above, one
+#: ``eig`` dominates and the stage (about two of them) would cost an NI plant more than it
+#: saves a plant that is not NI.
+SINGLE_MAX = 60
 
 
 def not_ni_stacked(plants: Sequence[Plant], tol: Tolerances) -> list[NICertificate | None]:
@@ -102,7 +112,7 @@ def frequency_witnesses(plants: Sequence[Plant], tol: Tolerances) -> list[Witnes
     for i, p in enumerate(plants):
         if key in p.memo:  # already searched (certify after certify_many's stage)
             out[i] = p.memo[key]
-        else:
+        elif p.n_states <= STACK_MAX:
             groups.setdefault((p.n_states, p.n_io), []).append(i)
     for idx in groups.values():
         for i, w in zip(idx, _group([plants[i] for i in idx], tol), strict=True):
