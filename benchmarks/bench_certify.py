@@ -37,8 +37,9 @@ Three suites, each measured in one run on the same plants:
     the same family with one mode of negative gain, ``random_non_ni_plant(...,
     reason="negative_residue")``): the whole ``certify`` per plant (best of 3 from cold, the
     two kinds timed interleaved), and ``certify_many`` on stacks of 1, 10, 100 and 1000
-    plants (per plant), as ratios to one ``eig(A)`` of plants of the size (median over both
-    kinds, best of 7 each, same run), the ratio not-NI / NI of the median ``certify`` times,
+    plants (per plant; best of 3 from cold up to 100 plants, one run of 1000), as ratios to
+    one ``eig(A)`` of plants of the size (median over both kinds, best of 7 each, same run),
+    the ratio not-NI / NI of the median ``certify`` times,
     and how many members of the largest stack the stacked stage of ``certify_many``
     (:mod:`nicert.ni.stack`) decides itself (the rest go to ``certify``).
 
@@ -532,10 +533,13 @@ def stack(ns: tuple[int, ...], stacks: tuple[int, ...]) -> None:
             one = statistics.median(times[kind])
             verdicts = Counter(nicert.certify(_fresh(p)).status.value for p in sample)
             many = []
-            for s in stacks:
-                fresh = [_fresh(p) for p in plants[:s]]
-                _cached_block_pole_bounds.cache_clear()
-                many.append(_time(partial(nicert.certify_many, fresh))[0] / s)
+            for s in stacks:  # best of 3 from cold (fresh plants, no memo) up to 100 plants
+                best = math.inf
+                for _ in range(3 if s <= 100 else 1):
+                    fresh = [_fresh(p) for p in plants[:s]]
+                    _cached_block_pole_bounds.cache_clear()
+                    best = min(best, _time(partial(nicert.certify_many, fresh))[0] / s)
+                many.append(best)
             # what the stacked stage decides on the largest stack (the rest goes to certify)
             decided = sum(c is not None for c in not_ni_stacked(
                 [_fresh(p) for p in plants], Tolerances()))
