@@ -13,7 +13,9 @@ Order of work, cheapest decisive test first (each stage a function below; each c
 4. pole screen (Definition 1, condition 1): a pole resolved in ``Re s > 0`` or not resolved
    away from the origin is proposed as a witness and reported only when
    :func:`nicert.ni.check.check_witness` proves it;
-5. the frequency-domain test of Definition 1 (:func:`nicert.ni.frequency.definition_test`):
+5. the frequency-domain test of Definition 1 (the stacked witness search of
+   :mod:`nicert.ni.stack` on a stack of one first, then
+   :func:`nicert.ni.frequency.definition_test`):
    a violation that :func:`~nicert.ni.check.check_witness` proves gives ``not_ni`` at once; a
    test that cannot decide gives ``inconclusive`` (no candidate could be confirmed). Every
    ``ni`` needs this test, so an NI plant pays nothing for running it first, and a plant
@@ -28,7 +30,9 @@ Order of work, cheapest decisive test first (each stage a function below; each c
 With ``definition="never"`` stage 5 is skipped: the frequency test then runs only to confirm
 a candidate, and a plant without one is ``inconclusive``.
 
-:func:`certify_many` is :func:`certify` applied to each plant: one pipeline, one verdict.
+:func:`certify_many` gives each plant the verdict of :func:`certify`: plants of one size go
+through the stacked not-NI stage of :mod:`nicert.ni.stack` first, the rest through
+:func:`certify`.
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ from nicert.ni.lemma.given import given_candidates
 from nicert.ni.lemma.routes import ROUTES, Candidate, Prepared, candidates, prepare
 from nicert.ni.poles import pole_witness
 from nicert.ni.realization import REDUCTION_RTOL, minimal_part, reduction_agrees
+from nicert.ni.stack import SINGLE_MAX, frequency_witnesses, not_ni_stacked
 
 __all__ = ["NotMinimalWarning", "certify", "certify_many", "verify_many"]
 
@@ -262,9 +267,18 @@ def _frequency_first(run: _Run, w: _Work) -> NICertificate | None:
     """Stage 5: the Definition-1 test before any NI-lemma route (verdict first).
 
     Every ``ni`` needs this test anyway, so an NI plant pays nothing extra; a plant it proves
-    not NI skips the routes (down to the SDP). When it neither passes nor proves a witness, no
-    candidate could be confirmed, and the verdict is ``inconclusive`` without the routes.
+    not NI skips the routes (down to the SDP). For the given realization the stacked
+    frequency-witness stage of :mod:`nicert.ni.stack` goes first (on a stack of one, a few array
+    operations, up to ``SINGLE_MAX`` states): a clear violation it proves ends the test. When
+    the test neither passes nor proves a
+    witness, no candidate could be confirmed, and the verdict is ``inconclusive`` without the
+    routes.
     """
+    if w.plant is run.plant and w.plant.n_states <= SINGLE_MAX:  # the stacked stage
+        quick = frequency_witnesses([run.plant], run.tol)[0]
+        if quick is not None:
+            return run.result(Status.NOT_NI, run.plant, witness=quick, route="frequency",
+                              message=quick.detail)
     fchk, wit = run.definition(w.plant)
     if wit is not None:
         if run.given_proves(wit, w.plant):
@@ -469,7 +483,12 @@ def certify_many(
     tolerances: Tolerances | None = None,
     definition: Literal["on_failure", "always", "never"] = "on_failure",
 ) -> list[NICertificate]:
-    """Certify many plants: :func:`certify` on each, so every verdict is the same.
+    """Certify many plants, with the verdict :func:`certify` gives each.
+
+    Plants of one size are first taken through the stacked not-NI stage
+    (:func:`nicert.ni.stack.not_ni_stacked`: a frequency witness searched and proved for the
+    whole stack as arrays); every member it does not decide, and every NI member, goes to
+    :func:`certify`.
 
     Parameters
     ----------
@@ -491,7 +510,11 @@ def certify_many(
     for i, p in enumerate(plants):
         if not isinstance(p, Plant):
             raise TypeError(f"argument 'plants': item {i} is a {type(p).__name__}, not a Plant")
-    return [certify(p, tolerances=tolerances, definition=definition) for p in plants]
+    stacked: list[NICertificate | None] = [None] * len(plants)
+    if definition != "never":  # certify seeks no witness then: no stacked one either
+        stacked = not_ni_stacked(plants, tolerances or Tolerances())
+    return [c if c is not None else certify(p, tolerances=tolerances, definition=definition)
+            for p, c in zip(plants, stacked, strict=True)]
 
 
 def verify_many(certs: Sequence[NICertificate]) -> list[VerificationReport]:
