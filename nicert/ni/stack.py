@@ -156,7 +156,12 @@ def _phi_min(G: Array) -> Array:
     if G.shape[-1] == 1:
         return np.asarray(-2.0 * G[..., 0, 0].imag)
     Phi = 1j * (G - np.conj(np.swapaxes(G, -1, -2)))
-    return np.asarray(np.linalg.eigvalsh(0.5 * (Phi + np.conj(np.swapaxes(Phi, -1, -2))))[..., 0])
+    # LAPACK fails the whole stack on one non-finite member: those get nan, and leave it
+    bad = ~np.all(np.isfinite(Phi), axis=(-2, -1))
+    Phi[bad] = 0.0
+    out = np.linalg.eigvalsh(0.5 * (Phi + np.conj(np.swapaxes(Phi, -1, -2))))[..., 0]
+    out[bad] = np.nan
+    return np.asarray(out)
 
 
 def _group(plants: list[Plant], tol: Tolerances) -> list[Witness | None]:
