@@ -4,9 +4,10 @@ resume, repeat; then compare the results file with an uninterrupted run.
 ``python benchmarks/stress_resume.py [--count 2440] [--kills 20] [--seed 0]`` writes the
 scenario of issue 26 (``benchmarks/make_scenario.py``: ``count`` small model files,
 n = 4..16, a third not NI), times one uninterrupted ``nicert batch DIR --out fresh.jsonl``
-(the default back end, ``auto``: a 64-member pilot in the CLI process, then worker
-processes; ``free_cores`` is pinned to all cores so that a loaded machine does not keep the
-run serial, ``--no-pin`` lets the load decide), then runs the same command with
+(the default back end, ``auto``: a pilot in the CLI process while the worker pool starts,
+then the workers' pilot, then worker processes; ``auto``'s bar for the workers
+(``nicert.batch.auto.MIN_GAIN``) is pinned to 0 so that a loaded machine does not keep the
+run serial, ``--no-pin`` lets the pilots decide), then runs the same command with
 ``--resume`` into another file and kills it with SIGKILL ``kills`` times at random row
 counts: every third kill inside the run's own pilot (after 1..48 new rows: the pilot writes
 16 rows at a time), the others among the workers, a random number of rows past the pilot (at
@@ -42,10 +43,9 @@ from make_scenario import write_scenario
 from nicert.batch import read_results
 
 CLI = "import sys; from nicert.cli import main; sys.exit(main())"
-#: The CLI with ``free_cores`` pinned to all cores, so that ``auto`` takes worker processes
-#: after its pilot whatever the load of a shared machine (the path that used to hang).
-CLI_PINNED = ("import sys, nicert.batch.run as r, nicert.batch.pool as p; "
-              "r.free_cores = p.default_jobs; "
+#: The CLI with ``auto``'s bar for the workers at 0, so that ``auto`` keeps the workers
+#: after its pilots whatever the load of a shared machine (the path that used to hang).
+CLI_PINNED = ("import sys, nicert.batch.auto as a; a.MIN_GAIN = 0.0; "
               "from nicert.cli import main; sys.exit(main())")
 
 
@@ -78,8 +78,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--spec", default=None, help="a family spec instead of the scenario")
     ap.add_argument("--cli-args", default="", help="extra nicert batch options")
     ap.add_argument("--no-pin", action="store_true",
-                    help="let auto judge free cores by the load average (default: all cores "
-                         "count as free, so the pilot is followed by worker processes)")
+                    help="let auto's pilots decide (default: the workers are kept after "
+                         "the pilots, whatever they measured)")
     args = ap.parse_args(argv)
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     running: list[subprocess.Popen] = []

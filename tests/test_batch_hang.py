@@ -29,9 +29,10 @@ from nicert.models.plant import Plant
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
-#: The CLI with ``free_cores`` pinned to 2, so ``auto`` runs its pilot here and then takes
-#: worker processes whatever the machine's load: the path on which workers used to hang.
-CLI_AUTO_PROCESSES = ("import sys, nicert.batch.run as r; r.free_cores = lambda: 2; "
+#: The CLI with ``auto``'s bar for the workers at 0, so ``auto`` runs its pilots (here,
+#: then on the workers) and keeps the workers whatever the machine's load: the path on
+#: which workers used to hang (an in-process pilot, possibly with SDPs, before the workers).
+CLI_AUTO_PROCESSES = ("import sys, nicert.batch.auto as a; a.MIN_GAIN = 0.0; "
                       "from nicert.cli import main; sys.exit(main())")
 CLI = "import sys; from nicert.cli import main; sys.exit(main())"
 
@@ -137,7 +138,8 @@ def test_kill_9_in_the_pilot_sigterm_and_sigint_among_the_workers_then_resume(
     out = tmp_path / "r.jsonl"
     cmd = [sys.executable, "-c", CLI_AUTO_PROCESSES, "batch", str(models), "--out", str(out),
            "--resume", "--progress", "never", "--time-limit", "60"]
-    # SIGKILL inside the 64-member pilot (it writes 16 rows at a time)
+    # SIGKILL inside the pilots (the one here writes 16 rows at a time while the pool
+    # starts; the workers' pilot follows)
     proc = subprocess.Popen(cmd, env=ENV, cwd=tmp_path, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
     _wait_rows(proc, out, 16)

@@ -19,20 +19,30 @@ The package, one concept a module:
 * :mod:`nicert.batch.worker` — how workers start (a fork server, never a fork of the
   calling process) and how they die with the process that owns them;
 * :mod:`nicert.batch.dask_backend` — the ``dask`` back end;
-* :mod:`nicert.batch.run` — :func:`certify_family`: checks, resume, planning (back end and
-  chunk size from the measured cost per member), the run loop.
+* :mod:`nicert.batch.plan` — chunks (stacks of members) sized from the measured cost per
+  member, and the loop that certifies them in this process;
+* :mod:`nicert.batch.auto` — the ``auto`` back end's choice, from a measured pilot of the
+  family (here while the pool starts, then on the workers);
+* :mod:`nicert.batch.run` — :func:`certify_family`: checks, resume, the run loop.
 
 Back ends
 ---------
 ``"auto"`` (default)
-    Small families (at most 64 pending members), and families whose measured pilot (the
-    first 64 members, certified here) says worker processes would not finish sooner, run
-    here; otherwise ``"processes"``.
+    Small families (at most 64 pending members) run here. Otherwise the worker pool starts
+    while members are certified here (the pilot here); once the workers are up each gets
+    one chunk (the workers' pilot), and the workers are kept when they certified at least
+    1.15 times as fast as this process, measured on this family (no load average). Both
+    pilots write real rows. A resume seeds the cost per member from the ``time_s`` of the
+    rows already written (chunks right-sized at once, and no pool for little work left).
+    The run's ``backend_reason`` says what was measured (:mod:`nicert.batch.auto`).
 ``"serial"``
     In this process, with BLAS limited to one thread while a chunk runs. The per-member
     time limit uses ``SIGALRM`` (main thread only) and can only interrupt Python code.
 ``"processes"``
-    ``jobs`` worker processes (default: all cores) of a pebble pool, one BLAS thread each;
+    ``jobs`` worker processes (default: all cores) of a pebble pool, one BLAS thread each,
+    fed stacks of members (:mod:`nicert.batch.wire`) that each certifies with
+    :func:`nicert.certify_many` (a stack that fails as a whole, hangs or kills its worker is
+    certified again one member per task);
     a member past ``time_limit`` is interrupted in its worker, one hung in compiled code is
     killed (worker replaced) and retried once on a fresh worker, and one that kills its
     worker costs only its own row.

@@ -330,7 +330,9 @@ def _row_from_certificate(member: Member, cert: Any, report: Any, elapsed: float
 def _stacked_results(members: Sequence[Member], opts: Opts) -> Results | None:
     """Certify a chunk with the chunk-level certifier; ``None`` if that fails as a whole.
 
-    The chunk's time is shared equally among its members (plus each one's verification).
+    The chunk's time (the certifier's and, when it re-checks the stack, the stacked
+    re-check's) is shared equally among its members, so the rows' ``time_s`` add up to the
+    work done; a member verified on its own adds its own verification time.
     """
     assert opts.stacked is not None
     valid = [m for m in members if m.plant is not None]
@@ -344,7 +346,6 @@ def _stacked_results(members: Sequence[Member], opts: Opts) -> Results | None:
         return None
     if len(certs) != len(valid):
         return None
-    share = (time.perf_counter() - t0) / len(valid)
     reports: list[Any] | None = None
     if opts.verify:
         try:
@@ -354,6 +355,7 @@ def _stacked_results(members: Sequence[Member], opts: Opts) -> Results | None:
                 reports = list(verify_many(certs))
         except (MemberTimeout, Exception):
             reports = None  # fall back to one verification per member below
+    share = (time.perf_counter() - t0) / len(valid)
     ni = [getattr(c, "status", None) is not None and str(c.status) == "ni" for c in certs]
     gains = _dc_gains([m.plant for m, ok in zip(valid, ni, strict=True) if ok])
     by_id: dict[str, tuple[ResultRow, str | None]] = {}

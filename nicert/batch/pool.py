@@ -264,10 +264,16 @@ class WorkerPool:
         """Whether :meth:`close` was called."""
         return self._closed
 
+    def warming(self) -> list[cf.Future[int]]:
+        """Start every worker without waiting: a round of no-op tasks, two per worker.
+
+        Every future is done once the workers run; each gives the process id that ran it.
+        """
+        return [self._pool.schedule(_ping) for _ in range(2 * self._jobs)]
+
     def pids(self) -> set[int]:
         """Process ids of the workers that answer a round of no-op tasks (starts them)."""
-        futs = [self._pool.schedule(_ping) for _ in range(2 * self._jobs)]
-        return {f.result() for f in futs}
+        return {f.result() for f in self.warming()}
 
     def run(self, next_chunk: Callable[[], list[Member] | None], opts: Opts, emit: Emit,
             *, in_flight: int | None = None,

@@ -1,17 +1,17 @@
-"""The run loop of a batch: check the options and the results file, plan the work (back end
-and chunk size), run it, record every chunk, and summarize."""
+"""The run loop of a batch: check the options and the results file, choose the back end
+(:mod:`nicert.batch.auto`), run the chunks (:mod:`nicert.batch.plan`), record every chunk,
+and summarize."""
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from nicert.batch.auto import SMALL, choose
 from nicert.batch.files import (
     Recorder,
     certificate_names,
@@ -20,8 +20,9 @@ from nicert.batch.files import (
     plant_digest,
     run_identity,
 )
-from nicert.batch.member import DEFAULT_FUNC, DEFAULT_STACKED, Opts, Results, run_chunk
+from nicert.batch.member import DEFAULT_FUNC, DEFAULT_STACKED, Opts, Results
 from nicert.batch.modelsets import Member, as_members
+from nicert.batch.plan import Planner, run_serial
 from nicert.batch.pool import WorkerPool, default_jobs
 from nicert.batch.results import (
     BatchResult,
@@ -37,93 +38,6 @@ from nicert.errors import FamilySpecError, ResultsFileError, ResultsIdentityErro
 __all__ = ["BACKENDS", "certify_family"]
 
 BACKENDS = ("auto", "serial", "processes", "dask")
-
-#: Seconds of work a chunk should hold once the cost per member is known: long enough that
-#: per-task overhead (pickling, scheduling: about a millisecond) is negligible, short enough
-#: that progress, load balance and a kill lose little.
-CHUNK_SECONDS = 0.5
-#: Members in a chunk before any cost is measured.
-FIRST_CHUNK = 16
-#: Largest chunk.
-MAX_CHUNK = 4096
-#: ``auto``: members certified in this process to measure the cost per member.
-PILOT = 64
-#: ``auto``: estimated start-up of a worker pool in seconds (fork server importing nicert,
-#: then forked workers; the server is started before the pilot, so its imports overlap the
-#: pilot's work) and the parallel efficiency assumed on top of it; processes are chosen only
-#: when they are expected to finish sooner than this process alone.
-POOL_STARTUP_S = 1.5
-PARALLEL_EFFICIENCY = 0.8
-
-
-class _Planner:
-    """Hands out chunks of the pending members, sized from the measured cost per member."""
-
-    def __init__(self, pending: Sequence[Member], *, chunk_size: int | None,
-                 workers: int) -> None:
-        self.todo = pending
-        self.pos = 0
-        self.fixed = chunk_size
-        self.workers = max(1, workers)
-        self.spent = 0.0
-        self.measured = 0
-
-    def observe(self, results: Results) -> None:
-        for row, _ in results:
-            self.spent += row.time_s
-            self.measured += 1
-
-    @property
-    def cost(self) -> float | None:
-        """Seconds per member so far (``None`` before any row)."""
-        return self.spent / self.measured if self.measured else None
-
-    def size(self) -> int:
-        if self.fixed is not None:
-            return self.fixed
-        left = len(self.todo) - self.pos
-        cost = self.cost
-        base = FIRST_CHUNK if cost is None else math.ceil(CHUNK_SECONDS / max(cost, 1e-6))
-        balance = math.ceil(left / (2 * self.workers)) if self.workers > 1 else left
-        return max(1, min(base, balance, MAX_CHUNK))
-
-    def next_chunk(self) -> list[Member] | None:
-        if self.pos >= len(self.todo):
-            return None
-        size = self.size()
-        chunk = list(self.todo[self.pos:self.pos + size])
-        self.pos += len(chunk)
-        return chunk
-
-    def left(self) -> int:
-        return len(self.todo) - self.pos
-
-
-def _blas_limit(threads: int | None) -> contextlib.AbstractContextManager[Any]:
-    """Limit BLAS / OpenMP threads of this process (``threadpoolctl``, when installed)."""
-    if threads is None:
-        return contextlib.nullcontext()
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # optional: without it the process keeps its BLAS threads
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=threads)
-
-
-def _run_serial(planner: _Planner, emit: Callable[[Results], None], opts: Opts,
-                blas_threads: int | None, *, limit: int | None = None) -> None:
-    done = 0
-    while limit is None or done < limit:
-        if limit is not None:  # the pilot: chunks of the first size, so a kill loses little
-            planner.fixed = min(planner.fixed or FIRST_CHUNK, limit - done)
-        chunk = planner.next_chunk()
-        if chunk is None:
-            return
-        with _blas_limit(blas_threads):
-            results = run_chunk(chunk, opts)
-        done += len(chunk)
-        emit(results)
-
 
 def _check_options(backend: str, jobs: int | None, chunk_size: int | None,
                    time_limit: float | None) -> None:
@@ -185,9 +99,9 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
         :func:`~nicert.batch.modelsets.as_members`). Ids must be unique; at least one member.
     backend : {"auto", "processes", "serial", "dask"}
         Where members are certified (see :mod:`nicert.batch`). ``"auto"`` certifies a
-        small family, or a family that is cheap for its size, in this process, and uses
-        worker processes when a measured pilot says they finish sooner (with ``pool`` or
-        ``scheduler`` / ``client`` it uses those).
+        small family in this process, and otherwise keeps worker processes when a measured
+        pilot of this family says they certify faster (:mod:`nicert.batch.auto`; with
+        ``pool`` or ``scheduler`` / ``client`` it uses those).
     jobs : int, optional
         Worker processes (``processes``) or workers of a started ``LocalCluster``
         (``dask``); default: all cores.
@@ -268,6 +182,9 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
         raise FamilySpecError("argument 'members': the family is empty (nothing to certify)")
     if stacked == "auto":
         stacked = DEFAULT_STACKED if func == DEFAULT_FUNC else None
+    n_jobs = pool.jobs if pool is not None else (jobs or default_jobs())
+    if _may_start_workers(backend, n_jobs, len(mems), pool, scheduler, client):
+        mp_context()  # the fork server imports nicert while this process reads and plans
     identity = run_identity(mems, family=family, family_params=family_params, func=func,
                             stacked=stacked, verify=verify)
     out_path = None if out is None else Path(out)
@@ -289,7 +206,6 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
     if cert_dir is not None:
         check_certificate_dir(cert_dir, names, pending, resume=resuming)
 
-    n_jobs = pool.jobs if pool is not None else (jobs or default_jobs())
     why = "chosen by the caller"
     if backend == "auto":
         if pool is not None:
@@ -297,7 +213,8 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
         elif scheduler or client is not None:
             backend, why = "dask", "auto: a Dask scheduler or client was given"
     workers = 1 if backend == "serial" else n_jobs
-    planner = _Planner(pending, chunk_size=chunk_size, workers=workers)
+    planner = Planner(pending, chunk_size=chunk_size, workers=workers)
+    planner.seed(existing.values())  # a resume sizes its chunks from the rows' time_s
     new: dict[str, ResultRow] = {}
     recorder = Recorder(out_path, header_line(identity), cert_dir, names, replace=resuming)
     t0 = time.perf_counter()
@@ -315,27 +232,34 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
 
     opts = Opts(func=func, stacked=stacked, verify=verify, time_limit=time_limit,
                 keep=cert_dir is not None)
+    hard = replace(opts, limit="hard")
+    started: WorkerPool | None = None
     try:
         if backend == "auto":
-            backend, why = ("serial", "auto: nothing left to certify") if not pending else \
-                _pilot(planner, emit, opts, blas_threads, n_jobs)
+            if not pending:
+                backend, why = "serial", "auto: nothing left to certify"
+            else:
+                choice = choose(planner, emit, opts, hard, blas_threads, n_jobs,
+                                resumed=resumed)
+                backend, why, started = choice.backend, choice.reason, choice.pool
             planner.workers = 1 if backend == "serial" else n_jobs
         if planner.left():
             if backend == "serial":
-                _run_serial(planner, emit, opts, blas_threads)
+                run_serial(planner, emit, opts, blas_threads)
             elif backend == "processes":
-                hard = replace(opts, limit="hard")
-                if pool is not None:
-                    pool.run(planner.next_chunk, hard, emit, cost=lambda: planner.cost)
-                else:
-                    with WorkerPool(jobs=n_jobs, warm=False) as own:
-                        own.run(planner.next_chunk, hard, emit, cost=lambda: planner.cost)
+                if pool is None and started is None:
+                    started = WorkerPool(jobs=n_jobs, warm=False)
+                run_on = pool if pool is not None else started
+                assert run_on is not None
+                run_on.run(planner.next_chunk, hard, emit, cost=lambda: planner.cost)
             else:
                 from nicert.batch.dask_backend import run_dask
 
                 run_dask(planner.next_chunk, emit, jobs=n_jobs, scheduler=scheduler,
                          client=client, opts=opts)
     finally:
+        if started is not None:
+            started.close()
         recorder.close()
     elapsed = time.perf_counter() - t0
     rows = tuple(existing.get(m.id) or new[m.id] for m in mems)
@@ -344,44 +268,12 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
                        chunk_cost_s=planner.cost, backend_reason=why)
 
 
-def _pilot(planner: _Planner, emit: Callable[[Results], None], opts: Opts,
-           blas_threads: int | None, jobs: int) -> tuple[str, str]:
-    """``auto``: certify a pilot chunk here, then choose where the rest goes.
-
-    Returns ``"serial"`` when the family is small, when one job (or one free core:
-    :func:`free_cores`) is available, or when the measured cost says worker processes would
-    not finish sooner (start-up :data:`POOL_STARTUP_S` plus the rest spread over the usable
-    jobs at :data:`PARALLEL_EFFICIENCY`); ``"processes"`` otherwise. The second item says
-    why, with the figures.
-    """
-    if jobs == 1:
-        return "serial", "auto: one job"
-    if planner.left() <= PILOT:
-        return "serial", f"auto: {planner.left()} members (at most {PILOT}: not worth workers)"
-    fixed = planner.fixed
-    if free_cores() > 1:  # the fork server imports its modules while the pilot runs
-        mp_context()
-    t = time.perf_counter()
-    _run_serial(planner, emit, opts, blas_threads, limit=PILOT)
-    per_member = (time.perf_counter() - t) / PILOT
-    planner.fixed = fixed
-    free = free_cores()
-    usable = min(jobs, free)
-    pilot = f"auto: a {PILOT}-member pilot here took {1e3 * per_member:.3g} ms a member"
-    if usable <= 1:
-        return "serial", f"{pilot}; {free} free core(s) of {default_jobs()} (load average)"
-    serial_s = per_member * planner.left()
-    parallel_s = POOL_STARTUP_S + serial_s / (usable * PARALLEL_EFFICIENCY)
-    est = (f"{pilot}: the other {planner.left()} estimated at {serial_s:.3g} s here, "
-           f"{parallel_s:.3g} s on {usable} worker processes")
-    return ("processes", est) if parallel_s < serial_s else ("serial", est)
-
-
-def free_cores() -> int:
-    """Cores not busy with other work: this process's cores less the one-minute load
-    average (which counts this process itself, hence the ``+ 1``); at least one."""
-    try:
-        load = os.getloadavg()[0]
-    except (AttributeError, OSError):  # pragma: no cover - not POSIX
-        return default_jobs()
-    return max(1, min(default_jobs(), math.floor(default_jobs() - load + 1 + 0.5)))
+def _may_start_workers(backend: str, jobs: int, members: int, pool: WorkerPool | None,
+                       scheduler: str | None, client: Any) -> bool:
+    """Whether this run may start local worker processes (then their fork server is
+    started at once, so that its imports overlap reading the family and the results)."""
+    if pool is not None or jobs <= 1:
+        return False
+    if backend == "processes":
+        return True
+    return backend == "auto" and not (scheduler or client is not None) and members > SMALL
