@@ -40,9 +40,27 @@ Back-end table (issue 10, ``--backends``; ``--backends-only`` skips the table ab
     figure is members per second and its ratio to the serial baseline; the issue's bar is
     ``dask / processes >= 0.8`` at 20000 members.
 
+Mixed family (issue 25, ``--suite mixed``)
+    ``--mixed-count`` (default 2000) members with n = 10, every third one not NI
+    (:func:`nicert.families.non_ni_family`, cycling through its reasons), the others NI
+    (:func:`nicert.families.ni_family`); this process is warmed on 40 members first, so
+    every figure pays the same imports. Measured in the same run, in this order:
+    ``serial``; ``processes`` (``--jobs``, default 2, workers started inside the call: the
+    start-up is paid); ``processes`` on a :class:`nicert.batch.WorkerPool` started before
+    the clock (its start-up printed apart); ``auto``; then the CLI on the family written as
+    a ``.jsonl`` model file: a fresh ``nicert batch`` and a ``--resume`` of a copy of its
+    results cut to the first half of the rows (each a whole CLI process: interpreter,
+    imports, reading, writing). Printed: members/s, the ratio to ``serial``, the load
+    average before and after each figure, where the wall time of the ``processes`` run went
+    (the members' own ``time_s``, pool start-up, pickling the stacks, writing the rows),
+    and the floors of the issue: ``processes`` >= 1.8x serial and >= 300 members/s, the
+    resume's rate >= 0.9x the fresh run's. ``--reps`` repeats the in-process figures
+    (interleaved) and keeps each one's best.
+
 Run ``python benchmarks/bench_batch.py`` (``--count 200 --naive-sample 20`` for a quick run,
-``--json FILE`` to keep the numbers; ``--backends-only`` for the back-end table alone).
-Times are wall clock on whatever machine runs it.
+``--json FILE`` to keep the numbers; ``--backends-only`` for the back-end table alone;
+``--suite mixed`` for the mixed family alone). Times are wall clock on whatever machine
+runs it.
 """
 
 from __future__ import annotations
@@ -50,7 +68,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -59,8 +80,9 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import nicert
-from nicert.batch import WorkerPool, certify_family
-from nicert.models.families import ni_family
+from nicert.batch import WorkerPool, certify_family, read_results
+from nicert.batch.modelsets import Member, write_models
+from nicert.models.families import ni_family, non_ni_family
 
 warnings.simplefilter("ignore")
 
@@ -178,6 +200,174 @@ def print_backend_table(table: dict[int, dict[str, dict[str, Any]]], jobs: int) 
     return ok
 
 
+# ------------------------------------------------------------------ mixed family (issue 25)
+def mixed_family(count: int, n: int, seed: int = 25) -> list[Member]:
+    """``count`` members with ``n`` states; every third one not NI."""
+    bad = count // 3  # = the number of i < count with i % 3 == 2
+    good = iter(ni_family(count - bad, n, seed=seed))
+    worse = iter(non_ni_family(bad, n, seed=seed + 1))
+    out = []
+    for i in range(count):
+        mid, p, *_ = next(worse) if i % 3 == 2 else next(good)
+        out.append(Member(mid, p))
+    return out
+
+
+def _load() -> float:
+    return os.getloadavg()[0]
+
+
+def _timed(members: list[Member], **kw: Any) -> dict[str, Any]:
+    load = _load()
+    t = time.perf_counter()
+    res = certify_family(members, **kw)
+    dt = time.perf_counter() - t
+    return {"seconds": dt, "rate": len(members) / dt, "backend": res.backend,
+            "reason": res.backend_reason, "time_s": sum(r.time_s for r in res.rows),
+            "load": (load, _load()), "rows": {r.id: (r.status, r.error) for r in res.rows}}
+
+
+def _cli(args: list[str]) -> tuple[float, float, subprocess.CompletedProcess[str]]:
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    load = _load()
+    t = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "nicert", "batch", *args,
+                           "--progress", "never"], capture_output=True, text=True, env=env,
+                          timeout=1800)
+    return time.perf_counter() - t, load, done
+
+
+def _overheads(members: list[Member], chunk: int) -> dict[str, float]:
+    """Seconds the calling process and the workers spend outside ``certify_many``: the
+    stacks' pickles both ways (encode here, decode there) and the rows written."""
+    from nicert.batch.files import Recorder
+    from nicert.batch.member import Opts, run_chunk
+    from nicert.batch.wire import decode, encode
+
+    chunks = [members[i:i + chunk] for i in range(0, len(members), chunk)]
+    t = time.perf_counter()
+    payloads = [encode(c) for c in chunks]
+    enc = time.perf_counter() - t
+    t = time.perf_counter()
+    for pl in payloads:
+        decode(pl)
+    dec = time.perf_counter() - t
+    rows = run_chunk(members[:chunk], Opts(stacked="nicert:certify_many", verify=True))
+    import pickle
+
+    t = time.perf_counter()
+    back = pickle.loads(pickle.dumps(rows))
+    rows_pickle = (time.perf_counter() - t) * len(members) / chunk
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = Recorder(Path(tmp) / "r.jsonl", "{}", None, {})
+        t = time.perf_counter()
+        for _ in range(len(chunks)):
+            rec.record(back)
+        write = (time.perf_counter() - t) * len(members) / (chunk * len(chunks))
+        rec.close()
+    return {"encode_s": enc, "decode_s": dec, "rows_pickle_s": rows_pickle,
+            "write_s": write, "chunks": len(chunks), "chunk": chunk}
+
+
+def mixed_suite(count: int, jobs: int, reps: int) -> dict[str, Any]:
+    """The figures of the mixed-family table (see the module docstring)."""
+    members = mixed_family(count, 10)
+    certify_family(members[:40], backend="serial")  # imports paid before any clock
+    best: dict[str, dict[str, Any]] = {}
+
+    def keep(name: str, r: dict[str, Any]) -> None:
+        if name not in best or r["rate"] > best[name]["rate"]:
+            best[name] = r
+
+    pool_start = []
+    for _ in range(reps):
+        keep("serial", _timed(members, backend="serial"))
+        keep("processes", _timed(members, backend="processes", jobs=jobs))
+        t = time.perf_counter()
+        pool = WorkerPool(jobs=jobs)
+        pool_start.append(time.perf_counter() - t)
+        try:
+            keep("processes (pool warm)", _timed(members, backend="processes", pool=pool))
+        finally:
+            pool.close()
+        keep("auto", _timed(members, backend="auto", jobs=jobs))
+    ref = best["serial"]["rows"]
+    for r in best.values():
+        r["agrees"] = r.pop("rows") == ref
+    cli: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        models = Path(tmp) / "mixed.jsonl"
+        write_models(models, members)
+        fresh = Path(tmp) / "fresh.jsonl"
+        dt, load, done = _cli([str(models), "--out", str(fresh), "--jobs", str(jobs)])
+        cli["fresh"] = {"seconds": dt, "rate": count / dt, "load": (load, _load()),
+                        "code": done.returncode,
+                        "backend": [ln for ln in done.stdout.splitlines()
+                                    if ln.startswith("back end")]}
+        lines = fresh.read_text().splitlines(keepends=True)
+        half = 1 + (len(lines) - 1) // 2
+        resumed = Path(tmp) / "resumed.jsonl"
+        resumed.write_text("".join(lines[:half]))
+        dt, load, done = _cli([str(models), "--out", str(resumed), "--jobs", str(jobs),
+                               "--resume"])
+        added = len(read_results(resumed)) - (half - 1)
+        cli["resume"] = {"seconds": dt, "rate": added / dt, "added": added,
+                         "load": (load, _load()), "code": done.returncode,
+                         "backend": [ln for ln in done.stdout.splitlines()
+                                     if ln.startswith("back end")]}
+        same = {r.id: (r.status, r.error) for r in read_results(resumed)} == \
+            {r.id: (r.status, r.error) for r in read_results(fresh)}
+        cli["resume"]["agrees"] = same
+        shutil.rmtree(tmp, ignore_errors=True)
+    cost = best["processes"]["time_s"] / count
+    chunk = max(1, min(4096, round(0.5 / max(cost, 1e-6))))
+    return {"count": count, "jobs": jobs, "reps": reps, "best": best, "cli": cli,
+            "pool_start_s": min(pool_start), "overheads": _overheads(members, chunk)}
+
+
+def print_mixed(res: dict[str, Any]) -> bool:
+    count, jobs = res["count"], res["jobs"]
+    best = res["best"]
+    base = best["serial"]["rate"]
+    print(f"\nmixed family: {count} members, n = 10, every third not NI; {jobs} workers; "
+          f"best of {res['reps']} interleaved run(s); baseline: serial in the same run")
+    head = (f"{'run':<24} {'seconds':>8} {'members/s':>10} {'x serial':>9} "
+            f"{'sum time_s':>11} {'load before/after':>18}  agrees")
+    print(head)
+    print("-" * len(head))
+    for name, r in best.items():
+        print(f"{name:<24} {r['seconds']:>8.2f} {r['rate']:>10.1f} {r['rate'] / base:>9.2f} "
+              f"{r['time_s']:>11.2f} {r['load'][0]:>8.2f}/{r['load'][1]:<8.2f}  {r['agrees']}")
+    print(f"WorkerPool start-up (before the clock of 'pool warm'): {res['pool_start_s']:.2f} s")
+    print(f"auto chose {best['auto']['backend']}: {best['auto']['reason']}")
+    cli = res["cli"]
+    fr, rs = cli["fresh"], cli["resume"]
+    print(f"CLI fresh : {fr['seconds']:6.2f} s, {fr['rate']:6.1f} members/s (load "
+          f"{fr['load'][0]:.2f}/{fr['load'][1]:.2f}) {' '.join(fr['backend'])}")
+    print(f"CLI resume: {rs['seconds']:6.2f} s for {rs['added']} members, {rs['rate']:6.1f} "
+          f"members/s = {rs['rate'] / fr['rate']:.2f}x the fresh rate (load "
+          f"{rs['load'][0]:.2f}/{rs['load'][1]:.2f}); rows equal the fresh run's: "
+          f"{rs['agrees']} {' '.join(rs['backend'])}")
+    p = best["processes"]
+    o = res["overheads"]
+    print(f"where the {p['seconds']:.2f} s of 'processes' went: members' time_s "
+          f"{p['time_s']:.2f} s ({p['time_s'] / jobs:.2f} s a worker), pool start-up about "
+          f"{res['pool_start_s']:.2f} s, stacks pickled {o['encode_s']:.3f} s here and "
+          f"unpickled {o['decode_s']:.3f} s there ({o['chunks']} stacks of {o['chunk']}), "
+          f"rows pickled back about {o['rows_pickle_s']:.3f} s, rows written about "
+          f"{o['write_s']:.3f} s")
+    ratio = p["rate"] / base
+    ok = ratio >= 1.8 and p["rate"] >= 300
+    agree = all(r["agrees"] for r in best.values()) and rs["agrees"]
+    print(f"floor: processes = {ratio:.2f}x serial (need >= 1.8) and {p['rate']:.1f} "
+          f"members/s (need >= 300) -> {'PASS' if ok else 'FAIL'}")
+    rok = rs["rate"] >= 0.9 * fr["rate"]
+    print(f"floor: resume at {rs['rate'] / fr['rate']:.2f}x the fresh rate (need >= 0.9) -> "
+          f"{'PASS' if rok else 'FAIL'}")
+    print(f"every run's rows equal serial's: {agree}")
+    return ok and rok and agree
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--count", type=int, default=1000)
@@ -189,7 +379,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backends-only", action="store_true",
                     help="print only the back-end table")
     ap.add_argument("--backend-counts", type=int, nargs="+", default=[2000, 20000])
+    ap.add_argument("--suite", choices=("sizes", "mixed"), default="sizes",
+                    help="sizes: the tables above (default); mixed: the mixed family alone")
+    ap.add_argument("--mixed-count", type=int, default=2000)
+    ap.add_argument("--reps", type=int, default=1)
     args = ap.parse_args(argv)
+    if args.suite == "mixed":
+        res = mixed_suite(args.mixed_count, args.jobs or 2, args.reps)
+        ok = print_mixed(res)
+        if args.json is not None:
+            args.json.write_text(json.dumps(res, indent=2, default=str))
+        return 0 if ok else 1
     jobs = args.jobs or len(os.sched_getaffinity(0))
 
     cluster, client, cluster_start = _warm_cluster(jobs)

@@ -164,8 +164,18 @@ class ResultRow:
         return dict(_enc(asdict(self)))
 
     def to_json(self) -> str:
-        """One line of JSON (no newline)."""
-        return json.dumps(self.to_dict(), allow_nan=False, separators=(",", ":"))
+        """One line of JSON (no newline).
+
+        The same text as ``json.dumps(self.to_dict(), ...)``; rows whose values are all
+        finite and JSON-native (nearly all) skip :meth:`to_dict`'s deep copy, which cost
+        the calling process a few hundred microseconds a row (it writes every row of every
+        worker).
+        """
+        shallow = {name: getattr(self, name) for name in _FIELD_NAMES}
+        try:
+            return json.dumps(shallow, allow_nan=False, separators=(",", ":"))
+        except (TypeError, ValueError):  # inf / nan, or numpy scalars: the full encoding
+            return json.dumps(self.to_dict(), allow_nan=False, separators=(",", ":"))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ResultRow:
@@ -217,6 +227,9 @@ class ResultRow:
     def certified(self) -> bool:
         """Whether the member is certified NI (and the certificate re-checked)."""
         return self.status == "ni" and not self.error
+
+
+_FIELD_NAMES = tuple(f.name for f in fields(ResultRow))
 
 
 # ------------------------------------------------------------------- summary

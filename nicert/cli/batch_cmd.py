@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import signal
 import sys
 import threading
@@ -31,7 +32,9 @@ from nicert.batch import (
     certify_family,
     write_csv,
 )
+from nicert.batch.auto import SMALL
 from nicert.batch.modelsets import members_from_spec, parse_spec
+from nicert.batch.worker import mp_context
 
 __all__ = ["ProgressLine", "format_summary", "main", "register", "run"]
 
@@ -278,6 +281,9 @@ def run(args: argparse.Namespace, *, stdout: TextIO | None = None,
     err = stderr or sys.stderr
     backend = args.backend or ("dask" if args.scheduler else "auto")
     name, params = parse_spec(args.spec)
+    if backend in ("auto", "processes") and args.jobs != 1 \
+            and _family_size(args.spec, params) > SMALL:
+        mp_context()  # the workers' fork server imports nicert while the family is read
     members = members_from_spec(args.spec)
     bar = _progress(args.progress, err)
     try:
@@ -308,6 +314,18 @@ def run(args: argparse.Namespace, *, stdout: TextIO | None = None,
                   f"their rows say why), e.g. {malformed[0].id}: {malformed[0].reason}\n")
         return 2
     return 0 if result.summary.certified_for_all else 1
+
+
+def _family_size(spec: str, params: dict[str, Any]) -> int:
+    """Members a spec names, as far as is known before reading it (``0``: unknown): the
+    ``count`` of a built-in family, the entries of a directory."""
+    if "count" in params:
+        return int(params["count"])
+    path = Path(spec)
+    if path.is_dir():
+        with contextlib.suppress(OSError):
+            return sum(1 for _ in os.scandir(path))
+    return 0
 
 
 class Terminated(KeyboardInterrupt):
