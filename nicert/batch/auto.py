@@ -109,7 +109,11 @@ def choose(planner: Planner, emit: Callable[[Results], None], opts: Opts, hard: 
                                     f"{prior * left:.2g} s here (under {MIN_WORK_S:g} s: not "
                                     "worth a pool)")
     t0 = time.perf_counter()
-    pool = WorkerPool(jobs=jobs, warm=False)
+    try:
+        pool = WorkerPool(jobs=jobs, warm=False)
+    except OSError as exc:  # no process can be started here (limits, a sandbox)
+        return Choice("serial", f"auto: {seeded}no worker pool could be started "
+                                f"({type(exc).__name__}: {exc})")
     try:
         return _pilots(planner, emit, opts, hard, blas_threads, pool, prior, seeded, t0)
     except BaseException:
