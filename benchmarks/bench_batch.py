@@ -280,9 +280,13 @@ def mixed_suite(count: int, jobs: int, reps: int) -> dict[str, Any]:
             best[name] = r
 
     pool_start = []
+    ratios = []
     for _ in range(reps):
-        keep("serial", _timed(members, backend="serial"))
-        keep("processes", _timed(members, backend="processes", jobs=jobs))
+        ser = _timed(members, backend="serial")
+        proc = _timed(members, backend="processes", jobs=jobs)
+        ratios.append(proc["rate"] / ser["rate"])
+        keep("serial", ser)
+        keep("processes", proc)
         t = time.perf_counter()
         pool = WorkerPool(jobs=jobs)
         pool_start.append(time.perf_counter() - t)
@@ -318,10 +322,14 @@ def mixed_suite(count: int, jobs: int, reps: int) -> dict[str, Any]:
         same = {r.id: (r.status, r.error) for r in read_results(resumed)} == \
             {r.id: (r.status, r.error) for r in read_results(fresh)}
         cli["resume"]["agrees"] = same
+        dt, load, done = _cli([str(models), "--out", str(resumed), "--jobs", str(jobs),
+                               "--resume"])  # nothing left: what every run pays first
+        cli["nothing left"] = {"seconds": dt, "load": (load, _load()), "code": done.returncode}
         shutil.rmtree(tmp, ignore_errors=True)
     cost = best["processes"]["time_s"] / count
     chunk = max(1, min(4096, round(0.5 / max(cost, 1e-6))))
     return {"count": count, "jobs": jobs, "reps": reps, "best": best, "cli": cli,
+            "ratios": ratios,
             "pool_start_s": min(pool_start), "overheads": _overheads(members, chunk)}
 
 
@@ -338,6 +346,10 @@ def print_mixed(res: dict[str, Any]) -> bool:
     for name, r in best.items():
         print(f"{name:<24} {r['seconds']:>8.2f} {r['rate']:>10.1f} {r['rate'] / base:>9.2f} "
               f"{r['time_s']:>11.2f} {r['load'][0]:>8.2f}/{r['load'][1]:<8.2f}  {r['agrees']}")
+    rs_ = sorted(res["ratios"])
+    print("processes / serial, run by run (each pair back to back): "
+          + ", ".join(f"{r:.2f}" for r in res["ratios"])
+          + f"; median {rs_[len(rs_) // 2]:.2f}")
     print(f"WorkerPool start-up (before the clock of 'pool warm'): {res['pool_start_s']:.2f} s")
     print(f"auto chose {best['auto']['backend']}: {best['auto']['reason']}")
     cli = res["cli"]
@@ -348,6 +360,11 @@ def print_mixed(res: dict[str, Any]) -> bool:
           f"members/s = {rs['rate'] / fr['rate']:.2f}x the fresh rate (load "
           f"{rs['load'][0]:.2f}/{rs['load'][1]:.2f}); rows equal the fresh run's: "
           f"{rs['agrees']} {' '.join(rs['backend'])}")
+    nl = cli["nothing left"]
+    work = rs["seconds"] - nl["seconds"]
+    print(f"CLI with nothing left (interpreter, imports, reading the family and the results, "
+          f"digests): {nl['seconds']:.2f} s (load {nl['load'][0]:.2f}); the resume's "
+          f"{rs['added']} members past that: {rs['added'] / max(work, 1e-9):.1f} members/s")
     p = best["processes"]
     o = res["overheads"]
     print(f"where the {p['seconds']:.2f} s of 'processes' went: members' time_s "

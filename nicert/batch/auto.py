@@ -7,7 +7,9 @@ the ``time_s`` of the rows already written), :func:`choose`
 1. starts the worker pool (fork server, then workers) without waiting for it;
 2. certifies chunks in this process while the pool starts — the pilot here, which costs
    no time, since the rows it writes are real rows and the pool could not have run them
-   sooner — and measures this process's seconds per member (wall clock, rows recorded);
+   sooner — and measures this process's seconds per member (wall clock, rows recorded),
+   leaving out the first chunk, which pays the process's one-off costs (at least one more
+   chunk is measured);
 3. once every worker has answered (the pool's start-up, measured), gives each worker one
    chunk of about :data:`WORKER_PILOT_S` of work — the workers' pilot, real rows again —
    and measures the workers' seconds per member (wall clock of the whole pilot over its
@@ -121,6 +123,18 @@ def choose(planner: Planner, emit: Callable[[Results], None], opts: Opts, hard: 
         raise
 
 
+def _after(calls: int, then: Callable[[], bool] | None = None) -> Callable[[], bool]:
+    """A stop test for :func:`~nicert.batch.plan.run_serial`: not before ``calls`` chunks,
+    then ``then()`` (``None``: stop)."""
+    seen = [0]
+
+    def stop() -> bool:
+        seen[0] += 1
+        return seen[0] > calls and (then is None or then())
+
+    return stop
+
+
 def _pilots(planner: Planner, emit: Callable[[Results], None], opts: Opts, hard: Opts,
             blas_threads: int | None, pool: WorkerPool, prior: float | None, seeded: str,
             t0: float) -> Choice:
@@ -133,23 +147,24 @@ def _pilots(planner: Planner, emit: Callable[[Results], None], opts: Opts, hard:
     def up() -> bool:
         return all(f.done() for f in pings)
 
-    # 2. the pilot here, while the pool starts
+    # 2. the pilot here, while the pool starts: a first chunk (it pays this process's
+    # one-off costs: the first certify of a process loads and sets up more than the
+    # workers, forked from a fork server that did it already), then chunks until the pool
+    # is up, at least one: those are measured
     size = FIRST_CHUNK if prior is None else max(1, math.ceil(WAIT_CHUNK_S / max(prior, 1e-6)))
     t = time.perf_counter()
-    here = run_serial(planner, emit, opts, blas_threads, until=up, size=size)
-    if here == 0 and prior is None:  # the pool was up first: measure this process anyway
-        ran: list[bool] = []
-
-        def once() -> bool:
-            ran.append(True)
-            return len(ran) > 1
-
-        here = run_serial(planner, emit, opts, blas_threads, size=size, until=once)
+    first = run_serial(planner, emit, opts, blas_threads, size=size, until=_after(1))
+    first_s = time.perf_counter() - t
+    t = time.perf_counter()
+    here = run_serial(planner, emit, opts, blas_threads, size=size, until=_after(1, up))
     here_s = time.perf_counter() - t
-    cost_here = here_s / here if here else prior
-    assert cost_here is not None
-    pilot_here = (f"pilot here {here} members at {_ms(cost_here)} each" if here
-                  else "no pilot here")
+    if here:
+        cost_here = here_s / here
+        pilot_here = (f"pilot here {here} members at {_ms(cost_here)} each (after a first "
+                      f"{first} at {_ms(first_s / first)}: one-off costs)")
+    else:  # the family ended with the first chunk
+        cost_here = first_s / max(1, first)
+        pilot_here = f"pilot here {first} members at {_ms(cost_here)} each"
     if not planner.left():
         pool.close()
         return Choice("serial", f"auto: {seeded}{pilot_here}: the family was done before "
