@@ -145,3 +145,29 @@ def test_row_json_fast_path_on_real_rows(fam: list[Member]) -> None:
     for row, _ in run_chunk(fam[:30], Opts(stacked="nicert:certify_many", verify=True)):
         assert row.to_json() == json.dumps(row.to_dict(), allow_nan=False,
                                            separators=(",", ":"))
+
+
+def test_cli_knows_a_family_size_before_reading_it(tmp_path: Path) -> None:
+    """What decides whether ``nicert batch`` starts the workers' fork server before it
+    reads the family (only when more than ``SMALL`` members may be left)."""
+    import argparse
+
+    from nicert.batch.modelsets import parse_spec, write_models
+    from nicert.cli.batch_cmd import _family_size, _rows_written
+
+    spec = "random:n=4,count=100,seed=1"
+    assert _family_size(spec, parse_spec(spec)[1]) == 100
+    models = tmp_path / "m.jsonl"
+    write_models(models, family(7))
+    assert _family_size(str(models), {}) == 7
+    d = tmp_path / "dir"
+    d.mkdir()
+    for i in range(3):
+        (d / f"p{i}.json").write_text("{}")
+    assert _family_size(str(d), {}) == 3
+    assert _family_size(str(tmp_path / "x.npz"), {}) == 0  # unknown before reading
+    out = tmp_path / "r.jsonl"
+    out.write_text("h\nr1\nr2\n")
+    assert _rows_written(argparse.Namespace(out=out, resume=True)) == 3
+    assert _rows_written(argparse.Namespace(out=out, resume=False)) == 0
+    assert _rows_written(argparse.Namespace(out=tmp_path / "none.jsonl", resume=True)) == 0

@@ -183,8 +183,6 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
     if stacked == "auto":
         stacked = DEFAULT_STACKED if func == DEFAULT_FUNC else None
     n_jobs = pool.jobs if pool is not None else (jobs or default_jobs())
-    if _may_start_workers(backend, n_jobs, len(mems), pool, scheduler, client):
-        mp_context()  # the fork server imports nicert while this process reads and plans
     identity = run_identity(mems, family=family, family_params=family_params, func=func,
                             stacked=stacked, verify=verify)
     out_path = None if out is None else Path(out)
@@ -201,6 +199,8 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
         existing = kept or {}
     pending = [m for m in mems if m.id not in existing]
     resumed = len(mems) - len(pending)
+    if _may_start_workers(backend, n_jobs, len(pending), pool, scheduler, client):
+        mp_context()  # the fork server imports nicert while this process plans and pilots
     cert_dir = None if certificates is None else Path(certificates)
     names = certificate_names(m.id for m in mems) if cert_dir is not None else {}
     if cert_dir is not None:
@@ -271,7 +271,7 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
 def _may_start_workers(backend: str, jobs: int, members: int, pool: WorkerPool | None,
                        scheduler: str | None, client: Any) -> bool:
     """Whether this run may start local worker processes (then their fork server is
-    started at once, so that its imports overlap reading the family and the results)."""
+    started at once, so that its imports overlap the pilot here)."""
     if pool is not None or jobs <= 1:
         return False
     if backend == "processes":

@@ -282,7 +282,7 @@ def run(args: argparse.Namespace, *, stdout: TextIO | None = None,
     backend = args.backend or ("dask" if args.scheduler else "auto")
     name, params = parse_spec(args.spec)
     if backend in ("auto", "processes") and args.jobs != 1 \
-            and _family_size(args.spec, params) > SMALL:
+            and _family_size(args.spec, params) - _rows_written(args) > SMALL:
         mp_context()  # the workers' fork server imports nicert while the family is read
     members = members_from_spec(args.spec)
     bar = _progress(args.progress, err)
@@ -316,16 +316,32 @@ def run(args: argparse.Namespace, *, stdout: TextIO | None = None,
     return 0 if result.summary.certified_for_all else 1
 
 
+def _lines(path: Path) -> int:
+    """Newlines in a file (``0`` if it cannot be read)."""
+    try:
+        with path.open("rb") as fh:
+            return sum(block.count(b"\n") for block in iter(lambda: fh.read(1 << 20), b""))
+    except OSError:
+        return 0
+
+
 def _family_size(spec: str, params: dict[str, Any]) -> int:
     """Members a spec names, as far as is known before reading it (``0``: unknown): the
-    ``count`` of a built-in family, the entries of a directory."""
+    ``count`` of a built-in family, the entries of a directory, the lines of a ``.jsonl``."""
     if "count" in params:
         return int(params["count"])
     path = Path(spec)
     if path.is_dir():
         with contextlib.suppress(OSError):
             return sum(1 for _ in os.scandir(path))
+    if path.suffix.lower() == ".jsonl":
+        return _lines(path)
     return 0
+
+
+def _rows_written(args: argparse.Namespace) -> int:
+    """Lines of the results file a ``--resume`` continues (an upper bound of its rows)."""
+    return _lines(Path(args.out)) if args.resume else 0
 
 
 class Terminated(KeyboardInterrupt):
