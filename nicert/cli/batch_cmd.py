@@ -34,6 +34,7 @@ from nicert.batch import (
 )
 from nicert.batch.auto import SMALL
 from nicert.batch.modelsets import members_from_spec, parse_spec
+from nicert.batch.pool import default_jobs
 from nicert.batch.worker import mp_context
 
 __all__ = ["ProgressLine", "format_summary", "main", "register", "run"]
@@ -281,7 +282,7 @@ def run(args: argparse.Namespace, *, stdout: TextIO | None = None,
     err = stderr or sys.stderr
     backend = args.backend or ("dask" if args.scheduler else "auto")
     name, params = parse_spec(args.spec)
-    if backend in ("auto", "processes") and args.jobs != 1 \
+    if backend in ("auto", "processes") and (args.jobs or default_jobs()) > 1 \
             and _family_size(args.spec, params) - _rows_written(args) > SMALL:
         mp_context()  # the workers' fork server imports nicert while the family is read
     members = members_from_spec(args.spec)
