@@ -11,8 +11,10 @@ the ``time_s`` of the rows already written), :func:`choose`
    leaving out the first chunk, which pays the process's one-off costs (at least one more
    chunk is measured);
 3. once every worker has answered (the pool's start-up, measured), gives each worker one
-   chunk of about :data:`WORKER_PILOT_S` of work — the workers' pilot, real rows again —
-   and measures the workers' seconds per member (wall clock of the whole pilot over its
+   chunk of about :data:`WORKER_PILOT_S` of work to warm it (a worker's first chunk pays its
+   one-off costs, as this process's did; not measured, skipped when little is left), then
+   one more chunk each — the workers' pilot, real rows again — and measures the workers'
+   seconds per member (wall clock of the whole pilot over its
    members, everything included: pickling, the stacks' round trip, recording);
 4. keeps the workers when they certify at least :data:`MIN_GAIN` times as fast as this
    process, and otherwise stops them and goes on here.
@@ -181,17 +183,25 @@ def _pilots(planner: Planner, emit: Callable[[Results], None], opts: Opts, hard:
     # 3. the workers' pilot: one chunk a worker
     per = max(4, math.ceil(WORKER_PILOT_S / max(cost_here, 1e-6)))
     per = min(per, MAX_CHUNK, max(1, planner.left() // (2 * pool.jobs)))
-    handed = [0]
+    def one_round() -> Callable[[], list[Member] | None]:
+        handed = [0]
 
-    def feed() -> list[Member] | None:
-        if handed[0] >= pool.jobs:
-            return None
-        handed[0] += 1
-        return planner.next_chunk(per)
+        def feed() -> list[Member] | None:
+            if handed[0] >= pool.jobs:
+                return None
+            handed[0] += 1
+            return planner.next_chunk(per)
 
+        return feed
+
+    # a first round warms the workers (their first certify pays one-off costs, as this
+    # process's first chunk did: seen 2x their later cost from the CLI); it is not measured,
+    # its rows are real rows
+    if planner.left() > 4 * per * pool.jobs:
+        pool.run(one_round(), hard, emit, in_flight=pool.jobs, cost=lambda: planner.cost)
     t = time.perf_counter()
     before = planner.pos
-    pool.run(feed, hard, emit, in_flight=pool.jobs, cost=lambda: planner.cost)
+    pool.run(one_round(), hard, emit, in_flight=pool.jobs, cost=lambda: planner.cost)
     workers_s = time.perf_counter() - t
     on_workers = planner.pos - before
     cost_workers = workers_s / max(1, on_workers)
