@@ -1046,18 +1046,25 @@ def arb(M: Array) -> flint.arb_mat:
     return flint.arb_mat(np.asarray(M, dtype=float).tolist())
 
 
+#: Absolute error of a conversion to double below the normal range (four subnormal units).
+_SUBNORMAL_ULPS = 2.0 ** -1072
+
+
 def ball_to_numpy(M: flint.arb_mat) -> tuple[Array, Array]:
     """Midpoints rounded to double and radii that cover the rounding, shape of ``M``.
 
     ``float`` of a ball is its midpoint within one ulp (``<= 2u |mid|``, whatever the
-    rounding direction); the radius is inflated by that and by its own rounding.
+    rounding direction); the radius is inflated by that and by its own rounding. Below the
+    normal range an ulp is ``2^-1074`` whatever ``|mid|`` (a midpoint of ``1e-330`` becomes
+    0, a radius of ``1e-330`` too): ``2^-1072`` covers that for both conversions and the
+    underflow of ``2u |mid|``.
     """
     r, c = M.nrows(), M.ncols()
     entries = M.entries()
     mid = np.fromiter(map(float, entries), dtype=float, count=r * c).reshape(r, c)
     rad = np.fromiter(map(float, map(flint.arb.rad, entries)), dtype=float,
                       count=r * c).reshape(r, c)
-    return mid, (rad + 2 * U * np.abs(mid)) * (1 + 4 * U)
+    return mid, (rad + 2 * U * np.abs(mid) + _SUBNORMAL_ULPS) * (1 + 4 * U)
 
 
 def cmul(Ar: Any, Ai: Any, Br: Any, Bi: Any) -> tuple[Any, Any]:
@@ -1234,7 +1241,7 @@ def acb_response(plant: Plant, omega: float
                 x = Gb[i, j]
                 G[i, j] = complex(float(x.real.mid()), float(x.imag.mid()))
                 rad[i, j] = float(x.real.rad()) + float(x.imag.rad())
-    rad = (rad + 2 * U * np.abs(G)) * (1 + 4 * U)
+    rad = (rad + 2 * U * np.abs(G) + 2 * _SUBNORMAL_ULPS) * (1 + 4 * U)
     if not (np.all(np.isfinite(G)) and np.all(np.isfinite(rad))):
         return None
     return G, rad
@@ -1258,7 +1265,9 @@ def verified_response(plant: Plant, omega: float
         gr_m, gr_r = ball_to_numpy(Gr)
         gi_m, gi_r = ball_to_numpy(Gi)
     G = gr_m + 1j * gi_m
-    rad = gr_r + gi_r + np.abs(C) @ xr * (1 + 4 * n * U)
+    # the float product |C| xr and the tail of verified_solve can underflow: a few
+    # subnormal units per operation behind an entry
+    rad = gr_r + gi_r + np.abs(C) @ xr * (1 + 4 * n * U) + (2 * n + 8) * _SUBNORMAL_ULPS
     return G, rad
 
 

@@ -194,10 +194,14 @@ def _group(plants: list[Plant], tol: Tolerances) -> list[Witness | None]:
         om[om <= 0] = np.nan
         G = D[:, None] + np.einsum("kaj,kfj,kjb->kfab", CV,
                                    1.0 / (1j * om[:, :, None] - lam[:, None, :]), WB)
+        # no sample where om is NaN (a real pole, a member left out) or G is not finite:
+        # LAPACK's eigvalsh may raise on such a sample (it did on a lossless MIMO plant)
+        fin = np.all(np.isfinite(G), axis=(2, 3))
+        G[~fin] = 0.0
         gn = np.linalg.norm(G, axis=(2, 3))
         scale = np.maximum(np.maximum(gn, g0[:, None]), np.linalg.norm(D, axis=(1, 2))[:, None])
         rel = _phi_min(G) / scale
-    rel[~np.isfinite(rel)] = np.inf
+    rel[~(np.isfinite(rel) & fin)] = np.inf
     best = np.argmin(rel, axis=1)
     rows = np.arange(len(plants))
     depth = rel[rows, best]
