@@ -243,6 +243,57 @@ def test_no_witness_on_lossless_plants_with_many_channels(m: int) -> None:
     assert c["within"] == c["instances"]  # lossless exact data: every instance is NI
 
 
+def test_no_witness_on_a_lossless_plant_with_40_channels() -> None:
+    """40 channels, one lossless mode and a symmetric integer ``D`` of ``1e6``: the exact
+    ``G(jw)`` is real and symmetric (checked in rational arithmetic), so ``j(G - G^*) = 0``;
+    the quadratic form sums 1600 terms of size ``||D||`` against a bound of ``8 m u``."""
+    rng = np.random.default_rng(40)
+    m = 40
+    A, B, C = _modes([7], [0.0], [rng.integers(-3, 4, size=m).astype(float)])
+    S = rng.standard_normal((m, m))
+    p = nicert.Plant(A, B, C, np.round((S + S.T) * 2.0 ** 20), name="wide40")
+    ws = [1e-3, 1.0, math.nextafter(math.sqrt(7), 0.0), 3.0, 1e3, 1e300]
+    for w in ws:
+        enc = exact_response(p.A, p.B, p.C, p.D, w)
+        assert enc is not None
+        re, im = enc
+        assert all(x == 0 for row in im for x in row)
+        assert all(re[i][k] == re[k][i] for i in range(m) for k in range(m))
+    passed, _, _ = frequency_checks([p] * len(ws), np.array(ws), TINY)
+    assert not passed.any()
+    for w in ws[:3]:
+        for tol in TOLS:
+            assert not check_witness(p, Witness("frequency", "probe", omega=w), tol).passed
+
+
+def _extreme_cases() -> Iterator[Case]:
+    """Modes at ``1e-150 .. 1e75`` rad/s (``A`` entries up to ``1e150``), gains ``1e-150 ..
+    1e150``, and modes ``1e-3 .. 1e8`` rad/s in one plant; lossless or damped ``2^-30``."""
+    for d in (0.0, 2.0 ** -30):
+        for k, g in ((1e150, 1.0), (1e150, 1e-150), (1e-300, 1e150), (1e-300, 1e-140),
+                     (1.0, 1e-150), (1.0, 1e150)):
+            A, B, C = _modes([1], [d * math.sqrt(k)], [np.array([g])])
+            A[1, 0] = -k
+            w0 = math.sqrt(k)
+            ws = [w0, math.nextafter(w0, 0.0), math.nextafter(w0, math.inf), w0 * (1 + 1e-9),
+                  w0 * 2, w0 / 2, 1e-300, 1e300]
+            yield f"k{k:g}-g{g:g}", nicert.Plant(A, B, C, name=f"x-k{k:g}-g{g:g}-d{d:g}"), ws
+        ks = [1e-6, 1.0, 1e4, 1e10, 1e16]  # modes 1e-3 .. 1e8 rad/s
+        A, B, C = _modes([1, 1, 1, 1, 1], [d * math.sqrt(k) for k in ks],
+                         [np.array([1.0]), np.array([1e-3]), np.array([1e2]),
+                          np.array([1e5]), np.array([1e8])])
+        for i, k in enumerate(ks):
+            A[2 * i + 1, 2 * i] = -k
+        ws = [w for k in ks for w in (math.sqrt(k), math.nextafter(math.sqrt(k), 0.0),
+                                      3 * math.sqrt(k))]
+        yield "mixed", nicert.Plant(A, B, C, name=f"x-mixed-d{d:g}"), ws
+
+
+def test_no_witness_on_extreme_scales() -> None:
+    """Huge and tiny poles and gains: overflow, underflow and subnormal ``G``."""
+    run_family(list(_extreme_cases()), need=100)
+
+
 def _float_coordinates(A: np.ndarray, B: np.ndarray, C: np.ndarray, cond: float,
                        rng: np.random.Generator) -> tuple[np.ndarray, ...]:
     n = A.shape[0]
@@ -436,8 +487,14 @@ def test_edited_not_ni_files_are_refused(tmp_path: Path) -> None:
     assert len(edits) >= 5
     for d in edits:
         assert not _verify_text(json.dumps(d)), d["witness"]
-    # the command line: exit 1 for the last (the lowered floor), 0 for the genuine file
-    for text, code in ((good, 0), (json.dumps(edits[-1]), 1)):
+    # a forged file: a lossless plant, the witness exactly at its pole 1e5 (this raised
+    # LinAlgError out of ``nicert verify``, a traceback)
+    pole = next(c[1] for c in _extreme_cases() if c[1].name == "x-mixed-d0")
+    forged = nicert.NICertificate(status=nicert.Status.NOT_NI, plant=pole,
+                                  witness=Witness("frequency", "forged", omega=1e5),
+                                  route="frequency", tolerances=Tolerances()).to_json()
+    # the command line: exit 1 for the lowered floor and the forgery, 0 for the genuine file
+    for text, code in ((good, 0), (json.dumps(edits[-1]), 1), (forged, 1)):
         path = tmp_path / "cert.json"
         path.write_text(text)
         r = subprocess.run([sys.executable, "-m", "nicert", "verify", str(path)],
@@ -486,3 +543,30 @@ def test_lossless_mimo_plant_gets_a_verdict_not_an_exception() -> None:
     for cert in (nicert.certify(nicert.Plant(p.A, p.B, p.C, p.D)),
                  *nicert.certify_many([nicert.Plant(p.A, p.B, p.C, p.D)])):
         assert cert.status is not nicert.Status.NOT_NI
+
+
+def test_witness_exactly_at_a_pole_is_refused_without_an_exception() -> None:
+    """Poles ``+- j sqrt(k)`` with ``k`` a perfect square (exactly on a float), in exact
+    non-normal coordinates, probed exactly there: ``G(jw)`` does not exist for the exact
+    data. The hole found: where no enclosure held, ``check_witness`` fell back to a
+    first-order float bound even below the complex-ball limit and its float solve raised
+    ``LinAlgError`` (``x-mixed-d0`` at ``1e5``); now it refuses with the reason."""
+    rng = np.random.default_rng(1)
+    cases: list[Case] = []
+    for rep in range(30):
+        m = int(rng.choice([1, 2]))
+        ks = [int(x) ** 2 for x in rng.choice(np.arange(1, 12), size=2, replace=False)]
+        ds = [0.0, 2.0 ** -int(rng.integers(5, 30))]
+        R = [rng.integers(-3, 4, size=m).astype(float) for _ in ks]
+        for r in R:
+            r[0] = r[0] or 1.0
+        A, B, C = _modes(ks, ds, R)
+        At, Bt, Ct = _exact_similarity(A, B, C, _unit_triangular(4, int(rng.integers(0, 25)),
+                                                                 rng))
+        if np.all(np.isfinite(At)):
+            cases.append((f"pole-{rep}", nicert.Plant(At, Bt, Ct, name=f"pole-{rep}"),
+                          [math.sqrt(ks[0])]))
+    p = next(c[1] for c in _extreme_cases() if c[1].name == "x-mixed-d0")
+    cases.append(("x-mixed-d0", p, [1e5]))
+    c = run_family(cases, need=2 * len(cases))
+    assert c["passed"] == 0 and c["within"] == c["instances"]

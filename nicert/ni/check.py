@@ -52,6 +52,7 @@ from numpy.typing import NDArray
 from nicert.errors import ToleranceError
 from nicert.models.plant import Plant
 from nicert.ni.enclosures import (
+    ACB_MAX,
     BALL_MAX,
     EXACT_MAX,
     PREC,
@@ -978,8 +979,15 @@ def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> Verific
         meaning = ("upper end of v^* j(G - G^*) v / v^* v with G(j omega) enclosed for the "
                    "exact data (verified solve), below -witness * max(||G(jw)||, ||G(0)||, ||D||)")
         value = upper
+    elif n <= ACB_MAX:  # not even complex ball elimination proves j omega I - A regular
+        return _fail("frequency witness", "G(j omega) could not be enclosed for the exact "
+                     "data (omega is at a pole, or too near one)")
     else:
-        sens = response_sensitivity(plant, float(w))
+        try:
+            sens = response_sensitivity(plant, float(w))
+        except np.linalg.LinAlgError:
+            return _fail("frequency witness", "G(j omega) is not defined in floating point "
+                         "(omega is at a pole, or too near one)")
         rounding = 8 * (n + m) * U * sens
         value = float(lam[0]) + rounding
         ok = value < -floor
