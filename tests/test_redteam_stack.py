@@ -182,7 +182,7 @@ def _probes(ks: list[int], ds: list[float]) -> list[float]:
                 w0 * (1 + 1e-8), w0 * (1 + max(d, 1e-15) / (2 * w0))]
     srt = sorted(math.sqrt(k) for k in ks)
     out += [math.sqrt(a * b) for a, b in itertools.pairwise(srt)]
-    out += [1e-300, 1e-8, 1e8, 1e150, 1e300]
+    out += [5e-324, 1e-300, 1e-8, 1e8, 1e150, 1e300, 1.7e308]
     return out
 
 
@@ -201,6 +201,10 @@ def _boundary_cases(m: int, lossless: bool, seed: int) -> Iterator[Case]:
             S = rng.integers(-2, 3, size=(m, m)).astype(float)
             D = S + S.T
         ws = _probes(ks, ds)
+        if m == 1:  # the transmission zero of r1^2 / (k1 - w^2) + r2^2 / (k2 - w^2)
+            a, b = float(R[0][0]) ** 2, float(R[1][0]) ** 2
+            wz = math.sqrt((a * ks[1] + b * ks[0]) / (a + b))
+            ws += [wz, math.nextafter(wz, 0.0), math.nextafter(wz, math.inf)]
         n = A.shape[0]
         yield f"modal-{rep}", nicert.Plant(A, B, C, D, name=f"m{m}-modal-{rep}"), ws
         for p in (8, 20):  # exact non-normal coordinates
@@ -413,11 +417,51 @@ def _all_boundary_plants() -> list[nicert.Plant]:
     return out
 
 
+def _routed_floor_attack(c: float) -> nicert.Plant:
+    """A floor attack the stage's routing keeps (poles clearly stable, modes clearly
+    visible): ``a / (s + a)``, ``a = 2^-20``, and ``-1e-4 / (s^2 + 2 zeta w1 s + w1^2)`` at
+    ``w1 = 1e5`` with ``zeta = 1e-5 / c``: a violation of about ``c`` floors of ``||G(0)||``
+    (the oracle says how many), about ``2 |G(jw1)|`` deep."""
+    a, w1, eps = 2.0 ** -20, 1e5, 1e-4
+    zeta = 1e-5 / c
+    A = np.zeros((3, 3))
+    A[0, 0] = -a
+    A[1:, 1:] = [[0.0, 1.0], [-w1 * w1, -2 * zeta * w1]]
+    return nicert.Plant(A, np.array([[a], [0.0], [1.0]]), np.array([[1.0, -eps, 0.0]]),
+                        name=f"routed-{c}")
+
+
+def _rank_deficient(seed: int, zeta: float) -> nicert.Plant:
+    """Three channels through two damped modes the routing keeps: ``j(G - G^*)`` has a zero
+    eigenvalue at every frequency, so the float search sees noise of either sign there."""
+    rng = np.random.default_rng(seed)
+    ks = [int(x) for x in rng.choice(np.arange(1, 50), size=2, replace=False)]
+    R = [rng.integers(-3, 4, size=3).astype(float) for _ in ks]
+    for r in R:
+        r[0] = r[0] or 1.0
+    A, B, C = _modes(ks, [2 * zeta * math.sqrt(k) for k in ks], R)
+    return nicert.Plant(A, B, C, name=f"rankdef-{seed}-{zeta:g}")
+
+
 @pytest.mark.parametrize("tol", TOLS, ids=["default", "tiny"])
-def test_stacked_stage_proves_no_bogus_witness(tol: Tolerances) -> None:
-    """The stage on stacks of boundary plants (and floor attacks within the floor): each
-    witness it returns must be a violation of the exact data beyond the floor."""
-    plants = _all_boundary_plants() + [_floor_attack(c, q) for c in (0.5, 0.9) for q in (0, 6)]
+def test_stacked_stage_proves_no_bogus_witness(tol: Tolerances,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """The stage on a stack of boundary plants, extreme scales, floor attacks and
+    rank-deficient residues: each witness it returns must be a violation of the exact data
+    beyond the floor; at the smallest floor its float search proposes witnesses on NI
+    plants (noise at the zero eigenvalue), so the proof itself is exercised."""
+    import nicert.ni.stack as stage
+    proposed: list[int] = []
+
+    def spy(plants: list[nicert.Plant], omega: np.ndarray, witness: float
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        proposed.append(len(plants))
+        return frequency_checks(plants, omega, witness)
+    monkeypatch.setattr(stage, "frequency_checks", spy)
+    plants = (_all_boundary_plants() + [c[1] for c in _extreme_cases()]
+              + [_floor_attack(c, q) for c in (0.5, 0.9) for q in (0, 6)]
+              + [_routed_floor_attack(c) for c in (0.5, 0.9, 4.0)]
+              + [_rank_deficient(s, z) for s in range(8) for z in (1e-2, 1e-3, 1e-4)])
     fresh = [nicert.Plant(p.A, p.B, p.C, p.D, name=p.name) for p in plants]
     for p, w in zip(fresh, frequency_witnesses(fresh, tol), strict=True):
         if w is None:
@@ -425,10 +469,19 @@ def test_stacked_stage_proves_no_bogus_witness(tol: Tolerances) -> None:
         assert w.omega is not None
         ex = exact_margin(p, float(w.omega))
         assert ex is not None and ex[0] < -mpmath.mpf(tol.witness) * ex[1], (p.name, w.omega)
-    # the oracle at the frequencies the stage itself would pick: within the floor there
-    passed, _, _ = frequency_checks(fresh[-4:], np.full(4, 1e3), tol.witness)
-    if tol.witness == Tolerances().witness:
-        assert not passed.any()
+    if tol.witness == TINY:
+        assert sum(proposed) >= 5
+    # the floor attacks at the frequency of their violation: within the floor, refused
+    within = [p for p in fresh if p.name in ("routed-0.5", "routed-0.9")
+              or p.name.startswith(("floor-c0.5", "floor-c0.9"))]
+    assert len(within) == 6
+    omega = np.array([1e5 if p.name.startswith("routed") else 1e3 for p in within])
+    for p, w in zip(within, omega, strict=True):
+        ex = exact_margin(p, float(w))
+        if ex is None or ex[0] < -mpmath.mpf(Tolerances().witness) * ex[1]:
+            pytest.skip(f"{p.name}: the stored data violate by more than the floor")
+    passed, _, _ = frequency_checks(within, omega, Tolerances().witness)
+    assert not passed.any()
 
 
 def test_certify_many_on_boundary_plants() -> None:
