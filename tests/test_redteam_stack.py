@@ -623,3 +623,24 @@ def test_witness_exactly_at_a_pole_is_refused_without_an_exception() -> None:
     cases.append(("x-mixed-d0", p, [1e5]))
     c = run_family(cases, need=2 * len(cases))
     assert c["passed"] == 0 and c["within"] == c["instances"]
+
+
+@pytest.mark.filterwarnings("ignore")
+def test_certify_and_certify_many_at_the_smallest_floor() -> None:
+    """``certify`` and ``certify_many`` with ``witness = 5e-324`` (where a proof that is off
+    by any rounding shows): every frequency witness is a violation of the exact data, and
+    the two agree plant by plant."""
+    plants = (_all_boundary_plants()
+              + [_rank_deficient(s, z) for s in range(4) for z in (1e-3, 1e-4)]
+              + [_routed_floor_attack(c) for c in (0.5, 0.9)])
+    tol = Tolerances(witness=TINY)
+    one = [nicert.certify(nicert.Plant(p.A, p.B, p.C, p.D), tolerances=tol) for p in plants]
+    many = nicert.certify_many([nicert.Plant(p.A, p.B, p.C, p.D) for p in plants],
+                               tolerances=tol)
+    assert [c.status for c in one] == [c.status for c in many]
+    for p, cert in zip(plants + plants, one + many, strict=True):
+        if cert.status is nicert.Status.NOT_NI:
+            assert cert.witness is not None and cert.witness.kind == "frequency", p.name
+            assert cert.witness.omega is not None
+            ex = exact_margin(p, float(cert.witness.omega))
+            assert ex is not None and ex[0] < -mpmath.mpf(TINY) * ex[1], p.name
