@@ -52,7 +52,6 @@ from numpy.typing import NDArray
 from nicert.errors import ToleranceError
 from nicert.models.plant import Plant
 from nicert.ni.enclosures import (
-    ACB_MAX,
     BALL_MAX,
     EXACT_MAX,
     PREC,
@@ -74,7 +73,6 @@ from nicert.ni.enclosures import (
     pow2_scaling,
     precision,
     response_enclosures,
-    response_sensitivity,
     sym_enclosure,
     sym_product_bound,
     verified_response,
@@ -947,10 +945,9 @@ def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> Verific
     w = witness.omega
     if w is None or not math.isfinite(w) or w <= 0:
         return _fail("frequency witness", "omega must be a finite number > 0")
-    n, m = plant.n_states, plant.n_io
-    passed, fvalue = np.zeros(1, dtype=bool), np.zeros(1)
-    if n <= WITNESS_BALL_MAX:  # above, the float inverse would cost more than the rest
-        passed, fvalue, _ = frequency_checks([plant], np.array([float(w)]), tol.witness)
+    n = plant.n_states
+    # every size: above WITNESS_BALL_MAX this float-only enclosure is the only rigorous one
+    passed, fvalue, _ = frequency_checks([plant], np.array([float(w)]), tol.witness)
     if passed[0]:
         chk = Check("j(G - G*) has a negative eigenvalue", float(fvalue[0]), -tol.witness, True,
                     "upper end of v^* j(G - G^*) v / v^* v with G(j omega) enclosed for the "
@@ -964,9 +961,6 @@ def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> Verific
                      "singular (omega is a pole)")
     if not np.all(np.isfinite(G)):
         return _fail("frequency witness", "G(j omega) is not finite (omega is at a pole)")
-    Phi = 1j * (G - G.conj().T)
-    Phi = 0.5 * (Phi + Phi.conj().T)
-    lam = np.linalg.eigvalsh(Phi)
     scale = max(norm2(G), _gain_scale(plant), 1e-300)
     floor = tol.witness * scale
     enc = verified_response(plant, float(w)) if n <= WITNESS_BALL_MAX else None
@@ -979,20 +973,10 @@ def _frequency_check(plant: Plant, witness: Witness, tol: Tolerances) -> Verific
         meaning = ("upper end of v^* j(G - G^*) v / v^* v with G(j omega) enclosed for the "
                    "exact data (verified solve), below -witness * max(||G(jw)||, ||G(0)||, ||D||)")
         value = upper
-    elif n <= ACB_MAX:  # not even complex ball elimination proves j omega I - A regular
+    else:  # no rigorous enclosure: a first-order rounding estimate is not a proof
         return _fail("frequency witness", "G(j omega) could not be enclosed for the exact "
-                     "data (omega is at a pole, or too near one)")
-    else:
-        try:
-            sens = response_sensitivity(plant, float(w))
-        except np.linalg.LinAlgError:
-            return _fail("frequency witness", "G(j omega) is not defined in floating point "
-                         "(omega is at a pole, or too near one)")
-        rounding = 8 * (n + m) * U * sens
-        value = float(lam[0]) + rounding
-        ok = value < -floor
-        meaning = ("lambda_min + first-order rounding bound of G(jw) (n above the ball limit), "
-                   "below -witness * max(||G(jw)||, ||G(0)||, ||D||)")
+                     "data (omega is at a pole, or too near one, or j omega I - A is too "
+                     "ill-conditioned for the float enclosure)")
     chk = Check("j(G - G*) has a negative eigenvalue", value / scale, -tol.witness, ok, meaning)
     return VerificationReport(ok, (chk,))
 

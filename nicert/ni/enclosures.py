@@ -1271,20 +1271,6 @@ def verified_response(plant: Plant, omega: float
     return G, rad
 
 
-def response_sensitivity(plant: Plant, omega: float) -> float:
-    """``||Yr|| ||A|| ||X|| + ||C|| ||X|| + ||Yr|| ||B|| + ||D||`` on the balanced plant."""
-    t = plant.scaling().t
-    A = plant.A / t[:, None] * t[None, :]
-    B = plant.B / t[:, None]
-    C = plant.C * t[None, :]
-    M = 1j * omega * np.eye(A.shape[0]) - A
-    X = np.linalg.solve(M, B)
-    Yr = np.linalg.solve(M.T, C.T).T
-    nrm = np.linalg.norm
-    return (float(nrm(Yr, 2) * nrm(A, 2) * nrm(X, 2)) + float(nrm(C, 2) * nrm(X, 2))
-            + float(nrm(Yr, 2) * nrm(B, 2)) + float(nrm(plant.D, 2)))
-
-
 def sym_enclosure(A: Array, X: Array) -> tuple[Array, Array]:
     if A.shape[0] <= BALL_MAX:
         return ball_sym_product(A, X)
