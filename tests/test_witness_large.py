@@ -72,3 +72,33 @@ def test_a_probe_on_a_lossless_pole_above_the_ball_limit_fails_with_a_reason() -
     rep = check_witness(p, Witness("frequency", "probe", omega=omega))
     assert not rep.passed
     assert rep.failures()
+
+
+def test_the_rayleigh_upper_bound_is_above_the_exact_quotient_of_its_vector() -> None:
+    """The bound of :func:`nicert.ni.check.rayleigh_uppers` against the exact quotient of the
+    same ``v`` (recomputed as the function does) at 40 digits, m up to 40, entries over 1e-8..1e8."""
+    from nicert.ni.check import rayleigh_uppers
+
+    rng = np.random.default_rng(11)
+    checked = 0
+    for m in (1, 2, 8, 12, 40):
+        for _ in range(6):
+            scale = 10.0 ** rng.uniform(-8, 8, (m, m))
+            Gm = (rng.standard_normal((m, m)) + 1j * rng.standard_normal((m, m))) * scale
+            # nearly Hermitian j(G - G*): the quotient is a small difference of large terms
+            Gm = 0.5 * (Gm + Gm.T) + 1e-12 * 1j * np.abs(Gm)
+            Gr = np.zeros((m, m))
+            upper = float(rayleigh_uppers(Gm[None], Gr[None])[0])
+            Pm = 1j * (Gm - Gm.conj().T)
+            v = np.linalg.eigh(0.5 * (Pm + Pm.conj().T))[1][:, 0]
+            with mpmath.workdps(40):
+                vm = [mpmath.mpc(complex(x)) for x in v]
+                q = mpmath.mpc(0)
+                for i in range(m):
+                    for j in range(m):
+                        q += mpmath.conj(vm[i]) * mpmath.mpc(complex(Gm[i, j])) * vm[j]
+                vv = mpmath.fsum(abs(x) ** 2 for x in vm)
+                exact = -2 * q.imag / vv
+            assert exact <= upper, (m, float(exact), upper)
+            checked += 1
+    assert checked == 30

@@ -872,8 +872,11 @@ def rayleigh_uppers(Gm: NDArray[np.complex128], Gr: Array) -> Array:
 
     ``v`` is the eigenvector of the smallest eigenvalue of the midpoint's ``j(G - G^*)``; any
     ``v`` gives an upper bound of ``lambda_min`` (Rayleigh). ``v^* j(G - G^*) v =
-    -2 Im(v^* G v)`` with ``|error| <= 2 |v|^T Gr |v|`` plus the rounding of the quadratic
-    form, ``8 m u |v|^T |Gm| |v|``.
+    -2 Im(v^* G v)`` with ``|error| <= 2 |v|^T Gr |v|`` plus twice the rounding of the complex
+    quadratic form, at most ``2 gamma_{m^2+8} |v|^T |Gm| |v|`` (``m^2`` terms of two complex
+    products each, summed in any order); the bounds themselves, the sum and the quotient are
+    rounded upward by ``gamma`` factors, and ``v^* v`` (relative error ``gamma_{m+4}``) is
+    taken at the end of its interval that makes the quotient larger.
 
     Parameters
     ----------
@@ -889,10 +892,16 @@ def rayleigh_uppers(Gm: NDArray[np.complex128], Gr: Array) -> Array:
     v = np.linalg.eigh(0.5 * (Pm + np.conj(np.swapaxes(Pm, 1, 2))))[1][:, :, 0]
     av = np.abs(v)
     q = np.einsum("ki,kij,kj->k", v.conj(), Gm, v)
-    err = 2.0 * np.einsum("ki,kij,kj->k", av, Gr, av) + 8 * m * U * np.einsum(
-        "ki,kij,kj->k", av, np.abs(Gm), av)
+    g = gamma(m * m + 8)
+    err = (2.0 * np.einsum("ki,kij,kj->k", av, Gr, av)
+           + 4.0 * g * np.einsum("ki,kij,kj->k", av, np.abs(Gm), av)) * (1 + g)
+    num = -2.0 * q.imag + err
+    num = num + 2 * U * np.abs(num)
     vv = np.sum(av * av, axis=1)
-    return np.asarray((-2.0 * q.imag + err) / np.maximum(vv * (1 - 4 * m * U), 1e-300))
+    gv = gamma(m + 4)
+    den = np.maximum(np.where(num < 0, vv * (1 + gv), vv * (1 - gv)), 1e-300)
+    out = num / den
+    return np.asarray(out + 2 * U * np.abs(out))
 
 
 def frequency_checks(plants: list[Plant], omega: Array, witness: float
