@@ -76,7 +76,8 @@ def test_a_probe_on_a_lossless_pole_above_the_ball_limit_fails_with_a_reason() -
 
 def test_the_rayleigh_upper_bound_is_above_the_exact_quotient_of_its_vector() -> None:
     """The bound of :func:`nicert.ni.check.rayleigh_uppers` against the exact quotient of the
-    same ``v`` (recomputed as the function does) at 40 digits, m up to 40, entries over 1e-8..1e8."""
+    same ``v`` (recomputed as the function does) at 40 digits, m up to 40, entries over
+    1e-8..1e8."""
     from nicert.ni.check import rayleigh_uppers
 
     rng = np.random.default_rng(11)
