@@ -267,3 +267,32 @@ def test_hostile_members_of_one_size_leave_the_stack() -> None:
     assert [s is None for s in stacked] == [False, True, True, True, True, False]
     _agree(plants)
     _agree([asym, asym])
+
+
+def test_ni_stage_member_alone_equals_member_in_stack() -> None:
+    """The stacked NI stage: each member's certificate is the one it gets in a stack of one,
+    whatever its neighbours (NI, not NI, MIMO, other sizes), and every ``ni`` verifies;
+    ``verify_many`` gives each certificate the report of its own ``verify()``."""
+    rng = np.random.default_rng(7)
+    plants = [random_ni_plant(int(n), 1, rng=int(s), condition=1e2)
+              for n, s in zip(rng.choice([4, 6, 10], 12), rng.integers(0, 10**6, 12),
+                              strict=True)]
+    plants += [random_non_ni_plant(6, 1, rng=int(s), condition=1e2,
+                                   reason="negative_residue")[0]
+               for s in rng.integers(0, 10**6, 4)]
+    plants += [random_ni_plant(6, 2, rng=int(s), condition=1e2)
+               for s in rng.integers(0, 10**6, 3)]
+    order = rng.permutation(len(plants))
+    together = nicert.certify_many([_fresh(plants[i]) for i in order])
+    for k, i in enumerate(order):
+        alone = nicert.certify_many([_fresh(plants[i])])[0]
+        got = together[k]
+        assert got.status is alone.status
+        assert got.route == alone.route
+        if got.Y is not None:
+            assert alone.Y is not None and np.array_equal(got.Y, alone.Y)
+    reports = nicert.verify_many(together)
+    for c, r in zip(together, reports, strict=True):
+        assert r == c.verify()
+        if c.status.value != "inconclusive":
+            assert r.passed

@@ -31,7 +31,7 @@ from nicert.errors import (
     PlantFileError,
 )
 
-__all__ = ["Plant", "Scaling"]
+__all__ = ["Plant", "Scaling", "fill_caches"]
 
 Array = NDArray[Any]
 
@@ -665,8 +665,7 @@ class Plant:
         M[:n, :n] = self.A
         M[:n, n:] = self.B
         M[n:, :n] = self.C
-        _, (s, _perm) = sla.matrix_balance(M, permute=False, separate=True)
-        t = np.array(s[:n], dtype=float)
+        t = _balance(M)[:n]
         t.setflags(write=False)
         At = self.A / t[:, None] * t[None, :]
 
@@ -765,3 +764,53 @@ class Plant:
     def __repr__(self) -> str:
         label = f" {self.name!r}" if self.name else ""
         return f"Plant{label}(n={self.n_states}, m={self.n_io})"
+
+
+def _balance(M: Array) -> Array:
+    """The scaling vector of :func:`scipy.linalg.matrix_balance` (``permute=False``).
+
+    LAPACK's ``gebal`` called directly, as ``matrix_balance`` calls it (the same routine on
+    the same data, so the same vector), without its validation: a third of the cost at
+    n = 10.
+    """
+    gebal = sla.get_lapack_funcs("gebal", (M,))
+    _, lo, hi, ps, info = gebal(M, scale=1, permute=0)
+    if info < 0:  # pragma: no cover - an illegal argument
+        raise ValueError(f"gebal: illegal argument {-info}")
+    t = np.ones(M.shape[0])
+    t[lo:hi + 1] = ps[lo:hi + 1]
+    return t
+
+
+def fill_caches(plants: Sequence[Plant]) -> None:
+    """Compute :meth:`Plant.scaled` and the ``eig`` of each scaled plant for a group at once.
+
+    The scalings are each plant's own (:meth:`Plant.scaling`, one ``gebal`` per member); the
+    eigen-decompositions of the scaled plants of one order are one batched
+    :func:`numpy.linalg.eig` (the same LAPACK routine on each member's matrix), written into
+    each scaled plant's :meth:`Plant.eigen` cache. Plants whose caches are filled already
+    are left alone; a stack LAPACK fails on is computed member by member.
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+    """
+    groups: dict[int, list[Plant]] = {}
+    for p in plants:
+        sp = p.scaled()[0]
+        if "_eigen" not in sp.__dict__:
+            groups.setdefault(sp.n_states, []).append(sp)
+    for group in groups.values():
+        if len(group) < 2:
+            continue
+        A = np.stack([sp.A for sp in group])
+        try:
+            lam, V = np.linalg.eig(A)
+        except np.linalg.LinAlgError:
+            continue  # each member's own eig then raises (or not) when it is asked for
+        lam, V = np.asarray(lam, dtype=complex), np.asarray(V, dtype=complex)
+        for k, sp in enumerate(group):
+            lk, vk = lam[k].copy(), V[k].copy()
+            lk.setflags(write=False)
+            vk.setflags(write=False)
+            sp.__dict__["_eigen"] = (lk, vk)

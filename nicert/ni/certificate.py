@@ -13,6 +13,7 @@ from __future__ import annotations
 import enum
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
 from typing import Any
@@ -292,12 +293,7 @@ class NICertificate:
         if self.status is Status.NI:
             if self.Y is None:
                 return VerificationReport(False, (Check("Y present", 0.0, 1.0, False),))
-            tol = base.for_ni()
-            lemma = check_lemma(self.plant, self.Y, tol).report
-            if not lemma.passed:
-                return lemma
-            chk, _ = definition_check(self.plant, tol)
-            return VerificationReport(chk.passed, (*lemma.checks, chk))
+            return lemma_and_definition([self.plant], [self.Y], base.for_ni())[0]
         if self.status is Status.NOT_NI:
             if self.witness is None:
                 return VerificationReport(False, (Check("witness present", 0.0, 1.0, False),))
@@ -312,11 +308,8 @@ class NICertificate:
             return exact_part
         _, rest = proof.parts(self.plant)
         assert rest is not None  # a Y only with a remainder (check_split)
-        lemma = check_lemma(rest, proof.Y, tol).report
-        if not lemma.passed:
-            return VerificationReport(False, (*exact_part.checks, *lemma.checks))
-        chk, _ = definition_check(rest, tol)
-        return VerificationReport(chk.passed, (*exact_part.checks, *lemma.checks, chk))
+        rep = lemma_and_definition([rest], [proof.Y], tol)[0]
+        return VerificationReport(rep.passed, (*exact_part.checks, *rep.checks))
 
     # ---------------------------------------------------------------- JSON
     def to_dict(self) -> dict[str, Any]:
@@ -576,3 +569,73 @@ def definition_check(plant: Plant, tol: Tolerances) -> tuple[Check, Witness | No
                 res.min_eig if np.isfinite(res.min_eig) else 0.0, -tol.witness,
                 res.is_ni is True, res.message)
     return chk, res.witness
+
+
+def lemma_and_definition(plants: Sequence[Plant], Ys: Sequence[Array], tol: Tolerances
+                         ) -> list[VerificationReport]:
+    """The rule of an ``ni``: ``Y`` passes the NI-lemma check and Definition 1 is confirmed.
+
+    The two independent confirmations :meth:`NICertificate.verify` asks of every ``ni``, for a
+    group of plants at once (the stacked :func:`nicert.ni.check.check_lemma_many` and
+    :func:`definition_check_many`; each member's report is the one it gets alone).
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+    Ys : sequence of ndarray
+        The NI-lemma matrices, one per plant.
+    tol : Tolerances
+        Those to judge by (already combined with the defaults).
+
+    Returns
+    -------
+    list of VerificationReport
+        In the order of ``plants``: the failed lemma report, or the lemma checks followed by
+        the Definition-1 check (passed only if that test confirms ``ni``).
+    """
+    out = []
+    for lemma, definition in confirm_many(plants, Ys, tol):
+        if definition is None:
+            out.append(lemma.report)
+        else:
+            out.append(VerificationReport(definition[0].passed,
+                                          (*lemma.report.checks, definition[0])))
+    return out
+
+
+def confirm_many(plants: Sequence[Plant], Ys: Sequence[Array], tol: Tolerances
+                 ) -> list[tuple[LemmaCheck, tuple[Check, Witness | None] | None]]:
+    """The two confirmations of an ``ni`` for a group: the lemma check, then Definition 1.
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+    Ys : sequence of ndarray
+    tol : Tolerances
+
+    Returns
+    -------
+    list of (LemmaCheck, (Check, Witness or None) or None)
+        Per plant: the lemma check and, only where it passed, the Definition-1 check with the
+        witness the test proved (if any).
+    """
+    lemmas = check_lemma_many(plants, Ys, tol)
+    todo = [i for i, lem in enumerate(lemmas) if lem.report.passed]
+    out: list[tuple[LemmaCheck, tuple[Check, Witness | None] | None]] = [
+        (lem, None) for lem in lemmas]
+    for i, res in zip(todo, definition_check_many([plants[i] for i in todo], tol),
+                      strict=True):
+        out[i] = (lemmas[i], res)
+    return out
+
+
+def check_lemma_many(plants: Sequence[Plant], Ys: Sequence[Array], tol: Tolerances
+                     ) -> list[LemmaCheck]:
+    """Placeholder until the stacked checker lands: :func:`check_lemma` per member."""
+    return [check_lemma(p, Y, tol) for p, Y in zip(plants, Ys, strict=True)]
+
+
+def definition_check_many(plants: Sequence[Plant], tol: Tolerances
+                          ) -> list[tuple[Check, Witness | None]]:
+    """Placeholder until the stacked test lands: :func:`definition_check` per member."""
+    return [definition_check(p, tol) for p in plants]

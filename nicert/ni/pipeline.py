@@ -31,8 +31,11 @@ With ``definition="never"`` stage 5 is skipped: the frequency test then runs onl
 a candidate, and a plant without one is ``inconclusive``.
 
 :func:`certify_many` gives each plant the verdict of :func:`certify`: plants of one size go
-through the stacked not-NI stage of :mod:`nicert.ni.stack` first, the rest through
-:func:`certify`.
+through the stacked not-NI stage of :mod:`nicert.ni.stack` first, then the routed members it
+did not prove not NI through the stacked NI stage of :mod:`nicert.ni.stack_ni` (the modal
+candidate and the same two confirmations, as arrays), the rest through :func:`certify`.
+:func:`verify_many` checks the ``ni`` certificates of a group together by the same rule as
+:meth:`NICertificate.verify`.
 """
 
 from __future__ import annotations
@@ -49,7 +52,12 @@ import numpy as np
 
 from nicert.errors import FrequencyDataError, NotMinimalError, ParameterError
 from nicert.models.plant import Plant
-from nicert.ni.certificate import NICertificate, Status, definition_check
+from nicert.ni.certificate import (
+    NICertificate,
+    Status,
+    definition_check,
+    lemma_and_definition,
+)
 from nicert.ni.check import (
     Tolerances,
     VerificationReport,
@@ -65,7 +73,8 @@ from nicert.ni.lemma.given import given_candidates
 from nicert.ni.lemma.routes import ROUTES, Candidate, Prepared, candidates, prepare
 from nicert.ni.poles import pole_witness
 from nicert.ni.realization import REDUCTION_RTOL, minimal_part, reduction_agrees
-from nicert.ni.stack import SINGLE_MAX, frequency_witnesses, not_ni_stacked
+from nicert.ni.stack import SINGLE_MAX, frequency_witnesses, not_ni_certificate, stacked_stage
+from nicert.ni.stack_ni import ni_certificate, ni_stacked
 
 __all__ = ["NotMinimalWarning", "certify", "certify_many", "verify_many"]
 
@@ -363,11 +372,7 @@ def _accept(run: _Run, w: _Work, cand: Candidate) -> NICertificate | None:
                               "but the frequency-domain test of Definition 1 on the given "
                               f"realization did not confirm it: {gchk.meaning}",
                               reduced_from=reduced_from)
-    margins = dict(chk.margins)
-    margins["definition_min_eig"] = float(fchk.value)
-    return run.result(Status.NI, work, Y=cand.Y, margins=margins, residuals=chk.residuals,
-                      route=cand.route, message="NI-lemma matrix Y verified and Definition 1 "
-                      "confirmed in the frequency domain", reduced_from=reduced_from)
+    return ni_certificate(work, cand, chk, fchk, run.tol, tuple(run.attempts), reduced_from)
 
 
 def _lemma_routes(run: _Run, w: _Work, routes: tuple[str, ...]) -> NICertificate | None:
@@ -486,9 +491,11 @@ def certify_many(
     """Certify many plants, with the verdict :func:`certify` gives each.
 
     Plants of one size are first taken through the stacked not-NI stage
-    (:func:`nicert.ni.stack.not_ni_stacked`: a frequency witness searched and proved for the
-    whole stack as arrays); every member it does not decide, and every NI member, goes to
-    :func:`certify`.
+    (:func:`nicert.ni.stack.stacked_stage`: a frequency witness searched and proved for the
+    whole stack as arrays), then the members it routed and did not prove not NI through the
+    stacked NI stage (:func:`nicert.ni.stack_ni.ni_stacked`: the ``modal`` candidate, the
+    lemma check and the Definition-1 test on the stack); every member neither decides goes
+    to :func:`certify`.
 
     Parameters
     ----------
@@ -510,15 +517,24 @@ def certify_many(
     for i, p in enumerate(plants):
         if not isinstance(p, Plant):
             raise TypeError(f"argument 'plants': item {i} is a {type(p).__name__}, not a Plant")
+    tol = tolerances or Tolerances()
+    stage = stacked_stage(plants, tol)
     stacked: list[NICertificate | None] = [None] * len(plants)
     if definition != "never":  # certify seeks no witness then: no stacked one either
-        stacked = not_ni_stacked(plants, tolerances or Tolerances())
-    return [c if c is not None else certify(p, tolerances=tolerances, definition=definition)
-            for p, c in zip(plants, stacked, strict=True)]
+        stacked = [None if w is None else not_ni_certificate(p, w, tol)
+                   for p, (w, _) in zip(plants, stage, strict=True)]
+    ni = ni_stacked(plants, [routed and w is None for w, routed in stage], tol)
+    return [c if c is not None else n if n is not None else
+            certify(p, tolerances=tolerances, definition=definition)
+            for p, c, n in zip(plants, stacked, ni, strict=True)]
 
 
 def verify_many(certs: Sequence[NICertificate]) -> list[VerificationReport]:
-    """:meth:`NICertificate.verify` for each certificate.
+    """:meth:`NICertificate.verify` for each certificate (``ni`` ones checked as stacks).
+
+    The ``ni`` certificates of Definition 1 with a ``Y`` are grouped by their tolerances and
+    checked together by :func:`nicert.ni.certificate.lemma_and_definition` (the rule of
+    ``verify()``, with the stacked checker); each report is the one ``verify()`` gives.
 
     Parameters
     ----------
@@ -529,4 +545,17 @@ def verify_many(certs: Sequence[NICertificate]) -> list[VerificationReport]:
     list of VerificationReport
         In the order of ``certs``.
     """
-    return [c.verify() for c in certs]
+    out: list[VerificationReport | None] = [None] * len(certs)
+    groups: dict[Tolerances, list[tuple[int, Any]]] = {}
+    for i, c in enumerate(certs):
+        if c.status is Status.NI and c.free_body is None and c.Y is not None:
+            groups.setdefault(c.tolerances.for_ni(), []).append((i, c.Y))
+        else:
+            out[i] = c.verify()
+    for tol, members in groups.items():
+        idx = [i for i, _ in members]
+        reports = lemma_and_definition([certs[i].plant for i in idx],
+                                       [Y for _, Y in members], tol)
+        for i, rep in zip(idx, reports, strict=True):
+            out[i] = rep
+    return [r for r in out if r is not None]

@@ -25,7 +25,8 @@ its own Definition-1 test. A member the stage does not prove returns ``None`` an
 proved witness is a proof that the given plant is not NI, whatever the routes would find;
 the routing keeps to plants where :func:`nicert.certify` reaches its own frequency-domain
 witness (so the answer matches it, which ``tests/test_stack.py`` asserts). NI members are
-not decided here: they all go to :func:`nicert.certify`.
+not decided here: routed members without a witness go to the stacked NI stage of
+:mod:`nicert.ni.stack_ni`, the rest to :func:`nicert.certify`.
 """
 
 from __future__ import annotations
@@ -43,7 +44,8 @@ from nicert.ni.enclosures import WITNESS_BALL_MAX
 from nicert.ni.frequency import frequency_witness
 
 __all__ = ["DISTINCT_RTOL", "SINGLE_MAX", "STABLE_RTOL", "STACK_MAX", "VISIBLE_RTOL",
-           "frequency_witnesses", "not_ni_stacked"]
+           "frequency_witnesses", "not_ni_certificate", "not_ni_stacked",
+           "stacked_stage"]
 
 Array = NDArray[Any]
 
@@ -85,9 +87,21 @@ def not_ni_stacked(plants: Sequence[Plant], tol: Tolerances) -> list[NICertifica
     list of NICertificate or None
         In the order of ``plants``; ``None`` for a member left to :func:`nicert.certify`.
     """
-    return [None if w is None else NICertificate(
-        status=Status.NOT_NI, plant=p, witness=w, route="frequency", message=w.detail,
-        tolerances=tol) for p, w in zip(plants, frequency_witnesses(plants, tol), strict=True)]
+    return [None if w is None else not_ni_certificate(p, w, tol)
+            for p, w in zip(plants, frequency_witnesses(plants, tol), strict=True)]
+
+
+def not_ni_certificate(plant: Plant, witness: Witness, tol: Tolerances) -> NICertificate:
+    """The ``not_ni`` certificate of a witness the stage proved.
+
+    Parameters
+    ----------
+    plant : Plant
+    witness : Witness
+    tol : Tolerances
+    """
+    return NICertificate(status=Status.NOT_NI, plant=plant, witness=witness, route="frequency",
+                         message=witness.detail, tolerances=tol)
 
 
 def frequency_witnesses(plants: Sequence[Plant], tol: Tolerances) -> list[Witness | None]:
@@ -106,8 +120,30 @@ def frequency_witnesses(plants: Sequence[Plant], tol: Tolerances) -> list[Witnes
         answer is kept in each plant's memo (per witness floor), so :func:`nicert.certify`
         of a member :func:`nicert.certify_many` already searched does not search again.
     """
+    return [w for w, _ in stacked_stage(plants, tol)]
+
+
+def stacked_stage(plants: Sequence[Plant], tol: Tolerances
+                  ) -> list[tuple[Witness | None, bool]]:
+    """The stage's witness for each plant and whether the plant was routed through it.
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+    tol : Tolerances
+        The witness floor of the proof.
+
+    Returns
+    -------
+    list of (Witness or None, bool)
+        In the order of ``plants``: the proved witness (as :func:`frequency_witnesses`) and
+        whether the member met the routing rules of the module docstring (clearly stable,
+        distinct and visible poles, ``D = D^T``, ``G(0)`` clearly symmetric): the stacked
+        NI stage (:mod:`nicert.ni.stack_ni`) takes only such members. Kept in each plant's
+        memo per witness floor.
+    """
     key = f"stacked_witness:{tol.witness!r}"  # the answer depends on the floor alone
-    out: list[Witness | None] = [None] * len(plants)
+    out: list[tuple[Witness | None, bool]] = [(None, False)] * len(plants)
     groups: dict[tuple[int, int], list[int]] = {}
     for i, p in enumerate(plants):
         if key in p.memo:  # already searched (certify after certify_many's stage)
@@ -115,9 +151,9 @@ def frequency_witnesses(plants: Sequence[Plant], tol: Tolerances) -> list[Witnes
         elif p.n_states <= STACK_MAX:
             groups.setdefault((p.n_states, p.n_io), []).append(i)
     for idx in groups.values():
-        for i, w in zip(idx, _group([plants[i] for i in idx], tol), strict=True):
-            out[i] = w
-            plants[i].memo[key] = w
+        for i, res in zip(idx, _group([plants[i] for i in idx], tol), strict=True):
+            out[i] = res
+            plants[i].memo[key] = res
     return out
 
 
@@ -164,8 +200,8 @@ def _phi_min(G: Array) -> Array:
     return np.asarray(out)
 
 
-def _group(plants: list[Plant], tol: Tolerances) -> list[Witness | None]:
-    """The stage on plants of one size."""
+def _group(plants: list[Plant], tol: Tolerances) -> list[tuple[Witness | None, bool]]:
+    """The stage on plants of one size: each member's witness and whether it was routed."""
     out: list[Witness | None] = [None] * len(plants)
     A = np.stack([p.A for p in plants])
     B = np.stack([p.B for p in plants])
@@ -211,12 +247,13 @@ def _group(plants: list[Plant], tol: Tolerances) -> list[Witness | None]:
     rows = np.arange(len(plants))
     depth = rel[rows, best]
     cand = np.where(keep & (depth < -PROPOSE * tol.witness))[0]
+    routed = [bool(k) for k in keep]
     if cand.size == 0:
-        return out
+        return list(zip(out, routed, strict=True))
     sub = [plants[i] for i in cand]
     omega = om[cand, best[cand]]
     passed, _value, Gm = frequency_checks(sub, omega, tol.witness)
     for j in np.where(passed)[0]:
         i = int(cand[j])
         out[i] = frequency_witness(Gm[j], float(omega[j]), float(depth[i]))
-    return out
+    return list(zip(out, routed, strict=True))
