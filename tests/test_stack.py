@@ -296,3 +296,22 @@ def test_ni_stage_member_alone_equals_member_in_stack() -> None:
         assert r == c.verify()
         if c.status.value != "inconclusive":
             assert r.passed
+
+
+def test_ni_stage_certificate_is_certifys() -> None:
+    """An ``ni`` of the stacked NI stage is the certificate ``certify`` gives the same plant
+    (route, Y, margins, residuals, attempts, message: equal dictionaries), on random NI plants
+    of several sizes and on the stored plants."""
+    plants = [random_ni_plant(n, m, rng=500 + 7 * n + s, condition=1e2)
+              for n, m in ((2, 1), (6, 1), (10, 1), (12, 2), (20, 1)) for s in range(4)]
+    plants += _stored_plants()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        many = nicert.certify_many([_fresh(p) for p in plants])
+        ones = [nicert.certify(_fresh(p)) for p in plants]
+    for c, one in zip(many, ones, strict=True):
+        assert c.status is one.status
+        if c.status.value == "ni":
+            assert c.to_dict() == one.to_dict()
+    # not vacuous: most of the random NI draws are ni (10 of 20 is far below today's 20)
+    assert sum(c.status.value == "ni" for c in many[:20]) >= 10

@@ -8,14 +8,17 @@ through the ``ni`` path of :func:`nicert.certify` as arrays:
 1. :func:`nicert.ni.lemma.routes.prepare` of every member (its minimality decision: a member
    whose modal form is not proved minimal leaves the stage, as :func:`nicert.certify` would
    reduce it);
-2. the ``modal`` route's candidate ``Y``;
+2. the first candidate ``Y`` of the routes up to ``modal``, as :func:`nicert.certify` would
+   adjudicate it (a member with a structure of its own, whose candidates ``certify`` tries
+   first, leaves the stage);
 3. the two independent confirmations every ``ni`` needs, unchanged:
    :func:`nicert.ni.check.check_lemma_many` (the trusted checker) and the Definition-1 test,
    through :func:`nicert.ni.certificate.confirm_many`, the rule
    :meth:`nicert.NICertificate.verify` applies.
 
 A member passes only if both confirm; its certificate is the one :func:`nicert.certify`
-builds from that candidate. Every other member returns ``None`` and goes to
+gives it (the same candidate, checks, margins and attempts; ``tests/test_stack.py`` compares
+the two as dictionaries). Every other member returns ``None`` and goes to
 :func:`nicert.certify`, which decides it with all its routes. Nothing here proves anything
 itself: a member's verdict is that of the same trusted functions on that member alone.
 """
@@ -30,7 +33,8 @@ from numpy.typing import NDArray
 from nicert.models.plant import Plant, fill_caches
 from nicert.ni.certificate import NICertificate, Status, confirm_many
 from nicert.ni.check import Check, LemmaCheck, Tolerances
-from nicert.ni.lemma.routes import Candidate, candidates, prepare
+from nicert.ni.lemma.given import given_candidates
+from nicert.ni.lemma.routes import ROUTES, Candidate, candidates, prepare
 
 __all__ = ["NI_MESSAGE", "ni_certificate", "ni_stacked"]
 
@@ -68,14 +72,24 @@ def ni_certificate(plant: Plant, cand: Candidate, lemma: LemmaCheck, definition:
                          tolerances=tol, attempts=attempts, reduced_from=reduced_from)
 
 
-def _modal_candidate(plant: Plant) -> Candidate | None:
-    """The ``modal`` route's candidate of a minimal member, else None (placeholder until
-    the stacked route lands: the per-plant route)."""
+def _first_candidate(plant: Plant) -> tuple[Candidate, tuple[str, ...]] | None:
+    """The candidate :func:`nicert.certify` would adjudicate first, with the attempts before it.
+
+    None when ``certify`` would take another path first: a realization its modal form does
+    not prove minimal (it would be reduced), a structure the plant carries
+    (:func:`nicert.ni.lemma.given.given_candidates`, tried before the routes), or no
+    candidate from the routes up to ``modal`` (the costlier routes stay with ``certify``).
+    """
     prep = prepare(plant)
     if prep.modal is None or prep.modal.minimal is not True:
         return None
-    for cand in candidates(prep, routes=("modal",)):
-        return cand if cand.Y is not None else None
+    if next(given_candidates(plant, prep, will_reduce=False), None) is not None:
+        return None
+    attempts: list[str] = []
+    for cand in candidates(prep, routes=ROUTES[:ROUTES.index("modal") + 1]):
+        if cand.Y is not None:
+            return cand, tuple(attempts)
+        attempts.append(f"{cand.route}: {cand.reason}")  # as certify records it
     return None
 
 
@@ -99,12 +113,12 @@ def ni_stacked(plants: Sequence[Plant], routed: Sequence[bool], tol: Tolerances
     out: list[NICertificate | None] = [None] * len(plants)
     idx = [i for i, r in enumerate(routed) if r]
     fill_caches([plants[i] for i in idx])
-    cands: dict[int, Candidate] = {}
+    cands: dict[int, tuple[Candidate, tuple[str, ...]]] = {}
     ys: dict[int, Array] = {}
     for i in idx:
-        cand = _modal_candidate(plants[i])
-        if cand is not None and cand.Y is not None:
-            cands[i], ys[i] = cand, cand.Y
+        first = _first_candidate(plants[i])
+        if first is not None and first[0].Y is not None:
+            cands[i], ys[i] = first, first[0].Y
     todo = list(cands)
     for i, (lemma, definition) in zip(todo, confirm_many(
             [plants[i] for i in todo], [ys[i] for i in todo], tol), strict=True):
@@ -113,8 +127,9 @@ def ni_stacked(plants: Sequence[Plant], routed: Sequence[bool], tol: Tolerances
         chk, wit = definition
         if wit is not None or not chk.passed:
             continue  # certify decides it (a witness, or the test did not confirm)
-        cand = cands[i]
-        attempts = (f"{cand.route}: passed the lemma check", f"definition: {chk.meaning}")
+        cand, before = cands[i]
+        attempts = (*before, f"{cand.route}: passed the lemma check",
+                    f"definition: {chk.meaning}")
         out[i] = ni_certificate(plants[i], cand, lemma, chk, tol, attempts)
     return out
 
