@@ -40,8 +40,10 @@ Three suites, each measured in one run on the same plants:
     plants (per plant; best of 3 from cold up to 100 plants, one run of 1000), as ratios to
     one ``eig(A)`` of plants of the size (median over both kinds, best of 7 each, same run),
     the ratio not-NI / NI of the median ``certify`` times,
-    and how many members of the largest stack the stacked stage of ``certify_many``
-    (:mod:`nicert.ni.stack`) decides itself (the rest go to ``certify``).
+    ``verify_many`` of the largest stack's certificates (the batch re-check), per plant, and
+    how many members of the largest stack the stacked stages of ``certify_many``
+    (:mod:`nicert.ni.stack`, :mod:`nicert.ni.stack_ni`) decide themselves (the rest go to
+    ``certify``).
 
 Run ``python benchmarks/bench_certify.py --suite core``, ``--suite scale``, ``--suite small``
 or ``--suite growth``
@@ -81,7 +83,8 @@ from nicert.ni.certificate import check_lemma
 from nicert.ni.check import Tolerances
 from nicert.ni.enclosures import _cached_block_pole_bounds
 from nicert.ni.lemma.routes import candidates, prepare
-from nicert.ni.stack import not_ni_stacked
+from nicert.ni.stack import stacked_stage
+from nicert.ni.stack_ni import ni_stacked
 
 warnings.simplefilter("ignore")
 
@@ -510,8 +513,9 @@ def stack(ns: tuple[int, ...], stacks: tuple[int, ...]) -> None:
     head = " ".join(f"many({s:>4})" for s in stacks)
     print("   stacked = members the stacked stage decides (largest stack); verdicts = certify's "
           "on the first 20")
-    print(f"   n kind   |  eig us   certify  {head} |   stacked | verdicts")
-    print("-" * (52 + 10 * len(stacks)))
+    print("   verify = verify_many of the largest stack's certificates, per plant")
+    print(f"   n kind   |  eig us   certify  {head} |    verify |   stacked | verdicts")
+    print("-" * (64 + 10 * len(stacks)))
     nicert.certify(random_ni_plant(10, 1, rng=0))  # imports and caches warm
     big = max(stacks)
     for n in ns:
@@ -540,13 +544,20 @@ def stack(ns: tuple[int, ...], stacks: tuple[int, ...]) -> None:
                     _cached_block_pole_bounds.cache_clear()
                     best = min(best, _time(partial(nicert.certify_many, fresh))[0] / s)
                 many.append(best)
-            # what the stacked stage decides on the largest stack (the rest goes to certify)
-            decided = sum(c is not None for c in not_ni_stacked(
-                [_fresh(p) for p in plants], Tolerances()))
+            # what the stacked stages decide on the largest stack (the rest goes to certify)
+            fresh = [_fresh(p) for p in plants]
+            stage = stacked_stage(fresh, Tolerances())
+            ni = ni_stacked(fresh, [r and w is None for w, r in stage], Tolerances())
+            decided = sum(w is not None or c is not None
+                          for (w, _), c in zip(stage, ni, strict=True))
+            # the batch re-check: verify_many of the largest stack's certificates, per plant
+            certs = nicert.certify_many([_fresh(p) for p in plants])
+            vm = _time(partial(nicert.verify_many, certs))[0] / len(plants)
             per_kind[kind] = one
             cells = " ".join(f"{m / eig:>9.1f}x" for m in many)
             print(f"{n:>4} {kind:<6} | {eig * 1e6:>7.1f} {one / eig:>8.1f}x {cells} | "
-                  f"{decided:>4}/{len(plants):<4} | {dict(verdicts)}", flush=True)
+                  f"{vm / eig:>8.1f}x | {decided:>4}/{len(plants):<4} | {dict(verdicts)}",
+                  flush=True)
         print(f"{n:>4} not-NI / NI certify ratio: {per_kind['not-ni'] / per_kind['ni']:.2f}",
               flush=True)
 
@@ -558,7 +569,8 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=100, help="plants per row (core)")
     ap.add_argument("--naive-count", type=int, default=10, help="naive solves per row (core)")
     ap.add_argument("--quick", action="store_true", help="a small smoke run")
-    ap.add_argument("--sizes", type=int, nargs="*", help="n for --suite scale")
+    ap.add_argument("--sizes", type=int, nargs="*", help="n for --suite scale or stack")
+    ap.add_argument("--stacks", type=int, nargs="*", help="stack sizes for --suite stack")
     ap.add_argument("--memory", action="store_true",
                     help="scale: also the peak RSS of eig and of the route at the largest n")
     ap.add_argument("--child-memory", nargs=2, help=argparse.SUPPRESS)
@@ -578,8 +590,9 @@ def main() -> None:
     if args.suite in ("small", "all"):
         small(6 if args.quick else 18)
     if args.suite in ("stack", "all"):
-        stack((10, 20) if args.quick else (10, 20, 40, 100),
-              (1, 10) if args.quick else (1, 10, 100, 1000))
+        stack(tuple(args.sizes) if args.sizes else (10, 20) if args.quick else (10, 20, 40, 100),
+              tuple(args.stacks) if args.stacks else (1, 10) if args.quick
+              else (1, 10, 100, 1000))
     if args.suite in ("growth", "all"):
         ns = (10, 20, 40, 100, 200) if args.quick else (10, 20, 40, 100, 200, 500)
         growth(3 if args.quick else 8, ns)
