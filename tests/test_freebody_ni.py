@@ -427,3 +427,16 @@ def test_split_without_remainder_needs_symmetric_d() -> None:
         p = Plant(a["A"], a["B"], a["C"], D)
         cert = NICertificate(Status.NI, p, free_body=SplitProof((0, 1, 2, 3), None))
         assert NICertificate.from_json(cert.to_json()).verify().passed is ok
+
+
+def test_certify_many_free_body_gives_certifys_verdicts() -> None:
+    """``certify_many(..., free_body=True)`` gives each stored free-body plant the verdict of
+    ``certify(p, free_body=True)``, and a non-bool ``free_body`` is a named error."""
+    cases = sorted(EXPECTED)
+    plants = [stored.plant("free_body", c) for c in cases]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        many = nicert.certify_many(plants, free_body=True)
+    assert [c.status for c in many] == [_certify(p).status for p in plants]
+    with pytest.raises(nicert.ParameterError, match="free_body"):
+        nicert.certify_many(plants[:1], free_body=1)  # type: ignore[arg-type]

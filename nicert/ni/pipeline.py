@@ -487,6 +487,7 @@ def certify_many(
     *,
     tolerances: Tolerances | None = None,
     definition: Literal["on_failure", "always", "never"] = "on_failure",
+    free_body: bool = False,
 ) -> list[NICertificate]:
     """Certify many plants, with the verdict :func:`certify` gives each.
 
@@ -503,6 +504,10 @@ def certify_many(
     tolerances : Tolerances, optional
     definition : {"on_failure", "always", "never"}
         As for :func:`certify`.
+    free_body : bool
+        As for :func:`certify`: judge by the extended (free-body) definition. Each member then
+        goes to ``certify(p, free_body=True)`` (its exact stages are per plant; nothing is
+        stacked).
 
     Returns
     -------
@@ -517,6 +522,11 @@ def certify_many(
     for i, p in enumerate(plants):
         if not isinstance(p, Plant):
             raise TypeError(f"argument 'plants': item {i} is a {type(p).__name__}, not a Plant")
+    if free_body is not False:
+        if free_body is not True:
+            raise ParameterError(f"argument 'free_body': expected True or False, got {free_body!r}")
+        return [certify(p, tolerances=tolerances, definition=definition, free_body=True)
+                for p in plants]
     tol = tolerances or Tolerances()
     stage = stacked_stage(plants, tol)
     stacked: list[NICertificate | None] = [None] * len(plants)
