@@ -41,6 +41,7 @@ What it proves, and the bound behind each comparison, is written out in
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -57,24 +58,32 @@ from nicert.ni.enclosures import (
     PREC,
     WITNESS_BALL_MAX,
     U,
+    balance,
     ball_sym_product,
+    block_pole_bounds_many,
     components,
+    eig_stack,
+    eigvalsh_stack,
     equality_enclosure,
+    equality_enclosure_stack,
     exact,
     gamma,
     is_spd,
+    lambda_min_from,
     lambda_min_lower,
     norm2,
     norm2_stack,
-    norm2_upper,
+    norm2_upper_stack,
     pole_bounds,
     pole_bounds_full,
     pole_inclusion,
     pow2_scaling,
     precision,
     response_enclosures,
+    rump_stack,
     sym_enclosure,
     sym_product_bound,
+    sym_product_bound_stack,
     verified_response,
 )
 
@@ -85,6 +94,7 @@ __all__ = [
     "VerificationReport",
     "Witness",
     "check_lemma",
+    "check_lemma_many",
     "check_witness",
     "frequency_checks",
     "gain_scales",
@@ -343,38 +353,52 @@ def _lyapunov_block(L: Array, E: Array, float_level: float, lam_low: float) -> _
     ``Re p`` of every pole; ``delta < 0`` proves every pole of the block strictly stable
     (``2 Re p w^* Y w = w^* (A Y + Y A^T) w < 0`` for a left eigenvector ``w``).
     """
-    k = L.shape[0]
-    ev = np.linalg.eigvalsh(L)
-    nL = float(np.max(np.abs(ev)))
-    rounding = float(np.max(np.sum(E, axis=1))) + k * U * nL * (1 + 4 * k * U)
-    delta = float(ev[-1]) + rounding
+    ev, ok = eigvalsh_stack(L[None])
+    if not ok[0]:
+        raise np.linalg.LinAlgError("eigvalsh did not converge")
+    lmax, lyap_ok, mu, delta = _lyapunov_stack(ev, E[None], np.array([float_level]),
+                                               np.array([lam_low]))
+    return _Block(float(lmax[0]), bool(lyap_ok[0]), float(mu[0]), float(delta[0]))
+
+
+def _lyapunov_stack(ev: Array, E: Array, float_level: Array, lam_low: Array
+                    ) -> tuple[Array, NDArray[np.bool_], Array, Array]:
+    """:func:`_lyapunov_block` of each block of a stack from the eigenvalues ``ev`` of ``L``:
+    ``(lmax, lyap_ok, mu, delta)``, one entry per member."""
+    k = ev.shape[1]
+    nL = np.max(np.abs(ev), axis=1)
+    rounding = np.max(np.sum(E, axis=2), axis=1) + k * U * nL * (1 + 4 * k * U)
+    delta = ev[:, -1] + rounding
     lyap_ok = delta <= float_level + rounding
-    mu = max(delta, 0.0) / (2.0 * lam_low) if lam_low > 0 else math.inf
-    return _Block(float(ev[-1]), lyap_ok, mu, delta)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mu = np.where(lam_low > 0, np.maximum(delta, 0.0) / (2.0 * lam_low), math.inf)
+    return ev[:, -1], np.asarray(lyap_ok), mu, delta
 
 
 def _scaled_exactly(A: Array, B: Array, C: Array, Y: Array, An: Array, Bn: Array, Cn: Array,
-                    s: Array) -> bool:
-    """Whether ``S A S^-1``, ``S B``, ``C S^-1`` and ``S Y S`` are exact (``S = diag(s)``).
+                    s: Array) -> NDArray[np.bool_]:
+    """Whether ``S A S^-1``, ``S B``, ``C S^-1`` and ``S Y S`` are exact (``S = diag(s)``),
+    for each member of a stack (leading axis).
 
     Scaling by powers of two is exact while every result stays in the normal range; the
     inverse scaling of an exact result gives the data back, of an inexact one (an entry
     rounded to a subnormal or to 0) not. In blocks of rows (no ``n x n`` temporary).
     """
     with np.errstate(all="ignore"):
-        if not (np.array_equal(Bn / s[:, None], B) and np.array_equal(Cn * s[None, :], C)):
-            return False
-        for i in range(0, A.shape[0], _ROWS):
+        ok = (np.all(Bn / s[:, :, None] == B, axis=(1, 2))
+              & np.all(Cn * s[:, None, :] == C, axis=(1, 2)))
+        for i in range(0, A.shape[1], _ROWS):
             r = slice(i, i + _ROWS)
-            si = s[r, None]
-            if not np.array_equal(An[r] / si * s[None, :], A[r]):
-                return False
-            if not np.array_equal((si * Y[r] * s[None, :]) / si / s[None, :], Y[r]):
-                return False
-    return True
+            si = s[:, r, None]
+            sj = s[:, None, :]
+            ok &= np.all(An[:, r] / si * sj == A[:, r], axis=(1, 2))
+            ok &= np.all((si * Y[:, r] * sj) / si / sj == Y[:, r], axis=(1, 2))
+    return np.asarray(ok)
 
 
 _ROWS = 256
+#: Largest order the stacked core of :func:`check_lemma_many` takes (above: the general code).
+_CORE_MAX = BALL_MAX
 
 
 def unresolved_poles(A: Array) -> int:
@@ -417,41 +441,218 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
     ----------
     Lemma 1 (NI lemma) of the paper; sufficiency holds without minimality.
     """
+    return check_lemma_many([plant], [Y], tol)[0]
+
+
+def check_lemma_many(plants: Sequence[Plant], Ys: Sequence[Array],
+                     tol: Tolerances | None = None) -> list[LemmaCheck]:
+    """:func:`check_lemma` of each ``(plant, Y)`` pair, members of one size together.
+
+    Members of one size ``(n, m)`` go through one stacked core (the case of one block of
+    ``(A, Y)`` whose every decision the float bounds make: Rump's Cholesky test, Higham's
+    bound of ``A Y + Y A^T``, the pole bounds, the equality enclosure and the per-mode rows).
+    The members it does not decide (several exactly decoupled blocks, a block that needs the
+    ball enclosure, a non-positive-definite or non-finite ``Y``, a failed LAPACK call) get the
+    general per-block code of :func:`check_lemma`. Each member's report is the one it gets
+    alone: nothing is shared between members, and one member's failure never changes another.
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+    Ys : sequence of ndarray
+        One candidate per plant (see :func:`check_lemma`).
+    tol : Tolerances, optional
+
+    Returns
+    -------
+    list of LemmaCheck
+        In the order of ``plants``.
+
+    Raises
+    ------
+    ValueError
+        If ``plants`` and ``Ys`` differ in length.
+    """
     tol = tol or Tolerances()
+    if len(plants) != len(Ys):
+        raise ValueError(f"check_lemma_many: {len(plants)} plants but {len(Ys)} candidates Y")
+    Yf = [np.asarray(Y, dtype=float) for Y in Ys]
+    out: list[LemmaCheck | None] = [None] * len(plants)
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, (p, Y) in enumerate(zip(plants, Yf, strict=True)):
+        n = p.n_states
+        if 2 <= n <= _CORE_MAX and Y.shape == (n, n):
+            groups.setdefault((n, p.n_io), []).append(i)
+    for idx in groups.values():
+        res = _lemma_core([plants[i] for i in idx], np.stack([Yf[i] for i in idx]), tol)
+        for i, r in zip(idx, res, strict=True):
+            out[i] = r
+    return [r if r is not None else _check_lemma_blocks(p, Y, tol)
+            for r, p, Y in zip(out, plants, Yf, strict=True)]
+
+
+_M_Y = "Rump's Cholesky test on S Y S (value: lambda_min / max |entry|)"
+_M_LYAP = ("lambda_max(S(AY + YA^T)S) / (||An|| ||Yn||, upper bounds), within the rounding "
+           "bound of its evaluation")
+_M_POLES = ("number of poles proved neither strictly stable (rigorous inclusion, else the "
+            "first-order bound, or lambda_max(AY + YA^T) < 0 for the exact data) nor exactly "
+            "on the imaginary axis (sign-symmetry proof)")
+_M_EQ = ("max over the whole B and each mode k of (||w_k S(B + AYC^T)|| (exact, enclosed) - "
+         "its rounding level) / ||w_k SB||, w_k the left eigenvectors of each decoupled block "
+         "(the whole: w = I)")
+_M_EQ_FAIL = "the modes' left eigenvectors could not be computed"
+_M_DET = "min |p| / (first-order error bound of p) over the poles"
+
+
+def _lemma_result(ymin: float, worst_rel: float, lyap_ok: bool, unresolved: int,
+                  eq_chk: Check, gap: float, D: Array, mu_max: float, asym: float
+                  ) -> LemmaCheck:
+    """The report of a ``Y > 0`` that passed, from the measured quantities."""
+    checks = [Check("Y > 0", ymin, 0.0, True, _M_Y),
+              Check("AY + YA^T <= 0", worst_rel, 0.0, lyap_ok, _M_LYAP),
+              Check("poles", float(unresolved), 0.0, unresolved == 0, _M_POLES),
+              eq_chk,
+              # det A != 0: every pole resolved away from the origin (the poles of the
+              # blocks: the decoupled blocks of A refine those of (A, Y), so these are
+              # pole_bounds(A))
+              Check("det A != 0", gap, 1.0, gap > 1.0, _M_DET),
+              # D = D^T exactly
+              Check("D = D^T", float(np.max(np.abs(D - D.T))) if D.size else 0.0, 0.0,
+                    bool(np.array_equal(D, D.T)), "max |D - D^T| (exact)")]
+    margins = {"y_min_eig": ymin, "lyapunov_max_eig": worst_rel,
+               "abscissa_bound": float(mu_max) if math.isfinite(mu_max) else 0.0}
+    return LemmaCheck(_report(checks), margins, {"equality": eq_chk.value, "symmetry_Y": asym})
+
+
+def _prepare(A: Array, B: Array, C: Array, Y: Array
+             ) -> tuple[Array, Array, Array, Array, Array, Array, Array, NDArray[np.bool_]]:
+    """The symmetric part of ``Y``, its scaling and the scaled data, for a stack.
+
+    Returns ``(asym, d, s, An, Bn, Cn, Yn, exact)``: the relative asymmetry of ``Y``, the
+    diagonal of ``(Y + Y^T) / 2``, the powers of two ``s`` (ones where the diagonal is not
+    positive), the scaled matrices, and whether the scaling is exact (elsewhere the scaled
+    matrices are the unscaled ones: an underflowed coupling would decouple blocks that the
+    data couple).
+    """
+    with np.errstate(over="ignore", invalid="ignore"):  # a huge Y: its norm is inf
+        nYraw = np.maximum(np.sqrt(np.sum(Y * Y, axis=(1, 2))), 1e-300)
+        asym = np.sqrt(np.sum((Y - np.swapaxes(Y, 1, 2)) ** 2, axis=(1, 2))) / nYraw
+    Ys = 0.5 * (Y + np.swapaxes(Y, 1, 2))
+    d = np.diagonal(Ys, axis1=1, axis2=2).copy()
+    pos = np.all(d > 0, axis=1)
+    with np.errstate(all="ignore"):
+        s = pow2_scaling(np.where(pos[:, None], d, 1.0))
+        An = s[:, :, None] * A / s[:, None, :]
+        Bn = s[:, :, None] * B
+        Cn = C / s[:, None, :]
+        exact = _scaled_exactly(A, B, C, Ys, An, Bn, Cn, s)
+        s = np.where(exact[:, None], s, 1.0)
+        An = np.where(exact[:, None, None], An, A)
+        Bn = np.where(exact[:, None, None], Bn, B)
+        Cn = np.where(exact[:, None, None], Cn, C)
+        Yn = Ys
+        Yn *= s[:, :, None]  # in place (Ys is not needed after): exact, as just checked
+        Yn *= s[:, None, :]
+    return asym, d, s, An, Bn, Cn, Yn, exact
+
+
+def _y_min(ev: Array, Yn: Array) -> Array:
+    """``lambda_min / max |entry|`` of each scaled ``Y`` (the ``Y > 0`` check's value)."""
+    return np.asarray(ev[:, 0] / np.maximum(np.max(np.abs(Yn), axis=(1, 2)), 1e-300))
+
+
+def _lemma_core(plants: list[Plant], Y: Array, tol: Tolerances) -> list[LemmaCheck | None]:
+    """The stacked core of :func:`check_lemma_many` for plants of one size ``(n, m)``.
+
+    ``None`` for a member it does not decide. Every quantity is computed per member (an
+    axis of the stack), so a member's report is the one it has alone.
+    """
+    N, n = Y.shape[0], Y.shape[1]
+    A = np.stack([p.A for p in plants])
+    B = np.stack([p.B for p in plants])
+    C = np.stack([p.C for p in plants])
+    live = np.all(np.isfinite(Y), axis=(1, 2))
+    Y = np.where(live[:, None, None], Y, 1.0)  # a non-finite Y: the general code reports it
+    asym, d, _s, An, Bn, Cn, Yn, exact = _prepare(A, B, C, Y)
+    live &= np.all(d > 0, axis=1) & exact
+    live &= (np.all(np.isfinite(Yn), axis=(1, 2)) & np.all(np.isfinite(An), axis=(1, 2))
+             & np.all(np.isfinite(Bn), axis=(1, 2)) & np.all(np.isfinite(Cn), axis=(1, 2)))
+    # one exactly decoupled block of (A, Y) (the given pattern) and of (An, A) (the modes)
+    denseA = np.count_nonzero(A, axis=(1, 2)) == n * n
+    for q in np.flatnonzero(live & ~denseA):
+        live[q] = (len(components(A[q], Y[q])) == 1
+                   and len(components(An[q], A[q])) == 1)
+    # Y > 0 (Rump); where the plain test fails, the general code tries the others
+    evY, ok = eigvalsh_stack(Yn)
+    live &= ok
+    idx = np.flatnonzero(live)
+    live[idx] = rump_stack(Yn[idx])
+    if not np.any(live):
+        return [None] * N
+    L = np.flatnonzero(live)
+    A, An, Bn, Cn, Yn, evY = A[L], An[L], Bn[L], Cn[L], Yn[L], evY[L]
+    ymin = _y_min(evY, Yn)
+    # the poles of the given A: dense members together, the others block by block
+    poles = np.empty((L.size, n), dtype=complex)
+    err = np.empty((L.size, n))
+    on_axis = np.zeros((L.size, n), dtype=bool)
+    use = np.ones(L.size, dtype=bool)
+    dense = np.flatnonzero(denseA[L])
+    for j, r in zip(dense, block_pole_bounds_many(A[dense]), strict=True):
+        if r is None:
+            use[j] = False
+        else:
+            poles[j], err[j], on_axis[j] = r
+    for j in np.flatnonzero(~denseA[L]):
+        try:
+            poles[j], err[j], on_axis[j] = pole_bounds_full(A[j])
+        except (np.linalg.LinAlgError, ValueError):
+            use[j] = False
+    need = ~((poles.real + err < 0) | on_axis)
+    anyneed = np.any(need, axis=1)
+    lam_low = np.where(anyneed, lambda_min_from(evY), math.inf)
+    # A Y + Y A^T <= 0 by the float product with Higham's bound; where that does not
+    # decide, the general code (the ball enclosure)
+    Lf, Ef = sym_product_bound_stack(An, Yn)
+    float_level = np.max(np.sum(Ef, axis=2), axis=1)
+    evL, ok = eigvalsh_stack(Lf)
+    use &= ok
+    lmax, lyap_ok, _mu, delta = _lyapunov_stack(evL, Ef, float_level, lam_low)
+    use &= lyap_ok & ((delta < 0) | ~anyneed)
+    worst_rel = lmax / np.maximum(norm2_upper_stack(An) * norm2_upper_stack(Yn), 1e-300)
+    # B + A Y C^T = 0 (relative backward error of B, as a whole and mode by mode)
+    eq = _equality_stack(An, Bn, Cn, Yn, tol, use)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gap = np.min(np.abs(poles) / np.maximum(err, 1e-300), axis=1)
+    out: list[LemmaCheck | None] = [None] * N
+    for t, i in enumerate(L.tolist()):
+        e = eq[t]
+        if not use[t] or e is None:
+            continue
+        out[i] = _lemma_result(float(ymin[t]), float(worst_rel[t]), True, 0, e,
+                               float(gap[t]), plants[i].D, -math.inf, float(asym[i]))
+    return out
+
+
+def _check_lemma_blocks(plant: Plant, Y: Array, tol: Tolerances) -> LemmaCheck:
+    """The general code of :func:`check_lemma`: every case, block by block."""
     A, B, C, D = plant.A, plant.B, plant.C, plant.D
     n = A.shape[0]
-    Y = np.asarray(Y, dtype=float)
     if Y.shape != (n, n) or not np.all(np.isfinite(Y)):
         return LemmaCheck(_fail("shape", f"Y must be a finite {n}x{n} matrix"))
-    checks: list[Check] = []
-    nYraw = max(float(np.linalg.norm(Y)), 1e-300)
-    asym = float(np.linalg.norm(Y - Y.T)) / nYraw
-    Ys = 0.5 * (Y + Y.T)
-    d = np.diag(Ys)
+    asym_, d_, _s, An_, Bn_, Cn_, Yn_, _exact = _prepare(A[None], B[None], C[None], Y[None])
+    asym, d, An, Bn, Cn, Yn = float(asym_[0]), d_[0], An_[0], Bn_[0], Cn_[0], Yn_[0]
     if np.any(d <= 0):
         chk = Check("Y > 0", float(np.min(d)), 0.0, False, "Y has a non-positive diagonal entry")
         return LemmaCheck(_report([chk]))
-    s = pow2_scaling(d)
-    An = s[:, None] * A / s[None, :]
-    Bn = s[:, None] * B
-    Cn = C / s[None, :]
-    # powers of two scale exactly unless a result leaves the normal range (an underflowed
-    # coupling would decouple blocks that the data couple): then no scaling at all
-    if not _scaled_exactly(A, B, C, Ys, An, Bn, Cn, s):
-        s = np.ones(n)
-        An, Bn, Cn = A, B, C
-    Yn = Ys
-    Yn *= s[:, None]  # in place (Ys is not needed after): exact, as just checked
-    Yn *= s[None, :]
     if not all(np.all(np.isfinite(M)) for M in (Yn, An, Bn, Cn)):
         return LemmaCheck(_fail("scaling", "the scaling by diag(Y) overflows"))
     # Y > 0 (Rump)
-    ymin = float(np.linalg.eigvalsh(Yn)[0]) / max(float(np.max(np.abs(Yn))), 1e-300)
+    ymin = float(_y_min(np.linalg.eigvalsh(Yn)[None], Yn[None])[0])
     pd = is_spd(Yn)
-    checks.append(Check("Y > 0", ymin, 0.0, pd,
-                        "Rump's Cholesky test on S Y S (value: lambda_min / max |entry|)"))
     if not pd:
-        return LemmaCheck(_report(checks), {"y_min_eig": ymin}, {"symmetry_Y": asym})
+        return LemmaCheck(_report([Check("Y > 0", ymin, 0.0, False, _M_Y)]),
+                          {"y_min_eig": ymin}, {"symmetry_Y": asym})
     # A Y + Y A^T <= 0 up to its rounding, and the abscissa bound, block by block
     worst_rel = -math.inf
     lyap_ok = True
@@ -486,38 +687,17 @@ def check_lemma(plant: Plant, Y: Array, tol: Tolerances | None = None) -> LemmaC
         if k <= BALL_MAX and not (bl.lyap_ok and (bl.delta < 0 or not np.any(need))):
             Lk, Ek = ball_sym_product(Ak, Yk)
             bl = _lyapunov_block(Lk, Ek, float_level, lam_low)
-        scale_k = max(norm2_upper(Ak) * norm2_upper(Yk), 1e-300)
+        scale_k = max(float(norm2_upper_stack(Ak[None])[0] * norm2_upper_stack(Yk[None])[0]),
+                      1e-300)
         worst_rel = max(worst_rel, bl.lmax / scale_k)
         lyap_ok = lyap_ok and bl.lyap_ok
         if not np.any(need) or bl.delta < 0:
             continue
         mu_max = max(mu_max, bl.mu)
         unresolved += int(np.count_nonzero(need))
-    checks.append(Check("AY + YA^T <= 0", worst_rel, 0.0, lyap_ok,
-                        "lambda_max(S(AY + YA^T)S) / (||An|| ||Yn||, upper bounds), within "
-                        "the rounding bound of its evaluation"))
-    checks.append(Check(
-        "poles", float(unresolved), 0.0, unresolved == 0,
-        "number of poles proved neither strictly stable (rigorous inclusion, else the "
-        "first-order bound, or lambda_max(AY + YA^T) < 0 for the exact data) nor exactly on "
-        "the imaginary axis (sign-symmetry proof)"))
-    # B + A Y C^T = 0 (relative backward error of B, as a whole and mode by mode)
     eq_chk = _equality_check(A, An, Bn, Cn, Yn, tol)
-    checks.append(eq_chk)
-    eq = eq_chk.value
-    # det A != 0: every pole resolved away from the origin (the poles of the blocks above:
-    # the decoupled blocks of A refine those of (A, Y), so these are pole_bounds(A))
     gap = float(np.min(np.abs(all_poles) / np.maximum(all_err, 1e-300))) if n else math.inf
-    checks.append(Check("det A != 0", gap, 1.0, gap > 1.0,
-                        "min |p| / (first-order error bound of p) over the poles"))
-    # D = D^T exactly
-    dsym = bool(np.array_equal(D, D.T))
-    checks.append(Check("D = D^T", float(np.max(np.abs(D - D.T))) if D.size else 0.0, 0.0,
-                        dsym, "max |D - D^T| (exact)"))
-    margins = {"y_min_eig": ymin, "lyapunov_max_eig": worst_rel,
-               "abscissa_bound": float(mu_max) if math.isfinite(mu_max) else 0.0}
-    residuals = {"equality": eq, "symmetry_Y": asym}
-    return LemmaCheck(_report(checks), margins, residuals)
+    return _lemma_result(ymin, worst_rel, lyap_ok, unresolved, eq_chk, gap, D, mu_max, asym)
 
 
 def within(value: float, margin: float, scale: float, rounding: float) -> bool:
@@ -572,22 +752,37 @@ def modal_rows(A: Array, pattern: Array | None = None
     """
     out: list[tuple[Array, Array, list[Array]]] = []
     for idx in components(A, A if pattern is None else pattern):
-        Ak = A[np.ix_(idx, idx)]
         if idx.size == 1:
             out.append((idx, np.ones((1, 1), dtype=complex), []))
             continue
-        try:
-            Ab, (d, _) = sla.matrix_balance(Ak, permute=False, separate=True)
-            _, vl = sla.eig(Ab, left=True, right=False, check_finite=False)
-        except (np.linalg.LinAlgError, ValueError):
+        W, ok = _modal_rows_stack(A[np.ix_(idx, idx)][None])
+        if not ok[0]:
             return []
-        W = vl.conj().T / np.asarray(d, dtype=float)[None, :]
-        with np.errstate(all="ignore"):
-            W = W / np.linalg.norm(W, axis=1)[:, None]
-        if not np.all(np.isfinite(W)):
-            return []
-        out.append((idx, W, _clusters(W)))
+        out.append((idx, W[0], _clusters(W[0])))
     return out
+
+
+def _modal_rows_stack(A: Array) -> tuple[Array, NDArray[np.bool_]]:
+    """The unit left eigenvector rows ``W`` of :func:`modal_rows` of each block of a stack
+    ``(k, n, n)`` (each one block), and which succeeded (balancing and ``geev`` per member)."""
+    k, n = A.shape[0], A.shape[1]
+    Ab = np.empty_like(A)
+    dd = np.ones((k, n))
+    ok = np.ones(k, dtype=bool)
+    for i in range(k):
+        try:
+            Ab[i], dd[i] = balance(A[i])
+        except ValueError:
+            ok[i] = False
+            Ab[i] = 0.0
+    _w, vl, _vr, good = eig_stack(Ab, left=True, right=False)
+    assert vl is not None
+    ok &= good
+    with np.errstate(all="ignore"):
+        W = np.swapaxes(vl.conj(), 1, 2) / dd[:, None, :]
+        W = W / np.linalg.norm(W, axis=2)[:, :, None]
+    ok &= np.all(np.isfinite(W), axis=(1, 2))
+    return W, ok
 
 
 def _clusters(W: Array) -> list[Array]:
@@ -609,26 +804,50 @@ def _clusters(W: Array) -> list[Array]:
     return out
 
 
+def _maybe_clustered(W: Array) -> NDArray[np.bool_]:
+    """Members of a stack of unit rows ``W`` that may have two rows with ``|w_j w_k^*| >= 1/2``
+    (:func:`_clusters` then decides; the others have none: the margin covers the rounding
+    of the products, whatever their order)."""
+    G = np.abs(W @ np.swapaxes(W.conj(), 1, 2))
+    k = W.shape[1]
+    G[:, np.arange(k), np.arange(k)] = 0.0
+    return np.asarray(np.any(G >= 0.5 * (1 - 1e-6), axis=(1, 2)))
+
+
 def _row_bounds(W: Array, mi: Array, ra: Array, rf: Array, lv: Array
                 ) -> tuple[Array, Array, Array]:
     """Per row ``w`` of ``W``: an upper bound of ``||w R||`` (``|R - mi| <= ra``), a lower
     bound of ``||w rf||`` and ``|| |w| lv ||``, with the rounding of the complex products
-    (``2 gamma_{k+1}``)."""
-    gk = 2.0 * gamma(W.shape[1] + 1)
+    (``2 gamma_{k+1}``). Stacks (a leading axis) too."""
+    gk = 2.0 * gamma(W.shape[-1] + 1)
     aW = np.abs(W)
     WR = (np.abs(W @ mi) + gk * (aW @ np.abs(mi)) + aW @ ra) * (1 + 4 * U)
-    res = np.linalg.norm(WR, axis=1) * (1 + 4 * U)
-    wref = np.maximum(np.linalg.norm(W @ rf, axis=1) * (1 - 4 * U)
-                      - gk * np.linalg.norm(aW @ np.abs(rf), axis=1), 0.0)
-    return res, wref, np.linalg.norm(aW @ lv, axis=1)
+    res = np.linalg.norm(WR, axis=-1) * (1 + 4 * U)
+    wref = np.maximum(np.linalg.norm(W @ rf, axis=-1) * (1 - 4 * U)
+                      - gk * np.linalg.norm(aW @ np.abs(rf), axis=-1), 0.0)
+    return res, wref, np.linalg.norm(aW @ lv, axis=-1)
 
 
-def _ratio(res: Array, lev: Array, ref: Array) -> float:
-    """Largest ``(res - lev) / ref`` where positive (``inf`` where ``ref`` vanishes)."""
+def _ratio(res: Array, lev: Array, ref: Array) -> Array:
+    """Largest ``(res - lev) / ref`` along the last axis where positive (``inf`` where
+    ``ref`` vanishes; 0 for none)."""
     over = res - lev
     with np.errstate(divide="ignore", invalid="ignore"):
         q = np.where(over > 0, over / ref, 0.0)
-    return float(np.max(np.where(np.isnan(q), math.inf, q))) if q.size else 0.0
+    return np.asarray(np.max(np.where(np.isnan(q), math.inf, q), axis=-1, initial=0.0))
+
+
+def _whole(mid: Array, rad: Array, ref: Array, level: Array) -> tuple[Array, Array, Array]:
+    """The Frobenius upper bound of the residual, ``||ref||`` and ``||level||`` over the last
+    two axes."""
+    res = np.sqrt(np.sum((np.abs(mid) + rad) ** 2, axis=(-2, -1))) * (1 + 4 * U)
+    return (res, np.sqrt(np.sum(ref * ref, axis=(-2, -1))),
+            np.sqrt(np.sum(level * level, axis=(-2, -1))))
+
+
+def _within_all(res: Array, margin: float, ref: Array, lev: Array) -> NDArray[np.bool_]:
+    """:func:`within` along the last axis (every entry)."""
+    return np.asarray(np.all(res <= margin * ref + lev, axis=-1))
 
 
 def relative_residual(mid: Array, rad: Array, ref: Array, level: Array, margin: float,
@@ -663,30 +882,54 @@ def relative_residual(mid: Array, rad: Array, ref: Array, level: Array, margin: 
         The verdict, and the largest ``(upper ||w R|| - ||w level||) / ||w ref||`` (the
         relative residual beyond the rounding level; ``inf`` where ``w ref`` vanishes).
     """
-    def whole(rows: Array) -> tuple[float, float, float]:
-        res = float(np.sqrt(np.sum((np.abs(mid[rows]) + rad[rows]) ** 2))) * (1 + 4 * U)
-        return res, float(np.linalg.norm(ref[rows])), float(np.linalg.norm(level[rows]))
-
-    res, nref, lev = whole(np.arange(mid.shape[0]))
-    ok = within(res, margin, nref, lev)
-    rel = max(res - lev, 0.0) / nref if nref > 0 else (0.0 if res <= lev else math.inf)
+    ok, rel = _whole_verdict(mid[None], rad[None], ref[None], level[None], margin)
+    good, worst = bool(ok[0]), float(rel[0])
     for idx, W, clusters in blocks:
         mi, ra, rf, lv = mid[idx], rad[idx], ref[idx], level[idx]
         if len(blocks) > 1:  # the block's rows as a whole
-            rb, fb, lb = whole(idx)
-            ok = ok and within(rb, margin, fb, lb)
-            rel = max(rel, _ratio(np.array([rb]), np.array([lb]), np.array([fb])))
-        res_k, wref, lev_k = _row_bounds(W, mi, ra, rf, lv)
-        ok = ok and all(within(float(r), margin, float(b), float(lv_))
-                        for r, b, lv_ in zip(res_k, wref, lev_k, strict=True))
-        rel = max(rel, _ratio(res_k, lev_k, wref))
-        for Q in clusters:
+            rb, fb, lb = _whole(mi, ra, rf, lv)
+            good = good and bool(rb <= margin * fb + lb)
+            worst = max(worst, float(_ratio(rb[None], lb[None], fb[None])))
+        o, r = _modes_verdict(W[None], mi[None], ra[None], rf[None], lv[None], margin,
+                              [clusters])
+        good, worst = good and bool(o[0]), max(worst, float(r[0]))
+    return good, worst
+
+
+def _whole_verdict(mid: Array, rad: Array, ref: Array, level: Array, margin: float
+                   ) -> tuple[NDArray[np.bool_], Array]:
+    """The whole-residual part of :func:`relative_residual` for a stack."""
+    res, nref, lev = _whole(mid, rad, ref, level)
+    ok = res <= margin * nref + lev
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(nref > 0, np.maximum(res - lev, 0.0) / nref,
+                       np.where(res <= lev, 0.0, math.inf))
+    return np.asarray(ok), np.asarray(rel)
+
+
+def _modes_verdict(W: Array, mi: Array, ra: Array, rf: Array, lv: Array, margin: float,
+                   clusters: list[list[Array]]) -> tuple[NDArray[np.bool_], Array]:
+    """The mode-by-mode and cluster-by-cluster part of :func:`relative_residual` for a stack
+    of one block each (``clusters``: one list per member)."""
+    res_k, wref, lev_k = _row_bounds(W, mi, ra, rf, lv)
+    ok = _within_all(res_k, margin, wref, lev_k)
+    rel = _ratio(res_k, lev_k, wref)
+    for i, cl in enumerate(clusters):
+        for Q in cl:
             rq, fq, lq = (np.array([float(np.linalg.norm(x))]) for x in _row_bounds(
-                Q, mi, ra, rf, lv))
+                Q, mi[i], ra[i], rf[i], lv[i]))
             # the lower bound of ||Q rf||_F from the rows' lower bounds (each >= 0)
-            ok = ok and within(float(rq[0]), margin, float(fq[0]), float(lq[0]))
-            rel = max(rel, _ratio(rq, lq, fq))
+            ok[i] = ok[i] and within(float(rq[0]), margin, float(fq[0]), float(lq[0]))
+            rel[i] = max(float(rel[i]), float(_ratio(rq, lq, fq)))
     return ok, rel
+
+
+def _equality_level(An: Array, Cn: Array, Yn: Array) -> Array:
+    """Higham's ``2 gamma_{2n+2} |A||Y||C|^T``: what a floating-point ``Y`` can reach (stacks
+    too)."""
+    n = An.shape[-1]
+    return np.asarray(2.0 * gamma(2 * n + 2)
+                      * (np.abs(An) @ (np.abs(Yn) @ np.swapaxes(np.abs(Cn), -1, -2))))
 
 
 def _equality_check(A: Array, An: Array, Bn: Array, Cn: Array, Yn: Array,
@@ -702,18 +945,39 @@ def _equality_check(A: Array, An: Array, Bn: Array, Cn: Array, Yn: Array,
     mode's, cannot dilute the tolerance (it did: a slow block's ``B`` could be off by 30 %
     at ``equality = 1e-9``). See :func:`relative_residual`.
     """
-    n = An.shape[0]
     mid, rad = equality_enclosure(An, Bn, Cn, Yn)
-    level = 2.0 * gamma(2 * n + 2) * (np.abs(An) @ (np.abs(Yn) @ np.abs(Cn).T))
+    level = _equality_level(An, Cn, Yn)
     blocks = modal_rows(An, A)
     if not blocks:
-        return Check("B + AYC^T = 0", math.inf, tol.equality, False,
-                     "the modes' left eigenvectors could not be computed")
+        return Check("B + AYC^T = 0", math.inf, tol.equality, False, _M_EQ_FAIL)
     ok, rel = relative_residual(mid, rad, Bn, level, tol.equality, blocks)
-    return Check("B + AYC^T = 0", rel, tol.equality, ok,
-                 "max over the whole B and each mode k of (||w_k S(B + AYC^T)|| (exact, "
-                 "enclosed) - its rounding level) / ||w_k SB||, w_k the left eigenvectors of "
-                 "each decoupled block (the whole: w = I)")
+    return Check("B + AYC^T = 0", rel, tol.equality, ok, _M_EQ)
+
+
+def _equality_stack(An: Array, Bn: Array, Cn: Array, Yn: Array, tol: Tolerances,
+                    use: NDArray[np.bool_]) -> list[Check | None]:
+    """:func:`_equality_check` of the members ``use`` of a stack whose ``An`` (with the given
+    ``A``'s pattern) is one block; ``None`` elsewhere and where the modes' rows fail (the
+    general code reports that)."""
+    out: list[Check | None] = [None] * An.shape[0]
+    U_ = np.flatnonzero(use)
+    if U_.size == 0:
+        return out
+    An, Bn, Cn, Yn = An[U_], Bn[U_], Cn[U_], Yn[U_]
+    mid, rad = equality_enclosure_stack(An, Bn, Cn, Yn)
+    level = _equality_level(An, Cn, Yn)
+    W, ok_w = _modal_rows_stack(An)
+    W = np.where(ok_w[:, None, None], W, 0.0)
+    clustered = _maybe_clustered(W)
+    clusters = [_clusters(W[j]) if clustered[j] and ok_w[j] else [] for j in range(U_.size)]
+    ok, rel = _whole_verdict(mid, rad, Bn, level, tol.equality)
+    o, r = _modes_verdict(W, mid, rad, Bn, level, tol.equality, clusters)
+    ok &= o
+    rel = np.maximum(rel, r)
+    for j, i in enumerate(U_):
+        if ok_w[j]:
+            out[i] = Check("B + AYC^T = 0", float(rel[j]), tol.equality, bool(ok[j]), _M_EQ)
+    return out
 
 
 # --------------------------------------------------------------------------- witnesses

@@ -81,8 +81,16 @@ def norm2_stack(M: Array) -> Array:
 
 def norm2_upper(M: Array) -> float:
     """``min(||M||_F, sqrt(||M||_1 ||M||_inf)) >= ||M||_2``, without an SVD."""
-    return min(float(np.linalg.norm(M)), math.sqrt(
-        float(np.linalg.norm(M, 1)) * float(np.linalg.norm(M, np.inf))))
+    return float(norm2_upper_stack(np.asarray(M)[None])[0])
+
+
+def norm2_upper_stack(M: Array) -> Array:
+    """:func:`norm2_upper` of each matrix of a stack ``(k, p, q)`` (each member on its own)."""
+    aM = np.abs(M)
+    fro = np.sqrt(np.sum(aM * aM, axis=(1, 2)))
+    n1 = np.max(np.sum(aM, axis=1), axis=1, initial=0.0)
+    ninf = np.max(np.sum(aM, axis=2), axis=1, initial=0.0)
+    return np.asarray(np.minimum(fro, np.sqrt(n1 * ninf)))
 
 
 def _split_bits(n: int) -> int:
@@ -271,14 +279,44 @@ def rump(M: Array, shift: float = 0.0) -> bool:
     shift : float
         ``>= 0``; at most ``tr(M) / n`` is meaningful.
     """
-    n = M.shape[0]
-    c = 2.0 * gamma(n + 2) * float(np.sum(np.diag(M))) + 4.0 * n * 2.0 ** -1022
-    s = (c + shift) * (1.0 + 2.0 * U)  # >= c + shift whatever the rounding of the sum
+    return bool(rump_stack(M[None], np.array([shift]))[0])
+
+
+def rump_stack(M: Array, shift: Array | None = None) -> NDArray[np.bool_]:
+    """:func:`rump` of each matrix of a stack ``(k, n, n)`` (``shift``: one per member).
+
+    One stacked Cholesky factorization; when it fails (numpy raises for the whole stack when
+    one member is not positive definite), each member is factorized on its own, so a
+    member's verdict never depends on the others. Members with non-finite entries are
+    ``False`` without a factorization.
+    """
+    k, n = M.shape[0], M.shape[1]
+    sh = np.zeros(k) if shift is None else np.asarray(shift, dtype=float)
+    ok = np.all(np.isfinite(M), axis=(1, 2))
+    with np.errstate(all="ignore"):
+        c = 2.0 * gamma(n + 2) * np.sum(np.diagonal(M, axis1=1, axis2=2), axis=1) + (
+            4.0 * n * 2.0 ** -1022)
+        s = (c + sh) * (1.0 + 2.0 * U)  # >= c + shift whatever the rounding of the sum
+    ok &= np.isfinite(s)
+    out = np.zeros(k, dtype=bool)
+    if not np.any(ok):
+        return out
+    F = M[ok] - s[ok, None, None] * np.eye(n)[None]
     try:
-        sla.cholesky(M - s * np.eye(n), lower=True, check_finite=False)
+        np.linalg.cholesky(F)
+        out[ok] = True
     except np.linalg.LinAlgError:
-        return False
-    return True
+        res = np.zeros(F.shape[0], dtype=bool)
+        for i in range(F.shape[0]):
+            try:
+                np.linalg.cholesky(F[i])
+                res[i] = True
+            except np.linalg.LinAlgError:
+                pass
+        out[ok] = res
+    return out
+
+
 
 
 def _inverse_factor(M: Array) -> Array | None:
@@ -405,20 +443,54 @@ def ball_sym_product(A: Array, Y: Array) -> tuple[Array, Array]:
 
 def sym_product_bound(A: Array, Y: Array) -> tuple[Array, Array]:
     """``fl(A Y + Y A^T)`` and Higham's elementwise bound ``gamma_{n+2} (|A||Y| + |Y||A|^T)``."""
-    n = A.shape[0]
+    L, Q = sym_product_bound_stack(A[None], Y[None])
+    return L[0], Q[0]
+
+
+def sym_product_bound_stack(A: Array, Y: Array) -> tuple[Array, Array]:
+    """:func:`sym_product_bound` of each pair of a stack ``(k, n, n)``."""
+    n = A.shape[1]
     L = A @ Y
-    L += L.T  # P + P^T, entry by entry (exactly symmetric), in place: fewer n x n temporaries
+    L += np.swapaxes(L, 1, 2)  # P + P^T, entry by entry (exactly symmetric), in place
     Q = np.abs(A) @ np.abs(Y)
-    Q += Q.T
+    Q += np.swapaxes(Q, 1, 2)
     Q *= 2.0 * gamma(n + 2)  # factor 2 covers the rounding of the bound itself
     return L, Q
 
 
 def lambda_min_lower(Y: Array) -> float:
     """Lower bound on ``lambda_min(Y)`` (same eigensolver bound as above)."""
-    n = Y.shape[0]
-    ev = np.linalg.eigvalsh(Y)
-    return float(ev[0]) - n * U * float(np.max(np.abs(ev))) * (1 + 4 * n * U)
+    return float(lambda_min_from(np.linalg.eigvalsh(Y)[None])[0])
+
+
+def lambda_min_from(ev: Array) -> Array:
+    """Lower bounds on ``lambda_min`` from the float eigenvalues ``ev`` (``(k, n)``, ascending,
+    from ``eigvalsh``) of a stack of symmetric matrices: ``ev_0 - n u max |ev| (1 + 4 n u)``."""
+    n = ev.shape[1]
+    return np.asarray(ev[:, 0] - n * U * np.max(np.abs(ev), axis=1) * (1 + 4 * n * U))
+
+
+def eigvalsh_stack(M: Array) -> tuple[Array, NDArray[np.bool_]]:
+    """``eigvalsh`` of each matrix of a stack ``(k, n, n)`` and which succeeded.
+
+    numpy raises for the whole stack when one member fails (no convergence, non-finite
+    entries): then each member on its own, the failed ones marked (their values NaN), so a
+    member's result never depends on the others.
+    """
+    k, n = M.shape[0], M.shape[1]
+    ok = np.all(np.isfinite(M), axis=(1, 2))
+    ev = np.full((k, n), np.nan)
+    if not np.any(ok):
+        return ev, ok
+    try:
+        ev[ok] = np.linalg.eigvalsh(M[ok])
+    except np.linalg.LinAlgError:
+        for i in np.flatnonzero(ok):
+            try:
+                ev[i] = np.linalg.eigvalsh(M[i])
+            except np.linalg.LinAlgError:
+                ok[i] = False
+    return ev, ok
 
 
 def components(A: Array, Y: Array) -> list[Array]:
@@ -542,58 +614,216 @@ def block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray[
 
     See :func:`pole_bounds_full`. The answer depends on the matrix alone, and the pole
     screen and the lemma check often judge the same block (one ``eig`` with left and right
-    eigenvectors each, about 1.2x one ``eig(A)``): the last few results are kept
-    (:func:`functools.lru_cache`, keyed by the exact bytes) and copies are returned.
+    eigenvectors each, about 1.2x one ``eig(A)``): the last few results are kept (keyed by
+    the exact bytes) and copies are returned.
     """
-    Ac = np.ascontiguousarray(A, dtype=float)
-    w, err, axis = _cached_block_pole_bounds(Ac.shape, Ac.tobytes())
-    return w.copy(), err.copy(), axis.copy()
+    r = block_pole_bounds_many(np.asarray(A, dtype=float)[None])[0]
+    if r is None:
+        raise np.linalg.LinAlgError("eig algorithm (geev) did not converge")
+    return r
 
 
-@functools.lru_cache(maxsize=4)
-def _cached_block_pole_bounds(shape: tuple[int, ...], data: bytes
-                              ) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]:
-    return _block_pole_bounds(np.frombuffer(data, dtype=float).reshape(shape).copy())
+def block_pole_bounds_many(As: Array
+                           ) -> list[tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]
+                                     | None]:
+    """:func:`block_pole_bounds` of each block of a stack ``(k, n, n)`` (copies).
+
+    The members not in the cache are computed together (:func:`_block_pole_bounds_many`);
+    each member's result is the one it has alone. ``None`` for a member whose ``eig`` failed
+    (where :func:`block_pole_bounds` raises) or with non-finite entries.
+    """
+    As = np.ascontiguousarray(As, dtype=float)
+    keys = [(As.shape[1:], As[i].tobytes()) for i in range(As.shape[0])]
+    got = [_cached_block_pole_bounds.get(k) for k in keys]
+    miss = [i for i, g in enumerate(got) if g is None]
+    if miss:
+        for i, r in zip(miss, _block_pole_bounds_many(As[miss]), strict=True):
+            if r is not None:
+                _cached_block_pole_bounds.put(keys[i], r)
+            got[i] = r
+    return [None if g is None else (g[0].copy(), g[1].copy(), g[2].copy()) for g in got]
 
 
-def _block_pole_bounds(A: Array) -> tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]:
-    n = A.shape[0]
-    Ab, _ = sla.matrix_balance(A, permute=False, separate=True)
-    # a block with S A S = -A has a spectrum symmetric about the imaginary axis: it is either
-    # on the axis (what the square proof shows, without the eig below) or has a pole in
-    # Re s > 0, which the eig below then resolves
-    mirror = n <= AXIS_PROOF_MAX and mirror_symmetric(Ab)
-    if mirror:
-        sq = axis_by_square(Ab)
-        if sq is not None:
-            return sq[0], sq[1], np.ones(n, dtype=bool)
-    w, vl, vr = sla.eig(Ab, left=True, right=True, check_finite=False)
-    num = np.linalg.norm(vl, axis=0) * np.linalg.norm(vr, axis=0)
-    den = np.abs(np.sum(vl.conj() * vr, axis=0))
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        kappa = np.where(den > 0, num / den, np.inf)
-        nA = float(np.linalg.norm(Ab))
-        err = kappa * n * U * nA * 2.0  # factor 2: rounding of kappa and of the norm
-    err = np.where(np.isfinite(err), err, np.inf)
-    w = np.asarray(w, dtype=complex)
-    axis = np.zeros(n, dtype=bool)
-    # where the verdict on a pole rests on a margin of less than 64 first-order error bounds,
-    # replace the first-order bound by a rigorous inclusion when one can be proved
-    close = (np.abs(w.real) <= 64 * err) | (np.abs(w) <= 64 * err)
-    if np.any(close) and (n <= WITNESS_BALL_MAX or mirror):
-        res = gershgorin_radii(Ab, w, vr, np.flatnonzero(close), reflect=mirror)
-        if res is not None:
-            centers, tight, axis = res
-            proved = np.isfinite(tight)
-            w = np.where(proved, centers, w)
-            err = np.where(proved, tight, err)
-    # still a pole whose side of the axis (or of the origin) is not decided, and no exact
-    # axis proof in the block: Arb's rigorous enclosures of all eigenvalues
-    if _undecided(w, err) and not np.any(axis) and n <= ARB_EIG_MAX:
-        enc = arb_eigenvalues(Ab)
-        if enc is not None and _undecided(*enc) < _undecided(w, err):
-            w, err = enc
-    return w, np.asarray(err), axis
+_PoleResult = tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]
+
+
+class _PoleCache:
+    """The last few results of :func:`_block_pole_bounds_many`, keyed by a block's bytes."""
+
+    def __init__(self, maxsize: int) -> None:
+        self.maxsize = maxsize
+        self._d: dict[tuple[tuple[int, ...], bytes], _PoleResult] = {}
+
+    def get(self, key: tuple[tuple[int, ...], bytes]) -> _PoleResult | None:
+        r = self._d.pop(key, None)
+        if r is not None:
+            self._d[key] = r  # most recent last
+        return r
+
+    def put(self, key: tuple[tuple[int, ...], bytes], value: _PoleResult) -> None:
+        self._d.pop(key, None)
+        self._d[key] = value
+        while len(self._d) > self.maxsize:
+            del self._d[next(iter(self._d))]
+
+    def cache_clear(self) -> None:
+        """Forget every result."""
+        self._d.clear()
+
+
+_cached_block_pole_bounds = _PoleCache(4)
+
+
+def balance(A: Array) -> tuple[Array, Array]:
+    """``scipy.linalg.matrix_balance(A, permute=False, separate=True)``: ``(A_b, s)``.
+
+    LAPACK's ``gebal`` (scaling only) called directly: the same balanced matrix and powers of
+    two ``s`` (``A_b = S^{-1} A S``), without scipy's per-call overhead. Raises
+    ``ValueError`` for non-finite entries, as scipy does.
+    """
+    if not np.all(np.isfinite(A)):
+        raise ValueError("array must not contain infs or NaNs")
+    gebal = sla.get_lapack_funcs("gebal", (A,))
+    Ab, _lo, _hi, ps, info = gebal(A, scale=1, permute=0, overwrite_a=0)
+    if info < 0:  # pragma: no cover - an argument error of the call above
+        raise ValueError(f"gebal: illegal value in argument {-info}")
+    return Ab, np.asarray(ps, dtype=float)
+
+
+@functools.lru_cache(maxsize=64)
+def _geev_lwork(n: int, left: bool, right: bool) -> int:
+    """The workspace ``scipy.linalg.eig`` asks ``geev`` for (the same blocking, so the same
+    rounding)."""
+    from scipy.linalg.lapack import _compute_lwork
+
+    geev_lwork = sla.get_lapack_funcs("geev_lwork", (np.zeros((1, 1)),))
+    return int(_compute_lwork(geev_lwork, n, compute_vl=left, compute_vr=right))
+
+
+def eig_stack(A: Array, *, left: bool, right: bool
+              ) -> tuple[NDArray[np.complex128], NDArray[np.complex128] | None,
+                         NDArray[np.complex128] | None, NDArray[np.bool_]]:
+    """``scipy.linalg.eig`` of each matrix of a stack ``(k, n, n)``, and which succeeded.
+
+    One LAPACK ``geev`` per member with scipy's workspace (the same eigenvalues and
+    eigenvectors as ``scipy.linalg.eig(A_i, left=left, right=right)``, bit for bit), the
+    complex eigenvectors assembled for the whole stack. A member that fails (no convergence,
+    non-finite entries) is marked and its values are NaN; the others are unaffected.
+    """
+    k, n = A.shape[0], A.shape[1]
+    ok = np.ones(k, dtype=bool)
+    wr = np.full((k, n), np.nan)
+    wi = np.full((k, n), np.nan)
+    vl = np.full((k, n, n), np.nan) if left else None
+    vr = np.full((k, n, n), np.nan) if right else None
+    if n:
+        geev = sla.get_lapack_funcs("geev", (A,))
+        lwork = _geev_lwork(n, left, right)
+        for i in range(k):
+            if not np.all(np.isfinite(A[i])):
+                ok[i] = False
+                continue
+            r_, i_, l_, v_, info = geev(A[i], lwork=lwork, compute_vl=int(left),
+                                        compute_vr=int(right), overwrite_a=0)
+            if info != 0:
+                ok[i] = False
+                continue
+            wr[i], wi[i] = r_, i_
+            if vl is not None:
+                vl[i] = l_
+            if vr is not None:
+                vr[i] = v_
+    w = wr + 1j * wi
+    # scipy's _make_complex_eigvecs: a pair (i, i + 1) holds Re v_i and Im v_i
+    first = w.imag > 0
+    first[:, :-1] |= w.imag[:, 1:] < 0
+    second = np.zeros_like(first)
+    second[:, 1:] = first[:, :-1]
+    odd = np.any(first & second, axis=1)  # scipy's sequential loop overwrites: replay it
+
+    def assemble(V: Array | None) -> NDArray[np.complex128] | None:
+        if V is None:
+            return None
+        nxt = np.zeros_like(V)
+        nxt[:, :, :-1] = V[:, :, 1:]
+        prv = np.zeros_like(V)
+        prv[:, :, 1:] = V[:, :, :-1]
+        re = np.where(second[:, None, :], prv, V)
+        im = np.where(first[:, None, :], nxt, np.where(second[:, None, :], -V, 0.0))
+        out = re + 1j * im
+        for i in np.flatnonzero(odd):
+            v = np.array(V[i], dtype=complex)
+            for j in np.flatnonzero(first[i]):
+                v.imag[:, j] = V[i][:, j + 1]
+                np.conj(v[:, j], v[:, j + 1])
+            out[i] = v
+        # each member in Fortran order, as LAPACK (and so scipy) returns it: reductions over
+        # its rows then run along memory, as they do on scipy's result
+        return np.asarray(np.swapaxes(np.ascontiguousarray(np.swapaxes(out, 1, 2)), 1, 2))
+
+    return w, assemble(vl), assemble(vr), ok
+
+
+def _block_pole_bounds_many(As: Array) -> list[_PoleResult | None]:
+    """The poles of each block of a stack with their bounds (see :func:`pole_bounds_full`).
+
+    Per member: the balancing, the mirror test and LAPACK's ``geev``; for the stack: the
+    condition numbers and first-order bounds; per member again where a pole is close to the
+    axis or the origin (the rigorous inclusions).
+    """
+    k, n = As.shape[0], As.shape[1]
+    out: list[_PoleResult | None] = [None] * k
+    Abs = np.empty_like(As)
+    nA = np.empty(k)
+    mirror = np.zeros(k, dtype=bool)
+    failed = ~np.all(np.isfinite(As), axis=(1, 2))
+    for i in range(k):
+        if failed[i]:
+            continue
+        Ab, _ = balance(As[i])
+        Abs[i] = Ab
+        nA[i] = float(np.linalg.norm(Ab))
+        # a block with S A S = -A has a spectrum symmetric about the imaginary axis: it is
+        # either on the axis (what the square proof shows, without the eig below) or has a
+        # pole in Re s > 0, which the eig below then resolves
+        mirror[i] = n <= AXIS_PROOF_MAX and mirror_symmetric(Ab)
+        if mirror[i]:
+            sq = axis_by_square(Ab)
+            if sq is not None:
+                out[i] = (sq[0], sq[1], np.ones(n, dtype=bool))
+    rest = np.array([i for i in range(k) if out[i] is None and not failed[i]], dtype=np.intp)
+    if rest.size:
+        w, vl, vr, ok = eig_stack(Abs[rest], left=True, right=True)
+        assert vl is not None and vr is not None
+        num = np.linalg.norm(vl, axis=1) * np.linalg.norm(vr, axis=1)
+        den = np.abs(np.sum(vl.conj() * vr, axis=1))
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            kappa = np.where(den > 0, num / den, np.inf)
+            err = kappa * n * U * nA[rest, None] * 2.0  # 2: rounding of kappa and the norm
+        err = np.where(np.isfinite(err), err, np.inf)
+        # where the verdict on a pole rests on a margin of less than 64 first-order error
+        # bounds, replace the first-order bound by a rigorous inclusion when one can be proved
+        close = (np.abs(w.real) <= 64 * err) | (np.abs(w) <= 64 * err)
+        for j, i in enumerate(rest):
+            if not ok[j]:
+                continue
+            wi, ei, ax = w[j], err[j], np.zeros(n, dtype=bool)
+            if np.any(close[j]) and (n <= WITNESS_BALL_MAX or mirror[i]):
+                res = gershgorin_radii(Abs[i], wi, vr[j], np.flatnonzero(close[j]),
+                                       reflect=bool(mirror[i]))
+                if res is not None:
+                    centers, tight, ax = res
+                    proved = np.isfinite(tight)
+                    wi = np.where(proved, centers, wi)
+                    ei = np.where(proved, tight, ei)
+            # still a pole whose side of the axis (or of the origin) is not decided, and no
+            # exact axis proof in the block: Arb's rigorous enclosures of all eigenvalues
+            if _undecided(wi, ei) and not np.any(ax) and n <= ARB_EIG_MAX:
+                enc = arb_eigenvalues(Abs[i])
+                if enc is not None and _undecided(*enc) < _undecided(wi, ei):
+                    wi, ei = enc
+            out[i] = (np.asarray(wi), np.asarray(ei), ax)
+    return out
 
 
 def axis_by_square(A: Array) -> tuple[NDArray[np.complex128], Array] | None:
@@ -1016,7 +1246,14 @@ def equality_enclosure(A: Array, B: Array, C: Array, Y: Array) -> tuple[Array, A
     double bound); ball arithmetic otherwise. Measured here (2026-12-21): at n = 100, 200, 400
     the ball product takes 11, 41, 89 ms, the extended-precision one 0.6, 1.9, 5.5 ms.
     """
-    n = A.shape[0]
+    mid, rad = equality_enclosure_stack(A[None], B[None], C[None], Y[None])
+    return mid[0], rad[0]
+
+
+def equality_enclosure_stack(A: Array, B: Array, C: Array, Y: Array) -> tuple[Array, Array]:
+    """:func:`equality_enclosure` of each member of a stack (leading axis): the extended
+    precision evaluation for the whole stack, the ball arithmetic one member at a time."""
+    n = A.shape[1]
     wide = float(np.finfo(np.longdouble).eps) < float(np.finfo(float).eps)
     if n > BALL_MAX or (wide and n > EQUALITY_BALL_MAX):
         ld = np.longdouble
@@ -1024,22 +1261,28 @@ def equality_enclosure(A: Array, B: Array, C: Array, Y: Array) -> tuple[Array, A
         k = 2 * n + 2
         # in blocks of rows: no n x n copy in longdouble (memory at n = 2000)
         step = _RESIDUAL_COLUMNS
-        Ct = np.asarray(C.T, dtype=ld)
-        YC = np.concatenate([np.asarray(Y[i:i + step], dtype=ld) @ Ct
-                             for i in range(0, n, step)])
-        R = np.concatenate([np.asarray(B[i:i + step], dtype=ld)
-                            + np.asarray(A[i:i + step], dtype=ld) @ YC
-                            for i in range(0, n, step)])
-        aYC = np.concatenate([np.abs(Y[i:i + step]) @ np.abs(C).T for i in range(0, n, step)])
+        Ct = np.asarray(np.swapaxes(C, 1, 2), dtype=ld)
+        aCt = np.swapaxes(np.abs(C), 1, 2)
+        rows = range(0, n, step)
+        YC = np.concatenate([np.asarray(Y[:, i:i + step], dtype=ld) @ Ct for i in rows], axis=1)
+        R = np.concatenate([np.asarray(B[:, i:i + step], dtype=ld)
+                            + np.asarray(A[:, i:i + step], dtype=ld) @ YC for i in rows], axis=1)
+        aYC = np.concatenate([np.abs(Y[:, i:i + step]) @ aCt for i in rows], axis=1)
         size = np.concatenate(
-            [np.abs(B[i:i + step]) + np.abs(A[i:i + step]) @ aYC for i in range(0, n, step)])
+            [np.abs(B[:, i:i + step]) + np.abs(A[:, i:i + step]) @ aYC for i in rows], axis=1)
         # the bound itself is evaluated in double: inflate it by its own relative error
         rad = 2.0 * (k * u_ext / (1.0 - k * u_ext)) * size * (1.0 + gamma(k + 2))
         mid = R.astype(float)
         return mid, (rad + 2 * U * np.abs(mid)) * (1 + 4 * U)
+    mids, rads = [], []
     with precision(PREC):
-        Rb = arb(B) + arb(A) * (arb(Y) * arb(C.T))
-        return ball_to_numpy(Rb)
+        for i in range(A.shape[0]):
+            Rb = arb(B[i]) + arb(A[i]) * (arb(Y[i]) * arb(C[i].T))
+            m_, r_ = ball_to_numpy(Rb)
+            mids.append(m_)
+            rads.append(r_)
+    shape = (A.shape[0], n, B.shape[2])
+    return np.array(mids).reshape(shape), np.array(rads).reshape(shape)
 
 
 def arb(M: Array) -> flint.arb_mat:
