@@ -6,7 +6,9 @@ Run: ``python benchmarks/bench_lemma_stack.py [--sizes 10,20,40] [--count 100]
 For random NI plants ``random_ni_plant(n, 1, rng=1000 + i, condition=1e2)`` with the ``Y``
 of ``certify``: the per-member time of ``check_lemma_many`` on stacks of 1, 10 and 100
 plants, and of ``check_lemma`` in a loop, each as a ratio to one ``numpy.linalg.eig(A)``
-of the same plants (best of 7, measured in the same run). The pole bounds' cache is
+of the same plants (best of 7, measured in the same run). Times are the process's CPU time
+(``time.process_time``, one BLAS thread): on a machine shared with other jobs, wall time
+varies by 2x from run to run, CPU time by a few per cent. The pole bounds' cache is
 cleared before every timed call (``nicert verify`` runs from cold). ``--before PATH`` runs
 the per-plant loop again in a subprocess with ``nicert`` from ``PATH`` (e.g. the main
 checkout), with its own ``eig`` baseline: the figure before the stacked core.
@@ -33,9 +35,9 @@ import numpy as np
 def _best(f: Callable[[], object], repeat: int) -> float:
     out = []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         f()
-        out.append(time.perf_counter() - t)
+        out.append(time.process_time() - t)
     return min(out)
 
 

@@ -84,6 +84,7 @@ from nicert.ni.enclosures import (
     sym_enclosure,
     sym_product_bound,
     sym_product_bound_stack,
+    vector_norms,
     verified_response,
 )
 
@@ -366,8 +367,8 @@ def _lyapunov_stack(ev: Array, E: Array, float_level: Array, lam_low: Array
     """:func:`_lyapunov_block` of each block of a stack from the eigenvalues ``ev`` of ``L``:
     ``(lmax, lyap_ok, mu, delta)``, one entry per member."""
     k = ev.shape[1]
-    nL = np.max(np.abs(ev), axis=1)
-    rounding = np.max(np.sum(E, axis=2), axis=1) + k * U * nL * (1 + 4 * k * U)
+    nL = np.abs(ev).max(axis=1)
+    rounding = E.sum(axis=2).max(axis=1) + k * U * nL * (1 + 4 * k * U)
     delta = ev[:, -1] + rounding
     lyap_ok = delta <= float_level + rounding
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -385,14 +386,14 @@ def _scaled_exactly(A: Array, B: Array, C: Array, Y: Array, An: Array, Bn: Array
     rounded to a subnormal or to 0) not. In blocks of rows (no ``n x n`` temporary).
     """
     with np.errstate(all="ignore"):
-        ok = (np.all(Bn / s[:, :, None] == B, axis=(1, 2))
-              & np.all(Cn * s[:, None, :] == C, axis=(1, 2)))
+        ok = ((Bn / s[:, :, None] == B).all(axis=(1, 2))
+              & (Cn * s[:, None, :] == C).all(axis=(1, 2)))
         for i in range(0, A.shape[1], _ROWS):
             r = slice(i, i + _ROWS)
             si = s[:, r, None]
             sj = s[:, None, :]
-            ok &= np.all(An[:, r] / si * sj == A[:, r], axis=(1, 2))
-            ok &= np.all((si * Y[:, r] * sj) / si / sj == Y[:, r], axis=(1, 2))
+            ok &= (An[:, r] / si * sj == A[:, r]).all(axis=(1, 2))
+            ok &= ((si * Y[:, r] * sj) / si / sj == Y[:, r]).all(axis=(1, 2))
     return np.asarray(ok)
 
 
@@ -535,21 +536,22 @@ def _prepare(A: Array, B: Array, C: Array, Y: Array
     data couple).
     """
     with np.errstate(over="ignore", invalid="ignore"):  # a huge Y: its norm is inf
-        nYraw = np.maximum(np.sqrt(np.sum(Y * Y, axis=(1, 2))), 1e-300)
-        asym = np.sqrt(np.sum((Y - np.swapaxes(Y, 1, 2)) ** 2, axis=(1, 2))) / nYraw
+        nYraw = np.maximum(np.sqrt((Y * Y).sum(axis=(1, 2))), 1e-300)
+        asym = np.sqrt(((Y - np.swapaxes(Y, 1, 2)) ** 2).sum(axis=(1, 2))) / nYraw
     Ys = 0.5 * (Y + np.swapaxes(Y, 1, 2))
     d = np.diagonal(Ys, axis1=1, axis2=2).copy()
-    pos = np.all(d > 0, axis=1)
+    pos = np.asarray((d > 0).all(axis=1))
     with np.errstate(all="ignore"):
         s = pow2_scaling(np.where(pos[:, None], d, 1.0))
         An = s[:, :, None] * A / s[:, None, :]
         Bn = s[:, :, None] * B
         Cn = C / s[:, None, :]
         exact = _scaled_exactly(A, B, C, Ys, An, Bn, Cn, s)
-        s = np.where(exact[:, None], s, 1.0)
-        An = np.where(exact[:, None, None], An, A)
-        Bn = np.where(exact[:, None, None], Bn, B)
-        Cn = np.where(exact[:, None, None], Cn, C)
+        if not exact.all():
+            s = np.where(exact[:, None], s, 1.0)
+            An = np.where(exact[:, None, None], An, A)
+            Bn = np.where(exact[:, None, None], Bn, B)
+            Cn = np.where(exact[:, None, None], Cn, C)
         Yn = Ys
         Yn *= s[:, :, None]  # in place (Ys is not needed after): exact, as just checked
         Yn *= s[:, None, :]
@@ -558,7 +560,7 @@ def _prepare(A: Array, B: Array, C: Array, Y: Array
 
 def _y_min(ev: Array, Yn: Array) -> Array:
     """``lambda_min / max |entry|`` of each scaled ``Y`` (the ``Y > 0`` check's value)."""
-    return np.asarray(ev[:, 0] / np.maximum(np.max(np.abs(Yn), axis=(1, 2)), 1e-300))
+    return np.asarray(ev[:, 0] / np.maximum(np.abs(Yn).max(axis=(1, 2)), 1e-300))
 
 
 def _lemma_core(plants: list[Plant], Y: Array, tol: Tolerances) -> list[LemmaCheck | None]:
@@ -571,59 +573,66 @@ def _lemma_core(plants: list[Plant], Y: Array, tol: Tolerances) -> list[LemmaChe
     A = np.stack([p.A for p in plants])
     B = np.stack([p.B for p in plants])
     C = np.stack([p.C for p in plants])
-    live = np.all(np.isfinite(Y), axis=(1, 2))
-    Y = np.where(live[:, None, None], Y, 1.0)  # a non-finite Y: the general code reports it
+    live = np.asarray(np.isfinite(Y).all(axis=(1, 2)))
+    if not live.all():  # a non-finite Y: the general code reports it
+        Y = np.where(live[:, None, None], Y, 1.0)
     asym, d, _s, An, Bn, Cn, Yn, exact = _prepare(A, B, C, Y)
-    live &= np.all(d > 0, axis=1) & exact
-    live &= (np.all(np.isfinite(Yn), axis=(1, 2)) & np.all(np.isfinite(An), axis=(1, 2))
-             & np.all(np.isfinite(Bn), axis=(1, 2)) & np.all(np.isfinite(Cn), axis=(1, 2)))
+    live &= (d > 0).all(axis=1) & exact
+    live &= (np.isfinite(Yn).all(axis=(1, 2)) & np.isfinite(An).all(axis=(1, 2))
+             & np.isfinite(Bn).all(axis=(1, 2)) & np.isfinite(Cn).all(axis=(1, 2)))
     # one exactly decoupled block of (A, Y) (the given pattern) and of (An, A) (the modes)
     denseA = np.count_nonzero(A, axis=(1, 2)) == n * n
-    for q in np.flatnonzero(live & ~denseA):
+    for q in (live & ~denseA).nonzero()[0].tolist():
         live[q] = (len(components(A[q], Y[q])) == 1
                    and len(components(An[q], A[q])) == 1)
     # Y > 0 (Rump); where the plain test fails, the general code tries the others
     evY, ok = eigvalsh_stack(Yn)
     live &= ok
-    idx = np.flatnonzero(live)
-    live[idx] = rump_stack(Yn[idx])
-    if not np.any(live):
+    if live.all():
+        live = rump_stack(Yn)
+    else:
+        idx = np.flatnonzero(live)
+        live[idx] = rump_stack(Yn[idx])
+    if not live.any():
         return [None] * N
     L = np.flatnonzero(live)
-    A, An, Bn, Cn, Yn, evY = A[L], An[L], Bn[L], Cn[L], Yn[L], evY[L]
+    if L.size < N:
+        A, An, Bn, Cn, Yn, evY = A[L], An[L], Bn[L], Cn[L], Yn[L], evY[L]
     ymin = _y_min(evY, Yn)
     # the poles of the given A: dense members together, the others block by block
     poles = np.empty((L.size, n), dtype=complex)
     err = np.empty((L.size, n))
     on_axis = np.zeros((L.size, n), dtype=bool)
     use = np.ones(L.size, dtype=bool)
-    dense = np.flatnonzero(denseA[L])
-    for j, r in zip(dense, block_pole_bounds_many(A[dense]), strict=True):
+    dense = denseA[L].nonzero()[0]
+    for j, r in zip(dense.tolist(), block_pole_bounds_many(A if dense.size == L.size
+                                                           else A[dense]), strict=True):
         if r is None:
             use[j] = False
         else:
             poles[j], err[j], on_axis[j] = r
-    for j in np.flatnonzero(~denseA[L]):
+    for j in (~denseA[L]).nonzero()[0].tolist():
         try:
             poles[j], err[j], on_axis[j] = pole_bounds_full(A[j])
         except (np.linalg.LinAlgError, ValueError):
             use[j] = False
     need = ~((poles.real + err < 0) | on_axis)
-    anyneed = np.any(need, axis=1)
+    anyneed = need.any(axis=1)
     lam_low = np.where(anyneed, lambda_min_from(evY), math.inf)
     # A Y + Y A^T <= 0 by the float product with Higham's bound; where that does not
     # decide, the general code (the ball enclosure)
     Lf, Ef = sym_product_bound_stack(An, Yn)
-    float_level = np.max(np.sum(Ef, axis=2), axis=1)
+    float_level = Ef.sum(axis=2).max(axis=1)
     evL, ok = eigvalsh_stack(Lf)
     use &= ok
     lmax, lyap_ok, _mu, delta = _lyapunov_stack(evL, Ef, float_level, lam_low)
     use &= lyap_ok & ((delta < 0) | ~anyneed)
-    worst_rel = lmax / np.maximum(norm2_upper_stack(An) * norm2_upper_stack(Yn), 1e-300)
+    nAY = norm2_upper_stack(np.concatenate([An, Yn]))
+    worst_rel = lmax / np.maximum(nAY[:L.size] * nAY[L.size:], 1e-300)
     # B + A Y C^T = 0 (relative backward error of B, as a whole and mode by mode)
     eq = _equality_stack(An, Bn, Cn, Yn, tol, use)
     with np.errstate(divide="ignore", invalid="ignore"):
-        gap = np.min(np.abs(poles) / np.maximum(err, 1e-300), axis=1)
+        gap = (np.abs(poles) / np.maximum(err, 1e-300)).min(axis=1)
     out: list[LemmaCheck | None] = [None] * N
     for t, i in enumerate(L.tolist()):
         e = eq[t]
@@ -780,38 +789,51 @@ def _modal_rows_stack(A: Array) -> tuple[Array, NDArray[np.bool_]]:
     ok &= good
     with np.errstate(all="ignore"):
         W = np.swapaxes(vl.conj(), 1, 2) / dd[:, None, :]
-        W = W / np.linalg.norm(W, axis=2)[:, :, None]
-    ok &= np.all(np.isfinite(W), axis=(1, 2))
+        W = W / vector_norms(W, 2)[:, :, None]
+    ok &= np.isfinite(W).all(axis=(1, 2))
     return W, ok
 
 
 def _clusters(W: Array) -> list[Array]:
     """Orthonormal rows of the span of each group of nearly parallel unit rows of ``W``."""
-    k = W.shape[0]
-    label = np.arange(k)
-    close = np.abs(W @ W.conj().T) >= 0.5
-    for i in range(k):  # connected components of the "nearly parallel" relation
-        for j in np.flatnonzero(close[i]):
-            a, b = label[i], label[j]
-            if a != b:
-                label[label == b] = a
-    out = []
-    for g in np.unique(label):
-        rows = np.flatnonzero(label == g)
-        if rows.size > 1:
-            Q, _ = np.linalg.qr(W[rows].T)
-            out.append(np.asarray(Q.T))
+    return _clusters_stack(W[None])[0]
+
+
+def _clusters_stack(W: Array) -> list[list[Array]]:
+    """:func:`_clusters` of each member of a stack ``(k, r, c)`` of unit rows.
+
+    The groups are the connected components of the relation ``|w_i w_j^*| >= 1/2`` (its
+    transitive closure by repeated squaring, for the whole stack); each group of two or more
+    rows gets the orthonormal rows ``Q`` of its span (one QR factorization per group, the
+    groups of one size together).
+    """
+    N, k = W.shape[0], W.shape[1]
+    out: list[list[Array]] = [[] for _ in range(N)]
+    if k < 2 or N == 0:
+        return out
+    close = np.abs(W @ np.swapaxes(W.conj(), 1, 2)) >= 0.5
+    R = close | np.swapaxes(close, 1, 2) | np.eye(k, dtype=bool)[None]
+    count = np.count_nonzero(R)
+    for _ in range(k):  # at most ceil(log2 k) squarings change it
+        Rf = R.astype(float)
+        R = (Rf @ Rf) > 0
+        grown = np.count_nonzero(R)  # R only grows: the same count is the same relation
+        if grown == count:
+            break
+        count = grown
+    size = R.sum(axis=2)
+    first = np.argmax(R, axis=2)  # the lowest row of each row's group
+    lead = (first == np.arange(k)[None, :]) & (size > 1)
+    groups: dict[int, list[tuple[int, Array]]] = {}
+    for i, j in zip(*np.nonzero(lead), strict=True):
+        rows = R[i, j].nonzero()[0]
+        groups.setdefault(rows.size, []).append((int(i), rows))
+    for members in groups.values():
+        X = np.stack([W[i][rows].T for i, rows in members])
+        Q, _ = np.linalg.qr(X)
+        for (i, _rows), q in zip(members, Q, strict=True):
+            out[i].append(np.asarray(q.T))
     return out
-
-
-def _maybe_clustered(W: Array) -> NDArray[np.bool_]:
-    """Members of a stack of unit rows ``W`` that may have two rows with ``|w_j w_k^*| >= 1/2``
-    (:func:`_clusters` then decides; the others have none: the margin covers the rounding
-    of the products, whatever their order)."""
-    G = np.abs(W @ np.swapaxes(W.conj(), 1, 2))
-    k = W.shape[1]
-    G[:, np.arange(k), np.arange(k)] = 0.0
-    return np.asarray(np.any(G >= 0.5 * (1 - 1e-6), axis=(1, 2)))
 
 
 def _row_bounds(W: Array, mi: Array, ra: Array, rf: Array, lv: Array
@@ -822,10 +844,10 @@ def _row_bounds(W: Array, mi: Array, ra: Array, rf: Array, lv: Array
     gk = 2.0 * gamma(W.shape[-1] + 1)
     aW = np.abs(W)
     WR = (np.abs(W @ mi) + gk * (aW @ np.abs(mi)) + aW @ ra) * (1 + 4 * U)
-    res = np.linalg.norm(WR, axis=-1) * (1 + 4 * U)
-    wref = np.maximum(np.linalg.norm(W @ rf, axis=-1) * (1 - 4 * U)
-                      - gk * np.linalg.norm(aW @ np.abs(rf), axis=-1), 0.0)
-    return res, wref, np.linalg.norm(aW @ lv, axis=-1)
+    res = vector_norms(WR, -1) * (1 + 4 * U)
+    wref = np.maximum(vector_norms(W @ rf, -1) * (1 - 4 * U)
+                      - gk * vector_norms(aW @ np.abs(rf), -1), 0.0)
+    return res, wref, vector_norms(aW @ lv, -1)
 
 
 def _ratio(res: Array, lev: Array, ref: Array) -> Array:
@@ -834,20 +856,20 @@ def _ratio(res: Array, lev: Array, ref: Array) -> Array:
     over = res - lev
     with np.errstate(divide="ignore", invalid="ignore"):
         q = np.where(over > 0, over / ref, 0.0)
-    return np.asarray(np.max(np.where(np.isnan(q), math.inf, q), axis=-1, initial=0.0))
+    return np.asarray((np.where(np.isnan(q), math.inf, q)).max(axis=-1, initial=0.0))
 
 
 def _whole(mid: Array, rad: Array, ref: Array, level: Array) -> tuple[Array, Array, Array]:
     """The Frobenius upper bound of the residual, ``||ref||`` and ``||level||`` over the last
     two axes."""
-    res = np.sqrt(np.sum((np.abs(mid) + rad) ** 2, axis=(-2, -1))) * (1 + 4 * U)
-    return (res, np.sqrt(np.sum(ref * ref, axis=(-2, -1))),
-            np.sqrt(np.sum(level * level, axis=(-2, -1))))
+    res = np.sqrt(((np.abs(mid) + rad) ** 2).sum(axis=(-2, -1))) * (1 + 4 * U)
+    return (res, np.sqrt((ref * ref).sum(axis=(-2, -1))),
+            np.sqrt((level * level).sum(axis=(-2, -1))))
 
 
 def _within_all(res: Array, margin: float, ref: Array, lev: Array) -> NDArray[np.bool_]:
     """:func:`within` along the last axis (every entry)."""
-    return np.asarray(np.all(res <= margin * ref + lev, axis=-1))
+    return np.asarray((res <= margin * ref + lev).all(axis=-1))
 
 
 def relative_residual(mid: Array, rad: Array, ref: Array, level: Array, margin: float,
@@ -914,13 +936,19 @@ def _modes_verdict(W: Array, mi: Array, ra: Array, rf: Array, lv: Array, margin:
     res_k, wref, lev_k = _row_bounds(W, mi, ra, rf, lv)
     ok = _within_all(res_k, margin, wref, lev_k)
     rel = _ratio(res_k, lev_k, wref)
+    by_size: dict[int, tuple[list[int], list[Array]]] = {}
     for i, cl in enumerate(clusters):
         for Q in cl:
-            rq, fq, lq = (np.array([float(np.linalg.norm(x))]) for x in _row_bounds(
-                Q, mi[i], ra[i], rf[i], lv[i]))
-            # the lower bound of ||Q rf||_F from the rows' lower bounds (each >= 0)
-            ok[i] = ok[i] and within(float(rq[0]), margin, float(fq[0]), float(lq[0]))
-            rel[i] = max(float(rel[i]), float(_ratio(rq, lq, fq)))
+            ids, qs = by_size.setdefault(Q.shape[0], ([], []))
+            ids.append(i)
+            qs.append(Q)
+    for ids, qs in by_size.values():  # the clusters of one size together
+        mem = np.array(ids, dtype=np.intp)
+        rq, fq, lq = (vector_norms(x, -1)[:, None] for x in _row_bounds(
+            np.stack(qs), mi[mem], ra[mem], rf[mem], lv[mem]))
+        # the lower bound of ||Q rf||_F from the rows' lower bounds (each >= 0)
+        np.logical_and.at(ok, mem, _within_all(rq, margin, fq, lq))
+        np.maximum.at(rel, mem, _ratio(rq, lq, fq))
     return ok, rel
 
 
@@ -963,13 +991,13 @@ def _equality_stack(An: Array, Bn: Array, Cn: Array, Yn: Array, tol: Tolerances,
     U_ = np.flatnonzero(use)
     if U_.size == 0:
         return out
-    An, Bn, Cn, Yn = An[U_], Bn[U_], Cn[U_], Yn[U_]
+    if U_.size < An.shape[0]:
+        An, Bn, Cn, Yn = An[U_], Bn[U_], Cn[U_], Yn[U_]
     mid, rad = equality_enclosure_stack(An, Bn, Cn, Yn)
     level = _equality_level(An, Cn, Yn)
     W, ok_w = _modal_rows_stack(An)
     W = np.where(ok_w[:, None, None], W, 0.0)
-    clustered = _maybe_clustered(W)
-    clusters = [_clusters(W[j]) if clustered[j] and ok_w[j] else [] for j in range(U_.size)]
+    clusters = _clusters_stack(W)
     ok, rel = _whole_verdict(mid, rad, Bn, level, tol.equality)
     o, r = _modes_verdict(W, mid, rad, Bn, level, tol.equality, clusters)
     ok &= o

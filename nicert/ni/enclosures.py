@@ -79,6 +79,12 @@ def norm2_stack(M: Array) -> Array:
     return np.asarray(np.linalg.norm(M, 2, axis=(1, 2)))
 
 
+def vector_norms(x: Array, axis: int) -> Array:
+    """Euclidean norms along ``axis``: ``numpy.linalg.norm(x, axis=axis)`` (the same formula,
+    so the same values), without its per-call overhead."""
+    return np.asarray(np.sqrt(np.add.reduce((x.conj() * x).real, axis=axis)))
+
+
 def norm2_upper(M: Array) -> float:
     """``min(||M||_F, sqrt(||M||_1 ||M||_inf)) >= ||M||_2``, without an SVD."""
     return float(norm2_upper_stack(np.asarray(M)[None])[0])
@@ -87,9 +93,9 @@ def norm2_upper(M: Array) -> float:
 def norm2_upper_stack(M: Array) -> Array:
     """:func:`norm2_upper` of each matrix of a stack ``(k, p, q)`` (each member on its own)."""
     aM = np.abs(M)
-    fro = np.sqrt(np.sum(aM * aM, axis=(1, 2)))
-    n1 = np.max(np.sum(aM, axis=1), axis=1, initial=0.0)
-    ninf = np.max(np.sum(aM, axis=2), axis=1, initial=0.0)
+    fro = np.sqrt((aM * aM).sum(axis=(1, 2)))
+    n1 = aM.sum(axis=1).max(axis=1, initial=0.0)
+    ninf = aM.sum(axis=2).max(axis=1, initial=0.0)
     return np.asarray(np.minimum(fro, np.sqrt(n1 * ninf)))
 
 
@@ -292,16 +298,17 @@ def rump_stack(M: Array, shift: Array | None = None) -> NDArray[np.bool_]:
     """
     k, n = M.shape[0], M.shape[1]
     sh = np.zeros(k) if shift is None else np.asarray(shift, dtype=float)
-    ok = np.all(np.isfinite(M), axis=(1, 2))
+    ok = np.asarray(np.isfinite(M).all(axis=(1, 2)))
     with np.errstate(all="ignore"):
-        c = 2.0 * gamma(n + 2) * np.sum(np.diagonal(M, axis1=1, axis2=2), axis=1) + (
+        c = 2.0 * gamma(n + 2) * np.diagonal(M, axis1=1, axis2=2).sum(axis=1) + (
             4.0 * n * 2.0 ** -1022)
         s = (c + sh) * (1.0 + 2.0 * U)  # >= c + shift whatever the rounding of the sum
     ok &= np.isfinite(s)
     out = np.zeros(k, dtype=bool)
-    if not np.any(ok):
+    if not ok.any():
         return out
-    F = M[ok] - s[ok, None, None] * np.eye(n)[None]
+    every = bool(ok.all())
+    F = (M - s[:, None, None] * np.eye(n)) if every else M[ok] - s[ok, None, None] * np.eye(n)
     try:
         np.linalg.cholesky(F)
         out[ok] = True
@@ -467,7 +474,7 @@ def lambda_min_from(ev: Array) -> Array:
     """Lower bounds on ``lambda_min`` from the float eigenvalues ``ev`` (``(k, n)``, ascending,
     from ``eigvalsh``) of a stack of symmetric matrices: ``ev_0 - n u max |ev| (1 + 4 n u)``."""
     n = ev.shape[1]
-    return np.asarray(ev[:, 0] - n * U * np.max(np.abs(ev), axis=1) * (1 + 4 * n * U))
+    return np.asarray(ev[:, 0] - n * U * np.abs(ev).max(axis=1) * (1 + 4 * n * U))
 
 
 def eigvalsh_stack(M: Array) -> tuple[Array, NDArray[np.bool_]]:
@@ -478,9 +485,14 @@ def eigvalsh_stack(M: Array) -> tuple[Array, NDArray[np.bool_]]:
     member's result never depends on the others.
     """
     k, n = M.shape[0], M.shape[1]
-    ok = np.all(np.isfinite(M), axis=(1, 2))
+    ok = np.asarray(np.isfinite(M).all(axis=(1, 2)))
+    if ok.all():
+        try:
+            return np.linalg.eigvalsh(M), ok
+        except np.linalg.LinAlgError:
+            pass
     ev = np.full((k, n), np.nan)
-    if not np.any(ok):
+    if not ok.any():
         return ev, ok
     try:
         ev[ok] = np.linalg.eigvalsh(M[ok])
@@ -637,7 +649,8 @@ def block_pole_bounds_many(As: Array
     got = [_cached_block_pole_bounds.get(k) for k in keys]
     miss = [i for i, g in enumerate(got) if g is None]
     if miss:
-        for i, r in zip(miss, _block_pole_bounds_many(As[miss]), strict=True):
+        todo = As if len(miss) == len(keys) else As[miss]
+        for i, r in zip(miss, _block_pole_bounds_many(todo), strict=True):
             if r is not None:
                 _cached_block_pole_bounds.put(keys[i], r)
             got[i] = r
@@ -711,55 +724,55 @@ def eig_stack(A: Array, *, left: bool, right: bool
     non-finite entries) is marked and its values are NaN; the others are unaffected.
     """
     k, n = A.shape[0], A.shape[1]
-    ok = np.ones(k, dtype=bool)
-    wr = np.full((k, n), np.nan)
-    wi = np.full((k, n), np.nan)
-    vl = np.full((k, n, n), np.nan) if left else None
-    vr = np.full((k, n, n), np.nan) if right else None
+    ok = np.asarray(np.isfinite(A).all(axis=(1, 2)))
+    wr = np.empty((k, n))
+    wi = np.empty((k, n))
+    vl = np.empty((k, n, n)) if left else None
+    vr = np.empty((k, n, n)) if right else None
     if n:
         geev = sla.get_lapack_funcs("geev", (A,))
         lwork = _geev_lwork(n, left, right)
-        for i in range(k):
-            if not np.all(np.isfinite(A[i])):
-                ok[i] = False
-                continue
+        for i in np.flatnonzero(ok).tolist():
             r_, i_, l_, v_, info = geev(A[i], lwork=lwork, compute_vl=int(left),
                                         compute_vr=int(right), overwrite_a=0)
             if info != 0:
                 ok[i] = False
                 continue
-            wr[i], wi[i] = r_, i_
+            wr[i] = r_
+            wi[i] = i_
             if vl is not None:
                 vl[i] = l_
             if vr is not None:
                 vr[i] = v_
+    if not ok.all():  # the failed members: NaN
+        wr[~ok] = wi[~ok] = np.nan
+        for V in (vl, vr):
+            if V is not None:
+                V[~ok] = np.nan
     w = wr + 1j * wi
     # scipy's _make_complex_eigvecs: a pair (i, i + 1) holds Re v_i and Im v_i
-    first = w.imag > 0
-    first[:, :-1] |= w.imag[:, 1:] < 0
-    second = np.zeros_like(first)
-    second[:, 1:] = first[:, :-1]
-    odd = np.any(first & second, axis=1)  # scipy's sequential loop overwrites: replay it
+    first = wi > 0
+    first[:, :-1] |= wi[:, 1:] < 0
+    # scipy's sequential loop overwrites a column of two overlapping pairs: replay it
+    odd = np.asarray((first[:, :-1] & first[:, 1:]).any(axis=1))
+    ks, js = np.nonzero(first & ~odd[:, None])
 
     def assemble(V: Array | None) -> NDArray[np.complex128] | None:
         if V is None:
             return None
-        nxt = np.zeros_like(V)
-        nxt[:, :, :-1] = V[:, :, 1:]
-        prv = np.zeros_like(V)
-        prv[:, :, 1:] = V[:, :, :-1]
-        re = np.where(second[:, None, :], prv, V)
-        im = np.where(first[:, None, :], nxt, np.where(second[:, None, :], -V, 0.0))
-        out = re + 1j * im
-        for i in np.flatnonzero(odd):
+        # each member in Fortran order, as LAPACK (and so scipy) returns it: reductions over
+        # its rows then run along memory, as they do on scipy's result
+        out = np.swapaxes(np.swapaxes(V, 1, 2).astype(complex, order="C"), 1, 2)
+        if ks.size:
+            out[ks, :, js] += 1j * V[ks, :, js + 1]
+            out[ks, :, js + 1] = out[ks, :, js].conj()
+        for i in odd.nonzero()[0].tolist():
             v = np.array(V[i], dtype=complex)
             for j in np.flatnonzero(first[i]):
                 v.imag[:, j] = V[i][:, j + 1]
                 np.conj(v[:, j], v[:, j + 1])
             out[i] = v
-        # each member in Fortran order, as LAPACK (and so scipy) returns it: reductions over
-        # its rows then run along memory, as they do on scipy's result
-        return np.asarray(np.swapaxes(np.ascontiguousarray(np.swapaxes(out, 1, 2)), 1, 2))
+        return np.asarray(out)
 
     return w, assemble(vl), assemble(vr), ok
 
@@ -776,7 +789,7 @@ def _block_pole_bounds_many(As: Array) -> list[_PoleResult | None]:
     Abs = np.empty_like(As)
     nA = np.empty(k)
     mirror = np.zeros(k, dtype=bool)
-    failed = ~np.all(np.isfinite(As), axis=(1, 2))
+    failed = np.asarray(~np.isfinite(As).all(axis=(1, 2)))
     for i in range(k):
         if failed[i]:
             continue
@@ -795,8 +808,8 @@ def _block_pole_bounds_many(As: Array) -> list[_PoleResult | None]:
     if rest.size:
         w, vl, vr, ok = eig_stack(Abs[rest], left=True, right=True)
         assert vl is not None and vr is not None
-        num = np.linalg.norm(vl, axis=1) * np.linalg.norm(vr, axis=1)
-        den = np.abs(np.sum(vl.conj() * vr, axis=1))
+        num = vector_norms(vl, 1) * vector_norms(vr, 1)
+        den = np.abs((vl.conj() * vr).sum(axis=1))
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             kappa = np.where(den > 0, num / den, np.inf)
             err = kappa * n * U * nA[rest, None] * 2.0  # 2: rounding of kappa and the norm
@@ -804,11 +817,17 @@ def _block_pole_bounds_many(As: Array) -> list[_PoleResult | None]:
         # where the verdict on a pole rests on a margin of less than 64 first-order error
         # bounds, replace the first-order bound by a rigorous inclusion when one can be proved
         close = (np.abs(w.real) <= 64 * err) | (np.abs(w) <= 64 * err)
-        for j, i in enumerate(rest):
+        near = np.asarray(close.any(axis=1))
+        # the poles _undecided counts
+        open_ = np.asarray((~((np.abs(w.real) > err) & (np.abs(w) > err))).any(axis=1))
+        for j, i in enumerate(rest.tolist()):
             if not ok[j]:
                 continue
             wi, ei, ax = w[j], err[j], np.zeros(n, dtype=bool)
-            if np.any(close[j]) and (n <= WITNESS_BALL_MAX or mirror[i]):
+            if not (near[j] or open_[j]):  # decided by the first-order bounds
+                out[i] = (wi.copy(), ei.copy(), ax)
+                continue
+            if near[j] and (n <= WITNESS_BALL_MAX or mirror[i]):
                 res = gershgorin_radii(Abs[i], wi, vr[j], np.flatnonzero(close[j]),
                                        reflect=bool(mirror[i]))
                 if res is not None:
@@ -818,7 +837,7 @@ def _block_pole_bounds_many(As: Array) -> list[_PoleResult | None]:
                     ei = np.where(proved, tight, ei)
             # still a pole whose side of the axis (or of the origin) is not decided, and no
             # exact axis proof in the block: Arb's rigorous enclosures of all eigenvalues
-            if _undecided(wi, ei) and not np.any(ax) and n <= ARB_EIG_MAX:
+            if _undecided(wi, ei) and not ax.any() and n <= ARB_EIG_MAX:
                 enc = arb_eigenvalues(Abs[i])
                 if enc is not None and _undecided(*enc) < _undecided(wi, ei):
                     wi, ei = enc
