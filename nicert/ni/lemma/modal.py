@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ModalForm", "modal_form"]
+__all__ = ["ModalForm", "modal_form", "modal_forms"]
 
 Array = NDArray[Any]
 
@@ -63,7 +63,7 @@ def modal_form(A: Array, B: Array, C: Array, *, axis_rtol: float = 1e-9,
                max_cond: float = 1e10, eigen: tuple[NDArray[np.complex128],
                                                     NDArray[np.complex128]] | None = None
                ) -> ModalForm:
-    """Real modal coordinates with per-block scaling.
+    """Real modal coordinates with per-block scaling (:func:`modal_forms` of one plant).
 
     Parameters
     ----------
@@ -77,77 +77,151 @@ def modal_form(A: Array, B: Array, C: Array, *, axis_rtol: float = 1e-9,
     eigen : (ndarray, ndarray), optional
         ``numpy.linalg.eig(A)`` when the caller already has it.
 
+    Returns
+    -------
+    ModalForm
+
     Raises
     ------
     ModalFailure
         If the eigenvectors are too ill-conditioned or a mode is not controllable or not
         observable.
     """
-    n = A.shape[0]
-    lam, Vc = np.linalg.eig(A) if eigen is None else eigen
-    lam_all = np.asarray(lam)
-    scale = max(float(np.max(np.abs(lam))), 1e-300)
-    # LAPACK (dgeev) returns real eigenvalues with an exactly zero imaginary part and complex
-    # conjugate pairs next to each other, the one with positive imaginary part first.
-    real = lam.imag == 0
-    upper = lam.imag > 0
-    if np.count_nonzero(upper) * 2 + np.count_nonzero(real) != n:
-        raise ModalFailure("eigenvalues are not in conjugate pairs")
-    lr, lc = lam[real].real, lam[upper]
-    Vr, Vcp = Vc[:, real].real, Vc[:, upper]
-    k1, k2 = lr.size, lc.size
-    # block kinds: (size, lossless, |lambda|) ; lossless blocks first, then by |lambda|
-    loss1 = np.zeros(k1, dtype=bool)  # a real pole on the axis is at the origin: not modal
-    loss2 = np.abs(lc.real) <= axis_rtol * np.abs(lc)
-    sizes = np.concatenate([np.ones(k1, dtype=int), 2 * np.ones(k2, dtype=int)])
-    lossv = np.concatenate([loss1, loss2])
-    mags = np.concatenate([np.abs(lr), np.abs(lc)])
-    order = np.lexsort((mags, ~lossv))
-    cols = np.empty((n, n))
-    col_of = np.empty(k1 + k2, dtype=int)
-    pos = 0
-    for q in order:
-        col_of[q] = pos
-        pos += sizes[q]
-    c1 = col_of[:k1]
-    c2 = col_of[k1:]
-    cols[:, c1] = Vr
-    cols[:, c2] = Vcp.real
-    cols[:, c2 + 1] = Vcp.imag
-    T = cols
-    try:
-        Ti = np.linalg.inv(T)
-    except np.linalg.LinAlgError:
-        raise ModalFailure("eigenvector matrix is singular (defective A)") from None
-    Bm, Cm = Ti @ B, C @ T
-    # block membership of each column, in block order
-    blk_sizes = sizes[order]
-    starts = np.concatenate([[0], np.cumsum(blk_sizes)[:-1]])
-    owner = np.repeat(np.arange(order.size), blk_sizes)
-    nb = np.sqrt(np.bincount(owner, weights=np.sum(Bm * Bm, axis=1)))
-    nc = np.sqrt(np.bincount(owner, weights=np.sum(Cm * Cm, axis=0)))
-    nti = np.sqrt(np.bincount(owner, weights=np.sum(Ti * Ti, axis=1)))
-    nt = np.sqrt(np.bincount(owner, weights=np.sum(T * T, axis=0)))
-    nB, nC = float(np.sqrt(np.sum(B * B))), float(np.sqrt(np.sum(C * C)))
-    # PBH in modal coordinates: mode k is controllable iff its rows of T^-1 B are nonzero
-    pbh = bool(np.all(nb > 1e-10 * nti * nB) and np.all(nc > 1e-10 * nt * nC))
-    if np.any(nb <= 1e-300) or np.any(nc <= 1e-300):
-        raise ModalFailure("a mode is not controllable or not observable")
-    # per-block scaling:  ||B_k|| / ||C_k|| = |lambda_k|
-    sblk = np.sqrt(nb / (nc * np.maximum(mags[order], 1e-300)))
-    s = sblk[owner]
-    T = T * s[None, :]
-    Ti = Ti / s[:, None]
-    cond = float(np.abs(T).sum(axis=0).max() * np.abs(Ti).sum(axis=0).max())  # 1-norm
-    if not np.isfinite(cond) or cond > max_cond:
-        raise ModalFailure(f"modal coordinates are ill-conditioned (cond {cond:.2e})")
-    Am = Ti @ A @ T
-    blocks = tuple(zip(starts.astype(int).tolist(), blk_sizes.astype(int).tolist(), strict=True))
-    n_loss = int(np.sum(blk_sizes[lossv[order]]))
-    srt = np.sort_complex(lam_all)
-    gaps = np.abs(np.diff(srt)) if n > 1 else np.array([np.inf])
-    distinct = bool(np.all(gaps > 1e-8 * scale)) if n > 1 else True
-    # repeated eigenvalues: PBH per block is not enough (several blocks share a pole)
-    minimal: bool | None = pbh if (distinct or not pbh) else None
-    return ModalForm(T=T, Am=Am, Bm=Ti @ B, Cm=C @ T, blocks=tuple(blocks), n_lossless=n_loss,
-                     cond=cond, eigenvalues=lam_all, minimal=minimal)
+    lam, V = np.linalg.eig(A) if eigen is None else eigen
+    (out,) = modal_forms(np.asarray(A)[None], np.asarray(B)[None], np.asarray(C)[None],
+                         (np.asarray(lam)[None], np.asarray(V)[None]),
+                         axis_rtol=axis_rtol, max_cond=max_cond)
+    if isinstance(out, ModalFailure):
+        raise out
+    return out
+
+
+def modal_forms(A: Array, B: Array, C: Array,
+                eigen: tuple[NDArray[np.complex128], NDArray[np.complex128]], *,
+                axis_rtol: float = 1e-9, max_cond: float = 1e10
+                ) -> list[ModalForm | ModalFailure]:
+    """:func:`modal_form` of a stack of realizations of one size, as arrays.
+
+    Every step is a batched LAPACK call or an array expression over the leading stack axis;
+    no quantity of one member depends on another (a member whose stacked inverse fails is
+    inverted alone), so a member's form is the same in any stack.
+
+    Parameters
+    ----------
+    A : ndarray, shape (K, n, n)
+    B : ndarray, shape (K, n, m)
+    C : ndarray, shape (K, m, n)
+    eigen : (ndarray, ndarray)
+        ``numpy.linalg.eig(A)`` of the stack: eigenvalues ``(K, n)``, eigenvectors
+        ``(K, n, n)``.
+    axis_rtol, max_cond : float
+        As in :func:`modal_form`.
+
+    Returns
+    -------
+    list of ModalForm or ModalFailure
+        One per member: its form, or the failure :func:`modal_form` would raise.
+    """
+    lam, Vc = eigen
+    K, n = lam.shape
+    out: list[ModalForm | ModalFailure | None] = [None] * K
+    failed = np.zeros(K, dtype=bool)
+
+    def fail(mask: NDArray[np.bool_], why: Any) -> None:
+        for k in np.nonzero(mask & ~failed)[0]:
+            out[k] = ModalFailure(why if isinstance(why, str) else why(k))
+        failed[:] |= mask
+
+    with np.errstate(all="ignore"):
+        scale = np.maximum(np.max(np.abs(lam), axis=1), 1e-300)
+        # LAPACK (dgeev) returns real eigenvalues with an exactly zero imaginary part and
+        # complex conjugate pairs next to each other, the one with positive imaginary part
+        # first. A block is a real eigenvalue or the upper one of a pair.
+        real = lam.imag == 0
+        upper = lam.imag > 0
+        fail(np.count_nonzero(upper, axis=1) * 2 + np.count_nonzero(real, axis=1) != n,
+             "eigenvalues are not in conjugate pairs")
+        block = (real | upper) & ~failed[:, None]
+        mags = np.where(real, np.abs(lam.real), np.abs(lam))
+        # a real pole on the axis is at the origin: not modal
+        loss = upper & (np.abs(lam.real) <= axis_rtol * np.abs(lam))
+        # block order: lossless blocks first, then by |lambda|; ties: real poles before pairs,
+        # each in LAPACK's order (the stable sort of the real poles followed by the pairs)
+        pos = np.broadcast_to(np.arange(n), (K, n))
+        order = np.lexsort((pos, upper, mags, ~loss, ~block), axis=-1)
+        sb = np.take_along_axis(block, order, axis=1)  # slot holds a block
+        s_up = np.take_along_axis(upper, order, axis=1) & sb
+        sz = np.where(sb, np.where(s_up, 2, 1), 0)
+        col = np.cumsum(sz, axis=1) - sz  # first column of each slot's block
+        s_mag = np.take_along_axis(mags, order, axis=1)
+        s_loss = np.take_along_axis(loss, order, axis=1) & sb
+        kk, jj = np.nonzero(sb)
+        e, c = order[kk, jj], col[kk, jj]
+        T0 = np.zeros((K, n, n))
+        T0[kk, :, c] = Vc[kk, :, e].real
+        up = s_up[kk, jj]
+        T0[kk[up], :, c[up] + 1] = Vc[kk[up], :, e[up]].imag
+        Ti0 = np.zeros((K, n, n))
+        live = np.nonzero(~failed)[0]
+        singular = np.zeros(K, dtype=bool)
+        try:
+            Ti0[live] = np.linalg.inv(T0[live])
+        except np.linalg.LinAlgError:  # one member: invert each alone
+            for k in live:
+                try:
+                    Ti0[k] = np.linalg.inv(T0[k:k + 1])[0]
+                except np.linalg.LinAlgError:
+                    singular[k] = True
+        fail(singular, "eigenvector matrix is singular (defective A)")
+        Bm, Cm = Ti0 @ B, C @ T0
+        # per-block norms: a block's rows (columns) summed in order, as bincount would
+        c2 = np.minimum(col + 1, n - 1)
+        two = sz == 2
+
+        def per_block(w: Array) -> Array:
+            first = np.take_along_axis(w, col.clip(0, n - 1), axis=1)
+            return np.where(sb, np.sqrt(first + np.where(
+                two, np.take_along_axis(w, c2, axis=1), 0.0)), 1.0)
+
+        nb = per_block(np.sum(Bm * Bm, axis=2))
+        nc = per_block(np.sum(Cm * Cm, axis=1))
+        nti = per_block(np.sum(Ti0 * Ti0, axis=2))
+        nt = per_block(np.sum(T0 * T0, axis=1))
+        nB = np.sqrt(np.sum(B * B, axis=(1, 2)))[:, None]
+        nC = np.sqrt(np.sum(C * C, axis=(1, 2)))[:, None]
+        # PBH in modal coordinates: mode k is controllable iff its rows of T^-1 B are nonzero
+        pbh = np.all(~sb | ((nb > 1e-10 * nti * nB) & (nc > 1e-10 * nt * nC)), axis=1)
+        fail(np.any(sb & ((nb <= 1e-300) | (nc <= 1e-300)), axis=1),
+             "a mode is not controllable or not observable")
+        # per-block scaling:  ||B_k|| / ||C_k|| = |lambda_k|
+        sblk = np.sqrt(nb / (nc * np.maximum(s_mag, 1e-300)))
+        s = np.ones((K, n))
+        s[kk, c] = sblk[kk, jj]
+        s[kk[up], c[up] + 1] = sblk[kk[up], jj[up]]
+        T = T0 * s[:, None, :]
+        Ti = Ti0 / s[:, :, None]
+        cond = np.abs(T).sum(axis=1).max(axis=1) * np.abs(Ti).sum(axis=1).max(axis=1)  # 1-norm
+        fail(~np.isfinite(cond) | (cond > max_cond),
+             lambda k: f"modal coordinates are ill-conditioned (cond {cond[k]:.2e})")
+        Am = Ti @ A @ T
+        Bm, Cm = Ti @ B, C @ T
+        n_loss = np.sum(np.where(s_loss, sz, 0), axis=1)
+        if n > 1:
+            gaps = np.abs(np.diff(np.sort_complex(lam), axis=1))
+            distinct = np.all(gaps > 1e-8 * scale[:, None], axis=1)
+        else:
+            distinct = np.ones(K, dtype=bool)
+    nblk = np.count_nonzero(sb, axis=1)
+    for k in np.nonzero(~failed)[0]:
+        q = int(nblk[k])
+        # repeated eigenvalues: PBH per block is not enough (several blocks share a pole)
+        minimal: bool | None = bool(pbh[k]) if (distinct[k] or not pbh[k]) else None
+        out[k] = ModalForm(T=T[k], Am=Am[k], Bm=Bm[k], Cm=Cm[k],
+                           blocks=tuple(zip(col[k, :q].tolist(), sz[k, :q].tolist(),
+                                            strict=True)),
+                           n_lossless=int(n_loss[k]), cond=float(cond[k]),
+                           eigenvalues=lam[k], minimal=minimal)
+    done = [o for o in out if o is not None]
+    if len(done) != K:  # pragma: no cover - every member is failed or formed above
+        raise AssertionError("modal_forms: a member without an answer")
+    return done

@@ -29,7 +29,8 @@ independent check :func:`nicert.check_lemma`. Routes are entries of a registry
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+import warnings
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,14 +43,15 @@ from nicert.ni.lemma.blocks import first_order_blocks, mode_blocks
 from nicert.ni.lemma.coupled import coupled_candidates
 from nicert.ni.lemma.lossless import LosslessFailure, lossless_Y
 from nicert.ni.lemma.mechanical import MechanicalFailure, mechanical_Y
-from nicert.ni.lemma.modal import ModalFailure, ModalForm, modal_form
+from nicert.ni.lemma.modal import ModalFailure, ModalForm, modal_forms
 from nicert.ni.lemma.reductions import Chain, Congruence, Rescale
 from nicert.ni.lemma.refined import refined_modal
 from nicert.ni.lemma.riccati import THETAS, RiccatiFailure, riccati_extremes
 from nicert.ni.lemma.sdp import ReducedProblem, solve_reduced
 from nicert.ni.lemma.structure import StructureError, block_split, reduce_problem
 
-__all__ = ["REGISTRY", "ROUTES", "Candidate", "Prepared", "Route", "candidates", "prepare"]
+__all__ = ["REGISTRY", "ROUTES", "Candidate", "Prepared", "Route", "candidates",
+           "modal_candidates_many", "prepare", "prepare_many"]
 
 Array = NDArray[Any]
 _EXPECTED = (StructureError, RiccatiFailure, LosslessFailure, ModalFailure, MechanicalFailure,
@@ -104,6 +106,7 @@ def prepare(plant: Plant) -> Prepared:
 
     The result is memoized in :attr:`Plant.memo` (a plant is immutable), so the pole screen,
     the minimality test and every route share one eigen-decomposition and one modal form.
+    It is :func:`prepare_many` of one plant.
 
     Parameters
     ----------
@@ -113,31 +116,136 @@ def prepare(plant: Plant) -> Prepared:
     -------
     Prepared
     """
-    done = plant.memo.get("prepared")
-    if isinstance(done, Prepared):
-        return done
-    sc = plant.scaling()
-    scaled = Rescale(sc).apply(plant)
-    t0 = time.perf_counter()
-    eig = scaled.eigen()
-    eig_seconds = time.perf_counter() - t0
-    poles = np.asarray(eig[0] * sc.alpha, dtype=complex)
-    mf: ModalForm | None = None
-    reason = ""
-    b: Array | None = None
-    if np.min(np.abs(eig[0])) > 1e-13 * max(float(np.max(np.abs(eig[0]))), 1e-300):
-        b = -sla.lu_solve(sla.lu_factor(scaled.A, check_finite=False), scaled.B,
-                          check_finite=False)
-        try:
-            mf = modal_form(scaled.A, scaled.B, scaled.C, eigen=eig)
-        except (ModalFailure, np.linalg.LinAlgError) as exc:
-            reason = f"modal form unavailable: {exc}"
-    else:
-        reason = "A is singular"
-    out = Prepared(plant=plant, scaled=scaled, sc=sc, b=b, poles=poles, modal=mf,
-                   modal_reason=reason, eig_seconds=eig_seconds)
-    plant.memo["prepared"] = out
-    return out
+    return prepare_many([plant])[0]
+
+
+def prepare_many(plants: Sequence[Plant]) -> list[Prepared]:
+    """:func:`prepare` for a group of plants, vectorized over the members of one size.
+
+    The ``-A^{-1} B`` solve and the modal form (:func:`nicert.ni.lemma.modal.modal_forms`)
+    run as batched LAPACK calls and array expressions on a stack of the members of each
+    size ``(n, m)``; a member's answer does not depend on the others (a member whose stacked
+    solve fails is solved alone). Each result is stored in ``plant.memo["prepared"]``, where
+    :func:`prepare` (and so :func:`nicert.certify`) finds it.
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+
+    Returns
+    -------
+    list of Prepared
+        In the order of ``plants`` (the same object for a plant given twice).
+    """
+    out: list[Prepared | None] = [None] * len(plants)
+    groups: dict[tuple[int, int], dict[int, list[int]]] = {}
+    for i, p in enumerate(plants):
+        done = p.memo.get("prepared")
+        if isinstance(done, Prepared):
+            out[i] = done
+        else:
+            groups.setdefault((p.n_states, p.n_io), {}).setdefault(id(p), []).append(i)
+    for group in groups.values():
+        where = list(group.values())
+        for pos, prep in zip(where, _prepare_group([plants[ix[0]] for ix in where]),
+                             strict=True):
+            prep.plant.memo["prepared"] = prep
+            for i in pos:
+                out[i] = prep
+    return [o for o in out if o is not None]
+
+
+def _solve_many(A: Array, B: Array) -> list[Array | np.linalg.LinAlgError]:
+    """``A_k^{-1} B_k`` for a stack; a member whose solve fails gets its own error."""
+    if A.shape[0] == 0:
+        return []
+    try:
+        return list(np.linalg.solve(A, B))
+    except np.linalg.LinAlgError:  # one singular member fails the stack: each alone
+        out: list[Array | np.linalg.LinAlgError] = []
+        for k in range(A.shape[0]):
+            try:
+                out.append(np.linalg.solve(A[k:k + 1], B[k:k + 1])[0])
+            except np.linalg.LinAlgError as exc:
+                out.append(exc)
+        return out
+
+
+def _prepare_group(plants: list[Plant]) -> list[Prepared]:
+    """:func:`prepare_many` of distinct plants of one size (none memoized)."""
+    scs = [p.scaling() for p in plants]
+    scaled = [Rescale(sc).apply(p) for p, sc in zip(plants, scs, strict=True)]
+    eigs, secs = [], []
+    for q in scaled:
+        t0 = time.perf_counter()
+        eigs.append(q.eigen())
+        secs.append(time.perf_counter() - t0)
+    lam = np.stack([e[0] for e in eigs])
+    absl = np.abs(lam)
+    regular = np.min(absl, axis=1) > 1e-13 * np.maximum(np.max(absl, axis=1), 1e-300)
+    idx = np.nonzero(regular)[0]
+    A = np.stack([scaled[k].A for k in idx]) if idx.size else np.zeros((0, 0, 0))
+    B = np.stack([scaled[k].B for k in idx]) if idx.size else np.zeros((0, 0, 0))
+    bs: list[Array | None] = [None] * len(plants)
+    mfs: list[ModalForm | None] = [None] * len(plants)
+    reasons = ["A is singular"] * len(plants)
+    if idx.size:
+        C = np.stack([scaled[k].C for k in idx])
+        V = np.stack([eigs[k][1] for k in idx])
+        forms = modal_forms(A, B, C, (lam[idx], V))
+        for k, x, form in zip(idx, _solve_many(A, B), forms, strict=True):
+            if isinstance(x, np.linalg.LinAlgError):
+                # an exactly zero pivot although no eigenvalue is tiny (rigid bodies whose
+                # eig is ~1e-8): the factorization of old, which gives a non-finite b
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", sla.LinAlgWarning)
+                    bs[k] = -sla.lu_solve(sla.lu_factor(scaled[k].A, check_finite=False),
+                                          scaled[k].B, check_finite=False)
+            else:
+                bs[k] = -x
+            if isinstance(form, ModalFailure):
+                reasons[k] = f"modal form unavailable: {form}"
+            else:
+                mfs[k], reasons[k] = form, ""
+    return [Prepared(plant=p, scaled=q, sc=sc, b=b, poles=np.asarray(e[0] * sc.alpha,
+                                                                      dtype=complex),
+                     modal=mf, modal_reason=r, eig_seconds=t)
+            for p, q, sc, b, e, mf, r, t in zip(plants, scaled, scs, bs, eigs, mfs, reasons,
+                                                secs, strict=True)]
+
+
+def modal_candidates_many(plants: Sequence[Plant]) -> list[Candidate]:
+    """The ``modal`` route's candidate for a group of plants, vectorized by size.
+
+    For each plant exactly what ``candidates(prepare(plant), routes=("modal",))`` yields
+    first: the closed-form block-diagonal ``Y`` in modal coordinates (the blocks of all
+    members of one size in one array computation), mapped back to the plant's coordinates,
+    or the reason there is none. The candidates are proposals: only the checker decides.
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+
+    Returns
+    -------
+    list of Candidate
+        In the order of ``plants``.
+    """
+    preps = prepare_many(plants)
+    out: list[Candidate | None] = [None] * len(plants)
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, prep in enumerate(preps):
+        if prep.b is None:
+            out[i] = Candidate("modal", None, "A is singular")
+        elif prep.modal is None:
+            out[i] = Candidate("modal", None, prep.modal_reason)
+        else:
+            groups.setdefault((prep.plant.n_states, prep.plant.n_io), []).append(i)
+    for idx in groups.values():
+        built = _modal_many([_Work(preps[i]) for i in idx])
+        for i, red in zip(idx, built, strict=True):
+            out[i] = _candidate("modal", red)
+    return [o for o in out if o is not None]
 
 
 def _conditioning(Y: Array) -> float:
@@ -203,10 +311,10 @@ class _Work:
         consistent with them (``T^{-1} b`` carries the rounding of ``T`` differently, and in
         coordinates of condition 1e4 the assembled ``Y`` then fails the Lyapunov check).
         """
-        if "modal_b" not in self.memo:
-            mf = self.modal
-            self.memo["modal_b"] = -np.linalg.solve(mf.Am, mf.Bm)
-        return np.asarray(self.memo["modal_b"])
+        (b,) = _modal_b_many([self])
+        if isinstance(b, np.linalg.LinAlgError):
+            raise b
+        return b
 
     def split(self) -> tuple[Array, Array, Array, Array, int]:
         """``(T, Az, Cz, bz, k)``: an ordered real Schur split of the lossless part."""
@@ -223,44 +331,141 @@ def _mechanical(w: _Work) -> Reduced:
     return Reduced(mechanical_Y(sc.A, sc.B, sc.C), w.scaled)
 
 
+def _modal_b_many(works: list[_Work]) -> list[Array | np.linalg.LinAlgError]:
+    """:meth:`_Work.modal_b` of works of one size (memoized in each; one stacked solve)."""
+    todo = [w for w in works if "modal_b" not in w.memo]
+    if todo:
+        Am = np.stack([w.modal.Am for w in todo])
+        Bm = np.stack([w.modal.Bm for w in todo])
+        for w, x in zip(todo, _solve_many(Am, Bm), strict=True):
+            w.memo["modal_b"] = x if isinstance(x, np.linalg.LinAlgError) else -x
+    return [w.memo["modal_b"] for w in works]
+
+
 def _modal(w: _Work) -> Reduced:
-    return Reduced(_modal_Yz(w.modal, w.modal_b()), w.scaled.then(Congruence(w.modal.T)))
+    (red,) = _modal_many([w])
+    if isinstance(red, Exception):
+        raise red
+    return red
+
+
+def _modal_many(works: list[_Work]) -> list[Reduced | Exception]:
+    """The ``modal`` route of works of one size: :func:`_modal_Yz_many` and its chain."""
+    bs = _modal_b_many(works)
+    live = [(k, b) for k, b in enumerate(bs) if not isinstance(b, Exception)]
+    out: list[Reduced | Exception | None] = [
+        b if isinstance(b, Exception) else None for b in bs]
+    Yzs = _modal_Yz_many([works[k].modal for k, _ in live], [b for _, b in live])
+    for (k, _), Yz in zip(live, Yzs, strict=True):
+        w = works[k]
+        out[k] = Yz if isinstance(Yz, Exception) else Reduced(
+            Yz, w.scaled.then(Congruence(w.modal.T)))
+    return [o for o in out if o is not None]
 
 
 def _modal_Yz(mf: ModalForm, Ti_b: Array) -> Array:
     """Block-diagonal ``Y`` in the modal coordinates of ``mf`` (``Ti_b = -Am^{-1} Bm``)."""
-    n = mf.Am.shape[0]
-    Yz = np.zeros((n, n))
-    ones = [st for st, sz in mf.blocks if sz == 1 and st >= mf.n_lossless]
-    twos = [st for st, sz in mf.blocks if sz == 2 and st >= mf.n_lossless]
-    rest: list[tuple[int, int, Array]] = []  # (start, size, closed-form block)
-    k = mf.n_lossless
-    if k:  # jointly: repeated lossless poles (MIMO residues of rank > 1) couple their blocks
-        Yz[:k, :k] = lossless_Y(mf.Am[:k, :k], mf.Cm[:, :k], Ti_b[:k])
-    if ones:
-        idx = np.array(ones)
-        y, ok = first_order_blocks(mf.Am[idx, idx], mf.Cm[:, idx].T, Ti_b[idx],
-                                   rtol=_BLOCK_RTOL)
-        Yz[idx[ok], idx[ok]] = y[ok]
-        rest += [(int(st), 1, np.array([[yy]])) for st, yy in zip(idx[~ok], y[~ok], strict=True)]
-    if twos:
-        idx = np.array(twos)
-        ii = idx[:, None] + np.arange(2)[None, :]
-        Ak = mf.Am[ii[:, :, None], ii[:, None, :]]
-        Ck = np.transpose(mf.Cm[:, ii], (1, 0, 2))
-        bk = Ti_b[ii]
-        Yk, ok, infeasible = mode_blocks(Ak, Ck, bk, rtol=_BLOCK_RTOL, reach=_FACE_REACH)
-        if np.any(infeasible):
-            raise StructureError(
-                f"{int(np.count_nonzero(infeasible))} mode(s) are not NI on their own: the "
-                "modes are coupled, no block-diagonal Y exists")
-        for j in np.nonzero(ok)[0]:
-            st = int(idx[j])
-            Yz[st:st + 2, st:st + 2] = Yk[j]
-        rest += [(int(idx[j]), 2, Yk[j]) for j in np.nonzero(~ok)[0]]
+    (Yz,) = _modal_Yz_many([mf], [Ti_b])
+    if isinstance(Yz, Exception):
+        raise Yz
+    return Yz
+
+
+def _modal_Yz_many(mfs: list[ModalForm], bs: list[Array]) -> list[Array | Exception]:
+    """:func:`_modal_Yz` of modal forms of one size: the closed-form blocks of all members
+    in one array computation; a member's failure is its own (the expected exception).
+
+    The order of a member's failures is that of the construction: its lossless part, the
+    stacked SVD of its mode blocks, a mode not NI on its own, a block without a positive
+    definite solution.
+    """
+    K = len(mfs)
+    if K == 0:
+        return []
+    n = mfs[0].Am.shape[0]
+    Am = np.stack([mf.Am for mf in mfs])
+    Cm = np.stack([mf.Cm for mf in mfs])
+    Tb = np.stack(bs)
+    Yz = np.zeros((K, n, n))
+    err: list[Exception | None] = [None] * K
+    for k, mf in enumerate(mfs):
+        q = mf.n_lossless
+        if q:  # jointly: repeated lossless poles (MIMO residues of rank > 1) couple their blocks
+            try:
+                Yz[k, :q, :q] = lossless_Y(Am[k, :q, :q], Cm[k, :, :q], Tb[k, :q])
+            except _EXPECTED as exc:
+                err[k] = exc
+    rest: list[list[tuple[int, int, Array]]] = [[] for _ in range(K)]  # (start, size, closed)
+    k1: list[int] = []
+    s1: list[int] = []
+    k2: list[int] = []
+    s2: list[int] = []
+    for k, mf in enumerate(mfs):
+        for st, sz in mf.blocks:
+            if st >= mf.n_lossless:
+                (k1 if sz == 1 else k2).append(k)
+                (s1 if sz == 1 else s2).append(st)
+    if k1:
+        kk, st1 = np.array(k1), np.array(s1)
+        y, ok = first_order_blocks(Am[kk, st1, st1], np.ascontiguousarray(Cm[kk, :, st1]),
+                                   np.ascontiguousarray(Tb[kk, st1]), rtol=_BLOCK_RTOL)
+        Yz[kk[ok], st1[ok], st1[ok]] = y[ok]
+        for k, st, yy in zip(kk[~ok], st1[~ok], y[~ok], strict=True):
+            rest[k].append((int(st), 1, np.array([[yy]])))
+    if k2:
+        kk, st2 = np.array(k2), np.array(s2)
+        ii = st2[:, None] + np.arange(2)[None, :]
+        Ak = Am[kk[:, None, None], ii[:, :, None], ii[:, None, :]]
+        Ck = Cm[kk[:, None, None], np.arange(Cm.shape[1])[None, :, None], ii[:, None, :]]
+        bk = Tb[kk[:, None], ii]
+        Yk, ok, infeasible = _mode_blocks_many(Ak, Ck, bk, kk, err)
+        count = np.bincount(kk[infeasible], minlength=K)
+        for j in np.nonzero(count)[0]:
+            if err[j] is None:
+                err[j] = StructureError(
+                    f"{int(count[j])} mode(s) are not NI on their own: the modes are coupled, "
+                    "no block-diagonal Y exists")
+        sel = np.nonzero(ok)[0]
+        Yz[kk[sel, None, None], ii[sel, :, None], ii[sel, None, :]] = Yk[sel]
+        for j in np.nonzero(~ok)[0]:
+            rest[kk[j]].append((int(st2[j]), 2, Yk[j]))
+    for k in range(K):
+        if err[k] is None:
+            try:
+                _rest_blocks(Yz[k], Am[k], Cm[k], Tb[k], rest[k])
+            except StructureError as exc:
+                err[k] = exc
+    return [Yz[k] if err[k] is None else err[k] for k in range(K)]  # type: ignore[misc]
+
+
+def _mode_blocks_many(Ak: Array, Ck: Array, bk: Array, owner: Array,
+                      err: list[Exception | None]) -> tuple[Array, Array, Array]:
+    """:func:`mode_blocks` of the 2x2 blocks of several members (``owner``: the member of
+    each block). Its SVD fails for the whole array when one member's data are not finite:
+    then each member's blocks are solved alone, and a member whose SVD fails gets the error
+    in ``err`` (its blocks are marked neither solved nor infeasible)."""
+    try:
+        return mode_blocks(Ak, Ck, bk, rtol=_BLOCK_RTOL, reach=_FACE_REACH)
+    except np.linalg.LinAlgError:
+        L = Ak.shape[0]
+        Yk, ok, inf = np.zeros((L, 2, 2)), np.zeros(L, dtype=bool), np.zeros(L, dtype=bool)
+        for k in np.unique(owner):
+            j = np.nonzero(owner == k)[0]
+            try:
+                Yk[j], ok[j], inf[j] = mode_blocks(Ak[j], Ck[j], bk[j], rtol=_BLOCK_RTOL,
+                                                   reach=_FACE_REACH)
+            except np.linalg.LinAlgError as exc:
+                if err[k] is None:
+                    err[k] = exc
+        return Yk, ok, inf
+
+
+def _rest_blocks(Yz: Array, Am: Array, Cm: Array, Ti_b: Array,
+                 rest: list[tuple[int, int, Array]]) -> None:
+    """Fill the blocks the closed forms did not solve into ``Yz`` (one member)."""
     for start, size, closed in rest:
         sl = slice(start, start + size)
-        Ak2, Ck2, bk2 = mf.Am[sl, sl], mf.Cm[:, sl], Ti_b[sl]
+        Ak2, Ck2, bk2 = Am[sl, sl], Cm[:, sl], Ti_b[sl]
         # a mode's own data carry the rounding of the whole eigendecomposition: judge its
         # faces with a looser tolerance; when that solve fails or gives an indefinite block,
         # keep the closed form if it is positive definite (the assembled Y is verified anyway:
@@ -275,7 +480,6 @@ def _modal_Yz(mf: ModalForm, Ti_b: Array) -> Array:
                 raise StructureError(f"no positive definite block for the mode at state {start}")
             Yb = closed
         Yz[sl, sl] = Yb
-    return Yz
 
 
 def _split_Yz(Az: Array, Cz: Array, bz: Array, k: int, rtol: float) -> Array:
@@ -447,12 +651,20 @@ def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES,
             yield Candidate(name, None, prep.modal_reason)
             continue
         try:
-            red = route.build(work)
-            Y = red.chain.invert(red.Y)
+            built: Reduced | Exception = route.build(work)
         except _EXPECTED as exc:
-            yield Candidate(name, None, f"{type(exc).__name__}: {exc}")
-            continue
-        if not np.all(np.isfinite(Y)):
-            yield Candidate(name, None, "candidate has non-finite entries")
-            continue
-        yield Candidate(name, Y)
+            built = exc
+        yield _candidate(name, built)
+
+
+def _candidate(name: str, built: Reduced | Exception) -> Candidate:
+    """A route's candidate in the plant's coordinates, or why there is none."""
+    try:
+        if isinstance(built, Exception):
+            raise built
+        Y = built.chain.invert(built.Y)
+    except _EXPECTED as exc:
+        return Candidate(name, None, f"{type(exc).__name__}: {exc}")
+    if not np.all(np.isfinite(Y)):
+        return Candidate(name, None, "candidate has non-finite entries")
+    return Candidate(name, Y)
