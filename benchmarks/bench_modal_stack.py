@@ -11,6 +11,9 @@ plant, the median over the plants):
 * ``warm``: the plants' scaling and ``eig`` computed before the clock starts (what
   ``fill_caches`` of the stacked pipeline provides), the stacked functions' own cost.
 
+``--check`` instead reports, per ``n``, how many of the stacked candidates (one stack of all
+the plants) and of the per-plant route's pass :func:`nicert.ni.check.check_lemma`.
+
 ``--before PATH`` also runs the per-plant loop ``candidates(prepare(p), routes=("modal",))``
 of the checkout at ``PATH`` (e.g. ``/work/main``) in a subprocess, with its own ``eig``
 baseline, and prints its ratios (warm and cold). Run with
@@ -105,14 +108,40 @@ def run(sizes: list[int], stacks: list[int], reps: int, per_plant: bool) -> dict
     return res
 
 
+def check_counts(sizes: list[int], count: int) -> None:
+    """Print how many stacked and per-plant modal candidates pass ``check_lemma``."""
+    from nicert.ni.check import check_lemma
+
+    print(f"{'n':>4} {'plants':>7} {'stacked Y':>10} {'passed':>7} {'per-plant Y':>12} "
+          f"{'passed':>7} {'same Y':>7}")
+    for n in sizes:
+        plants = _plants(n, count)
+        stacked = routes.modal_candidates_many(_fresh(plants, False))
+        single = [next(routes.candidates(routes.prepare(p), routes=("modal",)))
+                  for p in _fresh(plants, False)]
+        ok_s = [c.Y is not None and check_lemma(p, c.Y).report.passed
+                for p, c in zip(plants, stacked, strict=True)]
+        ok_p = [c.Y is not None and check_lemma(p, c.Y).report.passed
+                for p, c in zip(plants, single, strict=True)]
+        same = sum((a.Y is None and b.Y is None) or (a.Y is not None and b.Y is not None
+                                                      and bool(np.array_equal(a.Y, b.Y)))
+                   for a, b in zip(stacked, single, strict=True))
+        print(f"{n:>4} {count:>7} {sum(c.Y is not None for c in stacked):>10} {sum(ok_s):>7} "
+              f"{sum(c.Y is not None for c in single):>12} {sum(ok_p):>7} {same:>7}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 40])
     ap.add_argument("--stacks", type=int, nargs="+", default=[1, 10, 100])
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--before", help="checkout whose per-plant loop is the before figure")
+    ap.add_argument("--check", action="store_true", help="check_lemma pass counts")
     ap.add_argument("--per-plant-json", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.check:
+        check_counts(args.sizes, max(args.stacks))
+        return 0
     if args.per_plant_json:
         print(json.dumps(run(args.sizes, args.stacks, args.reps, per_plant=True)))
         return 0

@@ -230,3 +230,36 @@ def test_svd_failure_isolated(monkeypatch: pytest.MonkeyPatch) -> None:
             assert c.Y is None and c.reason == "LinAlgError: SVD did not converge"
         else:
             assert same_candidate(c, r)
+
+
+def test_eig_failure_isolated(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A member whose ``eig`` fails makes ``prepare_many`` raise as ``prepare`` of it would,
+    but only after every other member's result is stored (and equal to its stack of one)."""
+    plants = [random_ni_plant(6, 1, rng=60 + s) for s in range(5)]
+    ref = [_alone(p)[0] for p in plants]
+    members = [_fresh(p) for p in plants]
+    bad = members[2].scaled()[0]
+    real = Plant.eigen
+
+    def eigen(self: Plant) -> Any:
+        if self is bad:
+            raise np.linalg.LinAlgError("Eigenvalues did not converge")
+        return real(self)
+
+    monkeypatch.setattr(Plant, "eigen", eigen)
+    with pytest.raises(np.linalg.LinAlgError, match="did not converge"):
+        prepare_many(members)
+    for j, q in enumerate(members):
+        if j == 2:
+            assert "prepared" not in q.memo
+        else:
+            assert same_prepared(q.memo["prepared"], ref[j])
+
+
+def test_chunked_group_equals_whole(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Large groups are computed in chunks; the chunking changes no member's answer."""
+    plants = [random_ni_plant(6, 1, rng=80 + s) for s in range(9)]
+    whole = modal_candidates_many([_fresh(p) for p in plants])
+    monkeypatch.setattr(routes, "_STACK_ENTRIES", 2 * 36)  # chunks of two members
+    chunked = modal_candidates_many([_fresh(p) for p in plants])
+    assert all(same_candidate(a, b) for a, b in zip(whole, chunked, strict=True))

@@ -128,76 +128,69 @@ def modal_forms(A: Array, B: Array, C: Array,
     failed = np.zeros(K, dtype=bool)
 
     def fail(mask: NDArray[np.bool_], why: Any) -> None:
-        for k in np.nonzero(mask & ~failed)[0]:
-            out[k] = ModalFailure(why if isinstance(why, str) else why(k))
-        failed[:] |= mask
+        if mask.any():
+            new = mask & ~failed
+            for k in np.nonzero(new)[0]:
+                out[k] = ModalFailure(why if isinstance(why, str) else why(k))
+            failed[:] |= new
 
+    rk = np.arange(K)[:, None]
+    ar = np.arange(n)
     with np.errstate(all="ignore"):
-        scale = np.maximum(np.max(np.abs(lam), axis=1), 1e-300)
         # LAPACK (dgeev) returns real eigenvalues with an exactly zero imaginary part and
         # complex conjugate pairs next to each other, the one with positive imaginary part
-        # first. A block is a real eigenvalue or the upper one of a pair.
-        real = lam.imag == 0
-        upper = lam.imag > 0
-        fail(np.count_nonzero(upper, axis=1) * 2 + np.count_nonzero(real, axis=1) != n,
+        # first (exact conjugates). A block is a real eigenvalue or a pair; its columns of T
+        # are the real eigenvector, or the real and imaginary parts of the upper one's.
+        im = lam.imag
+        real, lower = im == 0, im < 0
+        head = np.zeros((K, n), dtype=bool)  # followed by its exact conjugate
+        head[:, :-1] = (im[:, :-1] > 0) & (lam[:, 1:] == lam[:, :-1].conj())
+        # every position is real, a head or (then) the conjugate after a head
+        fail(real.sum(axis=1) + 2 * head.sum(axis=1) != n,
              "eigenvalues are not in conjugate pairs")
-        block = (real | upper) & ~failed[:, None]
-        mags = np.where(real, np.abs(lam.real), np.abs(lam))
+        cplx = ~real
+        part = np.where(lower, ar - 1, ar)  # the block's first eigenvalue
+        mags = np.abs(lam)  # equal for the two of a pair (exact conjugates)
+        scale = np.maximum(mags.max(axis=1), 1e-300)
         # a real pole on the axis is at the origin: not modal
-        loss = upper & (np.abs(lam.real) <= axis_rtol * np.abs(lam))
-        # block order: lossless blocks first, then by |lambda|; ties: real poles before pairs,
-        # each in LAPACK's order (the stable sort of the real poles followed by the pairs)
-        pos = np.broadcast_to(np.arange(n), (K, n))
-        order = np.lexsort((pos, upper, mags, ~loss, ~block), axis=-1)
-        sb = np.take_along_axis(block, order, axis=1)  # slot holds a block
-        s_up = np.take_along_axis(upper, order, axis=1) & sb
-        sz = np.where(sb, np.where(s_up, 2, 1), 0)
-        col = np.cumsum(sz, axis=1) - sz  # first column of each slot's block
-        s_mag = np.take_along_axis(mags, order, axis=1)
-        s_loss = np.take_along_axis(loss, order, axis=1) & sb
-        kk, jj = np.nonzero(sb)
-        e, c = order[kk, jj], col[kk, jj]
-        T0 = np.zeros((K, n, n))
-        T0[kk, :, c] = Vc[kk, :, e].real
-        up = s_up[kk, jj]
-        T0[kk[up], :, c[up] + 1] = Vc[kk[up], :, e[up]].imag
-        Ti0 = np.zeros((K, n, n))
-        live = np.nonzero(~failed)[0]
+        loss = cplx & (np.abs(lam.real) <= axis_rtol * mags)
+        # column order: lossless blocks first, then by |lambda|; ties: real poles before
+        # pairs, each in LAPACK's order (the stable sort of the real poles followed by the
+        # pairs); within a pair the real part first
+        perm = np.lexsort((lower, part, cplx, mags, ~loss), axis=-1)
+        first = ~lower[rk, perm]  # the column starts a block
+        two = cplx[rk, perm] & first  # ... of two columns
+        c_mag, c_loss = mags[rk, perm], loss[rk, perm]
+        Vg = Vc[rk, :, part[rk, perm]]  # (K, column, row): the block's first eigenvector
+        T0 = np.ascontiguousarray(np.where(first[:, :, None], Vg.real, Vg.imag).transpose(
+            0, 2, 1))
         singular = np.zeros(K, dtype=bool)
         try:
-            Ti0[live] = np.linalg.inv(T0[live])
-        except np.linalg.LinAlgError:  # one member: invert each alone
-            for k in live:
+            Ti0 = np.linalg.inv(T0)
+        except np.linalg.LinAlgError:  # one member fails the stack: invert each alone
+            Ti0 = np.zeros((K, n, n))
+            for k in range(K):
                 try:
                     Ti0[k] = np.linalg.inv(T0[k:k + 1])[0]
                 except np.linalg.LinAlgError:
                     singular[k] = True
         fail(singular, "eigenvector matrix is singular (defective A)")
         Bm, Cm = Ti0 @ B, C @ T0
-        # per-block norms: a block's rows (columns) summed in order, as bincount would
-        c2 = np.minimum(col + 1, n - 1)
-        two = sz == 2
-
-        def per_block(w: Array) -> Array:
-            first = np.take_along_axis(w, col.clip(0, n - 1), axis=1)
-            return np.where(sb, np.sqrt(first + np.where(
-                two, np.take_along_axis(w, c2, axis=1), 0.0)), 1.0)
-
-        nb = per_block(np.sum(Bm * Bm, axis=2))
-        nc = per_block(np.sum(Cm * Cm, axis=1))
-        nti = per_block(np.sum(Ti0 * Ti0, axis=2))
-        nt = per_block(np.sum(T0 * T0, axis=1))
-        nB = np.sqrt(np.sum(B * B, axis=(1, 2)))[:, None]
-        nC = np.sqrt(np.sum(C * C, axis=(1, 2)))[:, None]
+        # per-block norms of the rows of Bm and Ti0, the columns of Cm and T0: a block's
+        # squares summed in order (as bincount would), then its value on both its columns
+        w = np.array([(Bm * Bm).sum(axis=2), (Cm * Cm).sum(axis=1),
+                      (Ti0 * Ti0).sum(axis=2), (T0 * T0).sum(axis=1)])  # (4, K, n)
+        w[:, :, :-1] += np.where(two[:, :-1], w[:, :, 1:], 0.0)  # first columns
+        w[:, :, 1:] = np.where(first[:, 1:], w[:, :, 1:], w[:, :, :-1])  # second ones
+        nb, nc, nti, nt = np.sqrt(w)
+        nB = np.sqrt((B * B).sum(axis=(1, 2)))[:, None]
+        nC = np.sqrt((C * C).sum(axis=(1, 2)))[:, None]
         # PBH in modal coordinates: mode k is controllable iff its rows of T^-1 B are nonzero
-        pbh = np.all(~sb | ((nb > 1e-10 * nti * nB) & (nc > 1e-10 * nt * nC)), axis=1)
-        fail(np.any(sb & ((nb <= 1e-300) | (nc <= 1e-300)), axis=1),
+        pbh = ((nb > 1e-10 * nti * nB) & (nc > 1e-10 * nt * nC)).all(axis=1)
+        fail(((nb <= 1e-300) | (nc <= 1e-300)).any(axis=1),
              "a mode is not controllable or not observable")
         # per-block scaling:  ||B_k|| / ||C_k|| = |lambda_k|
-        sblk = np.sqrt(nb / (nc * np.maximum(s_mag, 1e-300)))
-        s = np.ones((K, n))
-        s[kk, c] = sblk[kk, jj]
-        s[kk[up], c[up] + 1] = sblk[kk[up], jj[up]]
+        s = np.sqrt(nb / (nc * np.maximum(c_mag, 1e-300)))
         T = T0 * s[:, None, :]
         Ti = Ti0 / s[:, :, None]
         cond = np.abs(T).sum(axis=1).max(axis=1) * np.abs(Ti).sum(axis=1).max(axis=1)  # 1-norm
@@ -205,19 +198,18 @@ def modal_forms(A: Array, B: Array, C: Array,
              lambda k: f"modal coordinates are ill-conditioned (cond {cond[k]:.2e})")
         Am = Ti @ A @ T
         Bm, Cm = Ti @ B, C @ T
-        n_loss = np.sum(np.where(s_loss, sz, 0), axis=1)
+        n_loss = c_loss.sum(axis=1)
         if n > 1:
-            gaps = np.abs(np.diff(np.sort_complex(lam), axis=1))
-            distinct = np.all(gaps > 1e-8 * scale[:, None], axis=1)
+            gaps = np.abs(np.diff(np.sort(lam, axis=1), axis=1))  # as sort_complex
+            distinct = (gaps > 1e-8 * scale[:, None]).all(axis=1)
         else:
             distinct = np.ones(K, dtype=bool)
-    nblk = np.count_nonzero(sb, axis=1)
-    for k in np.nonzero(~failed)[0]:
-        q = int(nblk[k])
+    for k in np.nonzero(~failed)[0].tolist():
+        starts = np.nonzero(first[k])[0]
         # repeated eigenvalues: PBH per block is not enough (several blocks share a pole)
         minimal: bool | None = bool(pbh[k]) if (distinct[k] or not pbh[k]) else None
         out[k] = ModalForm(T=T[k], Am=Am[k], Bm=Bm[k], Cm=Cm[k],
-                           blocks=tuple(zip(col[k, :q].tolist(), sz[k, :q].tolist(),
+                           blocks=tuple(zip(starts.tolist(), (1 + two[k, starts]).tolist(),
                                             strict=True)),
                            n_lossless=int(n_loss[k]), cond=float(cond[k]),
                            eigenvalues=lam[k], minimal=minimal)

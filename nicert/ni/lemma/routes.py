@@ -32,7 +32,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import scipy.linalg as sla
@@ -54,6 +54,7 @@ __all__ = ["REGISTRY", "ROUTES", "Candidate", "Prepared", "Route", "candidates",
            "modal_candidates_many", "prepare", "prepare_many"]
 
 Array = NDArray[Any]
+_T = TypeVar("_T")
 _EXPECTED = (StructureError, RiccatiFailure, LosslessFailure, ModalFailure, MechanicalFailure,
              np.linalg.LinAlgError, ValueError)
 
@@ -136,6 +137,12 @@ def prepare_many(plants: Sequence[Plant]) -> list[Prepared]:
     -------
     list of Prepared
         In the order of ``plants`` (the same object for a plant given twice).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If the ``eig`` of a member fails (as :func:`prepare` of it would), after every
+        other member's result has been stored.
     """
     out: list[Prepared | None] = [None] * len(plants)
     groups: dict[tuple[int, int], dict[int, list[int]]] = {}
@@ -145,14 +152,33 @@ def prepare_many(plants: Sequence[Plant]) -> list[Prepared]:
             out[i] = done
         else:
             groups.setdefault((p.n_states, p.n_io), {}).setdefault(id(p), []).append(i)
-    for group in groups.values():
+    errors: list[np.linalg.LinAlgError] = []
+    for (n, _m), group in groups.items():
         where = list(group.values())
-        for pos, prep in zip(where, _prepare_group([plants[ix[0]] for ix in where]),
-                             strict=True):
-            prep.plant.memo["prepared"] = prep
-            for i in pos:
-                out[i] = prep
+        for part in _chunks(where, n):
+            for pos, prep in zip(part, _prepare_group([plants[ix[0]] for ix in part]),
+                                 strict=True):
+                if isinstance(prep, np.linalg.LinAlgError):
+                    errors.append(prep)
+                    continue
+                prep.plant.memo["prepared"] = prep
+                for i in pos:
+                    out[i] = prep
+    if errors:
+        raise errors[0]
     return [o for o in out if o is not None]
+
+
+#: Largest number of entries of one stacked ``(K, n, n)`` array (32 MiB of floats): larger
+#: groups are computed in chunks (members are independent, so the chunking changes nothing).
+_STACK_ENTRIES = 1 << 22
+
+
+def _chunks(items: list[_T], n: int) -> Iterator[list[_T]]:
+    """``items`` in consecutive chunks whose ``(K, n, n)`` stacks stay within the budget."""
+    size = max(1, _STACK_ENTRIES // max(n * n, 1))
+    for s in range(0, len(items), size):
+        yield items[s:s + size]
 
 
 def _solve_many(A: Array, B: Array) -> list[Array | np.linalg.LinAlgError]:
@@ -171,27 +197,36 @@ def _solve_many(A: Array, B: Array) -> list[Array | np.linalg.LinAlgError]:
         return out
 
 
-def _prepare_group(plants: list[Plant]) -> list[Prepared]:
-    """:func:`prepare_many` of distinct plants of one size (none memoized)."""
+def _prepare_group(plants: list[Plant]) -> list[Prepared | np.linalg.LinAlgError]:
+    """:func:`prepare_many` of distinct plants of one size (none memoized); a member whose
+    ``eig`` fails gets its error."""
     scs = [p.scaling() for p in plants]
     scaled = [Rescale(sc).apply(p) for p, sc in zip(plants, scs, strict=True)]
+    failed: dict[int, np.linalg.LinAlgError] = {}
     eigs, secs = [], []
-    for q in scaled:
+    for k, q in enumerate(scaled):
         t0 = time.perf_counter()
-        eigs.append(q.eigen())
+        try:
+            eigs.append(q.eigen())
+        except np.linalg.LinAlgError as exc:
+            failed[k] = exc
         secs.append(time.perf_counter() - t0)
-    lam = np.stack([e[0] for e in eigs])
+    if failed:  # the others as a group of their own (their scaling and eig are cached)
+        good = [k for k in range(len(plants)) if k not in failed]
+        done = dict(zip(good, _prepare_group([plants[k] for k in good]), strict=True))
+        return [failed[k] if k in failed else done[k] for k in range(len(plants))]
+    lam = np.array([e[0] for e in eigs])  # np.array of a list: np.stack, with less overhead
     absl = np.abs(lam)
-    regular = np.min(absl, axis=1) > 1e-13 * np.maximum(np.max(absl, axis=1), 1e-300)
-    idx = np.nonzero(regular)[0]
-    A = np.stack([scaled[k].A for k in idx]) if idx.size else np.zeros((0, 0, 0))
-    B = np.stack([scaled[k].B for k in idx]) if idx.size else np.zeros((0, 0, 0))
+    regular = absl.min(axis=1) > 1e-13 * np.maximum(absl.max(axis=1), 1e-300)
+    idx = np.nonzero(regular)[0].tolist()
     bs: list[Array | None] = [None] * len(plants)
     mfs: list[ModalForm | None] = [None] * len(plants)
     reasons = ["A is singular"] * len(plants)
-    if idx.size:
-        C = np.stack([scaled[k].C for k in idx])
-        V = np.stack([eigs[k][1] for k in idx])
+    if idx:
+        A = np.array([scaled[k].A for k in idx])
+        B = np.array([scaled[k].B for k in idx])
+        C = np.array([scaled[k].C for k in idx])
+        V = np.array([eigs[k][1] for k in idx])
         forms = modal_forms(A, B, C, (lam[idx], V))
         for k, x, form in zip(idx, _solve_many(A, B), forms, strict=True):
             if isinstance(x, np.linalg.LinAlgError):
@@ -241,10 +276,11 @@ def modal_candidates_many(plants: Sequence[Plant]) -> list[Candidate]:
             out[i] = Candidate("modal", None, prep.modal_reason)
         else:
             groups.setdefault((prep.plant.n_states, prep.plant.n_io), []).append(i)
-    for idx in groups.values():
-        built = _modal_many([_Work(preps[i]) for i in idx])
-        for i, red in zip(idx, built, strict=True):
-            out[i] = _candidate("modal", red)
+    for (n, _m), idx in groups.items():
+        for part in _chunks(idx, n):
+            built = _modal_many([_Work(preps[i]) for i in part])
+            for i, red in zip(part, built, strict=True):
+                out[i] = _candidate("modal", red)
     return [o for o in out if o is not None]
 
 
@@ -335,8 +371,8 @@ def _modal_b_many(works: list[_Work]) -> list[Array | np.linalg.LinAlgError]:
     """:meth:`_Work.modal_b` of works of one size (memoized in each; one stacked solve)."""
     todo = [w for w in works if "modal_b" not in w.memo]
     if todo:
-        Am = np.stack([w.modal.Am for w in todo])
-        Bm = np.stack([w.modal.Bm for w in todo])
+        Am = np.array([w.modal.Am for w in todo])
+        Bm = np.array([w.modal.Bm for w in todo])
         for w, x in zip(todo, _solve_many(Am, Bm), strict=True):
             w.memo["modal_b"] = x if isinstance(x, np.linalg.LinAlgError) else -x
     return [w.memo["modal_b"] for w in works]
@@ -383,9 +419,9 @@ def _modal_Yz_many(mfs: list[ModalForm], bs: list[Array]) -> list[Array | Except
     if K == 0:
         return []
     n = mfs[0].Am.shape[0]
-    Am = np.stack([mf.Am for mf in mfs])
-    Cm = np.stack([mf.Cm for mf in mfs])
-    Tb = np.stack(bs)
+    Am = np.array([mf.Am for mf in mfs])
+    Cm = np.array([mf.Cm for mf in mfs])
+    Tb = np.array(bs)
     Yz = np.zeros((K, n, n))
     err: list[Exception | None] = [None] * K
     for k, mf in enumerate(mfs):
