@@ -120,10 +120,15 @@ def modal_forms(A: Array, B: Array, C: Array,
     Returns
     -------
     list of ModalForm or ModalFailure
-        One per member: its form, or the failure :func:`modal_form` would raise.
+        One per member: its form, or the failure :func:`modal_form` would raise. The
+        eigenvalues must be as LAPACK returns them (each complex pair adjacent, exact
+        conjugates, the upper one first); a member whose are not fails ("eigenvalues are
+        not in conjugate pairs").
     """
     lam, Vc = eigen
     K, n = lam.shape
+    if K == 0:
+        return []
     out: list[ModalForm | ModalFailure | None] = [None] * K
     failed = np.zeros(K, dtype=bool)
 

@@ -455,12 +455,13 @@ def _modal_Yz_many(mfs: list[ModalForm], bs: list[Array]) -> list[Array | Except
         Ck = Cm[kk[:, None, None], np.arange(Cm.shape[1])[None, :, None], ii[:, None, :]]
         bk = Tb[kk[:, None], ii]
         Yk, ok, infeasible = _mode_blocks_many(Ak, Ck, bk, kk, err)
-        count = np.bincount(kk[infeasible], minlength=K)
-        for j in np.nonzero(count)[0]:
-            if err[j] is None:
-                err[j] = StructureError(
-                    f"{int(count[j])} mode(s) are not NI on their own: the modes are coupled, "
-                    "no block-diagonal Y exists")
+        if infeasible.any():
+            count = np.bincount(kk[infeasible], minlength=K)
+            for j in np.nonzero(count)[0]:
+                if err[j] is None:
+                    err[j] = StructureError(
+                        f"{int(count[j])} mode(s) are not NI on their own: the modes are "
+                        "coupled, no block-diagonal Y exists")
         sel = np.nonzero(ok)[0]
         Yz[kk[sel, None, None], ii[sel, :, None], ii[sel, None, :]] = Yk[sel]
         for j in np.nonzero(~ok)[0]:
