@@ -145,15 +145,28 @@ def main() -> int:
     if args.per_plant_json:
         print(json.dumps(run(args.sizes, args.stacks, args.reps, per_plant=True)))
         return 0
-    before = None
-    if args.before:
+    def before_run() -> dict[str, Any] | None:
+        if not args.before:
+            return None
         env = dict(os.environ, PYTHONPATH=args.before)
         cmd = [sys.executable, __file__, "--per-plant-json", "--reps", str(args.reps),
                "--sizes", *map(str, args.sizes), "--stacks", str(max(args.stacks))]
-        before = json.loads(subprocess.run(cmd, env=env, check=True, capture_output=True,
-                                           text=True).stdout)
+        out: dict[str, Any] = json.loads(subprocess.run(
+            cmd, env=env, check=True, capture_output=True, text=True).stdout)
+        return out
+
+    # the before figure and this checkout's loop twice, interleaved, the smaller ratio kept
+    # (the machine is shared: load changes between the runs)
+    before = before_run()
     now = run(args.sizes, args.stacks, args.reps, per_plant=False)
     here = run(args.sizes, args.stacks, args.reps, per_plant=True)
+    again = before_run()
+    here2 = run(args.sizes, args.stacks, args.reps, per_plant=True)
+    for n in map(str, args.sizes):
+        for key in ("cold", "warm"):
+            here[n][key] = min(here[n][key], here2[n][key])
+            if before and again:
+                before[n][key] = min(before[n][key], again[n][key])
     print("prepare_many + modal_candidates_many, time per member / one eig(A) (median of "
           "best of 7); cold: scaling and eig inside, warm: precomputed")
     cols: list[tuple[str, dict[str, Any], str]] = [

@@ -108,6 +108,23 @@ def _pbh_edge(n: int) -> list[Plant]:
     return out
 
 
+def _mimo_pool(n: int, m: int) -> list[Plant]:
+    """MIMO members of ``n`` states: rank-two residues, lossless modes, lags, bad scaling,
+    light damping, a not-NI member, an uncontrollable one."""
+    out: list[Plant] = [random_ni_plant(n, m, rng=1000 * n + s, residue_rank=1 + s % 2)
+                        for s in range(4)]
+    out.append(random_ni_plant(n, m, rng=1100 * n, lossless=2))
+    out.append(random_ni_plant(n, m, rng=1200 * n, lag_fraction=0.5, feedthrough=True))
+    out.append(random_ni_plant(n, m, rng=1300 * n, badly_scaled=True, decades=6.0))
+    out.append(random_ni_plant(n, m, rng=1400 * n, damping=(1e-3, 1e-3), condition=1e4))
+    out.append(random_non_ni_plant(n, m, rng=1500 * n, reason="negative_residue")[0])
+    base = out[0]
+    B = base.B.copy()
+    B[:, -1] = 0.0  # the last input reaches nothing
+    out.append(Plant(base.A, B, base.C, base.D))
+    return out
+
+
 def _stored_pool() -> list[Plant]:
     out = []
     for case, arr in stored.arrays("free_body").items():
@@ -122,8 +139,7 @@ def _alone(p: Plant) -> tuple[Prepared, Candidate]:
 
 @pytest.mark.parametrize("size", [1, 2, 7, 64])
 def test_member_independent_of_stack(size: int) -> None:
-    pool = _pool(6) + _pool(8) + _stored_pool() + [
-        random_ni_plant(8, 2, rng=s, residue_rank=(1 + s % 2)) for s in range(6)]
+    pool = _pool(6) + _pool(8) + _stored_pool() + _mimo_pool(8, 2) + _mimo_pool(12, 3)
     ref = [_alone(p) for p in pool]
     rng = np.random.default_rng(size)
     for _trial in range(3):

@@ -467,7 +467,7 @@ def _modal_Yz_many(mfs: list[ModalForm], bs: list[Array]) -> list[Array | Except
         for j in np.nonzero(~ok)[0]:
             rest[kk[j]].append((int(st2[j]), 2, Yk[j]))
     for k in range(K):
-        if err[k] is None:
+        if err[k] is None and rest[k]:
             try:
                 _rest_blocks(Yz[k], Am[k], Cm[k], Tb[k], rest[k])
             except StructureError as exc:
