@@ -13,6 +13,7 @@ from __future__ import annotations
 import enum
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
 from typing import Any
@@ -31,7 +32,7 @@ from nicert.ni.check import (
     check_lemma,
     check_witness,
 )
-from nicert.ni.frequency import definition_test
+from nicert.ni.frequency import definition_test_many
 from nicert.ni.origin import (
     ORIGIN_KINDS,
     SecondOrderProof,
@@ -566,13 +567,31 @@ def number_dict(v: Any, name: str) -> dict[str, float]:
 def definition_check(plant: Plant, tol: Tolerances) -> tuple[Check, Witness | None]:
     """The frequency-domain test as a :class:`Check`, with a verified witness if it found one.
 
+    :func:`definition_check_many` on a stack of one.
+
     Parameters
     ----------
     plant : Plant
     tol : Tolerances
     """
-    res = definition_test(plant, tol=tol)
-    chk = Check("Definition 1 (frequency domain)",
-                res.min_eig if np.isfinite(res.min_eig) else 0.0, -tol.witness,
-                res.is_ni is True, res.message)
-    return chk, res.witness
+    return definition_check_many([plant], tol)[0]
+
+
+def definition_check_many(plants: Sequence[Plant], tol: Tolerances
+                          ) -> list[tuple[Check, Witness | None]]:
+    """:func:`definition_check` of every plant of a stack (:func:`definition_test_many`).
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+    tol : Tolerances
+
+    Returns
+    -------
+    list of (Check, Witness or None)
+        One per plant, in order; each member's the one it gets alone.
+    """
+    return [(Check("Definition 1 (frequency domain)",
+                   res.min_eig if np.isfinite(res.min_eig) else 0.0, -tol.witness,
+                   res.is_ni is True, res.message), res.witness)
+            for res in definition_test_many(plants, tol=tol)]

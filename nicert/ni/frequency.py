@@ -102,8 +102,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Generator, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 import scipy.linalg as sla
@@ -133,7 +134,8 @@ from nicert.ni.enclosures import (
 )
 from nicert.ni.poles import PoleScreen, pole_screen, pole_witness, resonance_samples
 
-__all__ = ["DefinitionResult", "definition_test", "frequency_witness", "static_gain_scale"]
+__all__ = ["DefinitionResult", "definition_test", "definition_test_many", "frequency_witness",
+           "static_gain_scale"]
 
 Array = NDArray[np.float64]
 CArray = NDArray[np.complex128]
@@ -499,45 +501,84 @@ class _Modal:
         self.cw = self.c_col * w_row
         self.r_col = r_col
         self.rb = r_col * self.b_row
+        self.d_norm = float(np.linalg.norm(plant.D))
         self.ok = bool(np.all(np.isfinite(self.cw)) and np.all(np.isfinite(self.rb)))
 
     def __call__(self, omega: Array) -> tuple[CArray, Array]:
         """``G(j omega_k)``, shape (k, m, m), and the rounding bound of each, shape (k,).
 
-        In chunks of about :data:`_MODAL_ENTRIES` frequency-mode pairs: the ``(k, n)``
-        temporaries then stay in cache (10x faster at n = 800, 12 000 frequencies, measured
-        here).
+        :func:`_modal_many` on a stack of one.
         """
         w = np.atleast_1d(np.asarray(omega, dtype=float))
-        G = np.empty((w.size, self.m, self.m), dtype=complex)
-        bound = np.empty(w.size)
-        step = max(8, _MODAL_ENTRIES // max(self.n, 1))
-        for j in range(0, w.size, step):
-            sl = slice(j, j + step)
-            G[sl], bound[sl] = self._chunk(w[sl])
-        self.count += w.size
-        return G, bound
+        return _modal_many([self], [w])[0]
 
-    def _chunk(self, w: Array) -> tuple[CArray, Array]:
+
+def _modal_many(fasts: Sequence[_Modal], omegas: Sequence[Array]
+                ) -> list[tuple[CArray, Array]]:
+    """:class:`_Modal` responses of a stack: ``G(j omega)`` and its bound for each member.
+
+    The members (each with ``ok`` set) need not share a size. The elementwise parts
+    (``(jw - lambda_i)^{-1}``, its moduli, the bound's combination) run on all members'
+    frequencies of one size ``(n, m)`` at once; the sums over the modes are one matrix
+    product per member and chunk of about :data:`_MODAL_ENTRIES` frequency-mode pairs (the
+    ``(k, n)`` temporaries then stay in cache: 10x faster at n = 800, 12 000 frequencies,
+    measured here), on the member's own rows only. So a member's values are those it gets
+    alone, bit for bit, whatever the stack.
+    """
+    out: list[tuple[CArray, Array] | None] = [None] * len(fasts)
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, f in enumerate(fasts):
+        groups.setdefault((f.n, f.m), []).append(i)
+    for (n, m), idx in groups.items():
+        ws = [np.atleast_1d(np.asarray(omegas[i], dtype=float)) for i in idx]
+        sizes = np.array([w.size for w in ws], dtype=np.intp)
+        ends = np.cumsum(sizes)
+        w = np.concatenate(ws) if ws else np.zeros(0)
+        mem = np.repeat(np.arange(len(idx)), sizes)
+        lam = np.stack([fasts[i].lam for i in idx])
+        G = np.empty((w.size, m * m), dtype=complex)
+        yc2 = np.empty(w.size)
+        xb2 = np.empty(w.size)
+        s_abs = np.empty(w.size)
+        t_c = np.empty(w.size)
+        t_b = np.empty(w.size)
+        step = max(8, _MODAL_ENTRIES // max(n, 1))
         with np.errstate(all="ignore"):
-            inv = 1.0 / (1j * w[:, None] - self.lam[None, :])  # (k, n)
-            # G_k = sum_i (C^_i B^_i) / (jw_k - lambda_i): one matrix product over the modes
-            G = (inv @ self.W).reshape(w.size, self.m, self.m) + self.D[None]
+            inv = 1.0 / (1j * w[:, None] - lam[mem])  # (k, n)
             ai = np.abs(inv)
             a2 = ai * ai
-            yc = np.sqrt(a2 @ (self.c_col ** 2))  # ||C^ (jw - Lambda)^{-1}||_F
-            xb = np.sqrt(a2 @ (self.b_row ** 2))  # ||(jw - Lambda)^{-1} B^||_F
-            s_abs = ai @ (self.c_col * self.b_row)
+            for j, i in enumerate(idx):
+                f = fasts[i]
+                c2, b2, cb = f.c_col ** 2, f.b_row ** 2, f.c_col * f.b_row
+                for s in range(int(ends[j] - sizes[j]), int(ends[j]), step):
+                    sl = slice(s, min(s + step, int(ends[j])))
+                    # G_k = sum_i (C^_i B^_i) / (jw_k - lambda_i): one product over the modes
+                    G[sl] = inv[sl] @ f.W
+                    yc2[sl] = a2[sl] @ c2
+                    xb2[sl] = a2[sl] @ b2
+                    s_abs[sl] = ai[sl] @ cb
+                    t_c[sl] = ai[sl] @ f.cw
+                    t_b[sl] = ai[sl] @ f.rb
+            e_r, e_b, e_c, g, dn = (np.array([getattr(fasts[i], a) for i in idx])[mem]
+                                    for a in ("e_r", "e_b", "e_c", "g", "d_norm"))
+            D = np.stack([fasts[i].D for i in idx])
+            G3 = G.reshape(w.size, m, m) + D[mem]
+            yc = np.sqrt(yc2)  # ||C^ (jw - Lambda)^{-1}||_F
+            xb = np.sqrt(xb2)  # ||(jw - Lambda)^{-1} B^||_F
             # the residual term two ways: ||C^ (jw - L)^{-1}|| ||V^{-1} R|| ||(jw - L)^{-1} B^||,
             # and mode by mode, sum_ij ||c_i|| a_i ||w_i|| ||r_j|| a_j ||b_j|| (a = |jw - L|^{-1})
-            t_r = np.minimum(yc * self.e_r * xb, (ai @ self.cw) * (ai @ self.rb))
-            bound = 2.0 * (t_r + yc * self.e_b + self.e_c * xb + self.g * s_abs
-                           + self.g * float(np.linalg.norm(self.D)))
+            t_r = np.minimum(yc * e_r * xb, t_c * t_b)
+            bound = 2.0 * (t_r + yc * e_b + e_c * xb + g * s_abs + g * dn)
             # the factor 2 covers the second-order terms of (K - E)^{-1}, K = jw - Lambda,
             # E = V^{-1} R, only while ||K^{-1}|| ||E|| <= 1/2: nearer a float eigenvalue (which
             # may be off by more than a half-bandwidth) this response proves nothing
-            bound[np.max(ai, axis=1) * self.e_r > 0.5] = np.inf
-        return np.asarray(G), np.asarray(bound)
+            if n:
+                bound[np.max(ai, axis=1) * e_r > 0.5] = np.inf
+        for j, i in enumerate(idx):
+            sl = slice(int(ends[j] - sizes[j]), int(ends[j]))
+            fasts[i].count += int(sizes[j])
+            out[i] = (np.asarray(G3[sl]), np.asarray(bound[sl]))
+    return [o for o in out if o is not None]
 
 
 def static_gain_scale(plant: Plant) -> float:
@@ -561,6 +602,52 @@ def _phi_min(G: CArray) -> Array:
     Phi = 1j * (G - np.conj(np.swapaxes(G, 1, 2)))
     Phi = 0.5 * (Phi + np.conj(np.swapaxes(Phi, 1, 2)))
     return np.asarray(np.linalg.eigvalsh(Phi)[:, 0])
+
+
+#: What :func:`_modal_table` gives for each member: the modal ``G`` (k, m, m), the bound of
+#: ``lambda_min(Phi)`` (k,) and where that proves ``lambda_min(Phi) >= 0`` (k,).
+ModalTable = tuple[CArray, Array, NDArray[np.bool_]]
+
+
+#: What the steps of one member's test ask of the stack: the modal response of its plant at
+#: these frequencies (sorted, distinct), as :func:`_modal_table` gives it.
+_Request = tuple[_Modal, Array]
+#: One member's test (:func:`_test_steps`): its requests, what it receives, its result.
+_Steps = Generator[_Request, "ModalTable | None", "DefinitionResult"]
+
+
+def _modal_table(fasts: Sequence[_Modal], omegas: Sequence[Array]) -> list[ModalTable]:
+    """The modal responses of a stack with the bound of ``lambda_min(Phi)`` at each frequency.
+
+    For each member, :func:`_modal_many`'s ``G`` and the bound of ``lambda_min(Phi)``:
+    ``|lambda_min(Phi + dPhi) - lambda_min(Phi)| <= ||dPhi|| <= 2 ||dG||`` (Weyl), plus the
+    rounding of ``Phi`` and of its eigenvalues; and where ``lambda_min(Phi)`` minus that
+    bound is at least 0. Elementwise over all members' frequencies (of one ``m``),
+    ``lambda_min`` by one stacked ``eigvalsh`` (one LAPACK call per matrix), so a member's
+    values are those it gets alone. Raises ``numpy.linalg.LinAlgError`` if ``eigvalsh`` does
+    (the caller then evaluates each member alone).
+    """
+    resp = _modal_many(fasts, omegas)
+    out: list[ModalTable | None] = [None] * len(fasts)
+    by_m: dict[int, list[int]] = {}
+    for i, f in enumerate(fasts):
+        by_m.setdefault(f.m, []).append(i)
+    for idx in by_m.values():
+        sizes = [resp[i][0].shape[0] for i in idx]
+        G = np.concatenate([resp[i][0] for i in idx])
+        raw = np.concatenate([resp[i][1] for i in idx])
+        m = G.shape[1]
+        good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(raw)
+        bound = 2.0 * raw + 8 * (m + 2) * _EPS * np.linalg.norm(G, axis=(1, 2))
+        lam = np.full(G.shape[0], -np.inf)
+        if np.any(good):
+            lam[good] = _phi_min(G[good]) - bound[good]
+        done = good & (lam >= 0)
+        cut = np.cumsum(sizes)[:-1]
+        for i, t in zip(idx, zip(np.split(G, cut), np.split(bound, cut), np.split(done, cut),
+                                 strict=True), strict=True):
+            out[i] = t
+    return [t for t in out if t is not None]
 
 
 class _Sweep:
@@ -587,6 +674,8 @@ class _Sweep:
         # the modal responses :meth:`modal_violation` computed (sorted by frequency), which
         # :meth:`rel` takes instead of evaluating them again
         self._cache: tuple[Array, CArray, Array, NDArray[np.bool_]] | None = None
+        # the frequencies :meth:`modal_violation` was asked about (a count the result reports)
+        self._asked = np.zeros(0)
 
     def _modal_cached(self, w: Array) -> tuple[CArray, Array, NDArray[np.bool_]]:
         """:meth:`_modal` at ``w``, taken from the cache where it was computed already."""
@@ -606,8 +695,8 @@ class _Sweep:
 
     @property
     def cached(self) -> int:
-        """Number of frequencies whose modal response is kept."""
-        return 0 if self._cache is None else int(self._cache[0].size)
+        """Number of frequencies :meth:`modal_violation` has judged."""
+        return int(self._asked.size)
 
     def modal_violation(self, omega: Array, below: float) -> tuple[float, float] | None:
         """The most negative modal upper end, if below ``below``: ``(omega, rel)``.
@@ -624,6 +713,7 @@ class _Sweep:
         if w.size == 0:
             return None
         G, bound, done = self._modal_cached(w)
+        self._asked = np.union1d(self._asked, w)
         if self._cache is None:
             self._cache = (w, G, bound, done)
         else:
@@ -672,15 +762,11 @@ class _Sweep:
     def _modal(self, w: Array) -> tuple[CArray, Array, NDArray[np.bool_]]:
         """The modal ``G``, the bound of ``lambda_min(Phi)`` and where it proves ``>= 0``."""
         assert self.fast is not None
-        G, bound = self.fast(w)
-        good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(bound)
-        # |lambda_min(Phi + dPhi) - lambda_min(Phi)| <= ||dPhi|| <= 2 ||dG|| (Weyl), plus the
-        # rounding of Phi and of its eigenvalues
-        bound = 2.0 * bound + 8 * (self.resp.m + 2) * _EPS * np.linalg.norm(G, axis=(1, 2))
-        lam = np.full(w.size, -np.inf)
-        if np.any(good):
-            lam[good] = _phi_min(G[good]) - bound[good]
-        return G, bound, good & (lam >= 0)
+        return _modal_table([self.fast], [w])[0]
+
+    def preload(self, omega: Array, table: ModalTable) -> None:
+        """Keep the modal responses ``table`` (of :func:`_modal_table`) at sorted ``omega``."""
+        self._cache = (np.asarray(omega, dtype=float), *table)
 
     def _rel(self, w: Array) -> Array:
         G, mag = self.resp(w)
@@ -1344,12 +1430,122 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     """
     if not isinstance(plant, Plant):
         raise TypeError(f"argument 'plant': expected a nicert.Plant, got {type(plant).__name__}")
+    return definition_test_many([plant], tol=tol, axis_rtol=axis_rtol,
+                                crossing_rtol=crossing_rtol, sample_first=sample_first)[0]
+
+
+def definition_test_many(plants: Sequence[Plant], *, tol: Tolerances | None = None,
+                         axis_rtol: float = 1e-9, crossing_rtol: float = 1e-2,
+                         sample_first: bool = True) -> list[DefinitionResult]:
+    """:func:`definition_test` of every plant of a stack, the sweeps' modal stage shared.
+
+    Each member runs its own test up to the frequency sweep (the feedthrough, pole, DC-gain
+    and residue conditions, the crossings by QZ of its pencil, its samples); then the modal
+    responses of all members at all their samples are evaluated together
+    (:func:`_modal_table`: elementwise over the stack, one matrix product per member), and
+    each member finishes its sweep on them -- where the modal response proves
+    ``lambda_min(Phi) >= 0`` at every sample, that is the whole sweep. Members are
+    independent: a member's result is the one it gets alone (bit for bit), whatever the
+    stack; a member whose computation fails numerically gets an ``inconclusive`` result
+    naming the failure, and no other member is affected.
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+        Minimal realizations, of any sizes.
+    tol : Tolerances, optional
+        As for :func:`definition_test`.
+    axis_rtol : float
+        As for :func:`definition_test`.
+    crossing_rtol : float
+        As for :func:`definition_test`.
+    sample_first : bool
+        As for :func:`definition_test`.
+
+    Returns
+    -------
+    list of DefinitionResult
+        One per plant, in order.
+
+    Raises
+    ------
+    TypeError
+        If a member of ``plants`` is not a :class:`nicert.Plant`.
+    ParameterError
+        If ``axis_rtol`` or ``crossing_rtol`` is not in ``(0, 1)``.
+    """
+    plants = list(plants)
+    for i, p in enumerate(plants):
+        if not isinstance(p, Plant):
+            raise TypeError(f"argument 'plants': item {i} is not a nicert.Plant "
+                            f"({type(p).__name__})")
     for name, val in (("axis_rtol", axis_rtol), ("crossing_rtol", crossing_rtol)):
         if not (isinstance(val, int | float) and 0.0 < val < 1.0):
             raise ParameterError(f"argument {name!r}: need 0 < value < 1, got {val!r}")
     tol = tol or Tolerances()
     first = _SAMPLE_FIRST if sample_first else math.inf
+    out: list[DefinitionResult | None] = [None] * len(plants)
+    waiting: list[tuple[int, _Steps, _Request]] = []
+    for i, p in enumerate(plants):
+        steps = _test_steps(p, tol, axis_rtol, crossing_rtol, first)
+        req = _advance(steps, None)
+        if isinstance(req, DefinitionResult):
+            out[i] = req
+        else:
+            waiting.append((i, steps, req))
+    reqs = [r for _, _, r in waiting]
+    tables: list[ModalTable | BaseException]
+    try:
+        tables = list(_modal_table([f for f, _ in reqs], [w for _, w in reqs]))
+    except _NUMERICAL:  # one member's failure: each alone, the failure its own
+        tables = []
+        for f, w in reqs:
+            try:
+                tables.append(_modal_table([f], [w])[0])
+            except _NUMERICAL as exc:
+                tables.append(exc)
+    for (i, steps, _), t in zip(waiting, tables, strict=True):
+        res = _advance(steps, t)
+        if not isinstance(res, DefinitionResult):  # pragma: no cover - one request each
+            raise RuntimeError("the Definition-1 test asked for a second modal stage")
+        out[i] = res
+    return [r for r in out if r is not None]
 
+
+#: Numerical failures of one member (LAPACK, non-finite data), which end only its test.
+_NUMERICAL = (np.linalg.LinAlgError, ValueError, ArithmeticError)
+
+
+def _advance(steps: _Steps, value: ModalTable | BaseException | None
+             ) -> _Request | DefinitionResult:
+    """Run a member's steps on to their next request, or to their result.
+
+    ``value``: None to start, else what the stack computed for the request (or the failure
+    it raised, thrown into the steps).
+    """
+    try:
+        if value is None:
+            return next(steps)
+        if isinstance(value, BaseException):
+            return steps.throw(value)
+        return steps.send(value)
+    except StopIteration as stop:
+        return cast(DefinitionResult, stop.value)
+    except _NUMERICAL as exc:
+        return _result(None, f"the Definition-1 test failed numerically ({type(exc).__name__}: "
+                       f"{exc}): undecided")
+
+
+
+
+def _test_steps(plant: Plant, tol: Tolerances, axis_rtol: float, crossing_rtol: float,
+                first: float) -> _Steps:
+    """The test of one member (see :func:`definition_test`), as a generator.
+
+    It runs to the frequency sweep, then yields the one computation the members of a stack
+    share -- the modal response at every sample of the sweep -- and receives it (or None:
+    the sweep then evaluates it itself), and returns the result.
+    """
     # 1. feedthrough (the limit w -> oo of condition 2): D must be exactly symmetric
     D = plant.D
     if not np.array_equal(D, D.T):
@@ -1554,6 +1750,11 @@ def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: f
     # then at the rest
     wk = pts[~skip]
     at_poles = np.isin(wk, _merge(np.concatenate([pole_w, np.abs(screen.poles.imag) / sc.alpha])))
+    if sweep.fast is not None:  # the stack's stage: every sample's modal response at once
+        w_all = np.unique(wk)
+        table = yield sweep.fast, w_all
+        if table is not None:
+            sweep.preload(w_all, table)
     for part in (wk[at_poles], wk[~at_poles]):
         early = sweep.modal_violation(part, -first * tol.witness)
         if early is not None:

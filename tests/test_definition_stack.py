@@ -1,0 +1,242 @@
+"""definition_test_many on stacks: each member's result is the one it gets alone.
+
+The stacked Definition-1 test shares one stage between the members (the modal response of
+every sample of every sweep) and must not let members reach each other: no shared scale,
+no early exit of the stack, a failure in one member confined to it. Expected verdicts of
+the hand-built attacks come from the oracle (50-digit arithmetic on the float data), never
+from what a generator meant to build.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import nicert.ni.frequency as freq
+from nicert import Plant
+from nicert.models.families import NON_NI_REASONS, random_ni_plant, random_non_ni_plant
+from nicert.ni.certificate import definition_check, definition_check_many
+from nicert.ni.check import Tolerances, check_witness
+from nicert.ni.frequency import DefinitionResult, definition_test, definition_test_many
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import oracle
+import stored
+
+
+def _fresh(p: Plant) -> Plant:
+    """The same data without any cache (scaling, eig, pole screen, memo)."""
+    return Plant(p.A, p.B, p.C, p.D, name=p.name)
+
+
+def _same(a: DefinitionResult, b: DefinitionResult) -> bool:
+    """Bit-for-bit equality of two results (NaN equal to NaN)."""
+    def eqf(x: float, y: float) -> bool:
+        return (math.isnan(x) and math.isnan(y)) or x == y
+
+    return (a.is_ni == b.is_ni and a.witness == b.witness and a.message == b.message
+            and eqf(a.min_eig, b.min_eig) and eqf(a.omega_min, b.omega_min)
+            and a.n_evaluations == b.n_evaluations
+            and np.array_equal(a.crossings, b.crossings))
+
+
+def _modal(modes: list[tuple[float, float, float]], D: float = 0.0) -> Plant:
+    """``sum_i k_i / (s^2 + 2 zeta_i w_i s + w_i^2)`` in modal coordinates (exact floats)."""
+    n = 2 * len(modes)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    C = np.zeros((1, n))
+    for i, (w, zeta, k) in enumerate(modes):
+        A[2 * i, 2 * i + 1] = 1.0
+        A[2 * i + 1, 2 * i] = -w * w
+        A[2 * i + 1, 2 * i + 1] = -2.0 * zeta * w
+        B[2 * i + 1, 0] = 1.0
+        C[0, 2 * i] = k
+    return Plant(A, B, C, np.array([[D]]))
+
+
+def _hidden_negative_mode() -> Plant:
+    """A large positive mode at 1 rad/s and a small negative one (zeta 1e-3) at 1.3 rad/s."""
+    return _modal([(1.0, 0.05, 100.0), (1.3, 1e-3, -0.5)])
+
+
+def _asymmetric_dc(delta: float) -> Plant:
+    """``G(s) = R / (s + 1)``, ``R = [[1, delta], [0, 1]]``: ``G(0) = R`` exactly."""
+    return Plant(-np.eye(2), np.eye(2), np.array([[1.0, delta], [0.0, 1.0]]), np.zeros((2, 2)))
+
+
+def _overflowing() -> Plant:
+    """Entries at the accepted limit 1e150: ``|B| |C| ~ 1e300``, a scaled ``A`` near 1e-75."""
+    A = np.array([[-1.0, 1e150], [0.0, -2.0]])
+    return Plant(A, np.array([[1e150], [1.0]]), np.array([[1e150, 1.0]]), np.zeros((1, 1)))
+
+
+def _singular() -> Plant:
+    """A pole at the origin next to a damped mode."""
+    A = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -4.0, -0.1]])
+    return Plant(A, np.array([[1.0], [0.0], [1.0]]), np.array([[1.0, 1.0, 0.0]]),
+                 np.zeros((1, 1)))
+
+
+def _pool() -> list[Plant]:
+    """NI, not-NI, badly scaled, lightly damped and failing members of two sizes."""
+    out: list[Plant] = []
+    for n in (4, 10):
+        for s in range(3):
+            out.append(random_ni_plant(n, 1, rng=1000 + s, condition=1e2))
+            out.append(random_ni_plant(n, 2, rng=2000 + s, condition=1e3, feedthrough=True))
+            out.append(random_ni_plant(n, 1, rng=3000 + s, badly_scaled=True))
+            out.append(random_ni_plant(n, 1, rng=4000 + s, damping=(1e-3, 1e-3)))
+        for reason in NON_NI_REASONS:
+            for m in (1, 2) if reason != "asymmetric_D" else (2,):
+                out.append(random_non_ni_plant(n, m, rng=5000 + n, reason=reason)[0])
+    out += [_hidden_negative_mode(), _asymmetric_dc(1e-6), _overflowing(), _singular()]
+    # undecided ones: a pole at the origin the proof cannot confirm, a numerically singular A
+    out += [stored.plant("free_body", "chain6_random"),
+            stored.plant("repair_cases", "integrated-23")]
+    return out
+
+
+@pytest.fixture(scope="module")
+def alone() -> list[tuple[Plant, DefinitionResult]]:
+    return [(p, definition_test(_fresh(p))) for p in _pool()]
+
+
+@pytest.mark.parametrize("size", [1, 2, 7, 64])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_members_are_independent(alone: list[tuple[Plant, DefinitionResult]], size: int,
+                                 seed: int) -> None:
+    rng = np.random.default_rng(seed * 100 + size)
+    picks = rng.choice(len(alone), size=size, replace=size > len(alone))
+    stack = [_fresh(alone[i][0]) for i in picks]
+    got = definition_test_many(stack)
+    assert len(got) == size
+    for i, r in zip(picks, got, strict=True):
+        assert _same(r, alone[i][1]), (alone[i][0], r.message, alone[i][1].message)
+
+
+def test_pool_has_every_kind(alone: list[tuple[Plant, DefinitionResult]]) -> None:
+    verdicts = {r.is_ni for _, r in alone}
+    assert verdicts == {True, False, None}, verdicts
+
+
+def test_check_many_is_check_of_each() -> None:
+    tol = Tolerances()
+    plants = _pool()[::3]
+    many = definition_check_many([_fresh(p) for p in plants], tol)
+    for p, (chk, w) in zip(plants, many, strict=True):
+        c1, w1 = definition_check(_fresh(p), tol)
+        assert (chk, w) == (c1, w1)
+
+
+def _ni_neighbours(k: int) -> list[Plant]:
+    return [random_ni_plant(10, 1, rng=1000 + i, condition=1e2) for i in range(k)]
+
+
+def _assert_caught_in_stack(bad: Plant) -> None:
+    """``bad`` between NI members: refuted with a proved witness, as alone; NI ones stay NI."""
+    good = _ni_neighbours(6)
+    stack = [*good[:3], bad, *good[3:]]
+    res = definition_test_many([_fresh(p) for p in stack])
+    assert res[3].is_ni is False, res[3].message
+    assert res[3].witness is not None
+    assert check_witness(bad, res[3].witness, Tolerances()).passed
+    assert _same(res[3], definition_test(_fresh(bad)))
+    for p, r in zip(good, res[:3] + res[4:], strict=True):
+        assert r.is_ni is True, r.message
+        assert _same(r, definition_test(_fresh(p)))
+
+
+def test_negative_residue_next_to_ni_members() -> None:
+    bad, _ = random_non_ni_plant(10, 1, rng=7, reason="negative_residue")
+    _assert_caught_in_stack(bad)
+
+
+def test_hidden_lightly_damped_negative_mode() -> None:
+    bad = _hidden_negative_mode()
+    # the oracle: Im G(j 1.3) > 0, far above the witness floor
+    lam, gn = oracle.phi_min(bad.A, bad.B, bad.C, bad.D, 1.3)
+    if not lam < -1e-3 * gn:
+        pytest.skip(f"the built plant has no clear violation at 1.3 rad/s ({lam:.3g})")
+    _assert_caught_in_stack(bad)
+    res = definition_test_many([_fresh(bad)])[0]
+    w = res.witness
+    assert w is not None and w.kind == "frequency"
+    lam_w, _ = oracle.phi_min(bad.A, bad.B, bad.C, bad.D, float(w.omega))
+    assert lam_w < 0
+
+
+def test_mimo_asymmetric_dc_gain_just_above_the_floor() -> None:
+    tol = Tolerances()
+    delta = 4.0 * tol.witness  # ||G(0) - G(0)^T|| = delta (exact), ||G(0)|| ~ 1
+    bad = _asymmetric_dc(delta)
+    g0 = np.linalg.norm(bad.C, 2)  # G(0) = C exactly (A = -I, B = I)
+    if not delta > tol.witness * g0:
+        pytest.skip("the asymmetry is not above the floor for this data")
+    _assert_caught_in_stack_mimo(bad)
+
+
+def _assert_caught_in_stack_mimo(bad: Plant) -> None:
+    good = [random_ni_plant(2, 2, rng=10 + i, condition=1e2) for i in range(4)]
+    stack = [*good[:2], bad, *good[2:]]
+    res = definition_test_many([_fresh(p) for p in stack])
+    assert res[2].is_ni is False, res[2].message
+    assert res[2].witness is not None and check_witness(bad, res[2].witness, Tolerances()).passed
+    assert _same(res[2], definition_test(_fresh(bad)))
+    for p, r in zip(good, res[:2] + res[3:], strict=True):
+        assert _same(r, definition_test(_fresh(p)))
+
+
+def test_failing_qz_stays_in_its_member(monkeypatch: pytest.MonkeyPatch) -> None:
+    plants = _ni_neighbours(5)
+    expect = [definition_test(_fresh(p)) for p in plants]
+    victim = plants[2].A.tobytes()
+    real = freq._pencil_eigs
+
+    def pencil(p: Plant, shift: float = 0.0):  # type: ignore[no-untyped-def]
+        # the scaled plant of the victim: its A is A / alpha up to the state scaling
+        if p.A.shape == plants[2].A.shape and np.array_equal(
+                p.A, _fresh(plants[2]).scaled()[0].A):
+            raise np.linalg.LinAlgError("QZ did not converge (test)")
+        return real(p, shift)
+
+    monkeypatch.setattr(freq, "_pencil_eigs", pencil)
+    res = definition_test_many([_fresh(p) for p in plants])
+    assert plants[2].A.tobytes() == victim
+    assert res[2].is_ni is None and "could not be computed" in res[2].message
+    for k in (0, 1, 3, 4):
+        assert _same(res[k], expect[k])
+
+
+def test_failing_modal_stage_stays_in_its_member(monkeypatch: pytest.MonkeyPatch) -> None:
+    plants = _ni_neighbours(5)
+    expect = [definition_test(_fresh(p)) for p in plants]
+    victim_lam = np.sort_complex(np.linalg.eigvals(_fresh(plants[3]).scaled()[0].A))
+    def is_victim(f: freq._Modal) -> bool:
+        return f.lam.shape == victim_lam.shape and np.allclose(np.sort_complex(f.lam),
+                                                                victim_lam)
+
+    real_table = freq._modal_table
+
+    def table(fasts, omegas):  # type: ignore[no-untyped-def]
+        if any(is_victim(f) for f in fasts):
+            raise np.linalg.LinAlgError("Eigenvalues did not converge (test)")
+        return real_table(fasts, omegas)
+
+    monkeypatch.setattr(freq, "_modal_table", table)
+    res = definition_test_many([_fresh(p) for p in plants])
+    assert res[3].is_ni is None and "failed numerically" in res[3].message
+    for k in (0, 1, 2, 4):
+        assert _same(res[k], expect[k])
+
+
+def test_argument_errors() -> None:
+    with pytest.raises(TypeError, match="item 1"):
+        definition_test_many([random_ni_plant(4, 1, rng=1), "not a plant"])  # type: ignore[list-item]
+    with pytest.raises(ValueError):
+        definition_test_many([random_ni_plant(4, 1, rng=1)], axis_rtol=2.0)
+    assert definition_test_many([]) == []
