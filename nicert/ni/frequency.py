@@ -104,7 +104,7 @@ import math
 import time
 from collections.abc import Generator, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple, cast
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 import scipy.linalg as sla
@@ -598,15 +598,22 @@ def static_gain_scale(plant: Plant) -> float:
 
 
 def _phi_min(G: CArray) -> Array:
-    """``lambda_min(j(G - G^*))`` for each matrix of ``G``, shape (k,)."""
+    """``lambda_min(j(G - G^*))`` for each matrix of ``G``, shape (k,).
+
+    For ``1 x 1`` matrices that is ``-2 Im G`` (the same float ``eigvalsh`` gives: every step
+    there is exact while ``|Im G| < 2^1020``, and ``+ 0.0`` gives its zero the same sign).
+    """
+    if G.shape[1] == 1 and np.all(np.abs(G.imag) < 2.0 ** 1020):
+        return np.asarray(-2.0 * G[:, 0, 0].imag + 0.0)
     Phi = 1j * (G - np.conj(np.swapaxes(G, 1, 2)))
     Phi = 0.5 * (Phi + np.conj(np.swapaxes(Phi, 1, 2)))
     return np.asarray(np.linalg.eigvalsh(Phi)[:, 0])
 
 
 #: What :func:`_modal_table` gives for each member: the modal ``G`` (k, m, m), the bound of
-#: ``lambda_min(Phi)`` (k,) and where that proves ``lambda_min(Phi) >= 0`` (k,).
-ModalTable = tuple[CArray, Array, NDArray[np.bool_]]
+#: ``lambda_min(Phi)`` (k,), where that proves ``lambda_min(Phi) >= 0`` (k,), and the float
+#: ``lambda_min(Phi)`` and ``||G||_2`` (k,; NaN where ``G`` or its bound is not finite).
+ModalTable = tuple[CArray, Array, NDArray[np.bool_], Array, Array]
 
 
 #: What the steps of one member's test ask of the stack: the modal response of its plant at
@@ -639,13 +646,17 @@ def _modal_table(fasts: Sequence[_Modal], omegas: Sequence[Array]) -> list[Modal
         m = G.shape[1]
         good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(raw)
         bound = 2.0 * raw + 8 * (m + 2) * _EPS * np.linalg.norm(G, axis=(1, 2))
-        lam = np.full(G.shape[0], -np.inf)
+        phi = np.full(G.shape[0], np.nan)
+        gn = np.full(G.shape[0], np.nan)
         if np.any(good):
-            lam[good] = _phi_min(G[good]) - bound[good]
+            phi[good] = _phi_min(G[good])
+            gn[good] = norm2_stack(G[good])
+        lam = np.where(good, phi - bound, -np.inf)
         done = good & (lam >= 0)
         cut = np.cumsum(sizes)[:-1]
         for i, t in zip(idx, zip(np.split(G, cut), np.split(bound, cut), np.split(done, cut),
-                                 strict=True), strict=True):
+                                 np.split(phi, cut), np.split(gn, cut), strict=True),
+                        strict=True):
             out[i] = t
     return [t for t in out if t is not None]
 
@@ -673,30 +684,34 @@ class _Sweep:
         self.undecided: list[tuple[float, float]] = []  # (lower end, omega)
         # the modal responses :meth:`modal_violation` computed (sorted by frequency), which
         # :meth:`rel` takes instead of evaluating them again
-        self._cache: tuple[Array, CArray, Array, NDArray[np.bool_]] | None = None
+        self._cache: tuple[Array, CArray, Array, NDArray[np.bool_], Array, Array] | None = None
         # the frequencies :meth:`modal_violation` was asked about (a count the result reports)
-        self._asked = np.zeros(0)
+        self._asked: list[Array] = []
 
-    def _modal_cached(self, w: Array) -> tuple[CArray, Array, NDArray[np.bool_]]:
-        """:meth:`_modal` at ``w``, taken from the cache where it was computed already."""
+    def _modal_cached(self, w: Array) -> tuple[ModalTable, bool]:
+        """:meth:`_modal` at ``w``, taken from the cache where it was computed already, and
+        whether all of it was there."""
         c = self._cache
         if c is None or c[0].size == 0:
-            return self._modal(w)
+            return self._modal(w), False
         cw = c[0]
         idx = np.minimum(np.searchsorted(cw, w), cw.size - 1)
         hit = cw[idx] == w
-        G = np.empty((w.size, self.resp.m, self.resp.m), dtype=complex)
-        bound = np.empty(w.size)
-        done = np.empty(w.size, dtype=bool)
-        G[hit], bound[hit], done[hit] = c[1][idx[hit]], c[2][idx[hit]], c[3][idx[hit]]
-        if not np.all(hit):
-            G[~hit], bound[~hit], done[~hit] = self._modal(w[~hit])
-        return G, bound, done
+        if np.all(hit):
+            return (c[1][idx], c[2][idx], c[3][idx], c[4][idx], c[5][idx]), True
+        new = self._modal(w[~hit])
+        parts = []
+        for old, fresh in zip(c[1:], new, strict=True):
+            arr = np.empty((w.size, *fresh.shape[1:]), dtype=fresh.dtype)
+            arr[hit] = old[idx[hit]]
+            arr[~hit] = fresh
+            parts.append(arr)
+        return (parts[0], parts[1], parts[2], parts[3], parts[4]), False
 
     @property
     def cached(self) -> int:
         """Number of frequencies :meth:`modal_violation` has judged."""
-        return int(self._asked.size)
+        return int(np.unique(np.concatenate(self._asked)).size) if self._asked else 0
 
     def modal_violation(self, omega: Array, below: float) -> tuple[float, float] | None:
         """The most negative modal upper end, if below ``below``: ``(omega, rel)``.
@@ -712,23 +727,26 @@ class _Sweep:
         w = np.unique(np.asarray(omega, dtype=float))
         if w.size == 0:
             return None
-        G, bound, done = self._modal_cached(w)
-        self._asked = np.union1d(self._asked, w)
+        table, all_cached = self._modal_cached(w)
+        G, bound, done, phi, gn = table
+        self._asked.append(w)
         if self._cache is None:
-            self._cache = (w, G, bound, done)
-        else:
+            self._cache = (w, *table)
+        elif not all_cached:
             old = self._cache
             cw, order = np.unique(np.concatenate([old[0], w]), return_index=True)
-            self._cache = (cw, np.concatenate([old[1], G])[order],
-                           np.concatenate([old[2], bound])[order],
-                           np.concatenate([old[3], done])[order])
+
+            def merged(a: NDArray[Any], b: NDArray[Any]) -> NDArray[Any]:
+                return np.concatenate([a, b])[order]
+
+            self._cache = (cw, merged(old[1], G), merged(old[2], bound), merged(old[3], done),
+                           merged(old[4], phi), merged(old[5], gn))
         # where the modal response proves lambda_min >= 0 there is no violation to propose
         good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(bound) & ~done
         if not np.any(good):
             return None
-        Gg = G[good]
-        scale = np.maximum(np.maximum(norm2_stack(Gg), self.gain_floor), _TINY)
-        hi = (_phi_min(Gg) + bound[good]) / scale
+        scale = np.maximum(np.maximum(gn[good], self.gain_floor), _TINY)
+        hi = (phi[good] + bound[good]) / scale
         k = int(np.argmin(hi))
         if not hi[k] < below:
             return None
@@ -743,14 +761,12 @@ class _Sweep:
         w = np.atleast_1d(np.asarray(omega, dtype=float))
         if self.fast is None:
             return self._rel(w)
-        G, bound, done = self._modal_cached(w)
+        (_, bound, done, phi, gn), _ = self._modal_cached(w)
         out = np.full(w.size, np.nan)
         self.resp.count += int(np.count_nonzero(done))
         if np.any(done):
-            Gd = G[done]
-            gn = norm2_stack(Gd)
-            scale = np.maximum(np.maximum(gn, self.gain_floor), _TINY)
-            out[done] = (_phi_min(Gd) + bound[done]) / scale
+            scale = np.maximum(np.maximum(gn[done], self.gain_floor), _TINY)
+            out[done] = (phi[done] + bound[done]) / scale
             k = int(np.argmin(out[done]))
             if out[done][k] < self.best_rel:
                 self.best_rel = float(out[done][k])
@@ -759,8 +775,9 @@ class _Sweep:
             out[~done] = self._rel(w[~done])
         return out
 
-    def _modal(self, w: Array) -> tuple[CArray, Array, NDArray[np.bool_]]:
-        """The modal ``G``, the bound of ``lambda_min(Phi)`` and where it proves ``>= 0``."""
+    def _modal(self, w: Array) -> ModalTable:
+        """The modal ``G``, the bound of ``lambda_min(Phi)``, where it proves ``>= 0``, the
+        float ``lambda_min(Phi)`` and ``||G||_2`` (:func:`_modal_table`)."""
         assert self.fast is not None
         return _modal_table([self.fast], [w])[0]
 
