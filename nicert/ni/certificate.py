@@ -30,9 +30,10 @@ from nicert.ni.check import (
     VerificationReport,
     Witness,
     check_lemma,
+    check_lemma_many,
     check_witness,
 )
-from nicert.ni.frequency import definition_test
+from nicert.ni.frequency import definition_test_many
 from nicert.ni.origin import (
     ORIGIN_KINDS,
     SecondOrderProof,
@@ -559,16 +560,14 @@ def number_dict(v: Any, name: str) -> dict[str, float]:
 def definition_check(plant: Plant, tol: Tolerances) -> tuple[Check, Witness | None]:
     """The frequency-domain test as a :class:`Check`, with a verified witness if it found one.
 
+    :func:`definition_check_many` on a stack of one.
+
     Parameters
     ----------
     plant : Plant
     tol : Tolerances
     """
-    res = definition_test(plant, tol=tol)
-    chk = Check("Definition 1 (frequency domain)",
-                res.min_eig if np.isfinite(res.min_eig) else 0.0, -tol.witness,
-                res.is_ni is True, res.message)
-    return chk, res.witness
+    return definition_check_many([plant], tol)[0]
 
 
 def lemma_and_definition(plants: Sequence[Plant], Ys: Sequence[Array], tol: Tolerances
@@ -629,13 +628,22 @@ def confirm_many(plants: Sequence[Plant], Ys: Sequence[Array], tol: Tolerances
     return out
 
 
-def check_lemma_many(plants: Sequence[Plant], Ys: Sequence[Array], tol: Tolerances
-                     ) -> list[LemmaCheck]:
-    """Placeholder until the stacked checker lands: :func:`check_lemma` per member."""
-    return [check_lemma(p, Y, tol) for p, Y in zip(plants, Ys, strict=True)]
-
 
 def definition_check_many(plants: Sequence[Plant], tol: Tolerances
                           ) -> list[tuple[Check, Witness | None]]:
-    """Placeholder until the stacked test lands: :func:`definition_check` per member."""
-    return [definition_check(p, tol) for p in plants]
+    """:func:`definition_check` of every plant of a stack (:func:`definition_test_many`).
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+    tol : Tolerances
+
+    Returns
+    -------
+    list of (Check, Witness or None)
+        One per plant, in order; each member's the one it gets alone.
+    """
+    return [(Check("Definition 1 (frequency domain)",
+                   res.min_eig if np.isfinite(res.min_eig) else 0.0, -tol.witness,
+                   res.is_ni is True, res.message), res.witness)
+            for res in definition_test_many(plants, tol=tol)]

@@ -28,13 +28,21 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 from numpy.typing import NDArray
 
 from nicert.models.plant import Plant, fill_caches
 from nicert.ni.certificate import NICertificate, Status, confirm_many
 from nicert.ni.check import Check, LemmaCheck, Tolerances
 from nicert.ni.lemma.given import given_candidates
-from nicert.ni.lemma.routes import ROUTES, Candidate, candidates, prepare
+from nicert.ni.lemma.routes import (
+    ROUTES,
+    Candidate,
+    Prepared,
+    candidates,
+    modal_candidates_many,
+    prepare_many,
+)
 
 __all__ = ["NI_MESSAGE", "ni_certificate", "ni_stacked"]
 
@@ -72,25 +80,42 @@ def ni_certificate(plant: Plant, cand: Candidate, lemma: LemmaCheck, definition:
                          tolerances=tol, attempts=attempts, reduced_from=reduced_from)
 
 
-def _first_candidate(plant: Plant) -> tuple[Candidate, tuple[str, ...]] | None:
+def _candidates(plants: list[Plant]) -> list[tuple[Candidate, tuple[str, ...]] | None]:
     """The candidate :func:`nicert.certify` would adjudicate first, with the attempts before it.
 
-    None when ``certify`` would take another path first: a realization its modal form does
-    not prove minimal (it would be reduced), a structure the plant carries
-    (:func:`nicert.ni.lemma.given.given_candidates`, tried before the routes), or no
-    candidate from the routes up to ``modal`` (the costlier routes stay with ``certify``).
+    :func:`nicert.ni.lemma.routes.prepare_many` and the ``modal`` route
+    (:func:`~nicert.ni.lemma.routes.modal_candidates_many`) run on the group; the routes
+    before ``modal`` (cheap pattern tests) per member. None for a member ``certify`` would
+    take another path with: a realization its modal form does not prove minimal (it would be
+    reduced), a structure the plant carries (:func:`nicert.ni.lemma.given.given_candidates`,
+    tried before the routes), no candidate up to ``modal`` (the costlier routes stay with
+    ``certify``), or a member whose ``prepare`` fails.
     """
-    prep = prepare(plant)
-    if prep.modal is None or prep.modal.minimal is not True:
-        return None
-    if next(given_candidates(plant, prep, will_reduce=False), None) is not None:
-        return None
-    attempts: list[str] = []
-    for cand in candidates(prep, routes=ROUTES[:ROUTES.index("modal") + 1]):
+    try:
+        preps: list[Prepared | None] = list(prepare_many(plants))
+    except np.linalg.LinAlgError:  # every other member's result is stored
+        preps = [p.memo.get("prepared") for p in plants]
+    out: list[tuple[Candidate, tuple[str, ...]] | None] = [None] * len(plants)
+    before: dict[int, tuple[str, ...]] = {}
+    earlier = ROUTES[:ROUTES.index("modal")]
+    for k, (p, prep) in enumerate(zip(plants, preps, strict=True)):
+        if not isinstance(prep, Prepared) or prep.modal is None or prep.modal.minimal is not True:
+            continue
+        if next(given_candidates(p, prep, will_reduce=False), None) is not None:
+            continue
+        attempts: list[str] = []
+        for cand in candidates(prep, routes=earlier):
+            if cand.Y is not None:
+                out[k] = (cand, tuple(attempts))
+                break
+            attempts.append(f"{cand.route}: {cand.reason}")  # as certify records it
+        else:
+            before[k] = tuple(attempts)
+    todo = list(before)
+    for k, cand in zip(todo, modal_candidates_many([plants[k] for k in todo]), strict=True):
         if cand.Y is not None:
-            return cand, tuple(attempts)
-        attempts.append(f"{cand.route}: {cand.reason}")  # as certify records it
-    return None
+            out[k] = (cand, before[k])
+    return out
 
 
 def ni_stacked(plants: Sequence[Plant], routed: Sequence[bool], tol: Tolerances
@@ -115,8 +140,7 @@ def ni_stacked(plants: Sequence[Plant], routed: Sequence[bool], tol: Tolerances
     fill_caches([plants[i] for i in idx])
     cands: dict[int, tuple[Candidate, tuple[str, ...]]] = {}
     ys: dict[int, Array] = {}
-    for i in idx:
-        first = _first_candidate(plants[i])
+    for i, first in zip(idx, _candidates([plants[i] for i in idx]), strict=True):
         if first is not None and first[0].Y is not None:
             cands[i], ys[i] = first, first[0].Y
     todo = list(cands)
