@@ -200,3 +200,29 @@ def test_the_stacked_core_decides_the_plain_members() -> None:
     for (_, p, Y), r in zip(ms, core, strict=True):
         if r is not None:
             assert _key(r) == _key(_check_lemma_blocks(p, Y, Tolerances()))
+
+
+def test_first_order_pole_bounds_are_scipy_eig_bounds_bit_for_bit() -> None:
+    """The stacked pole bounds are those of the per-block code they replace: scipy's
+    balancing and ``eig`` with both eigenvectors, ``kappa n u ||A_b||_F 2`` (a reference
+    written out here, on matrices whose poles are far from the axis and the origin)."""
+    rng = np.random.default_rng(7)
+    As = []
+    for n in (3, 8, 13):
+        for _ in range(3):
+            X = rng.standard_normal((n, n))
+            As.append(X @ np.diag(-rng.uniform(1, 3, n) + 0j).real @ np.linalg.inv(X)
+                      + 0.3 * rng.standard_normal((n, n)))
+    for A in As:
+        n = A.shape[0]
+        Ab, _ = sla.matrix_balance(A, permute=False, separate=True)
+        w, vl, vr = sla.eig(Ab, left=True, right=True, check_finite=False)
+        kappa = (np.linalg.norm(vl, axis=0) * np.linalg.norm(vr, axis=0)
+                 / np.abs(np.sum(vl.conj() * vr, axis=0)))
+        err = kappa * n * 2.0 ** -53 * float(np.linalg.norm(Ab)) * 2.0
+        if np.any(np.abs(w.real) <= 64 * err) or np.any(np.abs(w) <= 64 * err):
+            continue  # the rigorous inclusions take over: not this reference
+        _cached_block_pole_bounds.cache_clear()
+        got = block_pole_bounds(A)
+        assert np.array_equal(got[0], w) and np.array_equal(got[1], err)
+        assert not np.any(got[2])

@@ -505,10 +505,18 @@ _M_EQ_FAIL = "the modes' left eigenvectors could not be computed"
 _M_DET = "min |p| / (first-order error bound of p) over the poles"
 
 
+def _d_symmetry(D: Array) -> tuple[Array, NDArray[np.bool_]]:
+    """``max |D - D^T|`` and whether ``D = D^T`` exactly, for a stack ``(k, m, m)``."""
+    diff = D - np.swapaxes(D, 1, 2)
+    return (np.abs(diff).max(axis=(1, 2), initial=0.0),
+            np.asarray((diff == 0).all(axis=(1, 2))))
+
+
 def _lemma_result(ymin: float, worst_rel: float, lyap_ok: bool, unresolved: int,
-                  eq_chk: Check, gap: float, D: Array, mu_max: float, asym: float
-                  ) -> LemmaCheck:
-    """The report of a ``Y > 0`` that passed, from the measured quantities."""
+                  eq_chk: Check, gap: float, d_asym: float, d_sym: bool, mu_max: float,
+                  asym: float) -> LemmaCheck:
+    """The report of a ``Y > 0`` that passed, from the measured quantities
+    (``d_asym, d_sym``: :func:`_d_symmetry`)."""
     checks = [Check("Y > 0", ymin, 0.0, True, _M_Y),
               Check("AY + YA^T <= 0", worst_rel, 0.0, lyap_ok, _M_LYAP),
               Check("poles", float(unresolved), 0.0, unresolved == 0, _M_POLES),
@@ -518,8 +526,7 @@ def _lemma_result(ymin: float, worst_rel: float, lyap_ok: bool, unresolved: int,
               # pole_bounds(A))
               Check("det A != 0", gap, 1.0, gap > 1.0, _M_DET),
               # D = D^T exactly
-              Check("D = D^T", float(np.max(np.abs(D - D.T))) if D.size else 0.0, 0.0,
-                    bool(np.array_equal(D, D.T)), "max |D - D^T| (exact)")]
+              Check("D = D^T", d_asym, 0.0, d_sym, "max |D - D^T| (exact)")]
     margins = {"y_min_eig": ymin, "lyapunov_max_eig": worst_rel,
                "abscissa_bound": float(mu_max) if math.isfinite(mu_max) else 0.0}
     return LemmaCheck(_report(checks), margins, {"equality": eq_chk.value, "symmetry_Y": asym})
@@ -634,12 +641,14 @@ def _lemma_core(plants: list[Plant], Y: Array, tol: Tolerances) -> list[LemmaChe
     with np.errstate(divide="ignore", invalid="ignore"):
         gap = (np.abs(poles) / np.maximum(err, 1e-300)).min(axis=1)
     out: list[LemmaCheck | None] = [None] * N
+    d_asym, d_sym = _d_symmetry(np.stack([plants[i].D for i in L.tolist()]))
     for t, i in enumerate(L.tolist()):
         e = eq[t]
         if not use[t] or e is None:
             continue
         out[i] = _lemma_result(float(ymin[t]), float(worst_rel[t]), True, 0, e,
-                               float(gap[t]), plants[i].D, -math.inf, float(asym[i]))
+                               float(gap[t]), float(d_asym[t]), bool(d_sym[t]), -math.inf,
+                               float(asym[i]))
     return out
 
 
@@ -706,7 +715,9 @@ def _check_lemma_blocks(plant: Plant, Y: Array, tol: Tolerances) -> LemmaCheck:
         unresolved += int(np.count_nonzero(need))
     eq_chk = _equality_check(A, An, Bn, Cn, Yn, tol)
     gap = float(np.min(np.abs(all_poles) / np.maximum(all_err, 1e-300))) if n else math.inf
-    return _lemma_result(ymin, worst_rel, lyap_ok, unresolved, eq_chk, gap, D, mu_max, asym)
+    d_asym, d_sym = _d_symmetry(D[None])
+    return _lemma_result(ymin, worst_rel, lyap_ok, unresolved, eq_chk, gap, float(d_asym[0]),
+                         bool(d_sym[0]), mu_max, asym)
 
 
 def within(value: float, margin: float, scale: float, rounding: float) -> bool:
@@ -796,21 +807,28 @@ def _modal_rows_stack(A: Array) -> tuple[Array, NDArray[np.bool_]]:
 
 def _clusters(W: Array) -> list[Array]:
     """Orthonormal rows of the span of each group of nearly parallel unit rows of ``W``."""
-    return _clusters_stack(W[None])[0]
+    out: list[Array] = []
+    for _mem, Q in _cluster_groups(W[None]).values():
+        out.extend(np.asarray(q) for q in Q)
+    return out
 
 
-def _clusters_stack(W: Array) -> list[list[Array]]:
-    """:func:`_clusters` of each member of a stack ``(k, r, c)`` of unit rows.
+#: Clusters of a stack by size: ``c -> (members, Q)``, ``Q`` of shape ``(len(members), c, k)``.
+_Groups = dict[int, tuple[Array, Array]]
+
+
+def _cluster_groups(W: Array) -> _Groups:
+    """:func:`_clusters` of each member of a stack ``(N, k, k)`` of unit rows, by size.
 
     The groups are the connected components of the relation ``|w_i w_j^*| >= 1/2`` (its
-    transitive closure by repeated squaring, for the whole stack); each group of two or more
+    transitive closure by repeated squaring, for the whole stack); each group of ``c >= 2``
     rows gets the orthonormal rows ``Q`` of its span (one QR factorization per group, the
-    groups of one size together).
+    groups of one size together). Returns, per size ``c``, the member of each group and
+    the stack of its ``Q``.
     """
     N, k = W.shape[0], W.shape[1]
-    out: list[list[Array]] = [[] for _ in range(N)]
     if k < 2 or N == 0:
-        return out
+        return {}
     close = np.abs(W @ np.swapaxes(W.conj(), 1, 2)) >= 0.5
     R = close | np.swapaxes(close, 1, 2) | np.eye(k, dtype=bool)[None]
     count = np.count_nonzero(R)
@@ -823,16 +841,16 @@ def _clusters_stack(W: Array) -> list[list[Array]]:
         count = grown
     size = R.sum(axis=2)
     first = np.argmax(R, axis=2)  # the lowest row of each row's group
-    lead = (first == np.arange(k)[None, :]) & (size > 1)
-    groups: dict[int, list[tuple[int, Array]]] = {}
-    for i, j in zip(*np.nonzero(lead), strict=True):
-        rows = R[i, j].nonzero()[0]
-        groups.setdefault(rows.size, []).append((int(i), rows))
-    for members in groups.values():
-        X = np.stack([W[i][rows].T for i, rows in members])
+    mem, head = ((first == np.arange(k)[None, :]) & (size > 1)).nonzero()
+    sizes = size[mem, head]
+    out: _Groups = {}
+    for c in np.unique(sizes).tolist():
+        sel = sizes == c
+        m_c = mem[sel]
+        rows = R[m_c, head[sel]].nonzero()[1].reshape(-1, c)  # ascending in each group
+        X = np.swapaxes(W[m_c[:, None], rows], 1, 2)  # (groups, k, c): the rows as columns
         Q, _ = np.linalg.qr(X)
-        for (i, _rows), q in zip(members, Q, strict=True):
-            out[i].append(np.asarray(q.T))
+        out[c] = (m_c, np.swapaxes(Q, 1, 2))
     return out
 
 
@@ -912,8 +930,11 @@ def relative_residual(mid: Array, rad: Array, ref: Array, level: Array, margin: 
             rb, fb, lb = _whole(mi, ra, rf, lv)
             good = good and bool(rb <= margin * fb + lb)
             worst = max(worst, float(_ratio(rb[None], lb[None], fb[None])))
-        o, r = _modes_verdict(W[None], mi[None], ra[None], rf[None], lv[None], margin,
-                              [clusters])
+        by: dict[int, list[Array]] = {}
+        for Q in clusters:
+            by.setdefault(Q.shape[0], []).append(Q)
+        groups = {c: (np.zeros(len(qs), dtype=np.intp), np.stack(qs)) for c, qs in by.items()}
+        o, r = _modes_verdict(W[None], mi[None], ra[None], rf[None], lv[None], margin, groups)
         good, worst = good and bool(o[0]), max(worst, float(r[0]))
     return good, worst
 
@@ -930,22 +951,15 @@ def _whole_verdict(mid: Array, rad: Array, ref: Array, level: Array, margin: flo
 
 
 def _modes_verdict(W: Array, mi: Array, ra: Array, rf: Array, lv: Array, margin: float,
-                   clusters: list[list[Array]]) -> tuple[NDArray[np.bool_], Array]:
+                   groups: _Groups) -> tuple[NDArray[np.bool_], Array]:
     """The mode-by-mode and cluster-by-cluster part of :func:`relative_residual` for a stack
-    of one block each (``clusters``: one list per member)."""
+    of one block each (``groups``: the clusters, see :func:`_cluster_groups`)."""
     res_k, wref, lev_k = _row_bounds(W, mi, ra, rf, lv)
     ok = _within_all(res_k, margin, wref, lev_k)
     rel = _ratio(res_k, lev_k, wref)
-    by_size: dict[int, tuple[list[int], list[Array]]] = {}
-    for i, cl in enumerate(clusters):
-        for Q in cl:
-            ids, qs = by_size.setdefault(Q.shape[0], ([], []))
-            ids.append(i)
-            qs.append(Q)
-    for ids, qs in by_size.values():  # the clusters of one size together
-        mem = np.array(ids, dtype=np.intp)
+    for mem, Q in groups.values():  # the clusters of one size together
         rq, fq, lq = (vector_norms(x, -1)[:, None] for x in _row_bounds(
-            np.stack(qs), mi[mem], ra[mem], rf[mem], lv[mem]))
+            Q, mi[mem], ra[mem], rf[mem], lv[mem]))
         # the lower bound of ||Q rf||_F from the rows' lower bounds (each >= 0)
         np.logical_and.at(ok, mem, _within_all(rq, margin, fq, lq))
         np.maximum.at(rel, mem, _ratio(rq, lq, fq))
@@ -997,9 +1011,9 @@ def _equality_stack(An: Array, Bn: Array, Cn: Array, Yn: Array, tol: Tolerances,
     level = _equality_level(An, Cn, Yn)
     W, ok_w = _modal_rows_stack(An)
     W = np.where(ok_w[:, None, None], W, 0.0)
-    clusters = _clusters_stack(W)
+    groups = _cluster_groups(W)
     ok, rel = _whole_verdict(mid, rad, Bn, level, tol.equality)
-    o, r = _modes_verdict(W, mid, rad, Bn, level, tol.equality, clusters)
+    o, r = _modes_verdict(W, mid, rad, Bn, level, tol.equality, groups)
     ok &= o
     rel = np.maximum(rel, r)
     for j, i in enumerate(U_):

@@ -696,11 +696,17 @@ def balance(A: Array) -> tuple[Array, Array]:
     """
     if not np.all(np.isfinite(A)):
         raise ValueError("array must not contain infs or NaNs")
-    gebal = sla.get_lapack_funcs("gebal", (A,))
-    Ab, _lo, _hi, ps, info = gebal(A, scale=1, permute=0, overwrite_a=0)
+    Ab, _lo, _hi, ps, info = _lapack("gebal", A.dtype.char)(A, scale=1, permute=0,
+                                                             overwrite_a=0)
     if info < 0:  # pragma: no cover - an argument error of the call above
         raise ValueError(f"gebal: illegal value in argument {-info}")
     return Ab, np.asarray(ps, dtype=float)
+
+
+@functools.lru_cache(maxsize=64)
+def _lapack(name: str, char: str) -> Any:
+    """scipy's LAPACK routine ``name`` for arrays of type ``char`` (looked up once)."""
+    return sla.get_lapack_funcs(name, (np.zeros((1, 1), dtype=char),))
 
 
 @functools.lru_cache(maxsize=64)
@@ -730,7 +736,7 @@ def eig_stack(A: Array, *, left: bool, right: bool
     vl = np.empty((k, n, n)) if left else None
     vr = np.empty((k, n, n)) if right else None
     if n:
-        geev = sla.get_lapack_funcs("geev", (A,))
+        geev = _lapack("geev", A.dtype.char)
         lwork = _geev_lwork(n, left, right)
         for i in np.flatnonzero(ok).tolist():
             r_, i_, l_, v_, info = geev(A[i], lwork=lwork, compute_vl=int(left),
@@ -795,11 +801,14 @@ def _block_pole_bounds_many(As: Array) -> list[_PoleResult | None]:
             continue
         Ab, _ = balance(As[i])
         Abs[i] = Ab
-        nA[i] = float(np.linalg.norm(Ab))
+        v = Ab.ravel(order="K")
+        nA[i] = math.sqrt(float(v.dot(v)))  # numpy.linalg.norm(Ab): the same dot product
         # a block with S A S = -A has a spectrum symmetric about the imaginary axis: it is
         # either on the axis (what the square proof shows, without the eig below) or has a
         # pole in Re s > 0, which the eig below then resolves
-        mirror[i] = n <= AXIS_PROOF_MAX and mirror_symmetric(Ab)
+        # (S A S = -A needs a zero diagonal: a quick test first)
+        mirror[i] = (n <= AXIS_PROOF_MAX and not Ab.diagonal().any()
+                     and mirror_symmetric(Ab))
         if mirror[i]:
             sq = axis_by_square(Ab)
             if sq is not None:
@@ -825,7 +834,7 @@ def _block_pole_bounds_many(As: Array) -> list[_PoleResult | None]:
                 continue
             wi, ei, ax = w[j], err[j], np.zeros(n, dtype=bool)
             if not (near[j] or open_[j]):  # decided by the first-order bounds
-                out[i] = (wi.copy(), ei.copy(), ax)
+                out[i] = (wi, ei, ax)  # views: block_pole_bounds_many copies
                 continue
             if near[j] and (n <= WITNESS_BALL_MAX or mirror[i]):
                 res = gershgorin_radii(Abs[i], wi, vr[j], np.flatnonzero(close[j]),
