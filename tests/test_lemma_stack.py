@@ -98,7 +98,7 @@ def _members(n: int) -> tuple[tuple[str, nicert.Plant, np.ndarray], ...]:
     return tuple(out)
 
 
-@pytest.mark.parametrize("n", [4, 10])
+@pytest.mark.parametrize("n", [4, 5, 10, 40])
 def test_members_are_independent(n: int) -> None:
     ms = _members(n)
     alone = [_key(check_lemma_many([p], [Y])[0]) for _, p, Y in ms]

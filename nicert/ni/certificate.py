@@ -29,6 +29,7 @@ from nicert.ni.check import (
     VerificationReport,
     Witness,
     check_lemma,
+    check_lemma_many,
     check_witness,
 )
 from nicert.ni.frequency import definition_test
@@ -55,6 +56,7 @@ __all__ = [
     "VerificationReport",
     "Witness",
     "check_lemma",
+    "check_lemma_many",
     "check_witness",
     "load_json",
     "matrix_field",

@@ -7,7 +7,8 @@ python-flint's ball and rational arithmetic and the enclosures of :mod:`nicert.n
 What it proves, and the bound behind each comparison, is written out in
 ``docs/soundness.md``; the short form:
 
-``check_lemma(plant, Y)``
+``check_lemma(plant, Y)`` (and ``check_lemma_many`` for a stack of plants, each member judged
+as if alone: ``check_lemma`` is a stack of one)
     Works in the coordinates ``S = diag(Y)^{-1/2}`` rounded to powers of two, so the change of
     coordinates is exact. ``Y > 0`` by Rump's floating-point Cholesky test (rigorous).
     ``A Y + Y A^T <= delta I`` with ``delta`` an upper bound that includes the rounding of the
@@ -592,9 +593,10 @@ def _lemma_core(plants: list[Plant], Y: Array, tol: Tolerances) -> list[LemmaChe
     for q in (live & ~denseA).nonzero()[0].tolist():
         live[q] = (len(components(A[q], Y[q])) == 1
                    and len(components(An[q], A[q])) == 1)
-    # Y > 0 (Rump); where the plain test fails, the general code tries the others
+    # Y > 0 (Rump); where the plain test fails, the general code tries the others. S Y S is
+    # exactly symmetric (the scaling is exact), as is_spd demands: checked all the same
     evY, ok = eigvalsh_stack(Yn)
-    live &= ok
+    live &= ok & (Yn == np.swapaxes(Yn, 1, 2)).all(axis=(1, 2))
     if live.all():
         live = rump_stack(Yn)
     else:
