@@ -57,6 +57,7 @@ __all__ = [
     "VerificationReport",
     "Witness",
     "check_lemma",
+    "check_lemma_many",
     "check_witness",
     "load_json",
     "matrix_field",
