@@ -107,7 +107,7 @@ def prepare(plant: Plant) -> Prepared:
 
     The result is memoized in :attr:`Plant.memo` (a plant is immutable), so the pole screen,
     the minimality test and every route share one eigen-decomposition and one modal form.
-    It is :func:`prepare_many` of one plant.
+    It is :func:`prepare_many` of one plant (the same stacked core on a stack of one).
 
     Parameters
     ----------
@@ -117,7 +117,14 @@ def prepare(plant: Plant) -> Prepared:
     -------
     Prepared
     """
-    return prepare_many([plant])[0]
+    done = plant.memo.get("prepared")
+    if isinstance(done, Prepared):
+        return done
+    (out,) = _prepare_group([plant])
+    if isinstance(out, np.linalg.LinAlgError):
+        raise out
+    plant.memo["prepared"] = out
+    return out
 
 
 def prepare_many(plants: Sequence[Plant]) -> list[Prepared]:
@@ -227,7 +234,7 @@ def _prepare_group(plants: list[Plant]) -> list[Prepared | np.linalg.LinAlgError
         B = np.array([scaled[k].B for k in idx])
         C = np.array([scaled[k].C for k in idx])
         V = np.array([eigs[k][1] for k in idx])
-        forms = modal_forms(A, B, C, (lam[idx], V))
+        forms = modal_forms(A, B, C, (lam if len(idx) == len(plants) else lam[idx], V))
         for k, x, form in zip(idx, _solve_many(A, B), forms, strict=True):
             if isinstance(x, np.linalg.LinAlgError):
                 # an exactly zero pivot although no eigenvalue is tiny (rigid bodies whose
