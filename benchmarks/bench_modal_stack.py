@@ -4,7 +4,8 @@ For ``n`` in ``--sizes`` and stack sizes in ``--stacks`` it times, per member,
 :func:`nicert.ni.lemma.routes.prepare_many` followed by :func:`modal_candidates_many` on
 stacks of random NI plants (``random_ni_plant(n, 1, rng=1000 + i, condition=1e2)``), as ratios
 to one ``numpy.linalg.eig(A)`` of the same plants measured in the same run (best of 7 per
-plant, the median over the plants):
+plant, the median over the plants; all times are CPU times of the process,
+:func:`time.process_time`, since the machine is shared):
 
 * ``cold``: fresh plants, so the per-member :meth:`Plant.scaling` and the ``eig`` of the scaled
   plant are part of the time;
@@ -37,6 +38,10 @@ from nicert.models.families import random_ni_plant
 from nicert.models.plant import Plant
 from nicert.ni.lemma import routes
 
+#: CPU time of this process: the machine is shared, and wall-clock times of the many short
+#: calls vary with the other processes' load far more than the one eig baseline does.
+_clock = time.process_time
+
 
 def _plants(n: int, count: int) -> list[Plant]:
     return [random_ni_plant(n, 1, rng=1000 + i, condition=1e2)  # type: ignore[misc]
@@ -58,9 +63,9 @@ def eig_time(plants: list[Plant]) -> float:
     for p in plants:
         ts = []
         for _ in range(7):
-            t0 = time.perf_counter()
+            t0 = _clock()
             np.linalg.eig(p.A)
-            ts.append(time.perf_counter() - t0)
+            ts.append(_clock() - t0)
         best.append(min(ts))
     return statistics.median(best)
 
@@ -81,9 +86,9 @@ def per_member(fn: Any, plants: list[Plant], stack: int, warm: bool, reps: int) 
         total = 0.0
         for s in range(0, len(plants), stack):
             batch = _fresh(plants[s:s + stack], warm)
-            t0 = time.perf_counter()
+            t0 = _clock()
             fn(batch)
-            total += time.perf_counter() - t0
+            total += _clock() - t0
         best = min(best, total / len(plants))
     return best
 
