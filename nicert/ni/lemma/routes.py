@@ -24,6 +24,11 @@ independent check :func:`nicert.check_lemma`. Routes are entries of a registry
     where the float ``Y`` fails the Lyapunov check by its own rounding.
 ``sdp``
     The reduced SDP (equality eliminated, faces removed, margin maximised) with Clarabel.
+
+For groups of plants, :func:`prepare_many` and :func:`modal_candidates_many` run
+:func:`prepare` and the ``modal`` route on stacks of the members of one size (batched LAPACK,
+array expressions); :func:`prepare` and the ``modal`` route of one plant are the same code on
+a stack of one, and no member's answer depends on the other members.
 """
 
 from __future__ import annotations
@@ -209,19 +214,33 @@ def _prepare_group(plants: list[Plant]) -> list[Prepared | np.linalg.LinAlgError
     ``eig`` fails gets its error."""
     scs = [p.scaling() for p in plants]
     scaled = [Rescale(sc).apply(p) for p, sc in zip(plants, scs, strict=True)]
-    failed: dict[int, np.linalg.LinAlgError] = {}
+    out: list[Prepared | np.linalg.LinAlgError | None] = [None] * len(plants)
+    good: list[int] = []
     eigs, secs = [], []
     for k, q in enumerate(scaled):
         t0 = time.perf_counter()
         try:
-            eigs.append(q.eigen())
+            eig = q.eigen()
         except np.linalg.LinAlgError as exc:
-            failed[k] = exc
+            out[k] = exc
+            continue
         secs.append(time.perf_counter() - t0)
-    if failed:  # the others as a group of their own (their scaling and eig are cached)
-        good = [k for k in range(len(plants)) if k not in failed]
-        done = dict(zip(good, _prepare_group([plants[k] for k in good]), strict=True))
-        return [failed[k] if k in failed else done[k] for k in range(len(plants))]
+        eigs.append(eig)
+        good.append(k)
+    done = _prepared([plants[k] for k in good], [scs[k] for k in good],
+                     [scaled[k] for k in good], eigs, secs)
+    for k, prep in zip(good, done, strict=True):
+        out[k] = prep
+    return [o for o in out if o is not None]
+
+
+def _prepared(plants: list[Plant], scs: list[Scaling], scaled: list[Plant],
+              eigs: list[tuple[NDArray[np.complex128], NDArray[np.complex128]]],
+              secs: list[float]) -> list[Prepared]:
+    """The stacked core of :func:`prepare_many`: members of one size with their scaling,
+    scaled plant, ``eig`` of it and its time."""
+    if not plants:
+        return []
     lam = np.array([e[0] for e in eigs])  # np.array of a list: np.stack, with less overhead
     absl = np.abs(lam)
     regular = absl.min(axis=1) > 1e-13 * np.maximum(absl.max(axis=1), 1e-300)
