@@ -24,6 +24,11 @@ independent check :func:`nicert.check_lemma`. Routes are entries of a registry
     where the float ``Y`` fails the Lyapunov check by its own rounding.
 ``sdp``
     The reduced SDP (equality eliminated, faces removed, margin maximised) with Clarabel.
+
+For groups of plants, :func:`prepare_many` and :func:`modal_candidates_many` run
+:func:`prepare` and the ``modal`` route on stacks of the members of one size (batched LAPACK,
+array expressions); :func:`prepare` and the ``modal`` route of one plant are the same code on
+a stack of one, and no member's answer depends on the other members.
 """
 
 from __future__ import annotations
@@ -107,7 +112,7 @@ def prepare(plant: Plant) -> Prepared:
 
     The result is memoized in :attr:`Plant.memo` (a plant is immutable), so the pole screen,
     the minimality test and every route share one eigen-decomposition and one modal form.
-    It is :func:`prepare_many` of one plant.
+    It is :func:`prepare_many` of one plant (the same stacked core on a stack of one).
 
     Parameters
     ----------
@@ -117,7 +122,14 @@ def prepare(plant: Plant) -> Prepared:
     -------
     Prepared
     """
-    return prepare_many([plant])[0]
+    done = plant.memo.get("prepared")
+    if isinstance(done, Prepared):
+        return done
+    (out,) = _prepare_group([plant])
+    if isinstance(out, np.linalg.LinAlgError):
+        raise out
+    plant.memo["prepared"] = out
+    return out
 
 
 def prepare_many(plants: Sequence[Plant]) -> list[Prepared]:
@@ -202,19 +214,33 @@ def _prepare_group(plants: list[Plant]) -> list[Prepared | np.linalg.LinAlgError
     ``eig`` fails gets its error."""
     scs = [p.scaling() for p in plants]
     scaled = [Rescale(sc).apply(p) for p, sc in zip(plants, scs, strict=True)]
-    failed: dict[int, np.linalg.LinAlgError] = {}
+    out: list[Prepared | np.linalg.LinAlgError | None] = [None] * len(plants)
+    good: list[int] = []
     eigs, secs = [], []
     for k, q in enumerate(scaled):
         t0 = time.perf_counter()
         try:
-            eigs.append(q.eigen())
+            eig = q.eigen()
         except np.linalg.LinAlgError as exc:
-            failed[k] = exc
+            out[k] = exc
+            continue
         secs.append(time.perf_counter() - t0)
-    if failed:  # the others as a group of their own (their scaling and eig are cached)
-        good = [k for k in range(len(plants)) if k not in failed]
-        done = dict(zip(good, _prepare_group([plants[k] for k in good]), strict=True))
-        return [failed[k] if k in failed else done[k] for k in range(len(plants))]
+        eigs.append(eig)
+        good.append(k)
+    done = _prepared([plants[k] for k in good], [scs[k] for k in good],
+                     [scaled[k] for k in good], eigs, secs)
+    for k, prep in zip(good, done, strict=True):
+        out[k] = prep
+    return [o for o in out if o is not None]
+
+
+def _prepared(plants: list[Plant], scs: list[Scaling], scaled: list[Plant],
+              eigs: list[tuple[NDArray[np.complex128], NDArray[np.complex128]]],
+              secs: list[float]) -> list[Prepared]:
+    """The stacked core of :func:`prepare_many`: members of one size with their scaling,
+    scaled plant, ``eig`` of it and its time."""
+    if not plants:
+        return []
     lam = np.array([e[0] for e in eigs])  # np.array of a list: np.stack, with less overhead
     absl = np.abs(lam)
     regular = absl.min(axis=1) > 1e-13 * np.maximum(absl.max(axis=1), 1e-300)
@@ -227,7 +253,7 @@ def _prepare_group(plants: list[Plant]) -> list[Prepared | np.linalg.LinAlgError
         B = np.array([scaled[k].B for k in idx])
         C = np.array([scaled[k].C for k in idx])
         V = np.array([eigs[k][1] for k in idx])
-        forms = modal_forms(A, B, C, (lam[idx], V))
+        forms = modal_forms(A, B, C, (lam if len(idx) == len(plants) else lam[idx], V))
         for k, x, form in zip(idx, _solve_many(A, B), forms, strict=True):
             if isinstance(x, np.linalg.LinAlgError):
                 # an exactly zero pivot although no eigenvalue is tiny (rigid bodies whose
