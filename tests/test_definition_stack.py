@@ -240,3 +240,39 @@ def test_argument_errors() -> None:
     with pytest.raises(ValueError):
         definition_test_many([random_ni_plant(4, 1, rng=1)], axis_rtol=2.0)
     assert definition_test_many([]) == []
+
+
+def test_modal_setup_of_a_stack_is_that_of_each() -> None:
+    plants = [_fresh(p).scaled()[0] for p in _pool() if p.n_states in (4, 10)]
+    stack = freq._modal_setups(plants)
+    for p, f in zip(plants, stack, strict=True):
+        one = freq._Modal(_fresh(p))
+        assert f.ok == one.ok
+        if not f.ok:
+            continue
+        for name in ("lam", "Ch", "Bh", "W", "c_col", "b_row", "cw", "r_col", "rb"):
+            assert np.array_equal(getattr(f, name), getattr(one, name)), name
+        for name in ("e_c", "e_r", "e_b", "g", "d_norm"):
+            assert getattr(f, name) == getattr(one, name), name
+
+
+def test_resonance_samples_array_path_is_the_loop(monkeypatch: pytest.MonkeyPatch) -> None:
+    import nicert.ni.poles as poles
+
+    real = poles._plain_samples
+    used = 0
+    for i in range(60):
+        p = random_ni_plant(4 + (i % 4) * 6, 1 + i % 2, rng=6000 + i,
+                            damping=(1e-4, 1e-1), condition=[1e2, 1e4, 1e6][i % 3],
+                            badly_scaled=i % 4 == 0)
+        sc = poles.pole_screen(p)
+        for alpha in (1.0, p.scaling().alpha):
+            ex = np.zeros(sc.poles.size, dtype=bool)
+            got = poles.resonance_samples(sc, alpha, ex)
+            used += real(sc.poles / alpha, sc.err / alpha,
+                         np.flatnonzero(sc.poles.imag > 0)) is not None
+            monkeypatch.setattr(poles, "_plain_samples", lambda *a: None)
+            loop = poles.resonance_samples(sc, alpha, ex)
+            monkeypatch.setattr(poles, "_plain_samples", real)
+            assert np.array_equal(got[0], loop[0]) and got[1] == loop[1]
+    assert used > 0

@@ -435,74 +435,30 @@ class _Modal:
     above 1e8) to help.
     """
 
-    def __init__(self, plant: Plant) -> None:
+    # set by :func:`_setup_modals` (where ``ok``)
+    lam: CArray
+    Ch: CArray
+    Bh: CArray
+    D: Array
+    W: CArray
+    c_col: Array
+    b_row: Array
+    cw: Array
+    r_col: Array
+    rb: Array
+    e_c: float
+    e_r: float
+    e_b: float
+    g: float
+    d_norm: float
+
+    def __init__(self, plant: Plant, *, setup: bool = True) -> None:
+        self.plant = plant
         self.count = 0
         self.ok = False
-        A = plant.A
-        n, m = plant.n_states, plant.n_io
-        self.n, self.m = n, m
-        with np.errstate(all="ignore"):
-            lam, V = plant.eigen()  # the plant's one eig (cached; the routes use it too)
-            if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(V))):
-                return
-            try:
-                lu = sla.lu_factor(V, check_finite=False)
-            except (np.linalg.LinAlgError, ValueError):
-                return
-            Bh = sla.lu_solve(lu, plant.B.astype(complex), check_finite=False)
-            # V^{-1} from the same LU, in its place (LAPACK getri: no identity, no copy;
-            # only norms of it are kept, so it is freed below: memory at n = 2000)
-            getri, getri_lwork = sla.get_lapack_funcs(("getri", "getri_lwork"), (lu[0],))
-            lwork, _ = getri_lwork(n)
-            Vi, info = getri(lu[0], lu[1], lwork=int(lwork.real), overwrite_lu=1)
-            del lu
-            if info != 0:
-                return
-            Ch = plant.C @ V
-        if not all(np.all(np.isfinite(M)) for M in (Bh, Vi, Ch)):
-            return
-        # upper bounds of the 2-norms (no SVD, which costs 1.5x one eig(A) at n = 2000); the
-        # computed inverse is within 8 n eps cond(V) ||V^{-1}|| of V^{-1} (first order)
-        v_norm = norm2_upper(V)
-        vi_est = norm2_upper(Vi)
-        vi_rows = np.linalg.norm(Vi, axis=1)
-        del Vi
-        k_inv = 8 * n * _EPS * v_norm * vi_est
-        if not (math.isfinite(k_inv) and v_norm * vi_est <= 1e8 and k_inv < 0.5):
-            return
-        vi_norm = vi_est / (1.0 - k_inv)  # >= ||V^{-1}||_2
-        cond = v_norm * vi_norm
-        g = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
-        absV = np.abs(V)
-        self.e_c = g * float(np.linalg.norm(np.abs(plant.C) @ absV))
-        # ||r_j|| of each column of R = A V - V Lambda, at the level of the true residual
-        # (an error-free split of the product); else with the rounding of a plain evaluation
-        r_split = eigen_residuals(A, V, lam)
-        if r_split is not None:
-            r_col = r_split
-        else:
-            R = A @ V - V * lam[None, :]
-            r_col = np.linalg.norm(R, axis=0) + g * np.linalg.norm(
-                np.abs(A) @ absV + absV * np.abs(lam)[None, :], axis=0)
-        del absV
-        r_norm = float(np.linalg.norm(r_col))
-        self.e_r = r_norm * vi_norm  # ||V^{-1} R||
-        # ||w_i|| of each row of V^{-1} (the left eigenvectors), with the error of the computed
-        # inverse: |(V^{-1} R)_ij| <= ||w_i|| ||r_j||
-        w_row = vi_rows + k_inv * vi_norm
-        self.e_b = 8 * n * _EPS * cond * float(np.linalg.norm(Bh))
-        self.g = g
-        self.lam = lam
-        self.Ch, self.Bh, self.D = Ch, Bh, plant.D
-        # W[i, a * m + b] = C^[a, i] B^[i, b]: the residue of mode i, flattened
-        self.W = (Ch.T[:, :, None] * Bh[:, None, :]).reshape(n, m * m)
-        self.c_col = np.linalg.norm(Ch, axis=0)  # ||c_i||
-        self.b_row = np.linalg.norm(Bh, axis=1)  # ||b_i||
-        self.cw = self.c_col * w_row
-        self.r_col = r_col
-        self.rb = r_col * self.b_row
-        self.d_norm = float(np.linalg.norm(plant.D))
-        self.ok = bool(np.all(np.isfinite(self.cw)) and np.all(np.isfinite(self.rb)))
+        self.n, self.m = plant.n_states, plant.n_io
+        if setup:
+            _setup_modals([self])
 
     def __call__(self, omega: Array) -> tuple[CArray, Array]:
         """``G(j omega_k)``, shape (k, m, m), and the rounding bound of each, shape (k,).
@@ -511,6 +467,133 @@ class _Modal:
         """
         w = np.atleast_1d(np.asarray(omega, dtype=float))
         return _modal_many([self], [w])[0]
+
+
+#: Complex entries of ``V`` and ``V^{-1}`` kept together by :func:`_setup_modals` (members
+#: of a stack are set up in groups of at most this many entries: memory at n = 2000).
+_SETUP_ENTRIES = 1 << 21
+
+
+def _modal_setups(plants: Sequence[Plant]) -> list[_Modal]:
+    """:class:`_Modal` of every plant of a stack (:func:`_setup_modals`)."""
+    out = [_Modal(p, setup=False) for p in plants]
+    _setup_modals(out)
+    return out
+
+
+def _setup_modals(modals: Sequence[_Modal]) -> None:
+    """Set up the modal responses of a stack: one LU of ``V`` each, the rest as arrays.
+
+    Per member, LAPACK's ``getrf`` / ``getrs`` / ``getri`` (``B^ = V^{-1} B`` and ``V^{-1}``
+    from one LU) and the error-free residual bound
+    :func:`nicert.ni.enclosures.eigen_residuals`; the norms, products and bounds of the
+    class docstring for the members of one size at once, as stacked array expressions
+    (reductions along each member's own axes), so each member's values are those it gets
+    alone. A member whose eigenvectors or LU are not finite, or whose ``V`` is too
+    ill-conditioned, keeps ``ok`` False.
+    """
+    groups: dict[tuple[int, int], list[_Modal]] = {}
+    for mo in modals:
+        groups.setdefault((mo.n, mo.m), []).append(mo)
+    for (n, _m), ms in groups.items():
+        step = max(1, _SETUP_ENTRIES // max(2 * n * n, 1))
+        for j in range(0, len(ms), step):
+            _setup_group(ms[j:j + step], n)
+
+
+def _setup_group(ms: Sequence[_Modal], n: int) -> None:
+    """:func:`_setup_modals` of members of one size ``(n, m)``."""
+    keep: list[_Modal] = []
+    parts: list[tuple[CArray, CArray, CArray, CArray]] = []  # lam, V, B^, V^{-1}
+    getrf, getrs, getri, getri_lwork = sla.get_lapack_funcs(
+        ("getrf", "getrs", "getri", "getri_lwork"), dtype=np.complex128)
+    lwork = int(getri_lwork(n)[0].real)
+    with np.errstate(all="ignore"):
+        for mo in ms:
+            lam, V = mo.plant.eigen()  # the plant's one eig (cached; the routes use it too)
+            if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(V))):
+                continue
+            lu, piv, info = getrf(V)
+            if info < 0:  # pragma: no cover - an illegal argument
+                continue
+            Bh, info = getrs(lu, piv, mo.plant.B.astype(complex))
+            if info != 0:  # pragma: no cover - an illegal argument
+                continue
+            # V^{-1} from the same LU, in its place (getri: no identity, no copy)
+            Vi, info = getri(lu, piv, lwork=lwork, overwrite_lu=1)
+            if info != 0:
+                continue
+            keep.append(mo)
+            parts.append((np.asarray(lam), np.asarray(V), np.asarray(Bh), np.asarray(Vi)))
+        if not keep:
+            return
+        lam_s = np.stack([q[0] for q in parts])
+        V = np.stack([q[1] for q in parts])
+        Bh = np.stack([q[2] for q in parts])
+        Vi = np.stack([q[3] for q in parts])
+        del parts
+        C = np.stack([mo.plant.C for mo in keep])
+        Ch = C @ V
+        finite = (np.all(np.isfinite(Bh), axis=(1, 2)) & np.all(np.isfinite(Vi), axis=(1, 2))
+                  & np.all(np.isfinite(Ch), axis=(1, 2)))
+        # upper bounds of the 2-norms (no SVD, which costs 1.5x one eig(A) at n = 2000); the
+        # computed inverse is within 8 n eps cond(V) ||V^{-1}|| of V^{-1} (first order)
+        v_norm = _norm2_upper_stack(V)
+        vi_est = _norm2_upper_stack(Vi)
+        vi_rows = np.linalg.norm(Vi, axis=2)
+        del Vi
+        k_inv = 8 * n * _EPS * v_norm * vi_est
+        good = finite & np.isfinite(k_inv) & (v_norm * vi_est <= 1e8) & (k_inv < 0.5)
+        vi_norm = vi_est / (1.0 - k_inv)  # >= ||V^{-1}||_2
+        cond = v_norm * vi_norm
+        g = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
+        absV = np.abs(V)
+        e_c = g * np.linalg.norm(np.abs(C) @ absV, axis=(1, 2))
+        r_col = np.empty((len(keep), n))
+        for k, mo in enumerate(keep):
+            if not good[k]:
+                continue
+            # ||r_j|| of each column of R = A V - V Lambda, at the level of the true residual
+            # (an error-free split of the product); else with the rounding of a plain
+            # evaluation
+            A = mo.plant.A
+            r_split = eigen_residuals(A, V[k], lam_s[k])
+            if r_split is not None:
+                r_col[k] = r_split
+            else:
+                R = A @ V[k] - V[k] * lam_s[k][None, :]
+                r_col[k] = np.linalg.norm(R, axis=0) + g * np.linalg.norm(
+                    np.abs(A) @ absV[k] + absV[k] * np.abs(lam_s[k])[None, :], axis=0)
+        del absV
+        e_r = np.linalg.norm(r_col, axis=1) * vi_norm  # ||V^{-1} R||
+        # ||w_i|| of each row of V^{-1} (the left eigenvectors), with the error of the computed
+        # inverse: |(V^{-1} R)_ij| <= ||w_i|| ||r_j||
+        w_row = vi_rows + (k_inv * vi_norm)[:, None]
+        e_b = 8 * n * _EPS * cond * np.linalg.norm(Bh, axis=(1, 2))
+        mm = Ch.shape[1] * Bh.shape[2]
+        # W[i, a * m + b] = C^[a, i] B^[i, b]: the residue of mode i, flattened
+        W = (np.swapaxes(Ch, 1, 2)[:, :, :, None] * Bh[:, :, None, :]).reshape(len(keep), n, mm)
+        c_col = np.linalg.norm(Ch, axis=1)  # ||c_i||
+        b_row = np.linalg.norm(Bh, axis=2)  # ||b_i||
+        cw = c_col * w_row
+        rb = r_col * b_row
+        ok = good & np.all(np.isfinite(cw), axis=1) & np.all(np.isfinite(rb), axis=1)
+        d_norm = np.linalg.norm(np.stack([mo.plant.D for mo in keep]), axis=(1, 2))
+    for k, mo in enumerate(keep):
+        if not ok[k]:
+            continue
+        mo.lam, mo.Ch, mo.Bh, mo.D = lam_s[k], Ch[k], Bh[k], mo.plant.D
+        mo.e_c, mo.e_r, mo.e_b, mo.g = float(e_c[k]), float(e_r[k]), float(e_b[k]), g
+        mo.W, mo.c_col, mo.b_row = W[k], c_col[k], b_row[k]
+        mo.cw, mo.r_col, mo.rb = cw[k], r_col[k], rb[k]
+        mo.d_norm = float(d_norm[k])
+        mo.ok = True
+
+
+def _norm2_upper_stack(M: CArray) -> Array:
+    """``min(||M_k||_F, sqrt(||M_k||_1 ||M_k||_inf)) >= ||M_k||_2`` of each matrix, no SVD."""
+    return np.asarray(np.minimum(np.linalg.norm(M, axis=(1, 2)), np.sqrt(
+        np.linalg.norm(M, 1, axis=(1, 2)) * np.linalg.norm(M, np.inf, axis=(1, 2)))))
 
 
 def _modal_many(fasts: Sequence[_Modal], omegas: Sequence[Array]
@@ -616,11 +699,14 @@ def _phi_min(G: CArray) -> Array:
 ModalTable = tuple[CArray, Array, NDArray[np.bool_], Array, Array]
 
 
-#: What the steps of one member's test ask of the stack: the modal response of its plant at
-#: these frequencies (sorted, distinct), as :func:`_modal_table` gives it.
-_Request = tuple[_Modal, Array]
+#: What the steps of one member's test ask of the stack: the modal response of this (scaled)
+#: plant at these frequencies (sorted, distinct).
+_Request = tuple[Plant, Array]
+#: What the stack answers: the plant's modal response (:func:`_modal_setups`) and its table
+#: at the frequencies (:func:`_modal_table`), or None where the modal response is not usable.
+_Answer = tuple[_Modal, "ModalTable"] | None
 #: One member's test (:func:`_test_steps`): its requests, what it receives, its result.
-_Steps = Generator[_Request, "ModalTable | None", "DefinitionResult"]
+_Steps = Generator[_Request, _Answer, "DefinitionResult"]
 
 
 def _modal_table(fasts: Sequence[_Modal], omegas: Sequence[Array]) -> list[ModalTable]:
@@ -781,8 +867,10 @@ class _Sweep:
         assert self.fast is not None
         return _modal_table([self.fast], [w])[0]
 
-    def preload(self, omega: Array, table: ModalTable) -> None:
-        """Keep the modal responses ``table`` (of :func:`_modal_table`) at sorted ``omega``."""
+    def attach(self, fast: _Modal, omega: Array, table: ModalTable) -> None:
+        """Use the modal response ``fast`` (``ok``), whose ``table`` (:func:`_modal_table`) at
+        the sorted ``omega`` the stack has computed."""
+        self.fast = fast
         self._cache = (np.asarray(omega, dtype=float), *table)
 
     def _rel(self, w: Array) -> Array:
@@ -1505,23 +1593,13 @@ def definition_test_many(plants: Sequence[Plant], *, tol: Tolerances | None = No
     waiting: list[tuple[int, _Steps, _Request]] = []
     for i, p in enumerate(plants):
         steps = _test_steps(p, tol, axis_rtol, crossing_rtol, first)
-        req = _advance(steps, None)
+        req = _advance(steps, None, start=True)
         if isinstance(req, DefinitionResult):
             out[i] = req
         else:
             waiting.append((i, steps, req))
-    reqs = [r for _, _, r in waiting]
-    tables: list[ModalTable | BaseException]
-    try:
-        tables = list(_modal_table([f for f, _ in reqs], [w for _, w in reqs]))
-    except _NUMERICAL:  # one member's failure: each alone, the failure its own
-        tables = []
-        for f, w in reqs:
-            try:
-                tables.append(_modal_table([f], [w])[0])
-            except _NUMERICAL as exc:
-                tables.append(exc)
-    for (i, steps, _), t in zip(waiting, tables, strict=True):
+    answers = _modal_stage([r for _, _, r in waiting])
+    for (i, steps, _), t in zip(waiting, answers, strict=True):
         res = _advance(steps, t)
         if not isinstance(res, DefinitionResult):  # pragma: no cover - one request each
             raise RuntimeError("the Definition-1 test asked for a second modal stage")
@@ -1533,15 +1611,39 @@ def definition_test_many(plants: Sequence[Plant], *, tol: Tolerances | None = No
 _NUMERICAL = (np.linalg.LinAlgError, ValueError, ArithmeticError)
 
 
-def _advance(steps: _Steps, value: ModalTable | BaseException | None
+def _modal_stage(reqs: Sequence[_Request]) -> list[_Answer | BaseException]:
+    """The stack's shared stage: modal responses set up and evaluated for all requests.
+
+    A numerical failure of the stacked evaluation sends each member through it alone, so a
+    failure is its member's (returned in its place, to be thrown into its steps).
+    """
+    fasts = _modal_setups([p for p, _ in reqs])
+    ok = [k for k, f in enumerate(fasts) if f.ok]
+    out: list[_Answer | BaseException] = [None] * len(reqs)
+    try:
+        tables: list[ModalTable | BaseException] = list(
+            _modal_table([fasts[k] for k in ok], [reqs[k][1] for k in ok]))
+    except _NUMERICAL:  # one member's failure: each alone, the failure its own
+        tables = []
+        for k in ok:
+            try:
+                tables.append(_modal_table([fasts[k]], [reqs[k][1]])[0])
+            except _NUMERICAL as exc:
+                tables.append(exc)
+    for k, t in zip(ok, tables, strict=True):
+        out[k] = t if isinstance(t, BaseException) else (fasts[k], t)
+    return out
+
+
+def _advance(steps: _Steps, value: _Answer | BaseException | None, start: bool = False
              ) -> _Request | DefinitionResult:
     """Run a member's steps on to their next request, or to their result.
 
-    ``value``: None to start, else what the stack computed for the request (or the failure
-    it raised, thrown into the steps).
+    ``start``: the first step; else ``value`` is what the stack computed for the request (or
+    the failure it raised, thrown into the steps).
     """
     try:
-        if value is None:
+        if start:
             return next(steps)
         if isinstance(value, BaseException):
             return steps.throw(value)
@@ -1758,7 +1860,7 @@ def _test_steps(plant: Plant, tol: Tolerances, axis_rtol: float, crossing_rtol: 
     skip = np.zeros(pts.size, dtype=bool)
     for w0 in _merge(axis_w):
         skip |= np.abs(pts - w0) <= 1e-13 * w0
-    sweep = _Sweep(resp, tol.witness, static_gain_scale(ps), fast=_Modal(ps))
+    sweep = _Sweep(resp, tol.witness, static_gain_scale(ps))
     cross_out = cross * sc.alpha
     # a clear violation in the modal response (O(n m^2) per frequency, no Schur form) is
     # offered to the checker at once: proved, it ends the test without the rest of the sweep
@@ -1767,11 +1869,11 @@ def _test_steps(plant: Plant, tol: Tolerances, axis_rtol: float, crossing_rtol: 
     # then at the rest
     wk = pts[~skip]
     at_poles = np.isin(wk, _merge(np.concatenate([pole_w, np.abs(screen.poles.imag) / sc.alpha])))
-    if sweep.fast is not None:  # the stack's stage: every sample's modal response at once
-        w_all = np.unique(wk)
-        table = yield sweep.fast, w_all
-        if table is not None:
-            sweep.preload(w_all, table)
+    # the stack's stage: the modal response (set up for all members together) at every sample
+    w_all = np.unique(wk)
+    got = yield ps, w_all
+    if got is not None:
+        sweep.attach(got[0], w_all, got[1])
     for part in (wk[at_poles], wk[~at_poles]):
         early = sweep.modal_violation(part, -first * tol.witness)
         if early is not None:

@@ -168,6 +168,9 @@ def resonance_samples(screen: PoleScreen, alpha: float, exclude: NDArray[np.bool
     """
     c = screen.poles / alpha
     r = screen.err / alpha
+    fast = _plain_samples(c, r, np.flatnonzero((c.imag > 0) & ~exclude))
+    if fast is not None:
+        return fast, []
     out: list[NDArray[np.float64]] = []
     notes: list[str] = []
     window_total = 0
@@ -202,3 +205,29 @@ def resonance_samples(screen: PoleScreen, alpha: float, exclude: NDArray[np.bool
         return np.zeros(0), notes
     pts = np.concatenate(out)
     return np.unique(pts[np.isfinite(pts) & (pts > 0)]), notes
+
+
+def _plain_samples(c: NDArray[np.complex128], r: NDArray[np.float64], idx: NDArray[np.intp]
+                   ) -> NDArray[np.float64] | None:
+    """:func:`resonance_samples` when every resonance takes the offsets alone, as arrays.
+
+    That is, when each pole of ``idx`` is enclosed away from the axis, resolved by the float
+    frequencies and enclosed to a quarter of its half-bandwidth: then no note and no uniform
+    window, and the samples are ``Im c +- s_lo * RESONANCE_OFFSETS`` (the same floats the
+    loop of :func:`resonance_samples` computes). None otherwise (the loop decides).
+    """
+    if idx.size == 0:
+        return np.zeros(0)
+    w0 = c.imag[idx]
+    rk = r[idx]
+    s_lo = -c.real[idx] - rk
+    s_hi = -c.real[idx] + rk
+    with np.errstate(all="ignore"):
+        top = w0 + (rk + RESONANCE_REACH * s_hi)
+        if not (np.all(s_lo > 0) and np.all(np.isfinite(s_hi)) and np.all(np.isfinite(top))
+                and np.all(s_lo >= FLOATS_PER_HALF_BANDWIDTH * np.spacing(top))
+                and np.all(rk <= 0.25 * s_lo)):
+            return None
+        off = np.concatenate([-RESONANCE_OFFSETS[::-1], RESONANCE_OFFSETS])
+        pts = (w0[:, None] + s_lo[:, None] * off[None, :]).ravel()
+    return np.unique(pts[np.isfinite(pts) & (pts > 0)])
