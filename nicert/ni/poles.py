@@ -91,6 +91,19 @@ def pole_witness(plant: Plant, screen: PoleScreen | None = None) -> Witness | No
     Definition 1, condition 1 of the paper.
     """
     sc = screen or pole_screen(plant)
+    # the same computation for the plant's own (memoized) screen: memoized with it, so the
+    # pole stage of certify and the frequency test share it
+    own = sc is plant.memo.get("pole_screen")
+    if own and "pole_witness" in plant.memo:
+        done: Witness | None = plant.memo["pole_witness"]
+        return done
+    found = _pole_witness(plant, sc)
+    if own:
+        plant.memo["pole_witness"] = found
+    return found
+
+
+def _pole_witness(plant: Plant, sc: PoleScreen) -> Witness | None:
     if np.any(sc.rhp):
         k = int(np.argmax(np.where(sc.rhp, sc.poles.real - sc.err, -np.inf)))
         p = complex(sc.poles[k])
