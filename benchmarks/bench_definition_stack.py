@@ -71,22 +71,25 @@ def _clear_cache() -> None:
     _cached_block_pole_bounds.cache_clear()
 
 
-def _best(base: Sequence[Plant], fn: Callable[[list[Plant]], object], reps: int,
-          warm: bool = False) -> float:
+def _best(base: Sequence[Plant], kinds: dict[str, tuple[Callable[[list[Plant]], object], bool]],
+          reps: int) -> dict[str, float]:
+    """Best of ``reps`` of each kind ``name: (fn, warm)``, the kinds interleaved in every
+    repetition (so a change of the machine's load reaches all of them alike)."""
     from nicert.ni.poles import pole_screen
 
-    out = []
+    best = dict.fromkeys(kinds, float("inf"))
     for _ in range(reps):
-        fresh = [Plant(p.A, p.B, p.C, p.D) for p in base]
-        _clear_cache()
-        if warm:
-            for p in fresh:
-                p.scaled()[0].eigen()
-                pole_screen(p)
-        t0 = time.perf_counter()
-        fn(fresh)
-        out.append(time.perf_counter() - t0)
-    return min(out)
+        for name, (fn, warm) in kinds.items():
+            fresh = [Plant(p.A, p.B, p.C, p.D) for p in base]
+            _clear_cache()
+            if warm:
+                for p in fresh:
+                    p.scaled()[0].eigen()
+                    pole_screen(p)
+            t0 = time.perf_counter()
+            fn(fresh)
+            best[name] = min(best[name], time.perf_counter() - t0)
+    return best
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -108,10 +111,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             res = definition_test_many([Plant(p.A, p.B, p.C, p.D) for p in base])
             not_ni = [i for i, r in enumerate(res) if r.is_ni is not True]
             bad += len(not_ni)
-            eig = _best(base, lambda ps: [np.linalg.eig(p.A) for p in ps], args.reps) / k
-            cold = _best(base, definition_test_many, args.reps) / k
-            warm = _best(base, definition_test_many, args.reps, warm=True) / k
-            loop = _best(base, lambda ps: [definition_test(p) for p in ps], args.reps) / k
+            t = _best(base, {
+                "eig": (lambda ps: [np.linalg.eig(p.A) for p in ps], False),
+                "cold": (definition_test_many, False),
+                "warm": (definition_test_many, True),
+                "loop": (lambda ps: [definition_test(p) for p in ps], False)}, args.reps)
+            eig, cold, warm, loop = (t[key] / k for key in ("eig", "cold", "warm", "loop"))
             line = (f"{n:>4} {k:>5} {eig * 1e6:>8.1f} {cold / eig:>6.1f}x {warm / eig:>6.1f}x "
                     f"{loop / eig:>6.1f}x")
             if args.baseline:
