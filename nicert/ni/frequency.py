@@ -47,6 +47,13 @@ sample itself (if below twice the floor) is checked before the minimizer refines
 only order the work: every witness is still the checker's, and the verdict "NI" still rests
 on every sample above.
 
+:func:`definition_test_many` runs the test on a stack of plants (of any sizes):
+each member's own steps (conditions 1-4, its crossings by its own QZ, its samples), with
+the modal responses of all members -- their set-up and their values at every sample --
+computed together as array expressions, so that for the common member (strictly stable
+poles, symmetric ``D`` and ``G(0)``) the sweep is a look-up. A member's result is the one
+it gets alone, bit for bit; :func:`definition_test` is the stack of one.
+
 Everything is computed on the balanced and scaled plant of :meth:`nicert.Plant.scaled`
 (``G~(s) = G(alpha s) / (beta gamma)``, which is NI exactly when ``G`` is) and reported in the
 units of the given plant. A witness is returned only after :func:`nicert.check_witness` has
