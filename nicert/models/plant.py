@@ -13,7 +13,7 @@ import math
 import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +31,7 @@ from nicert.errors import (
     PlantFileError,
 )
 
-__all__ = ["Plant", "Scaling", "fill_caches"]
+__all__ = ["Plant", "Scaling", "balance", "fill_caches"]
 
 Array = NDArray[Any]
 
@@ -665,7 +665,7 @@ class Plant:
         M[:n, :n] = self.A
         M[:n, n:] = self.B
         M[n:, :n] = self.C
-        t = _balance(M)[:n]
+        t = balance(M)[1][:n]
         t.setflags(write=False)
         At = self.A / t[:, None] * t[None, :]
 
@@ -766,20 +766,29 @@ class Plant:
         return f"Plant{label}(n={self.n_states}, m={self.n_io})"
 
 
-def _balance(M: Array) -> Array:
-    """The scaling vector of :func:`scipy.linalg.matrix_balance` (``permute=False``).
+@lru_cache(maxsize=8)
+def _gebal(char: str) -> Any:
+    """LAPACK's ``gebal`` for arrays of type ``char`` (looked up once)."""
+    return sla.get_lapack_funcs("gebal", (np.zeros((1, 1), dtype=char),))
 
-    LAPACK's ``gebal`` called directly, as ``matrix_balance`` calls it (the same routine on
-    the same data, so the same vector), without its validation: a third of the cost at
-    n = 10.
+
+def balance(A: Array) -> tuple[Array, Array]:
+    """``scipy.linalg.matrix_balance(A, permute=False, separate=True)``: ``(A_b, s)``.
+
+    LAPACK's ``gebal`` (scaling only) called directly, as ``matrix_balance`` calls it: the
+    same balanced matrix and powers of two ``s`` (``A_b = S^{-1} A S``), without scipy's
+    per-call validation (a third of the cost at n = 10). Raises ``ValueError`` for
+    non-finite entries, as scipy does.
     """
-    gebal = sla.get_lapack_funcs("gebal", (M,))
-    _, lo, hi, ps, info = gebal(M, scale=1, permute=0)
+    if not np.all(np.isfinite(A)):
+        raise ValueError("array must not contain infs or NaNs")
+    gebal = _gebal(A.dtype.char)
+    Ab, lo, hi, ps, info = gebal(A, scale=1, permute=0, overwrite_a=0)
     if info < 0:  # pragma: no cover - an illegal argument
         raise ValueError(f"gebal: illegal argument {-info}")
-    t = np.ones(M.shape[0])
-    t[lo:hi + 1] = ps[lo:hi + 1]
-    return t
+    s = np.ones(A.shape[0])
+    s[lo:hi + 1] = ps[lo:hi + 1]
+    return Ab, s
 
 
 def fill_caches(plants: Sequence[Plant]) -> None:

@@ -52,14 +52,13 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from nicert.errors import ToleranceError
-from nicert.models.plant import Plant
+from nicert.models.plant import Plant, balance
 from nicert.ni.enclosures import (
     BALL_MAX,
     EXACT_MAX,
     PREC,
     WITNESS_BALL_MAX,
     U,
-    balance,
     ball_sym_product,
     block_pole_bounds_many,
     components,

@@ -23,7 +23,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from nicert.models.plant import Plant
+from nicert.models.plant import Plant, balance
 
 __all__ = ["U", "gamma", "is_spd", "phi_bounds", "pole_bounds", "pole_bounds_full",
            "pole_inclusion", "verified_solve"]
@@ -661,10 +661,17 @@ _PoleResult = tuple[NDArray[np.complex128], Array, NDArray[np.bool_]]
 
 
 class _PoleCache:
-    """The last few results of :func:`_block_pole_bounds_many`, keyed by a block's bytes."""
+    """The last results of :func:`_block_pole_bounds_many`, keyed by a block's bytes.
 
-    def __init__(self, maxsize: int) -> None:
+    At most ``maxsize`` entries and ``max_bytes`` of keys (a block's bytes, ``8 n^2``): a
+    stack of small plants keeps every member's result between the lemma check and the pole
+    screen of the Definition-1 test (both judge the same blocks), a large plant only a few.
+    """
+
+    def __init__(self, maxsize: int, max_bytes: int = 1 << 24) -> None:
         self.maxsize = maxsize
+        self.max_bytes = max_bytes
+        self._bytes = 0
         self._d: dict[tuple[tuple[int, ...], bytes], _PoleResult] = {}
 
     def get(self, key: tuple[tuple[int, ...], bytes]) -> _PoleResult | None:
@@ -674,33 +681,24 @@ class _PoleCache:
         return r
 
     def put(self, key: tuple[tuple[int, ...], bytes], value: _PoleResult) -> None:
-        self._d.pop(key, None)
+        if self._d.pop(key, None) is not None:
+            self._bytes -= len(key[1])
         self._d[key] = value
-        while len(self._d) > self.maxsize:
-            del self._d[next(iter(self._d))]
+        self._bytes += len(key[1])
+        while len(self._d) > 1 and (len(self._d) > self.maxsize
+                                    or self._bytes > self.max_bytes):
+            old = next(iter(self._d))
+            del self._d[old]
+            self._bytes -= len(old[1])
 
     def cache_clear(self) -> None:
         """Forget every result."""
         self._d.clear()
+        self._bytes = 0
 
 
-_cached_block_pole_bounds = _PoleCache(4)
-
-
-def balance(A: Array) -> tuple[Array, Array]:
-    """``scipy.linalg.matrix_balance(A, permute=False, separate=True)``: ``(A_b, s)``.
-
-    LAPACK's ``gebal`` (scaling only) called directly: the same balanced matrix and powers of
-    two ``s`` (``A_b = S^{-1} A S``), without scipy's per-call overhead. Raises
-    ``ValueError`` for non-finite entries, as scipy does.
-    """
-    if not np.all(np.isfinite(A)):
-        raise ValueError("array must not contain infs or NaNs")
-    Ab, _lo, _hi, ps, info = _lapack("gebal", A.dtype.char)(A, scale=1, permute=0,
-                                                             overwrite_a=0)
-    if info < 0:  # pragma: no cover - an argument error of the call above
-        raise ValueError(f"gebal: illegal value in argument {-info}")
-    return Ab, np.asarray(ps, dtype=float)
+#: A stack of up to 4096 members (16 MB of keys: 4096 blocks of order 16, 4 of order 700).
+_cached_block_pole_bounds = _PoleCache(4096)
 
 
 @functools.lru_cache(maxsize=64)
