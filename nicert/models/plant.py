@@ -660,42 +660,36 @@ class Plant:
 
     @cached_property
     def _scaling(self) -> Scaling:
-        n, m = self.n_states, self.n_io
-        M = np.zeros((n + m, n + m))
-        M[:n, :n] = self.A
-        M[:n, n:] = self.B
-        M[n:, :n] = self.C
-        t = balance(M)[1][:n]
-        t.setflags(write=False)
-        At = self.A / t[:, None] * t[None, :]
-
-        def fro(X: Array) -> float:
-            # rounded to a power of two, so that scaling by it is exact: the scaled plant
-            # has exactly the transfer function G(alpha s) / (beta gamma) of the data
-            v = float(np.sqrt(np.sum(X * X)))
-            return float(2.0 ** round(math.log2(v))) if v > 0 and math.isfinite(v) else 1.0
-
-        Ct = self.C * t[None, :]
+        t, alpha, beta, gamma = _scale_stack([self])[0]
+        if "_scaling" in self.__dict__:  # the first candidate was exact (it is cached)
+            return self.__dict__["_scaling"]
         # exact only while no scaled entry leaves the normal range (an underflowed coupling
-        # would change the plant, and decouple blocks the data couple): if it does, the
-        # exponents of the factors are halved until it does not (at the end: no scaling)
-        alpha = fro(At)
-        beta = fro(self.B / t[:, None] / alpha)
-        gamma = fro(Ct)
-        for _ in range(12):
+        # would change the plant, and decouple blocks the data couple): if it does not, the
+        # exponents of the factors are halved until it does (at the end: no scaling)
+        for _ in range(11):
+            alpha, beta, gamma = (float(2.0 ** math.trunc(math.log2(f) / 2))
+                                  for f in (alpha, beta, gamma))
             sc = Scaling(t=t, alpha=alpha, beta=beta, gamma=gamma)
             if self._exact(sc):  # (the scaled plant it built is kept as ``_scaled``)
                 return sc
-            alpha, beta, gamma = (float(2.0 ** math.trunc(math.log2(f) / 2))
-                                  for f in (alpha, beta, gamma))
             if alpha == beta == gamma == 1.0:
                 break
-        for tt in (t, np.ones(n)):
+        for tt in (t, np.ones(self.n_states)):
             tt.setflags(write=False)
             sc = Scaling(t=tt, alpha=1.0, beta=1.0, gamma=1.0)
             if self._exact(sc):
                 return sc
         return sc  # pragma: no cover - the identity scaling is exact
+
+    @classmethod
+    def _checked(cls, A: Array, B: Array, C: Array, D: Array, name: str) -> Plant:
+        """A plant from float64 matrices already known valid (no copies, no validation)."""
+        p = object.__new__(cls)
+        for key, val in (("A", A), ("B", B), ("C", C), ("D", D)):
+            val.setflags(write=False)
+            object.__setattr__(p, key, val)
+        object.__setattr__(p, "name", name)
+        return p
 
     def _exact(self, sc: Scaling) -> bool:
         """Whether the plant in the coordinates of ``sc`` is exact (it scales back to the data).
@@ -791,6 +785,73 @@ def balance(A: Array) -> tuple[Array, Array]:
     return Ab, s
 
 
+def _pow2_fro(X: Array) -> Array:
+    """The Frobenius norm of each matrix of a stack rounded to a power of two (1 if 0 or not
+    finite): scaling by it is exact, so the scaled plant has exactly the transfer function
+    ``G(alpha s) / (beta gamma)`` of the data."""
+    with np.errstate(all="ignore"):
+        v = np.sqrt(np.sum(X * X, axis=(1, 2)))
+        good = (v > 0) & np.isfinite(v)
+        return np.where(good, 2.0 ** np.round(np.log2(np.where(good, v, 1.0))), 1.0)
+
+
+def _scale_stack(plants: Sequence[Plant]) -> list[tuple[Array, float, float, float]]:
+    """The first candidate of :meth:`Plant.scaling` for plants of one size, cached if exact.
+
+    ``T`` from one ``gebal`` per member (:func:`balance` of ``[[A, B], [C, 0]]``), the powers
+    of two ``alpha``, ``beta``, ``gamma`` and the exactness test of :meth:`Plant._exact` (the
+    scaled matrices within :data:`MAX_ENTRY`, and scaling back gives the data) as array
+    expressions over the stack; each member's arithmetic is its own, element by element. For
+    a member the candidate is exact for, its :class:`Scaling` and scaled plant are cached;
+    the others take the rest of :meth:`Plant.scaling` (halved exponents).
+
+    Returns
+    -------
+    list of (ndarray, float, float, float)
+        Per member: ``t`` (read-only) and the candidate ``alpha``, ``beta``, ``gamma``.
+    """
+    k = len(plants)
+    n, m = plants[0].n_states, plants[0].n_io
+    A = np.stack([p.A for p in plants])
+    B = np.stack([p.B for p in plants])
+    C = np.stack([p.C for p in plants])
+    D = np.stack([p.D for p in plants])
+    M = np.zeros((k, n + m, n + m))
+    M[:, :n, :n] = A
+    M[:, :n, n:] = B
+    M[:, n:, :n] = C
+    t = np.stack([balance(M[i])[1][:n] for i in range(k)])
+    ti, tj = t[:, :, None], t[:, None, :]
+    At = A / ti * tj
+    alpha = _pow2_fro(At)
+    a3 = alpha[:, None, None]
+    beta = _pow2_fro(B / ti / a3)
+    gamma = _pow2_fro(C * tj)
+    b3, g3 = beta[:, None, None], gamma[:, None, None]
+    with np.errstate(all="ignore"):
+        # what Plant._scaled_by builds, and the checks of its validation and of _exact
+        As, Bs, Cs, Ds = At / a3, B / ti / (a3 * b3), C * tj / g3, D / (b3 * g3)
+        ok = np.ones(k, dtype=bool)
+        for X in (As, Bs, Cs, Ds):
+            ok &= np.all(np.isfinite(X), axis=(1, 2))
+            ok &= np.max(np.abs(X), axis=(1, 2), initial=0.0) <= MAX_ENTRY
+        ok &= np.all(As * a3 * ti / tj == A, axis=(1, 2))
+        ok &= np.all(Bs * (a3 * b3) * ti == B, axis=(1, 2))
+        ok &= np.all(Cs * g3 / tj == C, axis=(1, 2))
+        ok &= np.all(Ds * (b3 * g3) == D, axis=(1, 2))
+    out = []
+    for i, p in enumerate(plants):
+        ts = t[i].copy()
+        ts.setflags(write=False)
+        f = (float(alpha[i]), float(beta[i]), float(gamma[i]))
+        if ok[i]:
+            p.__dict__["_scaling"] = Scaling(t=ts, alpha=f[0], beta=f[1], gamma=f[2])
+            p.__dict__["_scaled"] = Plant._checked(As[i].copy(), Bs[i].copy(), Cs[i].copy(),
+                                                   Ds[i].copy(), p.name)
+        out.append((ts, *f))
+    return out
+
+
 def fill_caches(plants: Sequence[Plant]) -> None:
     """Compute :meth:`Plant.scaled` and the ``eig`` of each scaled plant for a group at once.
 
@@ -804,6 +865,12 @@ def fill_caches(plants: Sequence[Plant]) -> None:
     ----------
     plants : sequence of Plant
     """
+    todo: dict[tuple[int, int], list[Plant]] = {}
+    for p in plants:
+        if "_scaling" not in p.__dict__:
+            todo.setdefault((p.n_states, p.n_io), []).append(p)
+    for same in todo.values():
+        _scale_stack(same)
     groups: dict[int, list[Plant]] = {}
     for p in plants:
         sp = p.scaled()[0]
