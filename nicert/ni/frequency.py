@@ -534,12 +534,12 @@ def _setup_group(ms: Sequence[_Modal], n: int) -> None:
             parts.append((np.asarray(lam), np.asarray(V), np.asarray(Bh), np.asarray(Vi)))
         if not keep:
             return
-        lam_s = np.stack([q[0] for q in parts])
-        V = np.stack([q[1] for q in parts])
-        Bh = np.stack([q[2] for q in parts])
-        Vi = np.stack([q[3] for q in parts])
+        lam_s = np.array([q[0] for q in parts])
+        V = np.array([q[1] for q in parts])
+        Bh = np.array([q[2] for q in parts])
+        Vi = np.array([q[3] for q in parts])
         del parts
-        C = np.stack([mo.plant.C for mo in keep])
+        C = np.array([mo.plant.C for mo in keep])
         Ch = C @ V
         finite = (np.all(np.isfinite(Bh), axis=(1, 2)) & np.all(np.isfinite(Vi), axis=(1, 2))
                   & np.all(np.isfinite(Ch), axis=(1, 2)))
@@ -585,7 +585,7 @@ def _setup_group(ms: Sequence[_Modal], n: int) -> None:
         cw = c_col * w_row
         rb = r_col * b_row
         ok = good & np.all(np.isfinite(cw), axis=1) & np.all(np.isfinite(rb), axis=1)
-        d_norm = np.linalg.norm(np.stack([mo.plant.D for mo in keep]), axis=(1, 2))
+        d_norm = np.linalg.norm(np.array([mo.plant.D for mo in keep]), axis=(1, 2))
     for k, mo in enumerate(keep):
         if not ok[k]:
             continue
@@ -625,7 +625,7 @@ def _modal_many(fasts: Sequence[_Modal], omegas: Sequence[Array]
         ends = np.cumsum(sizes)
         w = np.concatenate(ws) if ws else np.zeros(0)
         mem = np.repeat(np.arange(len(idx)), sizes)
-        lam = np.stack([fasts[i].lam for i in idx])
+        lam = np.array([fasts[i].lam for i in idx])
         G = np.empty((w.size, m * m), dtype=complex)
         yc2 = np.empty(w.size)
         xb2 = np.empty(w.size)
@@ -651,7 +651,7 @@ def _modal_many(fasts: Sequence[_Modal], omegas: Sequence[Array]
                     t_b[sl] = ai[sl] @ f.rb
             e_r, e_b, e_c, g, dn = (np.array([getattr(fasts[i], a) for i in idx])[mem]
                                     for a in ("e_r", "e_b", "e_c", "g", "d_norm"))
-            D = np.stack([fasts[i].D for i in idx])
+            D = np.array([fasts[i].D for i in idx])
             G3 = G.reshape(w.size, m, m) + D[mem]
             yc = np.sqrt(yc2)  # ||C^ (jw - Lambda)^{-1}||_F
             xb = np.sqrt(xb2)  # ||(jw - Lambda)^{-1} B^||_F
@@ -746,11 +746,11 @@ def _modal_table(fasts: Sequence[_Modal], omegas: Sequence[Array]) -> list[Modal
             gn[good] = norm2_stack(G[good])
         lam = np.where(good, phi - bound, -np.inf)
         done = good & (lam >= 0)
-        cut = np.cumsum(sizes)[:-1]
-        for i, t in zip(idx, zip(np.split(G, cut), np.split(bound, cut), np.split(done, cut),
-                                 np.split(phi, cut), np.split(gn, cut), strict=True),
-                        strict=True):
-            out[i] = t
+        end = 0
+        for i, k in zip(idx, sizes, strict=True):
+            sl = slice(end, end + k)
+            end += k
+            out[i] = (G[sl], bound[sl], done[sl], phi[sl], gn[sl])
     return [t for t in out if t is not None]
 
 
