@@ -82,6 +82,14 @@ def _singular() -> Plant:
                  np.zeros((1, 1)))
 
 
+def _near_defective() -> Plant:
+    """Two poles 1e-9 apart coupled by 1e6: eigenvectors too dependent for the modal response."""
+    A = np.array([[-1.0, 1e6, 0.0, 0.0], [0.0, -1.0 - 1e-9, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0],
+                  [0.0, 0.0, -9.0, -0.3]])
+    return Plant(A, np.array([[0.0], [1.0], [0.0], [1.0]]), np.array([[1.0, 0.0, 1.0, 0.0]]),
+                 np.zeros((1, 1)))
+
+
 def _pool() -> list[Plant]:
     """NI, not-NI, badly scaled, lightly damped and failing members of two sizes."""
     out: list[Plant] = []
@@ -94,7 +102,9 @@ def _pool() -> list[Plant]:
         for reason in NON_NI_REASONS:
             for m in (1, 2) if reason != "asymmetric_D" else (2,):
                 out.append(random_non_ni_plant(n, m, rng=5000 + n, reason=reason)[0])
-    out += [_hidden_negative_mode(), _asymmetric_dc(1e-6), _overflowing(), _singular()]
+    out += [_hidden_negative_mode(), _asymmetric_dc(1e-6), _overflowing(), _singular(),
+            _near_defective(), random_ni_plant(10, 3, rng=7000, condition=1e2),
+            random_ni_plant(10, 3, rng=7001, feedthrough=True, badly_scaled=True)]
     # undecided ones: a pole at the origin the proof cannot confirm, a numerically singular A
     out += [stored.plant("free_body", "chain6_random"),
             stored.plant("repair_cases", "integrated-23")]
@@ -122,6 +132,9 @@ def test_members_are_independent(alone: list[tuple[Plant, DefinitionResult]], si
 def test_pool_has_every_kind(alone: list[tuple[Plant, DefinitionResult]]) -> None:
     verdicts = {r.is_ni for _, r in alone}
     assert verdicts == {True, False, None}, verdicts
+    # and a member whose modal response is not usable (the sweep evaluates it itself)
+    ps = _fresh(_near_defective()).scaled()[0]
+    assert not freq._Modal(ps).ok
 
 
 def test_check_many_is_check_of_each() -> None:
