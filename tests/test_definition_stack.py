@@ -289,3 +289,19 @@ def test_resonance_samples_array_path_is_the_loop(monkeypatch: pytest.MonkeyPatc
             monkeypatch.setattr(poles, "_plain_samples", real)
             assert np.array_equal(got[0], loop[0]) and got[1] == loop[1]
     assert used > 0
+
+
+@pytest.mark.parametrize("shift", [0.0, 1e-5])
+def test_ggev_is_scipy_eig(shift: float) -> None:
+    import scipy.linalg as sla
+
+    for i in range(20):
+        rng = np.random.default_rng(8000 + i)
+        k = 3 + i
+        M = rng.standard_normal((k, k)) + (1j * shift * rng.standard_normal((k, k)) if shift
+                                           else 0.0)
+        N = np.diag((np.arange(k) < k - 1 - i % 3).astype(float))
+        want = sla.eig(M, N, right=False, homogeneous_eigvals=True, check_finite=False)
+        alpha, beta = freq._ggev(M, N)
+        assert np.array_equal(want[0], alpha, equal_nan=True)
+        assert np.array_equal(want[1], beta, equal_nan=True)

@@ -930,12 +930,41 @@ def _pencil_eigs(p: Plant, shift: float = 0.0) -> tuple[CArray, bool]:
     M[2 * n:, 2 * n:] = (D - D.T) - 1j * shift * np.eye(m) if shift else D - D.T
     N = np.zeros((k, k))
     N[:2 * n, :2 * n] = np.eye(2 * n)
-    ab = sla.eig(M, N, right=False, homogeneous_eigvals=True, check_finite=False)
-    alpha, beta = np.asarray(ab[0]), np.asarray(ab[1])
+    alpha, beta = _ggev(M, N)
     scale = max(float(np.linalg.norm(M, 1)), 1.0)
     both_tiny = (np.abs(alpha) <= _SINGULAR * scale) & (np.abs(beta) <= _SINGULAR)
     finite = (np.abs(beta) * _S_MAX > np.abs(alpha)) & ~both_tiny
     return np.asarray(alpha[finite] / beta[finite]), bool(np.any(both_tiny))
+
+
+#: LAPACK ``ggev`` and its workspace size for each (type, order) (queried once).
+_GGEV: dict[tuple[str, int], tuple[Any, int]] = {}
+
+
+def _ggev(M: Array | CArray, N: Array) -> tuple[CArray, CArray]:
+    """``scipy.linalg.eig(M, N, right=False, homogeneous_eigvals=True)``: ``(alpha, beta)``.
+
+    The same LAPACK call with the same workspace (so the same floats), without the wrapper's
+    validation and workspace query per call (a quarter of its cost at order 21). Raises
+    ``LinAlgError`` / ``ValueError`` as it does.
+    """
+    k = M.shape[0]
+    key = (np.result_type(M, N).char, k)
+    if key not in _GGEV:
+        ggev, = sla.get_lapack_funcs(("ggev",), (M, N))
+        _GGEV[key] = (ggev, int(ggev(M, N, lwork=-1)[-2][0].real))
+    ggev, lwork = _GGEV[key]
+    if ggev.typecode in "cz":
+        alpha, beta, _vl, _vr, _work, info = ggev(M, N, 0, 0, lwork, 0, 0)
+    else:
+        alphar, alphai, beta, _vl, _vr, _work, info = ggev(M, N, 0, 0, lwork, 0, 0)
+        alpha = alphar + 1j * alphai
+    driver = "generalized eig algorithm (ggev)"
+    if info < 0:
+        raise ValueError(f"illegal value in argument {-info} of internal {driver}")
+    if info > 0:
+        raise np.linalg.LinAlgError(f"{driver} did not converge (LAPACK info={info})")
+    return np.asarray(alpha, dtype=complex), np.asarray(beta, dtype=complex)
 
 
 class _Setup(NamedTuple):
