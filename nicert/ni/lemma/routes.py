@@ -477,9 +477,14 @@ def _modal_Yz_many(mfs: list[ModalForm], bs: list[Array]) -> list[Array | Except
     if k2:
         kk, st2 = np.array(k2), np.array(s2)
         ii = st2[:, None] + np.arange(2)[None, :]
-        Ak = Am[kk[:, None, None], ii[:, :, None], ii[:, None, :]]
-        Ck = Cm[kk[:, None, None], np.arange(Cm.shape[1])[None, :, None], ii[:, None, :]]
-        bk = Tb[kk[:, None], ii]
+        m = Cm.shape[1]
+        # flat indices into the contiguous stacks (one take each: cheaper than 3 index arrays)
+        blk = (kk * (n * n))[:, None, None] + ii[:, :, None] * n + ii[:, None, :]
+        Ak = Am.take(blk)
+        Ck = Cm.take((kk * (m * n))[:, None, None] + np.arange(m)[None, :, None] * n
+                     + ii[:, None, :])
+        bk = Tb.take((kk * (n * m))[:, None, None] + ii[:, :, None] * m
+                     + np.arange(m)[None, None, :])
         Yk, ok, infeasible = _mode_blocks_many(Ak, Ck, bk, kk, err)
         if infeasible.any():
             count = np.bincount(kk[infeasible], minlength=K)
@@ -488,8 +493,7 @@ def _modal_Yz_many(mfs: list[ModalForm], bs: list[Array]) -> list[Array | Except
                     err[j] = StructureError(
                         f"{int(count[j])} mode(s) are not NI on their own: the modes are "
                         "coupled, no block-diagonal Y exists")
-        sel = np.nonzero(ok)[0]
-        Yz[kk[sel, None, None], ii[sel, :, None], ii[sel, None, :]] = Yk[sel]
+        Yz.put(blk[ok], Yk[ok])
         for j in np.nonzero(~ok)[0]:
             rest[kk[j]].append((int(st2[j]), 2, Yk[j]))
     for k in range(K):
