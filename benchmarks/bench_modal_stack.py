@@ -172,19 +172,23 @@ def main() -> int:
             here[n][key] = min(here[n][key], here2[n][key])
             if before and again:
                 before[n][key] = min(before[n][key], again[n][key])
+        if before and again:
+            before[n]["eig_us"] = min(before[n]["eig_us"], again[n]["eig_us"])
     print("prepare_many + modal_candidates_many, time per member / one eig(A) (median of "
           "best of 7); cold: scaling and eig inside, warm: precomputed")
     cols: list[tuple[str, dict[str, Any], str]] = [
         (f"{kind}{k}", now, f"{kind}{k}") for k in args.stacks for kind in ("cold", "warm")]
     cols += [("loop cold", here, "cold"), ("loop warm", here, "warm")]
     if before:
-        cols += [("before cold", before, "cold"), ("before warm", before, "warm")]
+        cols += [("before cold", before, "cold"), ("before warm", before, "warm"),
+                 ("before eig", before, "eig_us")]
     print(f"{'n':>4} {'eig us':>8}" + "".join(f" {c[0]:>11}" for c in cols))
     for n in map(str, args.sizes):
         print(f"{n:>4} {now[n]['eig_us']:8.1f}"
               + "".join(f" {src[n][key]:11.2f}" for _, src, key in cols))
     print("loop: the per-plant candidates(prepare(p), routes=('modal',)) of this checkout; "
-          "before: the same loop of --before (its own eig baseline, in a subprocess)")
+          "before: the same loop of --before (its own eig baseline, in a subprocess; "
+          "'before eig' is that baseline in us)")
     return 0
 
 
