@@ -41,12 +41,15 @@ from nicert.batch.member import Opts, Results, error_row, run_chunk
 from nicert.batch.modelsets import Member
 from nicert.batch.results import ResultRow
 from nicert.batch.wire import encode, run_encoded
-from nicert.batch.worker import init_worker, mp_context
+from nicert.batch.worker import fork_safe, init_worker, mp_context
 from nicert.errors import FamilySpecError
 
 __all__ = ["WorkerPool", "default_jobs", "drive"]
 
 Emit = Callable[[Results], None]
+
+#: Seconds :meth:`WorkerPool.close` waits for a pool that is still starting.
+START_WAIT_S = 120.0
 
 #: Name of the Dask worker plugin that holds a :class:`WorkerPool` per Dask worker.
 PLUGIN_NAME = "nicert-worker-pool"
@@ -60,9 +63,19 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _ping() -> int:
-    time.sleep(0.05)  # long enough that every idle worker takes one
+def _ping(delay: float = 0.0) -> int:
+    time.sleep(delay)
     return os.getpid()
+
+
+def _chain(out: cf.Future[Any], fut: cf.Future[Any]) -> None:
+    """Give ``out`` the outcome of ``fut``."""
+    if fut.cancelled():
+        out.cancel()
+    elif fut.exception() is not None:
+        out.set_exception(fut.exception())
+    else:
+        out.set_result(fut.result())
 
 
 def grace(limit: float) -> float:
@@ -251,6 +264,7 @@ class WorkerPool:
         self._pool = new_pool(n)
         self._closed = False
         self._busy = threading.Lock()
+        self._starter: threading.Thread | None = None
         if warm:
             self.pids()
 
@@ -264,16 +278,48 @@ class WorkerPool:
         """Whether :meth:`close` was called."""
         return self._closed
 
-    def warming(self) -> list[cf.Future[int]]:
+    def warming(self, delay: float = 0.0) -> list[cf.Future[int]]:
         """Start every worker without waiting: a round of no-op tasks, two per worker.
 
-        Every future is done once the workers run; each gives the process id that ran it.
+        Returns at once: pebble starts a pool's workers inside its first ``schedule``, in
+        the calling thread. When this process may fork its workers
+        (:func:`~nicert.batch.worker.fork_safe`) that takes milliseconds and is done here;
+        otherwise the workers come from the fork server, whose start-up (its imports) the
+        first ``schedule`` would wait for, and a thread of its own schedules the round, so
+        the caller can work meanwhile (the ``auto`` pilot certifies members).
+
+        Parameters
+        ----------
+        delay : float
+            Seconds each no-op task sleeps (long enough, and every idle worker takes one).
+
+        Returns
+        -------
+        list of concurrent.futures.Future
+            Done once the workers run; each gives the process id that ran it (or the
+            error that kept the pool from starting).
         """
-        return [self._pool.schedule(_ping) for _ in range(2 * self._jobs)]
+        outs: list[cf.Future[int]] = [cf.Future() for _ in range(2 * self._jobs)]
+
+        def start() -> None:
+            for out in outs:
+                try:
+                    fut = self._pool.schedule(_ping, args=(delay,))
+                except BaseException as exc:  # closed meanwhile, or no process could start
+                    out.set_exception(exc)
+                    continue
+                fut.add_done_callback(lambda f, out=out: _chain(out, f))
+
+        if fork_safe():  # a thread would make this process unsafe to fork
+            start()
+            return outs
+        self._starter = threading.Thread(target=start, daemon=True, name="nicert-pool-start")
+        self._starter.start()
+        return outs
 
     def pids(self) -> set[int]:
         """Process ids of the workers that answer a round of no-op tasks (starts them)."""
-        return {f.result() for f in self.warming()}
+        return {f.result() for f in self.warming(delay=0.05)}
 
     def run(self, next_chunk: Callable[[], list[Member] | None], opts: Opts, emit: Emit,
             *, in_flight: int | None = None,
@@ -310,6 +356,8 @@ class WorkerPool:
         if self._closed:
             return
         self._closed = True
+        if self._starter is not None:  # a pool stopped while it starts would leave workers
+            self._starter.join(timeout=START_WAIT_S)
         self._pool.stop()
         self._pool.join(timeout=10)
 

@@ -188,53 +188,62 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
     out_path = None if out is None else Path(out)
     if out_path is not None and out_path.is_dir():
         raise ResultsFileError(f"argument 'out': {str(out_path)!r} is a directory")
-    existing: dict[str, ResultRow] = {}
-    resuming = False
-    if out_path is not None and out_path.exists() and out_path.stat().st_size > 0:
-        if not resume:
-            raise ResultsFileError(f"argument 'out': results file {str(out_path)!r} exists; "
-                                   "resume it (resume=True, --resume) or choose another file")
-        kept = _resume_rows(out_path, identity, mems)
-        resuming = kept is not None
-        existing = kept or {}
-    pending = [m for m in mems if m.id not in existing]
-    resumed = len(mems) - len(pending)
-    if _may_start_workers(backend, n_jobs, len(pending), pool, scheduler, client):
-        mp_context()  # the fork server imports nicert while this process plans and pilots
-    cert_dir = None if certificates is None else Path(certificates)
-    names = certificate_names(m.id for m in mems) if cert_dir is not None else {}
-    if cert_dir is not None:
-        check_certificate_dir(cert_dir, names, pending, resume=resuming)
-
-    why = "chosen by the caller"
-    if backend == "auto":
-        if pool is not None:
-            backend, why = "processes", "auto: a worker pool was given"
-        elif scheduler or client is not None:
-            backend, why = "dask", "auto: a Dask scheduler or client was given"
-    workers = 1 if backend == "serial" else n_jobs
-    planner = Planner(pending, chunk_size=chunk_size, workers=workers)
-    planner.seed(existing.values())  # a resume sizes its chunks from the rows' time_s
-    new: dict[str, ResultRow] = {}
-    recorder = Recorder(out_path, header_line(identity), cert_dir, names, replace=resuming)
-    t0 = time.perf_counter()
-    counts = {"ni": 0, "not_ni": 0, "inconclusive": 0}
-
-    def emit(results: Results) -> None:
-        recorder.record(results)
-        planner.observe(results)
-        for row, _ in results:
-            new[row.id] = row
-            counts[row.status] = counts.get(row.status, 0) + 1
-        if progress is not None:
-            progress(Progress(done=len(new), total=len(pending), resumed=resumed,
-                              elapsed_s=time.perf_counter() - t0, counts=dict(counts)))
-
-    opts = Opts(func=func, stacked=stacked, verify=verify, time_limit=time_limit,
-                keep=cert_dir is not None)
-    hard = replace(opts, limit="hard")
     started: WorkerPool | None = None
+    if backend == "processes" and pool is None:
+        # workers start (fork server imports, forks) while the results file is read and
+        # the run set up: pebble would start them inside the first chunk's schedule
+        started = WorkerPool(jobs=n_jobs, warm=False)
+        started.warming()
+    recorder: Recorder | None = None
     try:
+        existing: dict[str, ResultRow] = {}
+        resuming = False
+        if out_path is not None and out_path.exists() and out_path.stat().st_size > 0:
+            if not resume:
+                raise ResultsFileError(f"argument 'out': results file {str(out_path)!r} "
+                                       "exists; resume it (resume=True, --resume) or choose "
+                                       "another file")
+            kept = _resume_rows(out_path, identity, mems)
+            resuming = kept is not None
+            existing = kept or {}
+        pending = [m for m in mems if m.id not in existing]
+        resumed = len(mems) - len(pending)
+        if _may_start_workers(backend, n_jobs, len(pending), pool, scheduler, client):
+            mp_context()  # the fork server imports nicert while this process plans and pilots
+        cert_dir = None if certificates is None else Path(certificates)
+        names = certificate_names(m.id for m in mems) if cert_dir is not None else {}
+        if cert_dir is not None:
+            check_certificate_dir(cert_dir, names, pending, resume=resuming)
+
+        why = "chosen by the caller"
+        if backend == "auto":
+            if pool is not None:
+                backend, why = "processes", "auto: a worker pool was given"
+            elif scheduler or client is not None:
+                backend, why = "dask", "auto: a Dask scheduler or client was given"
+        workers = 1 if backend == "serial" else n_jobs
+        planner = Planner(pending, chunk_size=chunk_size, workers=workers)
+        planner.seed(existing.values())  # a resume sizes its chunks from the rows' time_s
+        new: dict[str, ResultRow] = {}
+        recorder = Recorder(out_path, header_line(identity), cert_dir, names,
+                            replace=resuming)
+        t0 = time.perf_counter()
+        counts = {"ni": 0, "not_ni": 0, "inconclusive": 0}
+
+        def emit(results: Results) -> None:
+            assert recorder is not None
+            recorder.record(results)
+            planner.observe(results)
+            for row, _ in results:
+                new[row.id] = row
+                counts[row.status] = counts.get(row.status, 0) + 1
+            if progress is not None:
+                progress(Progress(done=len(new), total=len(pending), resumed=resumed,
+                                  elapsed_s=time.perf_counter() - t0, counts=dict(counts)))
+
+        opts = Opts(func=func, stacked=stacked, verify=verify, time_limit=time_limit,
+                    keep=cert_dir is not None)
+        hard = replace(opts, limit="hard")
         if backend == "auto":
             if not pending:
                 backend, why = "serial", "auto: nothing left to certify"
@@ -247,8 +256,6 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
             if backend == "serial":
                 run_serial(planner, emit, opts, blas_threads)
             elif backend == "processes":
-                if pool is None and started is None:
-                    started = WorkerPool(jobs=n_jobs, warm=False)
                 run_on = pool if pool is not None else started
                 assert run_on is not None
                 run_on.run(planner.next_chunk, hard, emit, cost=lambda: planner.cost)
@@ -260,7 +267,8 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
     finally:
         if started is not None:
             started.close()
-        recorder.close()
+        if recorder is not None:
+            recorder.close()
     elapsed = time.perf_counter() - t0
     rows = tuple(existing.get(m.id) or new[m.id] for m in mems)
     return BatchResult(rows=rows, summary=summarize(rows, elapsed_s=elapsed, new_rows=len(new)),

@@ -1,23 +1,28 @@
 """How worker processes start, and how they end with the process that owns them.
 
-**Start.** Workers are not forked from the calling process. After an SDP has run there
-(the ``auto`` back end's pilot certifies members in the calling process), Clarabel's
-``rayon`` thread pool exists; a forked child inherits the pool's bookkeeping but not its
-threads, and its first parallel factorization waits forever for threads that are not there
-(observed: workers at 0 % CPU in ``rayon_core::latch::LockLatch::wait_and_reset`` under
-``CLARABEL.solve_via_data``, forked from pebble's pool-manager thread). Workers are started
-by a ``forkserver`` instead: a fresh interpreter, started once per calling process, imports
-:mod:`nicert.batch.worker_boot` (one BLAS / OpenMP / rayon thread, nicert and its solver
-stack imported) and forks every worker from its single thread. A new worker then costs a
-fork of an idle, single-threaded process that has already paid the imports
-(:func:`mp_context`; ``spawn`` where the platform has no ``forkserver``).
+**Start.** A worker is forked from the calling process only while that process runs a
+single thread (counted by the kernel in ``/proc/self/task``, so native thread pools count:
+:func:`fork_safe`), and otherwise from a fork server. A fork of a single-threaded process
+is the one fork that cannot inherit a lock held by another thread or a thread pool whose
+threads are gone; it starts a worker in about 10 ms with every import and cache of the
+caller. A fork from a multi-threaded process is what hung before: after an SDP has run
+(the ``auto`` pilot certifies members in the calling process), Clarabel's ``rayon`` thread
+pool exists; a forked child inherits the pool's bookkeeping but not its threads, and its
+first parallel factorization waits forever for threads that are not there (observed:
+workers at 0 % CPU in ``rayon_core::latch::LockLatch::wait_and_reset`` under
+``CLARABEL.solve_via_data``, forked from pebble's pool-manager thread). Such a process,
+and pebble's pool-manager thread (which replaces killed workers while the pool's threads
+run), start workers through a ``forkserver`` instead: a fresh interpreter, started once
+per calling process, imports :mod:`nicert.batch.worker_boot` (one BLAS / OpenMP / rayon
+thread, numpy, scipy, nicert, pebble) and forks every worker from its single thread
+(:class:`StartContext`; ``spawn`` where the platform has no ``forkserver``).
 
 **End.** :func:`init_worker` (the pool initializer) makes each worker die with its owner:
 
 * ``SIGTERM`` gets its default action back (pebble's handler is Python code, which never
   runs while the worker waits inside compiled code: such workers ignored ``SIGTERM``);
-* ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` (Linux): killed when its parent (the fork server)
-  exits, which the fork server does as soon as the owning process is gone;
+* ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` (Linux): killed when its parent (the owner, or the
+  fork server, which exits as soon as the owning process is gone) exits;
 * a daemon thread watches the owning process itself (a ``pidfd``, or polling where there
   is none) and kills the worker when it ends, whatever the worker is doing.
 """
@@ -33,9 +38,11 @@ import signal
 import threading
 import time
 import warnings
+from multiprocessing import context as _mpc
 from typing import Any
 
-__all__ = ["SINGLE_THREAD_ENV", "init_worker", "mp_context", "quiet"]
+__all__ = ["SINGLE_THREAD_ENV", "StartContext", "fork_safe", "init_worker", "mp_context",
+           "quiet"]
 
 #: Environment variables that cap BLAS / OpenMP / rayon threads (set in every worker).
 SINGLE_THREAD_ENV = {
@@ -56,21 +63,28 @@ _LOCK = threading.Lock()
 POLL_S = 0.5
 
 
-def mp_context() -> Any:
-    """The ``forkserver`` context (its server preloading :data:`BOOT_MODULE`), else ``spawn``.
+def fork_safe() -> bool:
+    """Whether this process may be forked now: it runs exactly one thread.
 
-    Both start workers without the calling process's threads; scripts that start workers
-    need the usual ``if __name__ == "__main__":`` guard (``python -m`` entry points and
-    ``python -c`` do not). The fork server is started here (once per process) with
-    :data:`SINGLE_THREAD_ENV` in its environment, so its thread pools have one thread from
-    the start.
+    Counted by the kernel (``/proc/self/task``), so the threads of native pools (BLAS,
+    OpenMP, Clarabel's ``rayon``) count as well as Python's; ``False`` where that cannot
+    be read (not Linux).
     """
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("spawn")  # pragma: no cover - not POSIX
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return False  # pragma: no cover - not POSIX
+    try:
+        return len(os.listdir("/proc/self/task")) == 1
+    except OSError:  # pragma: no cover - no procfs
+        return False
+
+
+def _ensure_server() -> None:
+    """Start the fork server (once per process), preloading :data:`BOOT_MODULE`, with
+    :data:`SINGLE_THREAD_ENV` in its environment: its thread pools have one thread from the
+    start."""
     from multiprocessing import forkserver
 
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload([BOOT_MODULE])
+    forkserver.set_forkserver_preload([BOOT_MODULE])
     with _LOCK:  # the server inherits this environment: set it while the server starts
         saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
         os.environ.update(SINGLE_THREAD_ENV)
@@ -82,7 +96,49 @@ def mp_context() -> Any:
                     os.environ.pop(k, None)
                 else:
                     os.environ[k] = v
-    return ctx
+
+
+if hasattr(_mpc, "ForkServerContext"):
+    class StartContext(_mpc.ForkServerContext):
+        """The ``forkserver`` context, except that a worker started while this process
+        runs one thread (:func:`fork_safe`) is forked from it directly.
+
+        Pipes and locks are the ``forkserver`` context's (both kinds of worker can use
+        them); the choice is made for each worker, when it is started.
+        """
+
+        def Process(self, *args: Any, **kwargs: Any) -> Any:  # type: ignore[override]
+            """A worker process: forked from here when :func:`fork_safe`, else from the
+            fork server (started first if need be).
+
+            Parameters
+            ----------
+            *args, **kwargs
+                As for :class:`multiprocessing.Process`.
+            """
+            if fork_safe():
+                return _mpc.ForkProcess(*args, **kwargs)
+            _ensure_server()
+            return _mpc.ForkServerProcess(*args, **kwargs)
+else:  # pragma: no cover - not POSIX
+    StartContext = None  # type: ignore[assignment, misc]
+
+
+def mp_context() -> Any:
+    """The context workers start from: a :class:`StartContext`, else ``spawn``.
+
+    The fork server is started here (once per process) unless this process could fork its
+    workers itself (:func:`fork_safe`); then it starts only if a worker is started later
+    from a thread (pebble replaces killed workers from its pool-manager thread). Workers
+    started from the fork server (or by ``spawn``) re-import the calling script: scripts
+    that start workers need the usual ``if __name__ == "__main__":`` guard (``python -m``
+    entry points and ``python -c`` do not).
+    """
+    if StartContext is None:  # pragma: no cover - not POSIX
+        return multiprocessing.get_context("spawn")
+    if not fork_safe():
+        _ensure_server()
+    return StartContext()
 
 
 def _kill_self() -> None:
@@ -145,6 +201,8 @@ def init_worker(owner: int) -> None:
         Process id of the process that owns the pool.
     """
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "SIGHUP"):  # a worker forked from the CLI had its handler
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)
     _set_pdeathsig()
     watch_owner(owner)
     os.environ.update(SINGLE_THREAD_ENV)
