@@ -50,8 +50,11 @@ Mixed family (issue 25, ``--suite mixed``)
     the clock (its start-up printed apart); ``auto``; then the CLI on the family written as
     a ``.jsonl`` model file: a fresh ``nicert batch`` and a ``--resume`` of a copy of its
     results cut to the first half of the rows (each a whole CLI process: interpreter,
-    imports, reading, writing). Printed: members/s, the ratio to ``serial``, the load
-    average before and after each figure, where the wall time of the ``processes`` run went
+    imports, reading, writing), and the same resume of half in this process (``auto``,
+    against the fresh ``auto`` figure). Printed: members/s, the ratio to ``serial``, the
+    CPU seconds of this process and its reaped children (workers forked from here; a
+    load-free measure of the work each figure did), the load average before and after
+    each figure, how the workers were started, where the wall time of the ``processes`` run went
     (the members' own ``time_s``, pool start-up, pickling the stacks, writing the rows),
     and the floors of the issue: ``processes`` >= 1.8x serial and >= 300 members/s, the
     resume's rate >= 0.9x the fresh run's. ``--reps`` repeats the in-process figures
@@ -68,6 +71,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -81,7 +85,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import nicert
 from nicert.batch import WorkerPool, certify_family, read_results
-from nicert.batch.modelsets import Member, write_models
+from nicert.batch.modelsets import Member, parse_spec, write_models
+from nicert.batch.worker import fork_safe
 from nicert.models.families import ni_family, non_ni_family
 
 warnings.simplefilter("ignore")
@@ -217,24 +222,36 @@ def _load() -> float:
     return os.getloadavg()[0]
 
 
-def _timed(members: list[Member], **kw: Any) -> dict[str, Any]:
+def _cpu() -> float:
+    """CPU seconds of this process and of its children that have ended (workers forked
+    from here are reaped when their pool stops; the CLI's count through the CLI)."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _timed(members: list[Member], count: int | None = None, **kw: Any) -> dict[str, Any]:
     load = _load()
+    cpu = _cpu()
     t = time.perf_counter()
     res = certify_family(members, **kw)
     dt = time.perf_counter() - t
-    return {"seconds": dt, "rate": len(members) / dt, "backend": res.backend,
+    count = len(members) if count is None else count
+    return {"seconds": dt, "rate": count / dt, "backend": res.backend,
             "reason": res.backend_reason, "time_s": sum(r.time_s for r in res.rows),
+            "cpu_s": _cpu() - cpu, "count": count,
             "load": (load, _load()), "rows": {r.id: (r.status, r.error) for r in res.rows}}
 
 
-def _cli(args: list[str]) -> tuple[float, float, subprocess.CompletedProcess[str]]:
+def _cli(args: list[str]) -> tuple[float, float, subprocess.CompletedProcess[str], float]:
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     load = _load()
+    cpu = _cpu()
     t = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "nicert", "batch", *args,
                            "--progress", "never"], capture_output=True, text=True, env=env,
                           timeout=1800)
-    return time.perf_counter() - t, load, done
+    return time.perf_counter() - t, load, done, _cpu() - cpu
 
 
 def _overheads(members: list[Member], chunk: int) -> dict[str, float]:
@@ -281,6 +298,7 @@ def mixed_suite(count: int, jobs: int, reps: int) -> dict[str, Any]:
 
     pool_start = []
     ratios = []
+    fork = fork_safe()
     for _ in range(reps):
         ser = _timed(members, backend="serial")
         proc = _timed(members, backend="processes", jobs=jobs)
@@ -288,12 +306,17 @@ def mixed_suite(count: int, jobs: int, reps: int) -> dict[str, Any]:
         keep("serial", ser)
         keep("processes", proc)
         t = time.perf_counter()
-        pool = WorkerPool(jobs=jobs)
+        pool = WorkerPool(jobs=jobs, warm=False)
+        for f in pool.warming():  # start-up to every no-op task answered
+            f.result()
         pool_start.append(time.perf_counter() - t)
+        cpu = _cpu()
         try:
-            keep("processes (pool warm)", _timed(members, backend="processes", pool=pool))
+            warm = _timed(members, backend="processes", pool=pool)
         finally:
             pool.close()
+        warm["cpu_s"] = _cpu() - cpu  # with its workers, reaped once the pool is closed
+        keep("processes (pool warm)", warm)
         keep("auto", _timed(members, backend="auto", jobs=jobs))
     ref = best["serial"]["rows"]
     for r in best.values():
@@ -303,33 +326,42 @@ def mixed_suite(count: int, jobs: int, reps: int) -> dict[str, Any]:
         models = Path(tmp) / "mixed.jsonl"
         write_models(models, members)
         fresh = Path(tmp) / "fresh.jsonl"
-        dt, load, done = _cli([str(models), "--out", str(fresh), "--jobs", str(jobs)])
+        dt, load, done, cpu = _cli([str(models), "--out", str(fresh), "--jobs", str(jobs)])
         cli["fresh"] = {"seconds": dt, "rate": count / dt, "load": (load, _load()),
-                        "code": done.returncode,
+                        "code": done.returncode, "cpu_s": cpu,
                         "backend": [ln for ln in done.stdout.splitlines()
                                     if ln.startswith("back end")]}
         lines = fresh.read_text().splitlines(keepends=True)
         half = 1 + (len(lines) - 1) // 2
         resumed = Path(tmp) / "resumed.jsonl"
         resumed.write_text("".join(lines[:half]))
-        dt, load, done = _cli([str(models), "--out", str(resumed), "--jobs", str(jobs),
-                               "--resume"])
+        dt, load, done, cpu = _cli([str(models), "--out", str(resumed), "--jobs", str(jobs),
+                                    "--resume"])
         added = len(read_results(resumed)) - (half - 1)
         cli["resume"] = {"seconds": dt, "rate": added / dt, "added": added,
-                         "load": (load, _load()), "code": done.returncode,
+                         "load": (load, _load()), "code": done.returncode, "cpu_s": cpu,
                          "backend": [ln for ln in done.stdout.splitlines()
                                      if ln.startswith("back end")]}
         same = {r.id: (r.status, r.error) for r in read_results(resumed)} == \
             {r.id: (r.status, r.error) for r in read_results(fresh)}
         cli["resume"]["agrees"] = same
-        dt, load, done = _cli([str(models), "--out", str(resumed), "--jobs", str(jobs),
-                               "--resume"])  # nothing left: what every run pays first
-        cli["nothing left"] = {"seconds": dt, "load": (load, _load()), "code": done.returncode}
+        dt, load, done, cpu = _cli([str(models), "--out", str(resumed), "--jobs", str(jobs),
+                                    "--resume"])  # nothing left: what every run pays first
+        cli["nothing left"] = {"seconds": dt, "load": (load, _load()), "code": done.returncode,
+                               "cpu_s": cpu}
+        # the same resume in this process (auto), against the in-process figures above
+        here = Path(tmp) / "here.jsonl"
+        here.write_text("".join(lines[:half]))
+        name, params = parse_spec(str(models))  # the identity the CLI wrote
+        r = _timed(members, count=len(lines) - half, backend="auto", jobs=jobs, out=here,
+                   resume=True, family=str(models), family_params={"family": name, **params})
+        r["agrees"] = r.pop("rows") == ref
+        best["auto, resume of half"] = r
         shutil.rmtree(tmp, ignore_errors=True)
     cost = best["processes"]["time_s"] / count
     chunk = max(1, min(4096, round(0.5 / max(cost, 1e-6))))
     return {"count": count, "jobs": jobs, "reps": reps, "best": best, "cli": cli,
-            "ratios": ratios,
+            "ratios": ratios, "fork": fork,
             "pool_start_s": min(pool_start), "overheads": _overheads(members, chunk)}
 
 
@@ -339,31 +371,43 @@ def print_mixed(res: dict[str, Any]) -> bool:
     base = best["serial"]["rate"]
     print(f"\nmixed family: {count} members, n = 10, every third not NI; {jobs} workers; "
           f"best of {res['reps']} interleaved run(s); baseline: serial in the same run")
-    head = (f"{'run':<24} {'seconds':>8} {'members/s':>10} {'x serial':>9} "
-            f"{'sum time_s':>11} {'load before/after':>18}  agrees")
+    print("workers " + ("forked from this process (it runs one thread)" if res["fork"] else
+                        "started by the fork server (this process runs several threads)")
+          + "; cpu s: this process and its reaped children (the workers), per member in ms")
+    head = (f"{'run':<24} {'members':>7} {'seconds':>8} {'members/s':>10} {'x serial':>9} "
+            f"{'sum time_s':>11} {'cpu s':>7} {'cpu ms':>7} {'load before/after':>18}  agrees")
     print(head)
     print("-" * len(head))
     for name, r in best.items():
-        print(f"{name:<24} {r['seconds']:>8.2f} {r['rate']:>10.1f} {r['rate'] / base:>9.2f} "
-              f"{r['time_s']:>11.2f} {r['load'][0]:>8.2f}/{r['load'][1]:<8.2f}  {r['agrees']}")
+        print(f"{name:<24} {r['count']:>7} {r['seconds']:>8.2f} {r['rate']:>10.1f} "
+              f"{r['rate'] / base:>9.2f} {r['time_s']:>11.2f} {r['cpu_s']:>7.2f} "
+              f"{1e3 * r['cpu_s'] / r['count']:>7.2f} "
+              f"{r['load'][0]:>8.2f}/{r['load'][1]:<8.2f}  {r['agrees']}")
+    res_here = best["auto, resume of half"]
+    print(f"resume of half in this process (auto): {res_here['rate'] / best['auto']['rate']:.2f}x "
+          f"the fresh auto rate; {res_here['reason']}")
     rs_ = sorted(res["ratios"])
     print("processes / serial, run by run (each pair back to back): "
           + ", ".join(f"{r:.2f}" for r in res["ratios"])
           + f"; median {rs_[len(rs_) // 2]:.2f}")
-    print(f"WorkerPool start-up (before the clock of 'pool warm'): {res['pool_start_s']:.2f} s")
+    print(f"WorkerPool start-up to every worker answering (before the clock of 'pool warm'): "
+          f"{res['pool_start_s']:.3f} s")
     print(f"auto chose {best['auto']['backend']}: {best['auto']['reason']}")
     cli = res["cli"]
     fr, rs = cli["fresh"], cli["resume"]
-    print(f"CLI fresh : {fr['seconds']:6.2f} s, {fr['rate']:6.1f} members/s (load "
+    print(f"CLI fresh : {fr['seconds']:6.2f} s, {fr['rate']:6.1f} members/s = "
+          f"{fr['rate'] / base:.2f}x serial, cpu {fr['cpu_s']:.2f} s (load "
           f"{fr['load'][0]:.2f}/{fr['load'][1]:.2f}) {' '.join(fr['backend'])}")
     print(f"CLI resume: {rs['seconds']:6.2f} s for {rs['added']} members, {rs['rate']:6.1f} "
-          f"members/s = {rs['rate'] / fr['rate']:.2f}x the fresh rate (load "
+          f"members/s = {rs['rate'] / base:.2f}x serial, cpu {rs['cpu_s']:.2f} s, "
+          f"{rs['rate'] / fr['rate']:.2f}x the fresh rate (load "
           f"{rs['load'][0]:.2f}/{rs['load'][1]:.2f}); rows equal the fresh run's: "
           f"{rs['agrees']} {' '.join(rs['backend'])}")
     nl = cli["nothing left"]
     work = rs["seconds"] - nl["seconds"]
     print(f"CLI with nothing left (interpreter, imports, reading the family and the results, "
-          f"digests): {nl['seconds']:.2f} s (load {nl['load'][0]:.2f}); the resume's "
+          f"digests): {nl['seconds']:.2f} s, cpu {nl['cpu_s']:.2f} s (load "
+          f"{nl['load'][0]:.2f}); the resume's "
           f"{rs['added']} members past that: {rs['added'] / max(work, 1e-9):.1f} members/s")
     p = best["processes"]
     o = res["overheads"]

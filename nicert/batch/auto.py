@@ -4,7 +4,10 @@ Nothing is guessed from the machine's load. For a family worth a pool (more than
 :data:`SMALL` pending members, and on a resume more than :data:`MIN_WORK_S` of work left by
 the ``time_s`` of the rows already written), :func:`choose`
 
-1. starts the worker pool (fork server, then workers) without waiting for it;
+1. starts the worker pool without waiting for it: from the fork server at once (its
+   start-up overlaps step 2), or, when this process runs one thread and forks its workers
+   itself (:func:`~nicert.batch.worker.fork_safe`, milliseconds), after the first chunk
+   here, so that they inherit what that chunk loaded;
 2. certifies chunks in this process while the pool starts — the pilot here, which costs
    no time, since the rows it writes are real rows and the pool could not have run them
    sooner — and measures this process's seconds per member (wall clock, rows recorded),
@@ -25,6 +28,7 @@ pilot measured and why it chose is :attr:`Choice.reason`, printed in the run's s
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import math
 import time
 from collections.abc import Callable
@@ -34,6 +38,7 @@ from nicert.batch.member import Opts, Results
 from nicert.batch.modelsets import Member
 from nicert.batch.plan import FIRST_CHUNK, MAX_CHUNK, Planner, run_serial
 from nicert.batch.pool import WorkerPool
+from nicert.batch.worker import fork_safe
 
 __all__ = ["MIN_GAIN", "MIN_WORK_S", "SMALL", "WORKER_PILOT_S", "Choice", "choose"]
 
@@ -142,21 +147,32 @@ def _pilots(planner: Planner, emit: Callable[[Results], None], opts: Opts, hard:
             t0: float) -> Choice:
     total = planner.left()
     answered: list[float] = []
-    pings = pool.warming()
-    for f in pings:
-        f.add_done_callback(lambda _f: answered.append(time.perf_counter()))
+    pings: list[cf.Future[int]] = []
+
+    def start() -> None:
+        pings.extend(pool.warming())
+        for f in pings:
+            f.add_done_callback(lambda _f: answered.append(time.perf_counter()))
 
     def up() -> bool:
         return all(f.done() for f in pings)
 
     # 2. the pilot here, while the pool starts: a first chunk (it pays this process's
-    # one-off costs: the first certify of a process loads and sets up more than the
-    # workers, forked from a fork server that did it already), then chunks until the pool
-    # is up, at least one: those are measured
+    # one-off costs: the first certify of a process loads and sets up more than later
+    # ones), then chunks until the pool is up, at least one: those are measured. Workers
+    # forked from this process (fork_safe) start after the first chunk, in milliseconds,
+    # and inherit what it loaded; from the fork server they start at once, its start-up
+    # overlapping the pilot here.
+    forked = fork_safe()
+    if not forked:
+        start()
     size = FIRST_CHUNK if prior is None else max(1, math.ceil(WAIT_CHUNK_S / max(prior, 1e-6)))
     t = time.perf_counter()
     first = run_serial(planner, emit, opts, blas_threads, size=size, until=_after(1))
     first_s = time.perf_counter() - t
+    if forked and planner.left():
+        t0 = time.perf_counter()
+        start()
     t = time.perf_counter()
     here = run_serial(planner, emit, opts, blas_threads, size=size, until=_after(1, up))
     here_s = time.perf_counter() - t
