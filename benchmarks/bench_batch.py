@@ -54,7 +54,9 @@ Mixed family (issue 25, ``--suite mixed``)
     against the fresh ``auto`` figure). Printed: members/s, the ratio to ``serial``, the
     CPU seconds of this process and its reaped children (workers forked from here; a
     load-free measure of the work each figure did), the load average before and after
-    each figure, how the workers were started, where the wall time of the ``processes`` run went
+    each figure, how the workers were started, how busy the workers were kept (the rows'
+    ``time_s`` over ``jobs`` x the wall time: what start-up and scheduling leave idle,
+    whatever the load), where the wall time of the ``processes`` run went
     (the members' own ``time_s``, pool start-up, pickling the stacks, writing the rows),
     and the floors of the issue: ``processes`` >= 1.8x serial and >= 300 members/s, the
     resume's rate >= 0.9x the fresh run's. ``--reps`` repeats the in-process figures
@@ -383,6 +385,11 @@ def print_mixed(res: dict[str, Any]) -> bool:
               f"{r['rate'] / base:>9.2f} {r['time_s']:>11.2f} {r['cpu_s']:>7.2f} "
               f"{1e3 * r['cpu_s'] / r['count']:>7.2f} "
               f"{r['load'][0]:>8.2f}/{r['load'][1]:<8.2f}  {r['agrees']}")
+    for name in ("processes", "processes (pool warm)"):
+        r = best[name]
+        print(f"{name}: the workers were busy {r['time_s'] / (jobs * r['seconds']):.1%} of the "
+              f"wall time (sum of the rows' time_s over {jobs} x wall; the rest is start-up, "
+              "round trips and the tail; a loaded machine slows both alike)")
     res_here = best["auto, resume of half"]
     print(f"resume of half in this process (auto): {res_here['rate'] / best['auto']['rate']:.2f}x "
           f"the fresh auto rate; {res_here['reason']}")
