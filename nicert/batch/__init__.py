@@ -16,8 +16,9 @@ The package, one concept a module:
 * :mod:`nicert.batch.pool` — the ``processes`` back end on :class:`pebble.ProcessPool`
   (per-task hard limits, a retry on a fresh worker, crash isolation, worker restart) and
   :class:`WorkerPool`;
-* :mod:`nicert.batch.worker` — how workers start (a fork server, never a fork of the
-  calling process) and how they die with the process that owns them;
+* :mod:`nicert.batch.worker` — how workers start (forked from the calling process while
+  it runs one thread, else from a fork server) and how they die with the process that
+  owns them;
 * :mod:`nicert.batch.dask_backend` — the ``dask`` back end;
 * :mod:`nicert.batch.plan` — chunks (stacks of members) sized from the measured cost per
   member, and the loop that certifies them in this process;

@@ -20,9 +20,10 @@ A member that reaches its hard limit (its worker was stuck, or killed for it) is
 once on a fresh worker process (a pool of workers that each run one task) before it becomes
 a ``timeout`` row: a worker stuck by something other than the member costs no verdict.
 
-Workers are started by a fork server (:mod:`nicert.batch.worker`: forking the calling
-process after its solvers started thread pools gave workers that hung in their first SDP),
-run with one BLAS / OpenMP / rayon thread, and die with the process that owns the pool.
+Workers are forked from the calling process while it runs one thread, and otherwise
+started by a fork server (:mod:`nicert.batch.worker`: forking the calling process after its
+solvers started thread pools gave workers that hung in their first SDP), run with one
+BLAS / OpenMP / rayon thread, and die with the process that owns the pool.
 """
 
 from __future__ import annotations
@@ -115,7 +116,8 @@ def chunk_timeout(opts: Opts, size: int, cost: float | None = None) -> float | N
 
 
 def new_pool(workers: int, *, max_tasks: int = 0) -> Any:
-    """A :class:`pebble.ProcessPool` of fork-server workers owned by this process.
+    """A :class:`pebble.ProcessPool` of workers owned by this process
+    (:class:`~nicert.batch.worker.StartContext`: forked from here, or by the fork server).
 
     Parameters
     ----------

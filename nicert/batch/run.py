@@ -209,7 +209,7 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
         pending = [m for m in mems if m.id not in existing]
         resumed = len(mems) - len(pending)
         if _may_start_workers(backend, n_jobs, len(pending), pool, scheduler, client):
-            mp_context()  # the fork server imports nicert while this process plans and pilots
+            mp_context()  # a fork server needed (threads here) imports while this process pilots
         cert_dir = None if certificates is None else Path(certificates)
         names = certificate_names(m.id for m in mems) if cert_dir is not None else {}
         if cert_dir is not None:
@@ -278,8 +278,8 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
 
 def _may_start_workers(backend: str, jobs: int, members: int, pool: WorkerPool | None,
                        scheduler: str | None, client: Any) -> bool:
-    """Whether this run may start local worker processes (then their fork server is
-    started at once, so that its imports overlap the pilot here)."""
+    """Whether this run may start local worker processes (then their fork server, if they
+    need one, is started at once, so that its imports overlap the pilot here)."""
     if pool is not None or jobs <= 1:
         return False
     if backend == "processes":
