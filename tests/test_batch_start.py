@@ -121,3 +121,46 @@ def test_start_context_chooses_per_worker(monkeypatch: pytest.MonkeyPatch, safe:
     proc = ctx.Process(target=print)
     assert type(proc).__name__ == kind
     assert bool(servers) is (not safe)  # the server is started only when it is needed
+
+
+AFTER_SDP = r"""
+import json, os
+import numpy as np
+import cvxpy as cp
+import psutil
+from nicert.batch import WorkerPool, certify_family
+from nicert.batch.worker import fork_safe
+from nicert.models.families import ni_family
+
+before = len(os.listdir("/proc/self/task"))
+n = 40  # large enough for Clarabel's parallel factorization: its rayon pool starts
+X = cp.Variable((n, n), symmetric=True)
+M = np.random.default_rng(0).standard_normal((n, n))
+cp.Problem(cp.Minimize(cp.trace(M @ M.T @ X)), [X >> np.eye(n)]).solve(solver="CLARABEL")
+after = len(os.listdir("/proc/self/task"))
+safe = fork_safe()
+members = list(ni_family(8, 4, seed=1))
+ref = certify_family(members, backend="serial")
+with WorkerPool(jobs=2) as pool:
+    parents = sorted({psutil.Process(pid).ppid() for pid in pool.pids()})
+    res = certify_family(members, backend="processes", pool=pool)
+print(json.dumps({"before": before, "after": after, "safe": safe, "me": os.getpid(),
+                  "parents": parents,
+                  "same": [(r.status, r.route) for r in res.rows]
+                          == [(r.status, r.route) for r in ref.rows]}))
+"""
+
+
+def test_after_an_sdp_here_workers_come_from_the_fork_server() -> None:
+    """Issue 26's trigger itself: an SDP solved here starts Clarabel's ``rayon`` threads;
+    from then on no worker is forked from this process, and the workers certify."""
+    env = {k: v for k, v in ENV.items() if k != "RAYON_NUM_THREADS"}
+    done = subprocess.run([sys.executable, "-c", AFTER_SDP], env=env, cwd=ROOT,
+                          capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    if out["after"] <= out["before"]:
+        pytest.skip("Clarabel started no thread for this SDP here (no rayon pool to avoid)")
+    assert not out["safe"]
+    assert out["parents"] and out["me"] not in out["parents"]
+    assert out["same"]
