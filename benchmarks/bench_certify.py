@@ -47,8 +47,9 @@ Three suites, each measured in one run on the same plants:
 
 Run ``python benchmarks/bench_certify.py --suite core``, ``--suite scale``, ``--suite small``
 or ``--suite growth``
-(``--quick`` for a smoke run). Timings are wall-clock medians on a shared machine: compare
-ratios, not absolute times.
+(``--quick`` for a smoke run). Timings are CPU times of this process (``--clock wall`` for
+elapsed time), baseline and nicert alike, on a shared machine: compare ratios, not absolute
+times.
 """
 
 from __future__ import annotations
@@ -88,14 +89,19 @@ from nicert.ni.stack_ni import ni_stacked
 
 warnings.simplefilter("ignore")
 
+#: The clock of every timing (``--clock``): CPU time of this process by default, which other
+#: work on a shared machine does not inflate (one BLAS thread, so CPU time is the work done).
+_CLOCK: dict[str, Callable[[], float]] = {"cpu": time.process_time, "wall": time.perf_counter}
+_now = _CLOCK["cpu"]
+
 
 def _time(fn: Callable[[], Any], repeat: int = 1) -> tuple[float, Any]:
     best = float("inf")
     out = None
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = _now()
         out = fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, _now() - t)
     return best, out
 
 
@@ -269,23 +275,23 @@ def spring_mass_chain(N: int, *, ends: str = "grounded", damping: str = "none",
 def _route_run(p: nicert.Plant) -> tuple[float, float, str, bool, str]:
     """(route s, check s, route name, passed, reason): prepare + routes to the first pass."""
     route_s = check_s = 0.0
-    t = time.perf_counter()
+    t = _now()
     prep = prepare(p)
-    route_s += time.perf_counter() - t
+    route_s += _now() - t
     it = candidates(prep)
     reasons = []
     while True:
-        t = time.perf_counter()
+        t = _now()
         cand = next(it, None)
-        route_s += time.perf_counter() - t
+        route_s += _now() - t
         if cand is None:
             return route_s, check_s, "-", False, "; ".join(reasons)
         if cand.Y is None:
             reasons.append(f"{cand.route}: {cand.reason}")
             continue
-        t = time.perf_counter()
+        t = _now()
         chk = check_lemma(p, cand.Y)
-        check_s += time.perf_counter() - t
+        check_s += _now() - t
         if chk.report.passed:
             return route_s, check_s, cand.route, True, ""
         reasons.append(f"{cand.route}: check failed")
@@ -495,9 +501,9 @@ def _cold_certify(p: nicert.Plant, repeat: int) -> float:
     for _ in range(repeat):
         _cached_block_pole_bounds.cache_clear()
         q = _fresh(p)
-        t = time.perf_counter()
+        t = _now()
         nicert.certify(q)
-        best = min(best, time.perf_counter() - t)
+        best = min(best, _now() - t)
     return best
 
 
@@ -573,8 +579,12 @@ def main() -> None:
     ap.add_argument("--stacks", type=int, nargs="*", help="stack sizes for --suite stack")
     ap.add_argument("--memory", action="store_true",
                     help="scale: also the peak RSS of eig and of the route at the largest n")
+    ap.add_argument("--clock", choices=tuple(_CLOCK), default="cpu",
+                    help="cpu: this process's CPU time (default); wall: elapsed time")
     ap.add_argument("--child-memory", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    global _now
+    _now = _CLOCK[args.clock]
     if args.child_memory:
         _peak_rss_child(*args.child_memory)
         return
