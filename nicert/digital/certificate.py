@@ -10,7 +10,6 @@ form has its own ``"format": "nicert-zoh-certificate"``.
 from __future__ import annotations
 
 import enum
-import json
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,8 +22,8 @@ from nicert.errors import CertificateFormatError, NicertError
 from nicert.models.plant import Plant
 from nicert.ni.certificate import (
     Check,
+    JSONCertificate,
     VerificationReport,
-    load_json,
     matrix_field,
     number_dict,
     number_field,
@@ -46,7 +45,7 @@ class ZohStatus(enum.StrEnum):
 
 
 @dataclass(frozen=True, eq=False)
-class ZOHCertificate:
+class ZOHCertificate(JSONCertificate):
     """The answer of :func:`nicert.certify_zoh`.
 
     Attributes
@@ -158,16 +157,6 @@ class ZOHCertificate:
             "attempts": list(self.attempts),
         }
 
-    def to_json(self, *, indent: int | None = None) -> str:
-        """Serialize to JSON; :meth:`from_json` restores an equal certificate.
-
-        Parameters
-        ----------
-        indent : int, optional
-            Indentation passed to :func:`json.dumps`.
-        """
-        return json.dumps(self.to_dict(), indent=indent)
-
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ZOHCertificate:
         """Rebuild a certificate from :meth:`to_dict` output.
@@ -229,19 +218,3 @@ class ZOHCertificate:
             route=data.get("route", ""), message=data.get("message", ""),
             tolerances=tolerances, attempts=tuple(att),
         )
-
-    @classmethod
-    def from_json(cls, text: str | bytes) -> ZOHCertificate:
-        """Parse :meth:`to_json` output.
-
-        Parameters
-        ----------
-        text : str or bytes
-            The JSON text (bytes must be UTF-8).
-
-        Raises
-        ------
-        CertificateFormatError
-            If the text is not valid JSON or not a ZOH-NI certificate.
-        """
-        return cls.from_dict(load_json(text))

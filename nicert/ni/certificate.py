@@ -16,7 +16,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,6 +50,7 @@ __all__ = [
     "GUARANTEE_NI",
     "GUARANTEE_SPLIT",
     "Check",
+    "JSONCertificate",
     "LemmaCheck",
     "NICertificate",
     "Status",
@@ -164,8 +165,49 @@ def matrix_field(v: Any, name: str) -> Array:
     return a
 
 
+class JSONCertificate:
+    """JSON text for a certificate class that has ``to_dict`` and ``from_dict``.
+
+    ``from_json`` parses with :func:`load_json` (which bounds nesting and integers) and hands
+    the dictionary to the class's own validating ``from_dict``.
+    """
+
+    def to_dict(self) -> dict[str, Any]:  # pragma: no cover - every certificate has its own
+        raise NotImplementedError
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Self:  # pragma: no cover - as to_dict
+        raise NotImplementedError
+
+    def to_json(self, *, indent: int | None = None) -> str:
+        """Serialize to JSON; :meth:`from_json` restores an equal certificate.
+
+        Parameters
+        ----------
+        indent : int, optional
+            Indentation passed to :func:`json.dumps`.
+        """
+        return json.dumps(self.to_dict(), indent=indent)
+
+    @classmethod
+    def from_json(cls, text: str | bytes) -> Self:
+        """Parse :meth:`to_json` output.
+
+        Parameters
+        ----------
+        text : str or bytes
+            The JSON text (bytes must be UTF-8).
+
+        Raises
+        ------
+        CertificateFormatError
+            If the text is not valid JSON or not a certificate of this class.
+        """
+        return cls.from_dict(load_json(text))
+
+
 @dataclass(frozen=True, eq=False)
-class NICertificate:
+class NICertificate(JSONCertificate):
     """The answer of :func:`nicert.certify`.
 
     Attributes
@@ -334,16 +376,6 @@ class NICertificate:
             "free_body": None if self.free_body is None else self.free_body.to_dict(),
         }
 
-    def to_json(self, *, indent: int | None = None) -> str:
-        """Serialize to JSON; :meth:`from_json` restores an equal certificate.
-
-        Parameters
-        ----------
-        indent : int, optional
-            Indentation passed to :func:`json.dumps`.
-        """
-        return json.dumps(self.to_dict(), indent=indent)
-
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> NICertificate:
         """Rebuild a certificate from :meth:`to_dict` output, validating every field.
@@ -406,22 +438,6 @@ class NICertificate:
             message=data.get("message", ""), tolerances=tol, reduced_from=red,
             attempts=tuple(att), free_body=free_body,
         )
-
-    @classmethod
-    def from_json(cls, text: str | bytes) -> NICertificate:
-        """Parse :meth:`to_json` output.
-
-        Parameters
-        ----------
-        text : str or bytes
-            The JSON text (bytes must be UTF-8).
-
-        Raises
-        ------
-        CertificateFormatError
-            If the text is not valid JSON or not a nicert certificate.
-        """
-        return cls.from_dict(load_json(text))
 
 
 class HugeInteger:
