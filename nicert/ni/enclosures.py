@@ -125,12 +125,44 @@ def _split(X: Array, axis: int, s: int) -> tuple[Array, Array, Array] | None:
     return hi, X - hi, e
 
 
+def _split_stack(X: Array, axis: int, s: int) -> tuple[Array, Array, Array]:
+    """:func:`_split` of each matrix of a stack ``(k, p, q)``, without its range check.
+
+    ``axis=2``: one exponent per row of each matrix; ``axis=1``: per column. Returns
+    ``(hi, lo, e)``, ``e`` of shape ``(k, p)`` or ``(k, q)``; ``hi + lo = X`` exactly only for
+    the members whose grids stay in the normal range (``e + s <= 1000``,
+    ``e + s - 53 >= -960``: the caller checks).
+    """
+    xmax = np.max(np.abs(X), axis=axis)
+    _, e = np.frexp(xmax)  # 2^e > xmax (e = 0 for a zero row/column)
+    e = e.astype(float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        sig = np.exp2(np.minimum(e + s, 1023.0))
+        sig = sig[:, :, None] if axis == 2 else sig[:, None, :]
+        hi = (sig + X) - sig
+    return hi, X - hi, e
+
+
 def eigen_residuals(A: Array, V: NDArray[np.complex128], lam: NDArray[np.complex128]
                     ) -> Array | None:
     """Upper bounds of ``||A v_j - lambda_j v_j||_2``, the float data taken as exact.
 
-    The product ``A V`` is split (:func:`_split`: rows of ``A``, columns of the real and
-    imaginary parts of ``V``, ``s = ceil((53 + log2 n) / 2) + 1`` bits) so that
+    :func:`eigen_residuals_stack` on a stack of one: None where it gives NaN (a grid that
+    would leave the normal range; the caller keeps the plain bound).
+    """
+    out = eigen_residuals_stack(A[None], V[None], lam[None])[0]
+    return out if np.all(np.isfinite(out)) else None
+
+
+def eigen_residuals_stack(A: Array, V: NDArray[np.complex128], lam: NDArray[np.complex128]
+                          ) -> Array:
+    """Upper bounds of ``||A_k v_j - lambda_j v_j||_2`` for a stack, the float data exact.
+
+    ``A`` (k, n, n) real, ``V`` (k, n, n) and ``lam`` (k, n) the eigenpairs of each member;
+    returns (k, n), a row of NaN for a member whose split grid would leave the normal range.
+
+    The product ``A V`` is split (:func:`_split_stack`: rows of ``A``, columns of the real
+    and imaginary parts of ``V``, ``s = ceil((53 + log2 n) / 2) + 1`` bits) so that
     ``A_hi V_hi`` is *exact* in floating point, whatever the summation order of the BLAS:
     every product lies on the grid ``u^2 sigma_i tau_j`` and every partial sum is below
     ``n 2^(e_i + f_j) (1 + 2^(s - 52))^2 <= 2^53 u^2 sigma_i tau_j``. What remains,
@@ -139,56 +171,62 @@ def eigen_residuals(A: Array, V: NDArray[np.complex128], lam: NDArray[np.complex
     non-negative matrices, so badly scaled rows of ``A`` meeting tiny entries of ``V`` are
     bounded as they are). The products ``lambda_j v_ij`` (``2.1 u (|Re v| + |Im v|)
     (|Re l| + |Im l|)`` for each part) and the three sums (``u`` of their results) are the
-    other roundings; norms are inflated by ``1 + 4 n u``. The result is at the level of the
-    true residual, where the plain ``gamma_{n+1} || |A||v_j| + |lambda_j||v_j| ||`` is up to
-    1e4 times above it (Gaussian coordinates, n = 2000). Cost: five real products of
-    ``n x n`` by ``n x 2n``. None when a grid would leave the normal range (the caller
-    keeps the plain bound).
+    other roundings; norms are inflated by ``1 + 4 n u``. Every bound holds for any
+    summation order, so a member's values do not depend on the stack it is computed in
+    (each matrix product of the stack is its own BLAS call). The result is at the level of
+    the true residual, where the plain ``gamma_{n+1} || |A||v_j| + |lambda_j||v_j| ||`` is up
+    to 1e4 times above it (Gaussian coordinates, n = 2000). Cost: five real products of
+    ``n x n`` by ``n x 2n`` per member.
     """
-    n = A.shape[0]
+    k, n = lam.shape
+    out = np.full((k, n), np.nan)
     s = _split_bits(n)
-    if not n * (1 + 2.0 ** (s - 52)) ** 2 <= 2.0 ** (2 * s - 53):  # pragma: no cover
-        return None
-    sa = _split(A, 1, s)
-    if sa is None:
-        return None
-    A_hi, A_lo, ea = sa
+    if k == 0 or not n * (1 + 2.0 ** (s - 52)) ** 2 <= 2.0 ** (2 * s - 53):  # pragma: no cover
+        return out
+    A_hi, A_lo, ea = _split_stack(A, 2, s)
     # the exponents of the columns of [Re V, Im V] (each block below splits its own)
-    _, ep = np.frexp(np.concatenate([np.max(np.abs(V.real), axis=0),
-                                     np.max(np.abs(V.imag), axis=0)]))
-    if (float(np.max(ep)) + s > 1000 or float(np.min(ep)) + s - 53 < -960
-            or float(np.max(ea)) + float(np.max(ep)) + math.log2(n) > 1000
-            or float(np.min(ea)) + float(np.min(ep)) + 2 * s - 106 < -1000):
-        return None
+    _, ep = np.frexp(np.concatenate([np.max(np.abs(V.real), axis=1),
+                                     np.max(np.abs(V.imag), axis=1)], axis=1))
+    ep = ep.astype(float)
+    ea_max, ea_min = np.max(ea, axis=1), np.min(ea, axis=1)
+    ep_max, ep_min = np.max(ep, axis=1), np.min(ep, axis=1)
+    ok = ((ea_max + s <= 1000) & (ea_min + s - 53 >= -960) & (ep_max + s <= 1000)
+          & (ep_min + s - 53 >= -960) & (ea_max + ep_max + math.log2(n) <= 1000)
+          & (ea_min + ep_min + 2 * s - 106 >= -1000))
+    if not np.any(ok):
+        return out
+    idx = np.flatnonzero(ok)
+    A_hi, A_lo, V, lam = A_hi[idx], A_lo[idx], V[idx], lam[idx]
     g = gamma(n)
     lr, li = lam.real, lam.imag
     w_err = 2.1 * U * (np.abs(lr) + np.abs(li)) * np.linalg.norm(
-        np.abs(V.real) + np.abs(V.imag), axis=0)
+        np.abs(V.real) + np.abs(V.imag), axis=1)
     aA_hi, aA_lo = np.abs(A_hi), np.abs(A_lo)
-    sq = np.empty(2 * n)
-    err = np.empty(2 * n)
+    sq = np.empty((idx.size, 2 * n))
+    err = np.empty((idx.size, 2 * n))
     for j in range(0, 2 * n, _RESIDUAL_COLUMNS):  # in column blocks: bounded temporaries
         c = np.arange(j, min(j + _RESIDUAL_COLUMNS, 2 * n))
-        k = c % n  # the eigenpair of each column
+        kk = c % n  # the eigenpair of each column
         re = c < n
         # lambda v, real part (Re l Re v - Im l Im v) or imaginary part (Im l Re v + Re l Im v)
-        Vr, Vi = V.real[:, k], V.imag[:, k]
-        W = np.where(re[None, :], Vr * lr[k] - Vi * li[k], Vr * li[k] + Vi * lr[k])
-        Pc = np.where(re[None, :], Vr, Vi)
-        sp = _split(Pc, 0, s)
-        if sp is None:  # pragma: no cover - the exponents were checked above
-            return None
-        Pc_hi, Pc_lo, _ = sp
+        Vr, Vi = V.real[:, :, kk], V.imag[:, :, kk]
+        lrk, lik = lr[:, None, kk], li[:, None, kk]
+        W = np.where(re[None, None, :], Vr * lrk - Vi * lik, Vr * lik + Vi * lrk)
+        Pc = np.where(re[None, None, :], Vr, Vi)
+        Pc_hi, Pc_lo, _ = _split_stack(Pc, 1, s)
         S1 = A_hi @ Pc_hi - W  # A_hi P_hi is exact
         P23 = A_hi @ Pc_lo + A_lo @ Pc  # A_lo P = A_lo P_hi + A_lo P_lo
         Eabs = aA_hi @ np.abs(Pc_lo) + aA_lo @ np.abs(Pc)
         R = S1 + P23
-        sq[c] = np.sum(R * R, axis=0)
-        err[c] = (g * (1.0 + 3.0 * g) * np.linalg.norm(Eabs, axis=0)  # the two products
-                  + U * np.linalg.norm(P23, axis=0)  # their sum
-                  + U * (np.linalg.norm(S1, axis=0) + np.linalg.norm(R, axis=0)))
-    out = (np.sqrt(sq[:n] + sq[n:]) + err[:n] + err[n:] + 2.0 * w_err) * (1.0 + 4.0 * n * U)
-    return out if np.all(np.isfinite(out)) else None
+        sq[:, c] = np.sum(R * R, axis=1)
+        err[:, c] = (g * (1.0 + 3.0 * g) * np.linalg.norm(Eabs, axis=1)  # the two products
+                     + U * np.linalg.norm(P23, axis=1)  # their sum
+                     + U * (np.linalg.norm(S1, axis=1) + np.linalg.norm(R, axis=1)))
+    res = (np.sqrt(sq[:, :n] + sq[:, n:]) + err[:, :n] + err[:, n:] + 2.0 * w_err) * (
+        1.0 + 4.0 * n * U)
+    res[~np.all(np.isfinite(res), axis=1)] = np.nan
+    out[idx] = res
+    return out
 
 
 def ball_product(A: Array, P: Array, *, left: bool = False) -> flint.arb_mat:

@@ -132,7 +132,7 @@ from nicert.ni.enclosures import (
     AdjointResponse,
     ModalEnclosure,
     components,
-    eigen_residuals,
+    eigen_residuals_stack,
     mirror_signs,
     norm2,
     norm2_stack,
@@ -556,21 +556,18 @@ def _setup_group(ms: Sequence[_Modal], n: int) -> None:
         g = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
         absV = np.abs(V)
         e_c = g * np.linalg.norm(np.abs(C) @ absV, axis=(1, 2))
-        r_col = np.empty((len(keep), n))
-        for k, mo in enumerate(keep):
-            if not good[k]:
-                continue
-            # ||r_j|| of each column of R = A V - V Lambda, at the level of the true residual
-            # (an error-free split of the product); else with the rounding of a plain
-            # evaluation
-            A = mo.plant.A
-            r_split = eigen_residuals(A, V[k], lam_s[k])
-            if r_split is not None:
-                r_col[k] = r_split
-            else:
-                R = A @ V[k] - V[k] * lam_s[k][None, :]
-                r_col[k] = np.linalg.norm(R, axis=0) + g * np.linalg.norm(
-                    np.abs(A) @ absV[k] + absV[k] * np.abs(lam_s[k])[None, :], axis=0)
+        # ||r_j|| of each column of R = A V - V Lambda, at the level of the true residual
+        # (an error-free split of the product, all members at once); else with the rounding
+        # of a plain evaluation
+        r_col = np.full((len(keep), n), np.nan)
+        gi = np.flatnonzero(good)
+        A_s = np.array([keep[k].plant.A for k in gi]).reshape(gi.size, n, n)
+        r_col[gi] = eigen_residuals_stack(A_s, V[gi], lam_s[gi])
+        for k in gi[~np.all(np.isfinite(r_col[gi]), axis=1)]:
+            A = keep[k].plant.A
+            R = A @ V[k] - V[k] * lam_s[k][None, :]
+            r_col[k] = np.linalg.norm(R, axis=0) + g * np.linalg.norm(
+                np.abs(A) @ absV[k] + absV[k] * np.abs(lam_s[k])[None, :], axis=0)
         del absV
         e_r = np.linalg.norm(r_col, axis=1) * vi_norm  # ||V^{-1} R||
         # ||w_i|| of each row of V^{-1} (the left eigenvectors), with the error of the computed
