@@ -1137,6 +1137,42 @@ def _merge(points: Array) -> Array:
     return np.unique(points[np.isfinite(points) & (points > 0)])
 
 
+def _merge_rows(P: Array) -> tuple[Array, NDArray[np.intp]]:
+    """:func:`_merge` of each row of ``P`` (NaN: no point), and the number of points of each.
+
+    Row ``i`` of the result holds that row's sorted distinct positive finite points in its
+    first ``count[i]`` places (the floats :func:`_merge` gives), NaN after them.
+    """
+    P = np.where(np.isfinite(P) & (P > 0), P, np.nan)
+    P.sort(axis=1)  # NaN last
+    if P.shape[1] > 1:
+        P[:, 1:][P[:, 1:] == P[:, :-1]] = np.nan  # equal floats: the first one stays
+        P.sort(axis=1)
+    count = np.count_nonzero(~np.isnan(P), axis=1)
+    return P[:, :int(count.max(initial=0))], count
+
+
+def _sweep_points(raw: Array) -> tuple[Array, NDArray[np.intp]]:
+    """The sweep's samples of each member from its raw points (rows of ``raw``, NaN-padded).
+
+    The candidates are the distinct positive finite points (:func:`_merge_rows`; ``[1]``
+    for a member without any) and two far probes, :data:`_PROBE` times below the smallest and
+    above the largest; the samples are the candidates and the geometric midpoints of
+    neighbouring ones, sorted (NaN after the first ``count[i]`` of row ``i``).
+    """
+    base, nb = _merge_rows(raw)
+    if base.shape[1] == 0:
+        base = np.full((raw.shape[0], 1), np.nan)
+    base[nb == 0, 0] = 1.0  # pragma: no cover - a plant has at least one nonzero pole here
+    nb = np.maximum(nb, 1)
+    rows = np.arange(raw.shape[0])
+    probes = np.stack([base[:, 0] / _PROBE, base[rows, nb - 1] * _PROBE], axis=1)
+    cands, nc = _merge_rows(np.concatenate([base, probes], axis=1))
+    mids = np.sqrt(cands[:, :-1] * cands[:, 1:])  # NaN past the last candidate
+    pts = np.sort(np.concatenate([cands, mids], axis=1), axis=1)
+    return pts, nc + np.maximum(nc - 1, 0)
+
+
 # ---------------------------------------------------------------------- DC gain
 def _dc_asymmetry(p: Plant) -> tuple[float, float, float, float]:
     """``||G(0) - G(0)^T||``, the limit it must exceed, ``||G(0)||`` and ``||D||``.
@@ -1684,8 +1720,13 @@ def _advance(steps: _Steps, value: _Answer | BaseException | None, start: bool =
     except StopIteration as stop:
         return cast(DefinitionResult, stop.value)
     except _NUMERICAL as exc:
-        return _result(None, f"the Definition-1 test failed numerically ({type(exc).__name__}: "
-                       f"{exc}): undecided")
+        return numerical_failure(exc)
+
+
+def numerical_failure(exc: BaseException) -> DefinitionResult:
+    """The result of a member whose test raised a numerical failure ``exc``."""
+    return _result(None, f"the Definition-1 test failed numerically ({type(exc).__name__}: "
+                   f"{exc}): undecided")
 
 
 
@@ -1879,22 +1920,15 @@ def _test_steps(plant: Plant, tol: Tolerances, axis_rtol: float, crossing_rtol: 
         screen, sc.alpha, _screen_axis(screen, poles[on_axis], sc.alpha, axis_rtol) | screen.axis)
     if res_notes:
         pole_note = "; ".join([pole_note, *res_notes] if pole_note else res_notes)
-    scr_w = np.abs(screen.poles) / sc.alpha
-    base = _merge(np.concatenate([cross, extra, pole_w, enc_pts, scr_w,
-                                  np.abs(screen.poles.imag) / sc.alpha]))
-    if base.size == 0:  # pragma: no cover - a plant has at least one nonzero pole here
-        base = np.ones(1)
-    cands = _merge(np.concatenate([base, [base[0] / _PROBE, base[-1] * _PROBE]]))
-    mids = np.sqrt(cands[:-1] * cands[1:])
-    pts = np.concatenate([cands, mids])
-    order = np.argsort(pts)
-    pts = pts[order]
+    raw = np.concatenate([cross, extra, pole_w, enc_pts, np.abs(screen.poles) / sc.alpha,
+                          np.abs(screen.poles.imag) / sc.alpha])
+    pts_rows, n_pts = _sweep_points(raw[None])
+    pts = pts_rows[0, :int(n_pts[0])]
     # do not evaluate at the imaginary-axis poles themselves
     skip = np.zeros(pts.size, dtype=bool)
     for w0 in _merge(axis_w):
         skip |= np.abs(pts - w0) <= 1e-13 * w0
     sweep = _Sweep(resp, tol.witness, static_gain_scale(ps))
-    cross_out = cross * sc.alpha
     # a clear violation in the modal response (O(n m^2) per frequency, no Schur form) is
     # offered to the checker at once: proved, it ends the test without the rest of the sweep
     # (the Schur responses, the minimizer); not proved, the sweep below decides as always
@@ -1907,6 +1941,35 @@ def _test_steps(plant: Plant, tol: Tolerances, axis_rtol: float, crossing_rtol: 
     got = yield ps, w_all
     if got is not None:
         sweep.attach(got[0], w_all, got[1])
+    return _sweep_tail(_Tail(plant, ps, sc, resp, sweep, pts, skip, wk, at_poles, cross,
+                             pole_note, poles_note, g0_orig), tol, first)
+
+
+class _Tail(NamedTuple):
+    """What the sweep of one member needs once its modal stage is answered."""
+
+    plant: Plant
+    ps: Plant
+    sc: Scaling
+    resp: _Response
+    sweep: _Sweep
+    pts: Array
+    skip: NDArray[np.bool_]
+    wk: Array
+    at_poles: NDArray[np.bool_]
+    cross: Array
+    pole_note: str
+    poles_note: str
+    g0_orig: float
+
+
+def _sweep_tail(t: _Tail, tol: Tolerances, first: float) -> DefinitionResult:
+    """The sweep of condition 2 from its samples on (:func:`_test_steps`, and the members of
+    :func:`nicert.ni.frequency_stack.fast_results` the array path does not decide)."""
+    plant, ps, sc, resp, sweep = t.plant, t.ps, t.sc, t.resp, t.sweep
+    pts, skip, wk, at_poles, cross = t.pts, t.skip, t.wk, t.at_poles, t.cross
+    pole_note, poles_note, g0_orig = t.pole_note, t.poles_note, t.g0_orig
+    cross_out = cross * sc.alpha
     for part in (wk[at_poles], wk[~at_poles]):
         early = sweep.modal_violation(part, -first * tol.witness)
         if early is not None:
