@@ -263,7 +263,7 @@ class _Response:
 
     The Schur form (2.3-2.8x one ``eig(A)`` at n = 100..2000, measured here) is computed at
     the first call that needs it: until then, up to :data:`_LU_MAX` frequencies in all are
-    solved by one LU factorisation of ``jwI - A`` each (:meth:`_lu`, 0.07-0.09x one
+    solved by one LU factorisation of ``jwI - A`` each (:func:`lu_responses`, 0.07-0.09x one
     ``eig(A)``), which is all the sweep needs when the modal response decides almost every
     frequency.
     """
@@ -310,7 +310,7 @@ class _Response:
         the triangular solve (``||dT|| <~ eps ||T||``) and of the products with ``B``, ``C``:
         ``||Y|| ||T|| ||X|| + ||C|| ||X|| + ||Y|| ||B|| + ||D||`` with
         ``X = (jwI - T)^{-1} B`` and ``Y = C (jwI - T)^{-1}`` (in units of
-        ``_NOISE (n + m) eps``; :meth:`_lu` states its own). Many frequencies are solved
+        ``_NOISE (n + m) eps``; :func:`lu_responses` states its own). Many frequencies are solved
         together by one substitution sweep over the rows of ``T`` (``n`` BLAS calls, no
         ``n x n`` copy per frequency); a few one by one with LAPACK.
         """
@@ -320,8 +320,8 @@ class _Response:
         with np.errstate(all="ignore"):
             if not self._schur and self._lu_count + w.size <= _LU_MAX:
                 self._lu_count += w.size
-                for i, wi in enumerate(w):
-                    G[i], mag[i] = self._lu(float(wi))
+                p = self.plant
+                G, mag = lu_responses(p.A, p.B, p.C, p.D, w, self.d_norm)
             else:
                 self.schur()
                 nx = np.empty(w.size)
@@ -338,41 +338,6 @@ class _Response:
                        + self.d_norm)
         self.count += w.size
         return G, mag
-
-    def _lu(self, w: float) -> tuple[CArray, float]:
-        """``G(jw)`` by an LU factorisation of ``M = jwI - A``, and its rounding bound.
-
-        A posteriori, from the residual ``r = B - M X~`` of the computed ``X~ = M^{-1} B``:
-        ``X - X~ = M^{-1} r``, so ``G - G~ = C M^{-1} r + (rounding of C X~ + D)``, and to
-        first order ``|G - G~| <= ||Y|| (||r~|| + gamma_{n+1} || |M||X~| + |B| ||)
-        + gamma_n || |C||X~| || + eps ||D||`` with ``Y = C M^{-1}`` (solved too) and
-        ``r~`` the residual computed in floating point (its own rounding is the
-        ``gamma_{n+1}`` term). Returned in the units of ``_NOISE (n + m) eps`` of the
-        Schur bound, so the caller scales both alike.
-        """
-        p = self.plant
-        n = self.n
-        M = (1j * w) * np.eye(n) - p.A
-        try:
-            lu, piv = sla.lu_factor(M, check_finite=False)
-        except (np.linalg.LinAlgError, ValueError):
-            return np.full((self.m, self.m), np.nan + 0j), math.nan
-        if not np.all(np.isfinite(lu)) or np.any(np.diag(lu) == 0):  # exactly singular: a pole
-            return np.full((self.m, self.m), np.nan + 0j), math.nan
-        B = p.B.astype(complex)
-        X = sla.lu_solve((lu, piv), B, check_finite=False)
-        YH = sla.lu_solve((lu, piv), p.C.T.astype(complex), trans=1, check_finite=False)
-        r = B - M @ X
-        aX = np.abs(X)
-        g1 = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
-        g0 = n * _EPS / (1 - n * _EPS)
-        err = (float(np.linalg.norm(YH)) * (float(np.linalg.norm(r)) + g1 * float(
-            np.linalg.norm(np.abs(M) @ aX + np.abs(p.B)))) + g0 * float(
-            np.linalg.norm(np.abs(p.C) @ aX)) + _EPS * self.d_norm)
-        # complex products: |fl(a b) - a b| <= sqrt(2) gamma_2 |a b|, a few eps more than the
-        # real gamma's; the Schur bound's factor 2 margin covers them, here a factor 2 too
-        mag = 2.0 * err / (_NOISE * (n + self.m) * _EPS)
-        return np.asarray(p.C @ X + self.D), mag
 
     def _one(self, w: float) -> tuple[CArray, float, float]:
         M = -self.T
@@ -421,6 +386,77 @@ class _Response:
         nx = np.sqrt(np.sum(np.abs(X3) ** 2, axis=(0, 2)))
         ny = np.sqrt(np.sum(np.abs(Z.reshape(n, k, m)) ** 2, axis=(0, 2)))
         return np.asarray(G), np.asarray(nx), np.asarray(ny)
+
+
+def lu_responses(A: Array, B: Array, C: Array, D: Array, w: Array, d_norm: Array | float
+                 ) -> tuple[CArray, Array]:
+    """``G(j w_r)`` by an LU factorisation of ``M_r = j w_r I - A_r`` each, and its rounding bound.
+
+    ``A`` (n, n) or (k, n, n), ``B``, ``C``, ``D`` likewise (one plant for all frequencies, or
+    one per frequency), ``w`` (k,), ``d_norm`` ``||D||`` (scalar or (k,)). The LU solves of
+    all frequencies are stacked LAPACK calls (``numpy.linalg.solve``: one ``gesv`` per
+    matrix, in chunks of about :data:`_BATCH_ENTRIES` entries), so each frequency's values
+    are those it gets alone; a frequency where ``M_r`` is exactly singular (a pole) gets NaN.
+
+    A posteriori, from the residual ``r = B - M X~`` of the computed ``X~ = M^{-1} B``:
+    ``X - X~ = M^{-1} r``, so ``G - G~ = C M^{-1} r + (rounding of C X~ + D)``, and to
+    first order ``|G - G~| <= ||Y|| (||r~|| + gamma_{n+1} || |M||X~| + |B| ||)
+    + gamma_n || |C||X~| || + eps ||D||`` with ``Y = C M^{-1}`` (solved too, from
+    ``M^T Y^T = C^T``) and ``r~`` the residual computed in floating point (its own rounding
+    is the ``gamma_{n+1}`` term). Returned in the units of ``_NOISE (n + m) eps`` of the
+    Schur bound (:meth:`_Response.__call__`), so the caller scales both alike.
+    """
+    k = w.size
+    n = A.shape[-1]
+    m = B.shape[-1]
+    A3, B3, C3, D3 = (np.broadcast_to(X, (k, *X.shape[-2:])) for X in (A, B, C, D))
+    dn = np.broadcast_to(np.asarray(d_norm, dtype=float), (k,))
+    G = np.full((k, m, m), np.nan + 0j)
+    mag = np.full(k, np.nan)
+    step = max(1, _BATCH_ENTRIES // max(n * n, 1))
+    for s in range(0, k, step):
+        sl = slice(s, min(s + step, k))
+        G[sl], mag[sl] = _lu_chunk(A3[sl], B3[sl], C3[sl], D3[sl], w[sl], dn[sl])
+    return G, mag
+
+
+def _lu_chunk(A: Array, B: Array, C: Array, D: Array, w: Array, dn: Array
+              ) -> tuple[CArray, Array]:
+    """:func:`lu_responses` of one chunk of frequencies (stacked arrays)."""
+    n, m = A.shape[-1], B.shape[-1]
+    M = (1j * w)[:, None, None] * np.eye(n) - A
+    Bc = B.astype(complex)
+    Ct = np.swapaxes(C, 1, 2).astype(complex)
+    try:
+        X = np.linalg.solve(M, Bc)
+        YH = np.linalg.solve(np.swapaxes(M, 1, 2), Ct)
+        ok = np.ones(w.size, dtype=bool)
+    except np.linalg.LinAlgError:  # a singular M: each alone (the same gesv), NaN for it
+        X = np.full(Bc.shape, np.nan + 0j)
+        YH = np.full(Ct.shape, np.nan + 0j)
+        ok = np.zeros(w.size, dtype=bool)
+        for i in range(w.size):
+            try:
+                X[i:i + 1] = np.linalg.solve(M[i:i + 1], Bc[i:i + 1])
+                YH[i:i + 1] = np.linalg.solve(np.swapaxes(M[i:i + 1], 1, 2), Ct[i:i + 1])
+                ok[i] = True
+            except np.linalg.LinAlgError:
+                pass
+    r = Bc - M @ X
+    aX = np.abs(X)
+    g1 = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
+    g0 = n * _EPS / (1 - n * _EPS)
+    fro = (1, 2)
+    err = (np.linalg.norm(YH, axis=fro) * (np.linalg.norm(r, axis=fro) + g1 * np.linalg.norm(
+        np.abs(M) @ aX + np.abs(B), axis=fro)) + g0 * np.linalg.norm(np.abs(C) @ aX, axis=fro)
+        + _EPS * dn)
+    # complex products: |fl(a b) - a b| <= sqrt(2) gamma_2 |a b|, a few eps more than the
+    # real gamma's; the Schur bound's factor 2 margin covers them, here a factor 2 too
+    mag = 2.0 * err / (_NOISE * (n + m) * _EPS)
+    G = C @ X + D
+    G[~ok] = np.nan
+    mag[~ok] = np.nan
+    return np.asarray(G), np.asarray(mag)
 
 
 class _Modal:
@@ -1658,9 +1694,14 @@ def definition_test_many(plants: Sequence[Plant], *, tol: Tolerances | None = No
             raise ParameterError(f"argument {name!r}: need 0 < value < 1, got {val!r}")
     tol = tol or Tolerances()
     first = _SAMPLE_FIRST if sample_first else math.inf
-    out: list[DefinitionResult | None] = [None] * len(plants)
+    # the common case as array expressions (nicert.ni.frequency_stack); the others' steps
+    from nicert.ni.frequency_stack import fast_results
+
+    out = fast_results(plants, tol, axis_rtol, crossing_rtol, first)
     waiting: list[tuple[int, _Steps, _Request]] = []
     for i, p in enumerate(plants):
+        if out[i] is not None:
+            continue
         steps = _test_steps(p, tol, axis_rtol, crossing_rtol, first)
         req = _advance(steps, None, start=True)
         if isinstance(req, DefinitionResult):
@@ -2106,7 +2147,13 @@ def _sweep_tail(t: _Tail, tol: Tolerances, first: float) -> DefinitionResult:
     if pole_note:
         return _result(None, pole_note, crossings=cross_out, min_eig=sweep.best_rel,
                        omega_min=sweep.best_omega * sc.alpha, n_evaluations=resp.count)
+    return ni_result(min_eig, omega_min, resp.count, cross.size, cross_out, poles_note)
+
+
+def ni_result(min_eig: float, omega_min: float, count: int, n_cross: int, crossings: Array,
+              poles_note: str = "") -> DefinitionResult:
+    """The verdict "NI" of a finished sweep (``count`` responses, ``n_cross`` crossings)."""
     return _result(True, f"NI within tolerance: smallest relative eigenvalue of j(G - G^*) is "
-                   f"{min_eig:.3g} at w = {omega_min:.6g} rad/s ({resp.count} frequencies, "
-                   f"{cross.size} candidate crossings){poles_note}", crossings=cross_out,
-                   min_eig=min_eig, omega_min=omega_min, n_evaluations=resp.count)
+                   f"{min_eig:.3g} at w = {omega_min:.6g} rad/s ({count} frequencies, "
+                   f"{n_cross} candidate crossings){poles_note}", crossings=crossings,
+                   min_eig=min_eig, omega_min=omega_min, n_evaluations=count)

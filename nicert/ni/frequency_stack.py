@@ -1,0 +1,267 @@
+"""The common case of :func:`nicert.ni.frequency.definition_test_many` as array expressions.
+
+A member of a stack is *plain* when the steps of the Definition-1 test
+(:func:`nicert.ni.frequency._test_steps`) reduce, for it, to the sweep of condition 2:
+
+* ``D = D^T`` exactly and at most :data:`nicert.ni.frequency._QZ_MAX_STATES` states (the
+  crossings from QZ of the pencil);
+* the pole screen encloses every pole in ``Re s < 0`` and proves none on the imaginary axis
+  (so no pole witness, no imaginary-axis pole, no residue: conditions 1 and 3 hold);
+* its float poles are finite and none is treated as an imaginary-axis pole
+  (:func:`nicert.ni.frequency._axis_poles`);
+* ``G(0)`` proposes no witness (MIMO: its asymmetry is at most the witness floor) and
+  ``A`` is not singular in the solve of ``G(0)``; no exact sign symmetry
+  (:func:`nicert.ni.frequency.even_by_signs`);
+* its pencil is regular and every damped resonance is covered by the samples of
+  :func:`nicert.ni.poles.resonance_samples` (no note).
+
+For the plain members of one size the sweep's samples are built as padded rows
+(:func:`nicert.ni.frequency._sweep_points`), the modal stage is the steps' own
+(:func:`nicert.ni.frequency._modal_stage`), and where the modal response proves
+``lambda_min(Phi) >= 0`` at every sample the verdict "NI" is read off the arrays: no
+violation is proposed, no sample is negative, none is undecided -- exactly what the steps
+conclude then. A plain member with any other sample (a violation to offer to the checker, a
+sample the modal response leaves to the Schur form) finishes with the steps' own sweep
+(:func:`nicert.ni.frequency._sweep_tail`) from its samples on; a member that is not plain
+gets None and runs its steps. Every value of a member comes from its own rows, so its result
+does not depend on the stack, and it is the one its steps give
+(``tests/test_definition_stack.py`` compares them with this path switched off).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from nicert.models.plant import Plant, Scaling
+from nicert.ni import frequency as fq
+from nicert.ni.check import Tolerances
+from nicert.ni.poles import PoleScreen, pole_screen, resonance_samples
+
+__all__ = ["fast_results"]
+
+Array = NDArray[np.float64]
+
+#: Whether :func:`fast_results` takes any member (tests switch it off to compare with the
+#: steps).
+ENABLED = True
+
+
+@dataclass
+class _Plain:
+    """A plain member's data up to its sweep's samples."""
+
+    plant: Plant
+    ps: Plant
+    sc: Scaling
+    screen: PoleScreen
+    poles: NDArray[np.complex128]
+    cross: Array  # merged candidate crossings (scaled units)
+    raw: Array  # every raw sample point (scaled units)
+
+
+def fast_results(plants: Sequence[Plant], tol: Tolerances, axis_rtol: float,
+                 crossing_rtol: float, first: float) -> list[fq.DefinitionResult | None]:
+    """The result of every plain member of a stack (module docstring); None for the others.
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+        The stack (validated by the caller).
+    tol : Tolerances
+    axis_rtol, crossing_rtol : float
+        As for :func:`nicert.ni.frequency.definition_test`.
+    first : float
+        The sample-first threshold of the steps (in witness floors; ``inf``: off).
+
+    Returns
+    -------
+    list of DefinitionResult or None
+        Per member, its result, or None where its steps must decide.
+    """
+    out: list[fq.DefinitionResult | None] = [None] * len(plants)
+    if not ENABLED:
+        return out
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, p in enumerate(plants):
+        if 0 < p.n_states <= fq._QZ_MAX_STATES:
+            groups.setdefault((p.n_states, p.n_io), []).append(i)
+    for idx in groups.values():
+        got = _group([plants[i] for i in idx], tol, axis_rtol, crossing_rtol, first)
+        for i, r in zip(idx, got, strict=True):
+            out[i] = r
+    return out
+
+
+def _group(plants: Sequence[Plant], tol: Tolerances, axis_rtol: float, crossing_rtol: float,
+           first: float) -> list[fq.DefinitionResult | None]:
+    """:func:`fast_results` of members of one size ``(n, m)``."""
+    out: list[fq.DefinitionResult | None] = [None] * len(plants)
+    plain: list[tuple[int, _Plain]] = []
+    for k, ok in enumerate(_candidates(plants, tol)):
+        if not ok:
+            continue
+        try:
+            mem = _prefix(plants[k], axis_rtol, crossing_rtol)
+        except fq._NUMERICAL:
+            mem = None  # its steps report it
+        if mem is not None:
+            plain.append((k, mem))
+    if plain:
+        done = _finish([mem for _, mem in plain], tol, first)
+        for (k, _), r in zip(plain, done, strict=True):
+            out[k] = r
+    return out
+
+
+def _candidates(plants: Sequence[Plant], tol: Tolerances) -> list[bool]:
+    """Which members pass the cheap tests of a plain member (``D``, pole screen, ``G(0)``,
+    sign symmetry), as arrays where they are arrays."""
+    n, m = plants[0].n_states, plants[0].n_io
+    D = np.array([p.D for p in plants]).reshape(len(plants), m, m)
+    ok = np.all(D == np.swapaxes(D, 1, 2), axis=(1, 2))
+    for k, p in enumerate(plants):
+        if ok[k]:
+            scr = pole_screen(p)
+            ok[k] = bool(np.all(scr.poles.real + scr.err < 0)) and not bool(np.any(scr.axis))
+    idx = np.flatnonzero(ok)
+    if idx.size == 0:
+        return [bool(v) for v in ok]
+    scaled = [plants[k].scaled()[0] for k in idx]
+    if m == 1:
+        # the solve of G(0) (whose failure the steps report): all at once, the same LAPACK call
+        # for each member as alone
+        try:
+            np.linalg.solve(np.array([q.A for q in scaled]).reshape(idx.size, n, n),
+                            np.array([q.B for q in scaled]).reshape(idx.size, n, 1))
+        except np.linalg.LinAlgError:
+            ok[idx] = False
+            return [bool(v) for v in ok]
+        diag = np.array([np.diagonal(plants[k].A) for k in idx]).reshape(idx.size, n)
+        for j, k in enumerate(idx):
+            # mirror_signs needs a zero diagonal
+            if not np.any(diag[j] != 0) and fq.even_by_signs(plants[k]):
+                ok[k] = False
+    else:
+        for k in idx:
+            try:
+                asym0, _noise, g0, _ = fq._dc_asymmetry(plants[k])
+            except np.linalg.LinAlgError:
+                ok[k] = False
+                continue
+            if asym0 > tol.witness * max(g0, fq._TINY):
+                ok[k] = False
+    return [bool(v) for v in ok]
+
+
+def _prefix(p: Plant, axis_rtol: float, crossing_rtol: float) -> _Plain | None:
+    """A candidate's poles, crossings and raw samples; None where it is not plain."""
+    ps, sc = p.scaled()
+    screen = pole_screen(p)
+    poles = np.asarray(ps.eigen()[0])
+    if not np.all(np.isfinite(poles)):
+        return None
+    if np.any(np.abs(poles.real) <= axis_rtol * np.abs(poles)) and np.any(
+            fq._axis_poles(poles, sc.alpha, screen, axis_rtol)):
+        return None
+    try:
+        s, singular = fq._pencil_eigs(ps)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    if singular:
+        return None
+    cross, extra = fq._split_candidates(s, crossing_rtol)
+    enc_pts, notes = resonance_samples(screen, sc.alpha, np.zeros(screen.poles.size, dtype=bool))
+    if notes:
+        return None
+    cross = fq._merge(cross)
+    raw = np.concatenate([cross, extra, np.abs(poles.imag), np.abs(poles), enc_pts,
+                          np.abs(screen.poles) / sc.alpha,
+                          np.abs(screen.poles.imag) / sc.alpha])
+    return _Plain(p, ps, sc, screen, poles, cross, raw)
+
+
+def _finish(mems: Sequence[_Plain], tol: Tolerances, first: float
+            ) -> list[fq.DefinitionResult | None]:
+    """The sweeps of plain members of one size: samples and modal stage for all at once, the
+    verdict "NI" as arrays where the modal response proves every sample, else the steps'
+    sweep (:func:`nicert.ni.frequency._sweep_tail`)."""
+    k = len(mems)
+    raw = np.full((k, max(mem.raw.size for mem in mems)), np.nan)
+    for j, mem in enumerate(mems):
+        raw[j, :mem.raw.size] = mem.raw
+    pts, n_pts = fq._sweep_points(raw)
+    valid = np.arange(pts.shape[1])[None, :] < n_pts[:, None]
+    # a sample that is not finite (an overflowing midpoint) is the steps' to handle
+    use = np.flatnonzero(np.all(np.isfinite(pts) | ~valid, axis=1))
+    w_all, n_w = fq._merge_rows(pts[use])
+    ws = [w_all[r, :n_w[r]] for r in range(use.size)]
+    answers = fq._modal_stage([(mems[j].ps, w) for j, w in zip(use, ws, strict=True)])
+    floors = np.array([fq.static_gain_scale(mems[j].ps) for j in use])
+    out: list[fq.DefinitionResult | None] = [None] * k
+    proved = [r for r, a in enumerate(answers)
+              if isinstance(a, tuple) and bool(np.all(a[1][2]))]
+    for r, res in zip(proved, _proved_results([mems[use[r]] for r in proved],
+                                              [ws[r] for r in proved],
+                                              [answers[r] for r in proved],  # type: ignore[misc]
+                                              floors[proved], n_pts[use[proved]]),
+                      strict=True):
+        out[use[r]] = res
+    for r, a in enumerate(answers):
+        j = int(use[r])
+        if out[j] is not None:
+            continue
+        if isinstance(a, BaseException):
+            out[j] = fq.numerical_failure(a)
+            continue
+        out[j] = _tail(mems[j], pts[j, :n_pts[j]], ws[r], a, float(floors[r]), tol, first)
+    return out
+
+
+def _proved_results(mems: Sequence[_Plain], ws: Sequence[Array],
+                    answers: Sequence[tuple[fq._Modal, fq.ModalTable]], floors: Array,
+                    counts: NDArray[np.intp]) -> list[fq.DefinitionResult]:
+    """The verdict "NI" of members whose modal response proves ``lambda_min(Phi) >= 0`` at
+    every sample: the smallest upper end ``(lambda_min + bound) / scale`` over the samples
+    (the first frequency attaining it), as the steps' sweep finds it (``_Sweep.rel``)."""
+    if not mems:
+        return []
+    sizes = np.array([w.size for w in ws], dtype=np.intp)
+    mem = np.repeat(np.arange(len(mems)), sizes)
+    w = np.concatenate(ws)
+    bound = np.concatenate([a[1][1] for a in answers])
+    phi = np.concatenate([a[1][3] for a in answers])
+    gn = np.concatenate([a[1][4] for a in answers])
+    scale = np.maximum(np.maximum(gn, floors[mem]), fq._TINY)
+    hi = (phi + bound) / scale
+    starts = np.cumsum(sizes) - sizes
+    low = np.minimum.reduceat(hi, starts)
+    at = np.flatnonzero(hi == low[mem])
+    first_at = at[np.unique(mem[at], return_index=True)[1]]
+    out = []
+    for j, p in enumerate(mems):
+        alpha = p.sc.alpha
+        out.append(fq.ni_result(float(low[j]), float(w[first_at[j]]) * alpha, int(counts[j]),
+                                int(p.cross.size), p.cross * alpha))
+    return out
+
+
+def _tail(mem: _Plain, pts: Array, w_all: Array, answer: fq._Answer, floor: float,
+          tol: Tolerances, first: float) -> fq.DefinitionResult:
+    """The steps' sweep of a plain member from its samples on (its modal stage answered)."""
+    resp = fq._Response(mem.ps)
+    sweep = fq._Sweep(resp, tol.witness, floor)
+    if answer is not None:
+        sweep.attach(answer[0], w_all, answer[1])
+    alpha = mem.sc.alpha
+    at_poles = np.isin(pts, fq._merge(np.concatenate([
+        np.abs(mem.poles.imag), np.abs(mem.poles), np.abs(mem.screen.poles.imag) / alpha])))
+    t = fq._Tail(mem.plant, mem.ps, mem.sc, resp, sweep, pts, np.zeros(pts.size, dtype=bool),
+                 pts, at_poles, mem.cross, "", "", fq.static_gain_scale(mem.plant))
+    try:
+        return fq._sweep_tail(t, tol, first)
+    except fq._NUMERICAL as exc:
+        return fq.numerical_failure(exc)
