@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,6 +40,7 @@ from numpy.typing import NDArray
 from nicert.models.plant import Plant, Scaling
 from nicert.ni import frequency as fq
 from nicert.ni.check import Tolerances
+from nicert.ni.enclosures import norm2_stack
 from nicert.ni.poles import PoleScreen, pole_screen, resonance_samples
 
 __all__ = ["fast_results"]
@@ -127,20 +129,20 @@ def _candidates(plants: Sequence[Plant], tol: Tolerances) -> list[bool]:
         if ok[k]:
             scr = pole_screen(p)
             ok[k] = bool(np.all(scr.poles.real + scr.err < 0)) and not bool(np.any(scr.axis))
-    idx = np.flatnonzero(ok)
-    if idx.size == 0:
+    idx = [int(k) for k in np.flatnonzero(ok)]
+    if not idx:
         return [bool(v) for v in ok]
     scaled = [plants[k].scaled()[0] for k in idx]
     if m == 1:
         # the solve of G(0) (whose failure the steps report): all at once, the same LAPACK call
         # for each member as alone
         try:
-            np.linalg.solve(np.array([q.A for q in scaled]).reshape(idx.size, n, n),
-                            np.array([q.B for q in scaled]).reshape(idx.size, n, 1))
+            np.linalg.solve(np.array([q.A for q in scaled]).reshape(len(idx), n, n),
+                            np.array([q.B for q in scaled]).reshape(len(idx), n, 1))
         except np.linalg.LinAlgError:
             ok[idx] = False
             return [bool(v) for v in ok]
-        diag = np.array([np.diagonal(plants[k].A) for k in idx]).reshape(idx.size, n)
+        diag = np.array([np.diagonal(plants[k].A) for k in idx]).reshape(len(idx), n)
         for j, k in enumerate(idx):
             # mirror_signs needs a zero diagonal
             if not np.any(diag[j] != 0) and fq.even_by_signs(plants[k]):
@@ -187,66 +189,134 @@ def _prefix(p: Plant, axis_rtol: float, crossing_rtol: float) -> _Plain | None:
 def _finish(mems: Sequence[_Plain], tol: Tolerances, first: float
             ) -> list[fq.DefinitionResult | None]:
     """The sweeps of plain members of one size: samples and modal stage for all at once, the
-    verdict "NI" as arrays where the modal response proves every sample, else the steps'
-    sweep (:func:`nicert.ni.frequency._sweep_tail`)."""
+    verdict "NI" as arrays where it is reached as the steps reach it (:func:`_decide`), else
+    the steps' sweep (:func:`nicert.ni.frequency._sweep_tail`)."""
     k = len(mems)
     raw = np.full((k, max(mem.raw.size for mem in mems)), np.nan)
     for j, mem in enumerate(mems):
         raw[j, :mem.raw.size] = mem.raw
-    pts, n_pts = fq._sweep_points(raw)
-    valid = np.arange(pts.shape[1])[None, :] < n_pts[:, None]
+    pts_rows, n_pts = fq._sweep_points(raw)
+    valid = np.arange(pts_rows.shape[1])[None, :] < n_pts[:, None]
     # a sample that is not finite (an overflowing midpoint) is the steps' to handle
-    use = np.flatnonzero(np.all(np.isfinite(pts) | ~valid, axis=1))
-    w_all, n_w = fq._merge_rows(pts[use])
-    ws = [w_all[r, :n_w[r]] for r in range(use.size)]
+    use = [int(j) for j in np.flatnonzero(np.all(np.isfinite(pts_rows) | ~valid, axis=1))]
+    pts = [pts_rows[j, :int(n_pts[j])] for j in use]
+    w_rows, n_w = fq._merge_rows(pts_rows[use])
+    ws = [w_rows[r, :int(n_w[r])] for r in range(len(use))]
     answers = fq._modal_stage([(mems[j].ps, w) for j, w in zip(use, ws, strict=True)])
     floors = np.array([fq.static_gain_scale(mems[j].ps) for j in use])
     out: list[fq.DefinitionResult | None] = [None] * k
-    proved = [r for r, a in enumerate(answers)
-              if isinstance(a, tuple) and bool(np.all(a[1][2]))]
-    for r, res in zip(proved, _proved_results([mems[use[r]] for r in proved],
-                                              [ws[r] for r in proved],
-                                              [answers[r] for r in proved],  # type: ignore[misc]
-                                              floors[proved], n_pts[use[proved]]),
-                      strict=True):
+    tabled = [r for r, a in enumerate(answers) if isinstance(a, tuple)]
+    decided = _decide([mems[use[r]] for r in tabled], [pts[r] for r in tabled],
+                      [ws[r] for r in tabled], [cast(_Table, answers[r])[1] for r in tabled],
+                      floors[tabled], tol, first)
+    for r, res in zip(tabled, decided, strict=True):
         out[use[r]] = res
     for r, a in enumerate(answers):
-        j = int(use[r])
+        j = use[r]
         if out[j] is not None:
             continue
         if isinstance(a, BaseException):
             out[j] = fq.numerical_failure(a)
-            continue
-        out[j] = _tail(mems[j], pts[j, :n_pts[j]], ws[r], a, float(floors[r]), tol, first)
+        else:
+            out[j] = _tail(mems[j], pts[r], ws[r], a, float(floors[r]), tol, first)
     return out
 
 
-def _proved_results(mems: Sequence[_Plain], ws: Sequence[Array],
-                    answers: Sequence[tuple[fq._Modal, fq.ModalTable]], floors: Array,
-                    counts: NDArray[np.intp]) -> list[fq.DefinitionResult]:
-    """The verdict "NI" of members whose modal response proves ``lambda_min(Phi) >= 0`` at
-    every sample: the smallest upper end ``(lambda_min + bound) / scale`` over the samples
-    (the first frequency attaining it), as the steps' sweep finds it (``_Sweep.rel``)."""
-    if not mems:
+_Table = tuple[fq._Modal, fq.ModalTable]
+
+
+def _decide(mems: Sequence[_Plain], pts: Sequence[Array], ws: Sequence[Array],
+            tables: Sequence[fq.ModalTable], floors: Array, tol: Tolerances, first: float
+            ) -> list[fq.DefinitionResult | None]:
+    """The verdict "NI" of the members whose sweep reaches it without a search, as arrays.
+
+    That is what the steps' sweep (``_Sweep.modal_violation``, ``_Sweep.rel``) concludes when
+    no sample's modal upper end ``(lambda_min + bound) / scale`` is below ``-first`` witness
+    floors where the modal response does not prove ``lambda_min >= 0`` (no violation to
+    offer to the checker), and each sample either is proved by the modal response or, at
+    most :data:`nicert.ni.frequency._LU_MAX` of them, has an LU response
+    (:func:`nicert.ni.frequency.lu_responses`, all members' at once) whose upper end is at
+    least 0 and whose lower end is not undecided (below ``-witness`` with the upper end
+    above it): then no sample is negative and none is left to ball arithmetic. The smallest
+    upper end and its first frequency are the sweep's (the modal samples first, an LU one
+    only when smaller). None for every other member (its sweep decides).
+    """
+    K = len(mems)
+    if K == 0:
         return []
-    sizes = np.array([w.size for w in ws], dtype=np.intp)
-    mem = np.repeat(np.arange(len(mems)), sizes)
-    w = np.concatenate(ws)
-    bound = np.concatenate([a[1][1] for a in answers])
-    phi = np.concatenate([a[1][3] for a in answers])
-    gn = np.concatenate([a[1][4] for a in answers])
+    sizes = np.array([p.size for p in pts], dtype=np.intp)
+    mem = np.repeat(np.arange(K), sizes)
+    starts = np.cumsum(sizes) - sizes
+    tsz = np.array([w.size for w in ws], dtype=np.intp)
+    look = np.concatenate([np.searchsorted(w, p) for w, p in zip(ws, pts, strict=True)])
+    look += np.repeat(np.cumsum(tsz) - tsz, sizes)
+    G, bound, done, phi, gn = (np.concatenate([t[i] for t in tables])[look] for i in range(5))
+    w = np.concatenate(pts)
     scale = np.maximum(np.maximum(gn, floors[mem]), fq._TINY)
     hi = (phi + bound) / scale
-    starts = np.cumsum(sizes) - sizes
-    low = np.minimum.reduceat(hi, starts)
-    at = np.flatnonzero(hi == low[mem])
-    first_at = at[np.unique(mem[at], return_index=True)[1]]
-    out = []
-    for j, p in enumerate(mems):
+    good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(bound) & ~done
+    ok = ~_any(good & (hi < -first * tol.witness), mem, K)  # no violation to offer
+    undone = ~done
+    n_und = np.bincount(mem, weights=undone, minlength=K)
+    ok &= n_und <= fq._LU_MAX
+    rows = np.flatnonzero(undone & ok[mem])
+    if rows.size:
+        hi[rows], fine = _lu_upper(mems, mem[rows], w[rows], floors, tol)
+        ok &= ~_any(~fine, mem[rows], K)
+    with np.errstate(invalid="ignore"):
+        b_done, at_done = _first_min(np.where(done, hi, np.inf), mem, starts, K)
+        b_lu, at_lu = _first_min(np.where(done, np.inf, hi), mem, starts, K)
+    out: list[fq.DefinitionResult | None] = [None] * K
+    for j in (int(i) for i in np.flatnonzero(ok)):
+        p = mems[j]
+        best, at = b_done[j], at_done[j]
+        if b_lu[j] < best:
+            best, at = b_lu[j], at_lu[j]
         alpha = p.sc.alpha
-        out.append(fq.ni_result(float(low[j]), float(w[first_at[j]]) * alpha, int(counts[j]),
-                                int(p.cross.size), p.cross * alpha))
+        out[j] = fq.ni_result(float(best), float(w[at]) * alpha, int(sizes[j]),
+                              int(p.cross.size), p.cross * alpha)
     return out
+
+
+def _any(flag: NDArray[np.bool_], mem: NDArray[np.intp], K: int) -> NDArray[np.bool_]:
+    """Whether any row of each member has ``flag``."""
+    return np.asarray(np.bincount(mem[flag], minlength=K) > 0)
+
+
+def _first_min(v: Array, mem: NDArray[np.intp], starts: NDArray[np.intp], K: int
+               ) -> tuple[Array, NDArray[np.intp]]:
+    """The smallest value of each member's (non-empty, contiguous) rows and the first row
+    attaining it (``inf`` where every value is)."""
+    low = np.minimum.reduceat(v, starts) if v.size else np.zeros(0)
+    at = np.flatnonzero(v == low[mem])
+    first_at = np.zeros(K, dtype=np.intp)
+    seg, where = np.unique(mem[at], return_index=True)
+    first_at[seg] = at[where]
+    return low, first_at
+
+
+def _lu_upper(mems: Sequence[_Plain], rm: NDArray[np.intp], w: Array, floors: Array,
+              tol: Tolerances) -> tuple[Array, NDArray[np.bool_]]:
+    """The steps' LU samples (``_Sweep._rel``) of rows ``w`` of members ``rm``: the upper end
+    ``(lambda_min + rnd) / scale``, and where it is at least 0 with the sample decided."""
+    ps = [p.ps for p in mems]
+    n, m = ps[0].n_states, ps[0].n_io
+    A, B, C, D = (np.array([getattr(q, x) for q in ps])[rm] for x in "ABCD")
+    dn = np.array([fq.norm2(q.D) for q in ps])[rm]
+    with np.errstate(all="ignore"):
+        G, mag = fq.lu_responses(A, B, C, D, w, dn)
+        good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(mag)
+        hi = np.full(w.size, np.nan)
+        fine = good.copy()
+        if np.any(good):
+            lam = fq._phi_min(G[good])
+            scale = np.maximum(np.maximum(norm2_stack(G[good]), floors[rm[good]]), fq._TINY)
+            rnd = fq._NOISE * (n + m) * fq._EPS * mag[good]
+            hg = (lam + rnd) / scale
+            lo = (lam - rnd) / scale
+            hi[good] = hg
+            fine[good] = (hg >= 0) & ~((lo < -tol.witness) & (hg >= -tol.witness))
+    return hi, fine
 
 
 def _tail(mem: _Plain, pts: Array, w_all: Array, answer: fq._Answer, floor: float,
