@@ -41,7 +41,7 @@ from nicert.models.plant import Plant, Scaling
 from nicert.ni import frequency as fq
 from nicert.ni.check import Tolerances
 from nicert.ni.enclosures import norm2_stack
-from nicert.ni.poles import PoleScreen, pole_screen, resonance_samples
+from nicert.ni.poles import PoleScreen, plain_samples_stack, pole_screen, resonance_samples
 
 __all__ = ["fast_results"]
 
@@ -103,11 +103,11 @@ def _group(plants: Sequence[Plant], tol: Tolerances, axis_rtol: float, crossing_
     """:func:`fast_results` of members of one size ``(n, m)``."""
     out: list[fq.DefinitionResult | None] = [None] * len(plants)
     plain: list[tuple[int, _Plain]] = []
-    for k, ok in enumerate(_candidates(plants, tol)):
-        if not ok:
-            continue
+    cand = [k for k, ok in enumerate(_candidates(plants, tol)) if ok]
+    enc = _resonance_samples([plants[k] for k in cand])
+    for k, e in zip(cand, enc, strict=True):
         try:
-            mem = _prefix(plants[k], axis_rtol, crossing_rtol)
+            mem = _prefix(plants[k], axis_rtol, crossing_rtol, e)
         except fq._NUMERICAL:
             mem = None  # its steps report it
         if mem is not None:
@@ -159,8 +159,26 @@ def _candidates(plants: Sequence[Plant], tol: Tolerances) -> list[bool]:
     return [bool(v) for v in ok]
 
 
-def _prefix(p: Plant, axis_rtol: float, crossing_rtol: float) -> _Plain | None:
-    """A candidate's poles, crossings and raw samples; None where it is not plain."""
+def _resonance_samples(plants: Sequence[Plant]) -> list[Array | None]:
+    """The resonance samples of candidates of one size (none excluded: no axis pole), where
+    every resonance takes the offsets alone (:func:`nicert.ni.poles.plain_samples_stack`,
+    all at once; not merged); None where :func:`nicert.ni.poles.resonance_samples` must run
+    its loop."""
+    if not plants:
+        return []
+    n = plants[0].n_states
+    if any(pole_screen(p).poles.size != n for p in plants):  # pragma: no cover - n each
+        return [None] * len(plants)
+    c = np.array([pole_screen(p).poles / p.scaled()[1].alpha for p in plants])
+    r = np.array([pole_screen(p).err / p.scaled()[1].alpha for p in plants])
+    pts, ok = plain_samples_stack(c, r, c.imag > 0)
+    return [pts[j] if ok[j] else None for j in range(len(plants))]
+
+
+def _prefix(p: Plant, axis_rtol: float, crossing_rtol: float, enc_pts: Array | None
+            ) -> _Plain | None:
+    """A candidate's poles, crossings and raw samples (``enc_pts``: its resonance samples,
+    None: to be computed); None where it is not plain."""
     ps, sc = p.scaled()
     screen = pole_screen(p)
     poles = np.asarray(ps.eigen()[0])
@@ -176,9 +194,11 @@ def _prefix(p: Plant, axis_rtol: float, crossing_rtol: float) -> _Plain | None:
     if singular:
         return None
     cross, extra = fq._split_candidates(s, crossing_rtol)
-    enc_pts, notes = resonance_samples(screen, sc.alpha, np.zeros(screen.poles.size, dtype=bool))
-    if notes:
-        return None
+    if enc_pts is None:
+        enc_pts, notes = resonance_samples(screen, sc.alpha,
+                                           np.zeros(screen.poles.size, dtype=bool))
+        if notes:
+            return None
     cross = fq._merge(cross)
     raw = np.concatenate([cross, extra, np.abs(poles.imag), np.abs(poles), enc_pts,
                           np.abs(screen.poles) / sc.alpha,

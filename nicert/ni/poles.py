@@ -228,19 +228,35 @@ def _plain_samples(c: NDArray[np.complex128], r: NDArray[np.float64], idx: NDArr
     frequencies and enclosed to a quarter of its half-bandwidth: then no note and no uniform
     window, and the samples are ``Im c +- s_lo * RESONANCE_OFFSETS`` (the same floats the
     loop of :func:`resonance_samples` computes). None otherwise (the loop decides).
+    :func:`plain_samples_stack` of one member.
     """
     if idx.size == 0:
         return np.zeros(0)
-    w0 = c.imag[idx]
-    rk = r[idx]
-    s_lo = -c.real[idx] - rk
-    s_hi = -c.real[idx] + rk
+    pts, ok = plain_samples_stack(c[idx][None], r[idx][None], np.ones((1, idx.size), dtype=bool))
+    if not ok[0]:
+        return None
+    p = pts[0]
+    return np.unique(p[np.isfinite(p) & (p > 0)])
+
+
+def plain_samples_stack(c: NDArray[np.complex128], r: NDArray[np.float64],
+                        sel: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The samples of :func:`_plain_samples` for each member of a stack, and where they apply.
+
+    ``c`` and ``r`` (k, p): each member's enclosed poles and radii (in the units of its
+    sweep), ``sel`` the poles to sample. Returns the samples (k, p * 30; NaN for a pole not
+    selected, not yet merged) and, per member, whether every selected pole takes the offsets
+    alone (otherwise :func:`resonance_samples` must run its loop for it). Elementwise: a
+    member's floats do not depend on the stack.
+    """
+    w0 = c.imag
+    s_lo = -c.real - r
+    s_hi = -c.real + r
     with np.errstate(all="ignore"):
-        top = w0 + (rk + RESONANCE_REACH * s_hi)
-        if not (np.all(s_lo > 0) and np.all(np.isfinite(s_hi)) and np.all(np.isfinite(top))
-                and np.all(s_lo >= FLOATS_PER_HALF_BANDWIDTH * np.spacing(top))
-                and np.all(rk <= 0.25 * s_lo)):
-            return None
+        top = w0 + (r + RESONANCE_REACH * s_hi)
+        fine = ((s_lo > 0) & np.isfinite(s_hi) & np.isfinite(top)
+                & (s_lo >= FLOATS_PER_HALF_BANDWIDTH * np.spacing(top)) & (r <= 0.25 * s_lo))
         off = np.concatenate([-RESONANCE_OFFSETS[::-1], RESONANCE_OFFSETS])
-        pts = (w0[:, None] + s_lo[:, None] * off[None, :]).ravel()
-    return np.unique(pts[np.isfinite(pts) & (pts > 0)])
+        pts = w0[:, :, None] + s_lo[:, :, None] * off[None, None, :]
+    pts[~sel] = np.nan
+    return pts.reshape(c.shape[0], -1), np.all(fine | ~sel, axis=1)
