@@ -660,11 +660,8 @@ def _modal_many(fasts: Sequence[_Modal], omegas: Sequence[Array]
         mem = np.repeat(np.arange(len(idx)), sizes)
         lam = np.array([fasts[i].lam for i in idx])
         G = np.empty((w.size, m * m), dtype=complex)
-        yc2 = np.empty(w.size)
-        xb2 = np.empty(w.size)
-        s_abs = np.empty(w.size)
-        t_c = np.empty(w.size)
-        t_b = np.empty(w.size)
+        sq = np.empty((w.size, 2))  # ||C^ (jw - L)^{-1}||_F^2, ||(jw - L)^{-1} B^||_F^2
+        lin = np.empty((w.size, 3))  # the sums of |c_i||b_i|, ||c_i|| ||w_i||, ||r_i|| ||b_i||
         step = max(8, _MODAL_ENTRIES // max(n, 1))
         with np.errstate(all="ignore"):
             inv = 1.0 / (1j * w[:, None] - lam[mem])  # (k, n)
@@ -672,16 +669,17 @@ def _modal_many(fasts: Sequence[_Modal], omegas: Sequence[Array]
             a2 = ai * ai
             for j, i in enumerate(idx):
                 f = fasts[i]
-                c2, b2, cb = f.c_col ** 2, f.b_row ** 2, f.c_col * f.b_row
+                # the mode data the bound sums, weighted by a_i^2 and by a_i (a = |jw - L|^{-1})
+                S2 = np.stack([f.c_col ** 2, f.b_row ** 2], axis=1)
+                S1 = np.stack([f.c_col * f.b_row, f.cw, f.rb], axis=1)
                 for s in range(int(ends[j] - sizes[j]), int(ends[j]), step):
                     sl = slice(s, min(s + step, int(ends[j])))
                     # G_k = sum_i (C^_i B^_i) / (jw_k - lambda_i): one product over the modes
                     G[sl] = inv[sl] @ f.W
-                    yc2[sl] = a2[sl] @ c2
-                    xb2[sl] = a2[sl] @ b2
-                    s_abs[sl] = ai[sl] @ cb
-                    t_c[sl] = ai[sl] @ f.cw
-                    t_b[sl] = ai[sl] @ f.rb
+                    sq[sl] = a2[sl] @ S2
+                    lin[sl] = ai[sl] @ S1
+            yc2, xb2 = sq[:, 0], sq[:, 1]
+            s_abs, t_c, t_b = lin[:, 0], lin[:, 1], lin[:, 2]
             e_r, e_b, e_c, g, dn = (np.array([getattr(fasts[i], a) for i in idx])[mem]
                                     for a in ("e_r", "e_b", "e_c", "g", "d_norm"))
             D = np.array([fasts[i].D for i in idx])
