@@ -305,3 +305,151 @@ def test_ggev_is_scipy_eig(shift: float) -> None:
         alpha, beta = freq._ggev(M, N)
         assert np.array_equal(want[0], alpha, equal_nan=True)
         assert np.array_equal(want[1], beta, equal_nan=True)
+
+
+# ------------------------------------------------------------ the array path (frequency_stack)
+def _array_corpus() -> list[Plant]:
+    """Members for the array path and its exits: random NI plants (SISO and MIMO m = 2, 3,
+    lightly damped zeta = 1e-3, badly scaled, with feedthrough), near-axis poles (zeta down to
+    1e-10), near-defective ones, and not-NI ones with a negative-gain mode, a phase violation
+    or D != D^T."""
+    out: list[Plant] = []
+    for i in range(6):
+        for n in (6, 10, 20):
+            out.append(random_ni_plant(n, 1 + i % 3, rng=11000 + 10 * n + i, condition=1e2,
+                                       feedthrough=i % 2 == 1))
+        out.append(random_ni_plant(10, 1 + i % 2, rng=12000 + i, damping=(1e-3, 1e-3)))
+        out.append(random_ni_plant(10, 1 + i % 3, rng=12100 + i, badly_scaled=True))
+        out.append(random_ni_plant(8, 1, rng=12200 + i, damping=(1e-10, 1e-9)))
+        for reason in ("negative_residue", "phase"):
+            out.append(random_non_ni_plant(10, 1 + i % 3, rng=12300 + i, reason=reason)[0])
+        out.append(random_non_ni_plant(10, 2 + i % 2, rng=12400 + i, reason="asymmetric_D")[0])
+    out += [_hidden_negative_mode(), _near_defective(), _asymmetric_dc(1e-6),
+            _modal([(1.0, 1e-3, 1.0), (1.0 + 1e-7, 1e-3, 1.0)]),  # two modes 1e-7 apart
+            _modal([(2.0, 0.3, 1.0), (1e4, 1e-3, 1e-6)], D=0.5)]  # badly scaled modes
+    return out
+
+
+@pytest.fixture(scope="module")
+def array_corpus() -> list[tuple[Plant, DefinitionResult]]:
+    """Each member with the result of its steps (the array path switched off)."""
+    import nicert.ni.frequency_stack as fs
+
+    plants = _array_corpus()
+    fs.ENABLED = False
+    try:
+        steps = definition_test_many([_fresh(p) for p in plants])
+    finally:
+        fs.ENABLED = True
+    return list(zip(plants, steps, strict=True))
+
+
+def test_array_path_is_the_steps(array_corpus: list[tuple[Plant, DefinitionResult]],
+                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """With the array path on, every member's result is its steps' (bit for bit), and the
+    path decides members itself both ways (modal samples alone, and with LU samples)."""
+    import nicert.ni.frequency_stack as fs
+
+    seen = {"modal": 0, "lu": 0, "tail": 0}
+    real_decide, real_tail, real_lu = fs._decide, fs._tail, fs._lu_upper
+
+    def decide(*a):  # type: ignore[no-untyped-def]
+        got = real_decide(*a)
+        seen["modal"] += sum(r is not None for r in got)
+        return got
+
+    def lu(*a):  # type: ignore[no-untyped-def]
+        hi, fine = real_lu(*a)
+        seen["lu"] += int(np.count_nonzero(fine))
+        return hi, fine
+
+    def tail(*a):  # type: ignore[no-untyped-def]
+        seen["tail"] += 1
+        return real_tail(*a)
+
+    monkeypatch.setattr(fs, "_decide", decide)
+    monkeypatch.setattr(fs, "_lu_upper", lu)
+    monkeypatch.setattr(fs, "_tail", tail)
+    got = definition_test_many([_fresh(p) for p, _ in array_corpus])
+    for (p, want), r in zip(array_corpus, got, strict=True):
+        assert _same(r, want), (p.n_states, p.n_io, r.message, want.message)
+    assert seen["modal"] > 10 and seen["lu"] > 0 and seen["tail"] > 5, seen
+    verdicts = {r.is_ni for r in got}
+    assert {True, False} <= verdicts, verdicts
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_array_path_members_are_independent(
+        array_corpus: list[tuple[Plant, DefinitionResult]], seed: int) -> None:
+    """Mixed sizes, repeated members, any order: each member's result is its own."""
+    from nicert.ni.enclosures import _cached_block_pole_bounds
+
+    rng = np.random.default_rng(seed)
+    picks = rng.choice(len(array_corpus), size=40, replace=True)
+    _cached_block_pole_bounds.cache_clear()
+    got = definition_test_many([_fresh(array_corpus[i][0]) for i in picks])
+    for i, r in zip(picks, got, strict=True):
+        assert _same(r, array_corpus[i][1]), array_corpus[i][1].message
+    # and alone, with nothing cached by the stack
+    for i in picks[:6]:
+        _cached_block_pole_bounds.cache_clear()
+        assert _same(definition_test(_fresh(array_corpus[i][0])), array_corpus[i][1])
+
+
+def test_not_ni_members_keep_their_witness(
+        array_corpus: list[tuple[Plant, DefinitionResult]]) -> None:
+    """Not-NI members of the corpus are refuted with a witness the checker accepts."""
+    bad = [(p, r) for p, r in array_corpus if r.is_ni is False]
+    assert len(bad) >= 12
+    kinds = set()
+    for p, r in bad:
+        assert r.witness is not None
+        kinds.add(r.witness.kind)
+        assert check_witness(p, r.witness, Tolerances()).passed
+    assert {"frequency", "feedthrough"} <= kinds, kinds
+
+
+def test_lu_responses_stack_is_each_alone() -> None:
+    """:func:`lu_responses` on many (plant, frequency) pairs gives each pair's values alone;
+    an exactly singular ``jwI - A`` (a pole on the axis) is NaN for that pair only."""
+    rng = np.random.default_rng(5)
+    plants = [random_ni_plant(6, 1 + i % 3, rng=13000 + i) for i in range(3)]
+    A0 = np.array([[0.0, 2.0], [-2.0, 0.0]])  # poles +-2j exactly
+    pairs = [(p, float(w)) for p in plants for w in rng.uniform(0.01, 10.0, 4)]
+    for p, w in pairs:
+        G, mag = freq.lu_responses(p.A, p.B, p.C, p.D, np.array([w]), freq.norm2(p.D))
+        Gs, ms = freq.lu_responses(p.A, p.B, p.C, p.D, np.array([w, 0.5, w]), freq.norm2(p.D))
+        assert np.array_equal(G[0], Gs[0]) and np.array_equal(G[0], Gs[2])
+        assert mag[0] == ms[0] == ms[2] and np.isfinite(mag[0])
+    B0, C0, D0 = np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]), np.zeros((1, 1))
+    A = np.stack([A0, A0, A0])
+    G, mag = freq.lu_responses(A, np.stack([B0] * 3), np.stack([C0] * 3), np.stack([D0] * 3),
+                               np.array([1.0, 2.0, 3.0]), np.zeros(3))
+    assert np.all(np.isnan(G[1])) and math.isnan(mag[1])
+    for k, w in ((0, 1.0), (2, 3.0)):
+        one, m1 = freq.lu_responses(A0, B0, C0, D0, np.array([w]), 0.0)
+        assert np.array_equal(G[k], one[0]) and mag[k] == m1[0]
+        # G(s) = 2 / (s^2 + 4), exact in floats at these w; within the stated rounding bound
+        # (in units of 8 (n + m) eps)
+        assert abs(G[k, 0, 0] - 2.0 / (4.0 - w * w)) <= mag[k] * 8 * 3 * freq._EPS
+
+
+def test_eigen_residuals_stack_is_each_alone() -> None:
+    from nicert.ni.enclosures import eigen_residuals, eigen_residuals_stack
+
+    plants = [random_ni_plant(10, 1, rng=14000 + i, condition=1e3) for i in range(5)]
+    A = np.stack([p.A for p in plants])
+    lam, V = np.linalg.eig(A)
+    many = eigen_residuals_stack(A, V, lam)
+    for k in range(len(plants)):
+        one = eigen_residuals(A[k], V[k], lam[k])
+        assert one is not None and np.array_equal(one, many[k])
+        # a bound of the float residual (the exact one is within rounding of it)
+        R = A[k] @ V[k] - V[k] * lam[k][None, :]
+        assert np.all(np.linalg.norm(R, axis=0) <= 2.0 * many[k] + 1e-300)
+    # a member whose grid leaves the normal range: NaN for it alone
+    A[1, 0, 0] = 1e300
+    lam2, V2 = np.linalg.eig(A[1])
+    lam[1], V[1] = lam2, V2
+    out = eigen_residuals_stack(A, V, lam)
+    assert np.all(np.isnan(out[1])) and np.array_equal(out[0], many[0])
