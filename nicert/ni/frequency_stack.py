@@ -298,6 +298,8 @@ def _decide(mems: Sequence[_Plain], pts: Sequence[Array], ws: Sequence[Array],
     undone = ~done
     n_und = np.bincount(mem, weights=undone, minlength=K)
     ok &= n_und <= fq._LU_MAX
+    if not np.any(ok):
+        return [None] * K
     rows = np.flatnonzero(undone & ok[mem])
     if rows.size:
         hi[rows], fine = _lu_upper(mems, mem[rows], w[rows], floors, tol)
@@ -325,13 +327,14 @@ def _any(flag: NDArray[np.bool_], mem: NDArray[np.intp], K: int) -> NDArray[np.b
 def _first_min(v: Array, mem: NDArray[np.intp], starts: NDArray[np.intp], K: int
                ) -> tuple[Array, NDArray[np.intp]]:
     """The smallest value of each member's (non-empty, contiguous) rows and the first row
-    attaining it (``inf`` where every value is)."""
+    attaining it (``inf`` where every value is; meaningless where the smallest is NaN)."""
     low = np.minimum.reduceat(v, starts) if v.size else np.zeros(0)
     at = np.flatnonzero(v == low[mem])
-    first_at = np.zeros(K, dtype=np.intp)
-    seg, where = np.unique(mem[at], return_index=True)
-    first_at[seg] = at[where]
-    return low, first_at
+    if at.size == 0:
+        return low, np.zeros(K, dtype=np.intp)
+    # the first row at or after each member's start (its own where it attains its smallest
+    # value, i.e. where that is not NaN; the others are not read)
+    return low, at[np.minimum(np.searchsorted(at, starts), at.size - 1)]
 
 
 def _lu_upper(mems: Sequence[_Plain], rm: NDArray[np.intp], w: Array, floors: Array,
