@@ -1706,7 +1706,7 @@ def definition_test_many(plants: Sequence[Plant], *, tol: Tolerances | None = No
             out[i] = req
         else:
             waiting.append((i, steps, req))
-    answers = _modal_stage([r for _, _, r in waiting])
+    answers = _modal_stage([r for _, _, r in waiting]) if waiting else []
     for (i, steps, _), t in zip(waiting, answers, strict=True):
         res = _advance(steps, t)
         if not isinstance(res, DefinitionResult):  # pragma: no cover - one request each
