@@ -453,3 +453,26 @@ def test_eigen_residuals_stack_is_each_alone() -> None:
     lam[1], V[1] = lam2, V2
     out = eigen_residuals_stack(A, V, lam)
     assert np.all(np.isnan(out[1])) and np.array_equal(out[0], many[0])
+
+
+def test_array_path_with_repeated_samples(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A sample repeated (a midpoint that rounds to a candidate): the array path looks each
+    one up in its table as the steps' sweep does, and counts it twice as they do."""
+    import nicert.ni.frequency_stack as fs
+
+    real = freq._sweep_points
+
+    def repeated(raw):  # type: ignore[no-untyped-def]
+        pts, count = real(raw)
+        return np.sort(np.concatenate([pts, pts[:, 2:3]], axis=1), axis=1), count + 1
+
+    monkeypatch.setattr(freq, "_sweep_points", repeated)
+    plants = [random_ni_plant(10, 1 + i % 2, rng=15000 + i, condition=1e2) for i in range(6)]
+    plants += [random_non_ni_plant(10, 1, rng=15100, reason="negative_residue")[0]]
+    monkeypatch.setattr(fs, "ENABLED", False)
+    steps = definition_test_many([_fresh(p) for p in plants])
+    monkeypatch.setattr(fs, "ENABLED", True)
+    got = definition_test_many([_fresh(p) for p in plants])
+    for a, b in zip(got, steps, strict=True):
+        assert _same(a, b), (a.message, b.message)
+    assert sum(r.is_ni is True for r in got) >= 4

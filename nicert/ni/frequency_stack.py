@@ -286,10 +286,12 @@ def _decide(mems: Sequence[_Plain], pts: Sequence[Array], ws: Sequence[Array],
     sizes = np.array([p.size for p in pts], dtype=np.intp)
     mem = np.repeat(np.arange(K), sizes)
     starts = np.cumsum(sizes) - sizes
+    G, bound, done, phi, gn = (np.concatenate([t[i] for t in tables]) for i in range(5))
     tsz = np.array([w.size for w in ws], dtype=np.intp)
-    look = np.concatenate([np.searchsorted(w, p) for w, p in zip(ws, pts, strict=True)])
-    look += np.repeat(np.cumsum(tsz) - tsz, sizes)
-    G, bound, done, phi, gn = (np.concatenate([t[i] for t in tables])[look] for i in range(5))
+    if not np.array_equal(tsz, sizes):  # repeated samples: each one's row of its table
+        look = np.concatenate([np.searchsorted(w, p) for w, p in zip(ws, pts, strict=True)])
+        look += np.repeat(np.cumsum(tsz) - tsz, sizes)
+        G, bound, done, phi, gn = G[look], bound[look], done[look], phi[look], gn[look]
     w = np.concatenate(pts)
     scale = np.maximum(np.maximum(gn, floors[mem]), fq._TINY)
     hi = (phi + bound) / scale
