@@ -347,11 +347,18 @@ def array_corpus() -> list[tuple[Plant, DefinitionResult]]:
 def test_array_path_is_the_steps(array_corpus: list[tuple[Plant, DefinitionResult]],
                                  monkeypatch: pytest.MonkeyPatch) -> None:
     """With the array path on, every member's result is its steps' (bit for bit), and the
-    path decides members itself both ways (modal samples alone, and with LU samples)."""
+    path decides members itself every way (modal samples alone, with LU samples, a modal
+    violation offered to the checker) and leaves some to the steps' sweep."""
     import nicert.ni.frequency_stack as fs
 
-    seen = {"modal": 0, "lu": 0, "tail": 0}
+    seen = {"modal": 0, "lu": 0, "tail": 0, "offered": 0}
     real_decide, real_tail, real_lu = fs._decide, fs._tail, fs._lu_upper
+    real_offered = fs._offered
+
+    def offered(*a):  # type: ignore[no-untyped-def]
+        got = real_offered(*a)
+        seen["offered"] += got is not None
+        return got
 
     def decide(*a):  # type: ignore[no-untyped-def]
         got = real_decide(*a)
@@ -370,10 +377,12 @@ def test_array_path_is_the_steps(array_corpus: list[tuple[Plant, DefinitionResul
     monkeypatch.setattr(fs, "_decide", decide)
     monkeypatch.setattr(fs, "_lu_upper", lu)
     monkeypatch.setattr(fs, "_tail", tail)
+    monkeypatch.setattr(fs, "_offered", offered)
     got = definition_test_many([_fresh(p) for p, _ in array_corpus])
     for (p, want), r in zip(array_corpus, got, strict=True):
         assert _same(r, want), (p.n_states, p.n_io, r.message, want.message)
-    assert seen["modal"] > 10 and seen["lu"] > 0 and seen["tail"] > 5, seen
+    assert seen["modal"] > 10 and seen["lu"] > 0 and seen["offered"] > 5, seen
+    assert seen["tail"] > 0, seen
     verdicts = {r.is_ni for r in got}
     assert {True, False} <= verdicts, verdicts
 

@@ -785,6 +785,38 @@ def _modal_table(fasts: Sequence[_Modal], omegas: Sequence[Array]) -> list[Modal
     return [t for t in out if t is not None]
 
 
+def modal_proposal(w: Array, table: ModalTable, gain_floor: float, below: float
+                   ) -> tuple[float, float] | None:
+    """The most negative modal upper end at the sorted distinct ``w``, if below ``below``.
+
+    ``table`` is the modal response at ``w`` (:func:`_modal_table`); the upper end is
+    ``(lambda_min + bound) / max(||G||, gain_floor)`` where ``G`` and its bound are finite
+    and the modal response does not prove ``lambda_min >= 0`` (there is no violation to
+    propose where it does). Returns ``(omega, rel)`` at the first smallest, or None.
+    """
+    G, bound, done, phi, gn = table
+    good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(bound) & ~done
+    if not np.any(good):
+        return None
+    scale = np.maximum(np.maximum(gn[good], gain_floor), _TINY)
+    hi = (phi[good] + bound[good]) / scale
+    k = int(np.argmin(hi))
+    if not hi[k] < below:
+        return None
+    return float(w[good][k]), float(hi[k])
+
+
+def early_result(plant: Plant, alpha: float, early: tuple[float, float], crossings: Array,
+                 count: int, tol: Tolerances) -> DefinitionResult | None:
+    """The verdict "not NI" from a modal proposal ``early`` (scaled units) if the checker
+    proves its witness on ``plant``, else None (``count``: responses so far)."""
+    w = _frequency_witness(plant, early[0] * alpha, early[1])
+    if check_witness(plant, w, tol).passed:
+        return _result(False, f"not NI: {w.detail}", witness=w, crossings=crossings,
+                       min_eig=early[1], omega_min=early[0] * alpha, n_evaluations=count)
+    return None
+
+
 class _Sweep:
     """Relative ``lambda_min`` of ``Phi`` with its rounding bound, on the scaled plant.
 
@@ -865,16 +897,7 @@ class _Sweep:
 
             self._cache = (cw, merged(old[1], G), merged(old[2], bound), merged(old[3], done),
                            merged(old[4], phi), merged(old[5], gn))
-        # where the modal response proves lambda_min >= 0 there is no violation to propose
-        good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(bound) & ~done
-        if not np.any(good):
-            return None
-        scale = np.maximum(np.maximum(gn[good], self.gain_floor), _TINY)
-        hi = (phi[good] + bound[good]) / scale
-        k = int(np.argmin(hi))
-        if not hi[k] < below:
-            return None
-        return float(w[good][k]), float(hi[k])
+        return modal_proposal(w, (G, bound, done, phi, gn), self.gain_floor, below)
 
     def rel(self, omega: Array) -> Array:
         """Upper end of ``lambda_min(Phi(w)) / scale(w)``; NaN where ``G`` is not finite.
@@ -2012,11 +2035,10 @@ def _sweep_tail(t: _Tail, tol: Tolerances, first: float) -> DefinitionResult:
     for part in (wk[at_poles], wk[~at_poles]):
         early = sweep.modal_violation(part, -first * tol.witness)
         if early is not None:
-            w = _frequency_witness(plant, early[0] * sc.alpha, early[1])
-            if check_witness(plant, w, tol).passed:
-                return _result(False, f"not NI: {w.detail}", witness=w, crossings=cross_out,
-                               min_eig=early[1], omega_min=early[0] * sc.alpha,
-                               n_evaluations=resp.count + int(sweep.cached))
+            res = early_result(plant, sc.alpha, early, cross_out,
+                               resp.count + int(sweep.cached), tol)
+            if res is not None:
+                return res
     rel = np.full(pts.size, np.nan)
     rel[~skip] = sweep.rel(pts[~skip])
     if not np.any(np.isfinite(rel)):

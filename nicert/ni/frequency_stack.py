@@ -286,7 +286,11 @@ def _decide(mems: Sequence[_Plain], pts: Sequence[Array], ws: Sequence[Array],
     sizes = np.array([p.size for p in pts], dtype=np.intp)
     mem = np.repeat(np.arange(K), sizes)
     starts = np.cumsum(sizes) - sizes
-    G, bound, done, phi, gn = (np.concatenate([t[i] for t in tables]) for i in range(5))
+    G = np.concatenate([t[0] for t in tables])
+    bound = np.concatenate([t[1] for t in tables])
+    done = np.concatenate([t[2] for t in tables])
+    phi = np.concatenate([t[3] for t in tables])
+    gn = np.concatenate([t[4] for t in tables])
     tsz = np.array([w.size for w in ws], dtype=np.intp)
     if not np.array_equal(tsz, sizes):  # repeated samples: each one's row of its table
         look = np.concatenate([np.searchsorted(w, p) for w, p in zip(ws, pts, strict=True)])
@@ -296,12 +300,16 @@ def _decide(mems: Sequence[_Plain], pts: Sequence[Array], ws: Sequence[Array],
     scale = np.maximum(np.maximum(gn, floors[mem]), fq._TINY)
     hi = (phi + bound) / scale
     good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(bound) & ~done
-    ok = ~_any(good & (hi < -first * tol.witness), mem, K)  # no violation to offer
+    offer = _any(good & (hi < -first * tol.witness), mem, K)  # a violation to offer
+    out: list[fq.DefinitionResult | None] = [None] * K
+    for j in (int(i) for i in np.flatnonzero(offer)):
+        out[j] = _offered(mems[j], pts[j], ws[j], tables[j], float(floors[j]), tol, first)
+    ok = ~offer
     undone = ~done
     n_und = np.bincount(mem, weights=undone, minlength=K)
     ok &= n_und <= fq._LU_MAX
     if not np.any(ok):
-        return [None] * K
+        return out
     rows = np.flatnonzero(undone & ok[mem])
     if rows.size:
         hi[rows], fine = _lu_upper(mems, mem[rows], w[rows], floors, tol)
@@ -309,7 +317,6 @@ def _decide(mems: Sequence[_Plain], pts: Sequence[Array], ws: Sequence[Array],
     with np.errstate(invalid="ignore"):
         b_done, at_done = _first_min(np.where(done, hi, np.inf), mem, starts, K)
         b_lu, at_lu = _first_min(np.where(done, np.inf, hi), mem, starts, K)
-    out: list[fq.DefinitionResult | None] = [None] * K
     for j in (int(i) for i in np.flatnonzero(ok)):
         p = mems[j]
         best, at = b_done[j], at_done[j]
@@ -319,6 +326,32 @@ def _decide(mems: Sequence[_Plain], pts: Sequence[Array], ws: Sequence[Array],
         out[j] = fq.ni_result(float(best), float(w[at]) * alpha, int(sizes[j]),
                               int(p.cross.size), p.cross * alpha)
     return out
+
+
+def _offered(mem: _Plain, pts: Array, w_all: Array, table: fq.ModalTable, floor: float,
+             tol: Tolerances, first: float) -> fq.DefinitionResult | None:
+    """The steps' first look at a member's modal response (``_sweep_tail``): the most negative
+    modal upper end at the poles' frequencies, then at the rest, offered to the checker
+    (:func:`nicert.ni.frequency.modal_proposal`, :func:`nicert.ni.frequency.early_result`).
+    The verdict "not NI" if the first offer is proved; None otherwise (the steps' sweep then
+    decides from its samples on)."""
+    alpha = mem.sc.alpha
+    at_poles = np.isin(pts, fq._merge(np.concatenate([
+        np.abs(mem.poles.imag), np.abs(mem.poles), np.abs(mem.screen.poles.imag) / alpha])))
+    asked: list[Array] = []
+    for part in (pts[at_poles], pts[~at_poles]):
+        w = np.unique(part)
+        if w.size == 0:
+            continue
+        asked.append(w)
+        rows = np.searchsorted(w_all, w)
+        early = fq.modal_proposal(w, (table[0][rows], table[1][rows], table[2][rows],
+                                      table[3][rows], table[4][rows]), floor,
+                                  -first * tol.witness)
+        if early is not None:
+            count = int(np.unique(np.concatenate(asked)).size)
+            return fq.early_result(mem.plant, alpha, early, mem.cross * alpha, count, tol)
+    return None  # pragma: no cover - the offer is in one of the two parts
 
 
 def _any(flag: NDArray[np.bool_], mem: NDArray[np.intp], K: int) -> NDArray[np.bool_]:
