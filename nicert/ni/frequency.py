@@ -47,12 +47,17 @@ sample itself (if below twice the floor) is checked before the minimizer refines
 only order the work: every witness is still the checker's, and the verdict "NI" still rests
 on every sample above.
 
-:func:`definition_test_many` runs the test on a stack of plants (of any sizes):
-each member's own steps (conditions 1-4, its crossings by its own QZ, its samples), with
-the modal responses of all members -- their set-up and their values at every sample --
-computed together as array expressions, so that for the common member (strictly stable
-poles, symmetric ``D`` and ``G(0)``) the sweep is a look-up. A member's result is the one
-it gets alone, bit for bit; :func:`definition_test` is the stack of one.
+:func:`definition_test_many` runs the test on a stack of plants (of any sizes). The common
+member -- ``D = D^T``, every pole enclosed strictly in the left half plane, no DC-gain
+witness, a regular pencil (:mod:`nicert.ni.frequency_stack`) -- takes the steps below as
+array expressions over the members of its size: its samples as padded rows, the modal
+responses of all members (set-up and values at every sample) together, the few samples the
+modal response leaves to an LU response in one stacked LAPACK call, and the verdict "NI",
+or a modal violation offered to the checker, read off the arrays; every other member, and
+every member that needs more of the sweep (a search, ball arithmetic), runs its own steps
+(conditions 1-4, its crossings by its own QZ, its samples) with the modal stage still
+shared. A member's result is the one it gets alone, bit for bit; :func:`definition_test`
+is the stack of one.
 
 Everything is computed on the balanced and scaled plant of :meth:`nicert.Plant.scaled`
 (``G~(s) = G(alpha s) / (beta gamma)``, which is NI exactly when ``G`` is) and reported in the
@@ -1670,12 +1675,14 @@ def definition_test_many(plants: Sequence[Plant], *, tol: Tolerances | None = No
                          sample_first: bool = True) -> list[DefinitionResult]:
     """:func:`definition_test` of every plant of a stack, the sweeps' modal stage shared.
 
-    Each member runs its own test up to the frequency sweep (the feedthrough, pole, DC-gain
-    and residue conditions, the crossings by QZ of its pencil, its samples); then the modal
-    responses of all members at all their samples are evaluated together
-    (:func:`_modal_table`: elementwise over the stack, one matrix product per member), and
-    each member finishes its sweep on them -- where the modal response proves
-    ``lambda_min(Phi) >= 0`` at every sample, that is the whole sweep. Members are
+    The common members go through the array path of :mod:`nicert.ni.frequency_stack` (the
+    same steps as arrays; module docstring); each other member runs its own test up to the
+    frequency sweep (the feedthrough, pole, DC-gain and residue conditions, the crossings by
+    QZ of its pencil, its samples); then the modal responses of all members at all their
+    samples are evaluated together (:func:`_modal_table`: elementwise over the stack, one
+    matrix product per member), and each member finishes its sweep on them -- where the
+    modal response proves ``lambda_min(Phi) >= 0`` at every sample, that is the whole
+    sweep. Members are
     independent: a member's result is the one it gets alone (bit for bit), whatever the
     stack; a member whose computation fails numerically gets an ``inconclusive`` result
     naming the failure, and no other member is affected.
