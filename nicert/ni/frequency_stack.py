@@ -17,11 +17,19 @@ A member of a stack is *plain* when the steps of the Definition-1 test
 
 For the plain members of one size the sweep's samples are built as padded rows
 (:func:`nicert.ni.frequency._sweep_points`), the modal stage is the steps' own
-(:func:`nicert.ni.frequency._modal_stage`), and where the modal response proves
-``lambda_min(Phi) >= 0`` at every sample the verdict "NI" is read off the arrays: no
-violation is proposed, no sample is negative, none is undecided -- exactly what the steps
-conclude then. A plain member with any other sample (a violation to offer to the checker, a
-sample the modal response leaves to the Schur form) finishes with the steps' own sweep
+(:func:`nicert.ni.frequency._modal_stage`), and the sweep is read off the arrays
+(:func:`_decide`) where it ends as the steps' sweep ends without a search:
+
+* a clear modal violation (below ``-first`` witness floors) is offered to the checker as
+  the steps offer it (:func:`nicert.ni.frequency.modal_proposal`,
+  :func:`nicert.ni.frequency.early_result`): proved, the verdict "not NI";
+* otherwise, where the modal response proves ``lambda_min(Phi) >= 0`` at every sample but
+  at most :data:`nicert.ni.frequency._LU_MAX`, whose LU responses (one stacked call for all
+  members) are not negative and not undecided, the verdict "NI" -- no violation proposed,
+  no sample negative, none left to ball arithmetic, exactly what the steps conclude then.
+
+Any other plain member (an offer the checker rejects, a negative or undecided sample, more
+samples for the Schur form) finishes with the steps' own sweep
 (:func:`nicert.ni.frequency._sweep_tail`) from its samples on; a member that is not plain
 gets None and runs its steps. Every value of a member comes from its own rows, so its result
 does not depend on the stack, and it is the one its steps give
