@@ -485,3 +485,41 @@ def test_array_path_with_repeated_samples(monkeypatch: pytest.MonkeyPatch) -> No
     for a, b in zip(got, steps, strict=True):
         assert _same(a, b), (a.message, b.message)
     assert sum(r.is_ni is True for r in got) >= 4
+
+
+def test_failures_in_the_array_path_stay_in_their_member(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A pole screen that raises, and LU responses that raise for one member inside the
+    stacked LU call: that member's result names the failure, every other one is its own."""
+    import nicert.ni.frequency_stack as fs
+    import nicert.ni.poles as poles_mod
+
+    plants = [random_ni_plant(10, 1, rng=1000 + i, condition=1e2) for i in range(8)]
+    expect = [definition_test(_fresh(p)) for p in plants]
+    assert any(r.n_evaluations for r in expect)
+    bad_screen = plants[2].A.tobytes()
+    real_screen = poles_mod.pole_screen
+
+    def screen(p: Plant):  # type: ignore[no-untyped-def]
+        if p.A.tobytes() == bad_screen:
+            raise np.linalg.LinAlgError("eig did not converge (test)")
+        return real_screen(p)
+
+    real_lu = freq.lu_responses
+    victim = _fresh(plants[5]).scaled()[0].A
+
+    def lu(A, *a):  # type: ignore[no-untyped-def]
+        A3 = np.broadcast_to(A, (1, *A.shape[-2:])) if A.ndim == 2 else A
+        if any(np.array_equal(x, victim) for x in A3):
+            raise ValueError("LU failed (test)")
+        return real_lu(A, *a)
+
+    for mod in (freq, fs):
+        monkeypatch.setattr(mod, "pole_screen", screen)
+    monkeypatch.setattr(freq, "lu_responses", lu)
+    res = definition_test_many([_fresh(p) for p in plants])
+    assert res[2].is_ni is None and "failed numerically" in res[2].message
+    # member 5's sweep needs LU responses (as members 0 and 3 do, in the same stacked call)
+    assert res[5].is_ni is None and "LU failed (test)" in res[5].message
+    for k in (0, 1, 3, 4, 6, 7):
+        assert _same(res[k], expect[k]), (k, res[k].message)

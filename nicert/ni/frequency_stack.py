@@ -115,14 +115,17 @@ def _fill(plants: Sequence[Plant]) -> None:
     value, the one it computes alone; only the work is shared."""
     if len(plants) < 2:
         return
-    fill_caches(plants)
-    dense: dict[int, list[Plant]] = {}
-    for p in plants:
-        if "pole_screen" not in p.memo and p.n_states and np.all(p.A != 0):
-            dense.setdefault(p.n_states, []).append(p)
-    for same in dense.values():
-        if len(same) > 1:
-            block_pole_bounds_many(np.stack([p.A for p in same]))
+    try:
+        fill_caches(plants)
+        dense: dict[int, list[Plant]] = {}
+        for p in plants:
+            if "pole_screen" not in p.memo and p.n_states and np.all(p.A != 0):
+                dense.setdefault(p.n_states, []).append(p)
+        for same in dense.values():
+            if len(same) > 1:
+                block_pole_bounds_many(np.stack([p.A for p in same]))
+    except fq._NUMERICAL:  # only caches: each member computes (and reports) its own
+        pass
 
 
 def _group(plants: Sequence[Plant], tol: Tolerances, axis_rtol: float, crossing_rtol: float,
@@ -154,7 +157,12 @@ def _candidates(plants: Sequence[Plant], tol: Tolerances) -> list[bool]:
     ok = np.all(D == np.swapaxes(D, 1, 2), axis=(1, 2))
     for k, p in enumerate(plants):
         if ok[k]:
-            scr = pole_screen(p)
+            try:  # a failure is the member's steps' to report
+                scr = pole_screen(p)
+                p.scaled()
+            except fq._NUMERICAL:
+                ok[k] = False
+                continue
             ok[k] = bool(np.all(scr.poles.real + scr.err < 0)) and not bool(np.any(scr.axis))
     idx = [int(k) for k in np.flatnonzero(ok)]
     if not idx:
@@ -178,7 +186,7 @@ def _candidates(plants: Sequence[Plant], tol: Tolerances) -> list[bool]:
         for k in idx:
             try:
                 asym0, _noise, g0, _ = fq._dc_asymmetry(plants[k])
-            except np.linalg.LinAlgError:
+            except fq._NUMERICAL:
                 ok[k] = False
                 continue
             if asym0 > tol.witness * max(g0, fq._TINY):
@@ -311,7 +319,10 @@ def _decide(mems: Sequence[_Plain], pts: Sequence[Array], ws: Sequence[Array],
     offer = _any(good & (hi < -first * tol.witness), mem, K)  # a violation to offer
     out: list[fq.DefinitionResult | None] = [None] * K
     for j in (int(i) for i in np.flatnonzero(offer)):
-        out[j] = _offered(mems[j], pts[j], ws[j], tables[j], float(floors[j]), tol, first)
+        try:
+            out[j] = _offered(mems[j], pts[j], ws[j], tables[j], float(floors[j]), tol, first)
+        except fq._NUMERICAL:  # the steps' sweep meets (and reports) it again
+            out[j] = None
     ok = ~offer
     undone = ~done
     n_und = np.bincount(mem, weights=undone, minlength=K)
@@ -320,7 +331,10 @@ def _decide(mems: Sequence[_Plain], pts: Sequence[Array], ws: Sequence[Array],
         return out
     rows = np.flatnonzero(undone & ok[mem])
     if rows.size:
-        hi[rows], fine = _lu_upper(mems, mem[rows], w[rows], floors, tol)
+        try:
+            hi[rows], fine = _lu_upper(mems, mem[rows], w[rows], floors, tol)
+        except fq._NUMERICAL:  # each member's sweep meets (and reports) it alone
+            fine = np.zeros(rows.size, dtype=bool)
         ok &= ~_any(~fine, mem[rows], K)
     with np.errstate(invalid="ignore"):
         b_done, at_done = _first_min(np.where(done, hi, np.inf), mem, starts, K)
