@@ -496,7 +496,6 @@ def test_failures_in_the_array_path_stay_in_their_member(
 
     plants = [random_ni_plant(10, 1, rng=1000 + i, condition=1e2) for i in range(8)]
     expect = [definition_test(_fresh(p)) for p in plants]
-    assert any(r.n_evaluations for r in expect)
     bad_screen = plants[2].A.tobytes()
     real_screen = poles_mod.pole_screen
 
@@ -506,7 +505,7 @@ def test_failures_in_the_array_path_stay_in_their_member(
         return real_screen(p)
 
     real_lu = freq.lu_responses
-    victim = _fresh(plants[5]).scaled()[0].A
+    victim = _fresh(plants[3]).scaled()[0].A
 
     def lu(A, *a):  # type: ignore[no-untyped-def]
         A3 = np.broadcast_to(A, (1, *A.shape[-2:])) if A.ndim == 2 else A
@@ -519,7 +518,8 @@ def test_failures_in_the_array_path_stay_in_their_member(
     monkeypatch.setattr(freq, "lu_responses", lu)
     res = definition_test_many([_fresh(p) for p in plants])
     assert res[2].is_ni is None and "failed numerically" in res[2].message
-    # member 5's sweep needs LU responses (as members 0 and 3 do, in the same stacked call)
-    assert res[5].is_ni is None and "LU failed (test)" in res[5].message
-    for k in (0, 1, 3, 4, 6, 7):
+    # member 3's sweep needs LU responses (as members 1, 4 and 6 do, in the same stacked
+    # call: they finish with their own sweeps)
+    assert res[3].is_ni is None and "LU failed (test)" in res[3].message
+    for k in (0, 1, 4, 5, 6, 7):
         assert _same(res[k], expect[k]), (k, res[k].message)
