@@ -55,6 +55,9 @@ __all__ = ["fast_results"]
 
 Array = NDArray[np.float64]
 
+#: States of all members of one group together (its padded sample rows are about 80 floats
+#: per state: 40 MB at this many).
+_GROUP_STATES = 1 << 16
 #: Whether :func:`fast_results` takes any member (tests switch it off to compare with the
 #: steps).
 ENABLED = True
@@ -100,10 +103,13 @@ def fast_results(plants: Sequence[Plant], tol: Tolerances, axis_rtol: float,
     for i, p in enumerate(plants):
         if 0 < p.n_states <= fq._QZ_MAX_STATES:
             groups.setdefault((p.n_states, p.n_io), []).append(i)
-    for idx in groups.values():
-        got = _group([plants[i] for i in idx], tol, axis_rtol, crossing_rtol, first)
-        for i, r in zip(idx, got, strict=True):
-            out[i] = r
+    for (n, _m), idx in groups.items():
+        step = max(1, _GROUP_STATES // n)  # members per group: bounded padded rows
+        for j in range(0, len(idx), step):
+            part = idx[j:j + step]
+            got = _group([plants[i] for i in part], tol, axis_rtol, crossing_rtol, first)
+            for i, r in zip(part, got, strict=True):
+                out[i] = r
     return out
 
 
