@@ -399,6 +399,14 @@ def test_array_path_members_are_independent(
     got = definition_test_many([_fresh(array_corpus[i][0]) for i in picks])
     for i, r in zip(picks, got, strict=True):
         assert _same(r, array_corpus[i][1]), array_corpus[i][1].message
+    # in groups of two or three members
+    with pytest.MonkeyPatch.context() as mp:
+        import nicert.ni.frequency_stack as fs
+
+        mp.setattr(fs, "_GROUP_STATES", 24)
+        small = definition_test_many([_fresh(array_corpus[i][0]) for i in picks[:12]])
+    for i, r in zip(picks[:12], small, strict=True):
+        assert _same(r, array_corpus[i][1]), array_corpus[i][1].message
     # and alone, with nothing cached by the stack
     for i in picks[:6]:
         _cached_block_pole_bounds.cache_clear()
