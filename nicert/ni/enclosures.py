@@ -196,23 +196,23 @@ def eigen_residuals_stack(A: Array, V: NDArray[np.complex128], lam: NDArray[np.c
     if not np.any(ok):
         return out
     idx = np.flatnonzero(ok)
-    A_hi, A_lo, V, lam = A_hi[idx], A_lo[idx], V[idx], lam[idx]
+    if idx.size < k:
+        A_hi, A_lo, V, lam = A_hi[idx], A_lo[idx], V[idx], lam[idx]
     g = gamma(n)
-    lr, li = lam.real, lam.imag
-    w_err = 2.1 * U * (np.abs(lr) + np.abs(li)) * np.linalg.norm(
-        np.abs(V.real) + np.abs(V.imag), axis=1)
+    lr, li = lam.real[:, None, :], lam.imag[:, None, :]
+    Vr, Vi = V.real, V.imag
+    w_err = 2.1 * U * (np.abs(lam.real) + np.abs(lam.imag)) * np.linalg.norm(
+        np.abs(Vr) + np.abs(Vi), axis=1)
     aA_hi, aA_lo = np.abs(A_hi), np.abs(A_lo)
     sq = np.empty((idx.size, 2 * n))
     err = np.empty((idx.size, 2 * n))
+    # column c < n: the real part of lambda_c v_c (Re l Re v - Im l Im v) against Re v_c;
+    # column n + c: its imaginary part (Im l Re v + Re l Im v) against Im v_c
+    W_all = np.concatenate([Vr * lr - Vi * li, Vr * li + Vi * lr], axis=2)
+    P_all = np.concatenate([Vr, Vi], axis=2)
     for j in range(0, 2 * n, _RESIDUAL_COLUMNS):  # in column blocks: bounded temporaries
-        c = np.arange(j, min(j + _RESIDUAL_COLUMNS, 2 * n))
-        kk = c % n  # the eigenpair of each column
-        re = c < n
-        # lambda v, real part (Re l Re v - Im l Im v) or imaginary part (Im l Re v + Re l Im v)
-        Vr, Vi = V.real[:, :, kk], V.imag[:, :, kk]
-        lrk, lik = lr[:, None, kk], li[:, None, kk]
-        W = np.where(re[None, None, :], Vr * lrk - Vi * lik, Vr * lik + Vi * lrk)
-        Pc = np.where(re[None, None, :], Vr, Vi)
+        c = slice(j, min(j + _RESIDUAL_COLUMNS, 2 * n))
+        W, Pc = W_all[:, :, c], P_all[:, :, c]
         Pc_hi, Pc_lo, _ = _split_stack(Pc, 1, s)
         S1 = A_hi @ Pc_hi - W  # A_hi P_hi is exact
         P23 = A_hi @ Pc_lo + A_lo @ Pc  # A_lo P = A_lo P_hi + A_lo P_lo
