@@ -531,3 +531,30 @@ def test_failures_in_the_array_path_stay_in_their_member(
     assert res[3].is_ni is None and "LU failed (test)" in res[3].message
     for k in (0, 1, 4, 5, 6, 7):
         assert _same(res[k], expect[k]), (k, res[k].message)
+
+
+def test_sweep_points_are_the_merge_and_sort_of_each_row() -> None:
+    """:func:`_sweep_points` (padded rows, probes and midpoints placed where they are in
+    order) gives each row the floats of the plain merge, probes, midpoints and sort,
+    including zeros, NaN, inf, subnormal and overflowing points and adjacent floats."""
+    def plain(r: np.ndarray) -> np.ndarray:
+        base = freq._merge(r)
+        base = np.ones(1) if base.size == 0 else base
+        with np.errstate(over="ignore"):
+            cands = freq._merge(np.concatenate([base, [base[0] / freq._PROBE,
+                                                       base[-1] * freq._PROBE]]))
+            mids = np.sqrt(cands[:-1] * cands[1:])
+        return np.sort(np.concatenate([cands, mids]))
+
+    rng = np.random.default_rng(21)
+    odd = [np.nan, 0.0, -1.0, np.inf, 1e-320, 5e-324, 1e300, 1.7e308, 1.0, 2.0]
+    for trial in range(1500):
+        shape = (int(rng.integers(1, 5)), int(rng.integers(1, 12)))
+        raw = (rng.choice(odd, size=shape) if trial % 3 == 0
+               else np.exp(rng.uniform(-30.0, 30.0, shape)))
+        if trial % 5 == 0:
+            raw[:, 1:] = raw[:, :1] * (1 + 2.2e-16)  # the next float up
+        with np.errstate(over="ignore", invalid="ignore"):
+            pts, count = freq._sweep_points(raw.copy())
+        for i in range(shape[0]):
+            assert np.array_equal(pts[i, :count[i]], plain(raw[i])), raw[i]

@@ -1221,17 +1221,40 @@ def _sweep_points(raw: Array) -> tuple[Array, NDArray[np.intp]]:
     for a member without any) and two far probes, :data:`_PROBE` times below the smallest and
     above the largest; the samples are the candidates and the geometric midpoints of
     neighbouring ones, sorted (NaN after the first ``count[i]`` of row ``i``).
+
+    A probe is below the smallest (above the largest) candidate unless it underflows to 0
+    (overflows), and a midpoint ``fl(sqrt(fl(a b)))`` of ``a < b`` lies in ``[a, b]`` unless
+    ``a b`` under- or overflows (``sqrt(fl(a^2)) = a``, and both operations are monotonic):
+    so where the probes and midpoints are positive and finite the rows are merged and sorted
+    by placing them (the floats the general merge and sort give); otherwise by
+    :func:`_merge_rows` and a sort.
     """
     base, nb = _merge_rows(raw)
+    k = raw.shape[0]
     if base.shape[1] == 0:
-        base = np.full((raw.shape[0], 1), np.nan)
+        base = np.full((k, 1), np.nan)
     base[nb == 0, 0] = 1.0  # pragma: no cover - a plant has at least one nonzero pole here
     nb = np.maximum(nb, 1)
-    rows = np.arange(raw.shape[0])
-    probes = np.stack([base[:, 0] / _PROBE, base[rows, nb - 1] * _PROBE], axis=1)
-    cands, nc = _merge_rows(np.concatenate([base, probes], axis=1))
-    mids = np.sqrt(cands[:, :-1] * cands[:, 1:])  # NaN past the last candidate
-    pts = np.sort(np.concatenate([cands, mids], axis=1), axis=1)
+    rows = np.arange(k)
+    with np.errstate(over="ignore", under="ignore"):
+        lo, hi = base[:, 0] / _PROBE, base[rows, nb - 1] * _PROBE
+        if np.all((lo > 0) & (hi < np.inf)):
+            cands = np.full((k, base.shape[1] + 2), np.nan)
+            cands[:, 0] = lo
+            cands[:, 1:-1] = base
+            cands[rows, nb + 1] = hi
+            nc = nb + 2
+        else:
+            cands, nc = _merge_rows(np.concatenate([base, lo[:, None], hi[:, None]], axis=1))
+        mids = np.sqrt(cands[:, :-1] * cands[:, 1:])  # NaN past the last candidate
+    inside = np.arange(mids.shape[1])[None, :] < (nc - 1)[:, None]
+    if np.all((mids > 0) & (mids < np.inf) | ~inside):
+        pts = np.full((k, 2 * cands.shape[1] - 1), np.nan)
+        pts[:, 0::2] = cands
+        pts[:, 1::2] = mids
+        pts = pts[:, :int(np.max(2 * nc - 1))]
+    else:
+        pts = np.sort(np.concatenate([cands, mids], axis=1), axis=1)
     return pts, nc + np.maximum(nc - 1, 0)
 
 

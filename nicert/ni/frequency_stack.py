@@ -261,7 +261,9 @@ def _finish(mems: Sequence[_Plain], tol: Tolerances, first: float
     # a sample that is not finite (an overflowing midpoint) is the steps' to handle
     use = [int(j) for j in np.flatnonzero(np.all(np.isfinite(pts_rows) | ~valid, axis=1))]
     pts = [pts_rows[j, :int(n_pts[j])] for j in use]
-    w_rows, n_w = fq._merge_rows(pts_rows[use])
+    w_rows, n_w = pts_rows[use], n_pts[use]
+    if np.any(w_rows[:, 1:] == w_rows[:, :-1]):  # a repeated sample: the distinct ones
+        w_rows, n_w = fq._merge_rows(w_rows)
     ws = [w_rows[r, :int(n_w[r])] for r in range(len(use))]
     answers = fq._modal_stage([(mems[j].ps, w) for j, w in zip(use, ws, strict=True)])
     floors = np.array([fq.static_gain_scale(mems[j].ps) for j in use])
