@@ -799,16 +799,31 @@ def modal_proposal(w: Array, table: ModalTable, gain_floor: float, below: float
     and the modal response does not prove ``lambda_min >= 0`` (there is no violation to
     propose where it does). Returns ``(omega, rel)`` at the first smallest, or None.
     """
+    hi, good = modal_upper(table, gain_floor)
+    return first_below(w, hi, good, below)
+
+
+def modal_upper(table: ModalTable, gain_floor: Array | float) -> tuple[Array, NDArray[np.bool_]]:
+    """The modal upper ends ``(lambda_min + bound) / max(||G||, gain_floor, tiny)`` of a table
+    (elementwise; ``gain_floor`` per row or one), and where a violation may be proposed:
+    ``G`` and its bound finite, ``lambda_min >= 0`` not proved."""
     G, bound, done, phi, gn = table
     good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(bound) & ~done
+    with np.errstate(invalid="ignore"):
+        hi = (phi + bound) / np.maximum(np.maximum(gn, gain_floor), _TINY)
+    return hi, good
+
+
+def first_below(w: Array, hi: Array, good: NDArray[np.bool_], below: float
+                ) -> tuple[float, float] | None:
+    """``(w, hi)`` at the first smallest ``hi`` where ``good``, if below ``below``."""
     if not np.any(good):
         return None
-    scale = np.maximum(np.maximum(gn[good], gain_floor), _TINY)
-    hi = (phi[good] + bound[good]) / scale
-    k = int(np.argmin(hi))
-    if not hi[k] < below:
+    hg = hi[good]
+    k = int(np.argmin(hg))
+    if not hg[k] < below:
         return None
-    return float(w[good][k]), float(hi[k])
+    return float(w[good][k]), float(hg[k])
 
 
 def early_result(plant: Plant, alpha: float, early: tuple[float, float], crossings: Array,
@@ -1205,12 +1220,14 @@ def _merge_rows(P: Array) -> tuple[Array, NDArray[np.intp]]:
     Row ``i`` of the result holds that row's sorted distinct positive finite points in its
     first ``count[i]`` places (the floats :func:`_merge` gives), NaN after them.
     """
-    P = np.where(np.isfinite(P) & (P > 0), P, np.nan)
+    P = np.where((P > 0) & (P < np.inf), P, np.nan)
     P.sort(axis=1)  # NaN last
     if P.shape[1] > 1:
-        P[:, 1:][P[:, 1:] == P[:, :-1]] = np.nan  # equal floats: the first one stays
-        P.sort(axis=1)
-    count = np.count_nonzero(~np.isnan(P), axis=1)
+        dup = P[:, 1:] == P[:, :-1]
+        if np.any(dup):
+            P[:, 1:][dup] = np.nan  # equal floats: the first one stays
+            P.sort(axis=1)
+    count = np.count_nonzero(P == P, axis=1)  # not NaN
     return P[:, :int(count.max(initial=0))], count
 
 

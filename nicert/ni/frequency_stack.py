@@ -321,14 +321,13 @@ def _decide(mems: Sequence[_Plain], pts: Sequence[Array], ws: Sequence[Array],
         look += np.repeat(np.cumsum(tsz) - tsz, sizes)
         G, bound, done, phi, gn = G[look], bound[look], done[look], phi[look], gn[look]
     w = np.concatenate(pts)
-    scale = np.maximum(np.maximum(gn, floors[mem]), fq._TINY)
-    hi = (phi + bound) / scale
-    good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(bound) & ~done
+    hi, good = fq.modal_upper((G, bound, done, phi, gn), floors[mem])
     offer = _any(good & (hi < -first * tol.witness), mem, K)  # a violation to offer
     out: list[fq.DefinitionResult | None] = [None] * K
     for j in (int(i) for i in np.flatnonzero(offer)):
+        sl = slice(int(starts[j]), int(starts[j] + sizes[j]))
         try:
-            out[j] = _offered(mems[j], pts[j], ws[j], tables[j], float(floors[j]), tol, first)
+            out[j] = _offered(mems[j], pts[j], int(tsz[j]), hi[sl], good[sl], tol, first)
         except fq._NUMERICAL:  # the steps' sweep meets (and reports) it again
             out[j] = None
     ok = ~offer
@@ -358,28 +357,26 @@ def _decide(mems: Sequence[_Plain], pts: Sequence[Array], ws: Sequence[Array],
     return out
 
 
-def _offered(mem: _Plain, pts: Array, w_all: Array, table: fq.ModalTable, floor: float,
+def _offered(mem: _Plain, pts: Array, n_distinct: int, hi: Array, good: NDArray[np.bool_],
              tol: Tolerances, first: float) -> fq.DefinitionResult | None:
     """The steps' first look at a member's modal response (``_sweep_tail``): the most negative
     modal upper end at the poles' frequencies, then at the rest, offered to the checker
-    (:func:`nicert.ni.frequency.modal_proposal`, :func:`nicert.ni.frequency.early_result`).
-    The verdict "not NI" if the first offer is proved; None otherwise (the steps' sweep then
-    decides from its samples on)."""
+    (``_Sweep.modal_violation``: :func:`nicert.ni.frequency.first_below` on the upper ends of
+    :func:`nicert.ni.frequency.modal_upper`; :func:`nicert.ni.frequency.early_result`).
+
+    ``hi`` and ``good`` are given at the sorted samples ``pts`` (``n_distinct`` distinct):
+    a repeated sample repeats its row, so the first smallest over a part's rows is the one
+    over its distinct frequencies. The verdict "not NI" if the first offer is proved; None
+    otherwise (the steps' sweep then decides from its samples on)."""
     alpha = mem.sc.alpha
     at_poles = np.isin(pts, fq._merge(np.concatenate([
         np.abs(mem.poles.imag), np.abs(mem.poles), np.abs(mem.screen.poles.imag) / alpha])))
-    asked: list[Array] = []
-    for part in (pts[at_poles], pts[~at_poles]):
-        w = np.unique(part)
-        if w.size == 0:
-            continue
-        asked.append(w)
-        rows = np.searchsorted(w_all, w)
-        early = fq.modal_proposal(w, (table[0][rows], table[1][rows], table[2][rows],
-                                      table[3][rows], table[4][rows]), floor,
-                                  -first * tol.witness)
+    below = -first * tol.witness
+    for in_part in (at_poles, ~at_poles):
+        early = fq.first_below(pts[in_part], hi[in_part], good[in_part], below)
         if early is not None:
-            count = int(np.unique(np.concatenate(asked)).size)
+            # the frequencies judged so far: those of the first part, or all of them
+            count = int(np.unique(pts[in_part]).size) if in_part is at_poles else n_distinct
             return fq.early_result(mem.plant, alpha, early, mem.cross * alpha, count, tol)
     return None  # pragma: no cover - the offer is in one of the two parts
 
