@@ -494,6 +494,8 @@ class _Modal:
     cw: Array
     r_col: Array
     rb: Array
+    S2: Array  # (n, 2): ||c_i||^2, ||b_i||^2
+    S1: Array  # (n, 3): ||c_i|| ||b_i||, cw_i, rb_i
     e_c: float
     e_r: float
     e_b: float
@@ -600,10 +602,13 @@ def _setup_group(ms: Sequence[_Modal], n: int) -> None:
         # ||r_j|| of each column of R = A V - V Lambda, at the level of the true residual
         # (an error-free split of the product, all members at once); else with the rounding
         # of a plain evaluation
-        r_col = np.full((len(keep), n), np.nan)
         gi = np.flatnonzero(good)
         A_s = np.array([keep[k].plant.A for k in gi]).reshape(gi.size, n, n)
-        r_col[gi] = eigen_residuals_stack(A_s, V[gi], lam_s[gi])
+        if gi.size == len(keep):  # every member (no copies)
+            r_col = eigen_residuals_stack(A_s, V, lam_s)
+        else:
+            r_col = np.full((len(keep), n), np.nan)
+            r_col[gi] = eigen_residuals_stack(A_s, V[gi], lam_s[gi])
         for k in gi[~np.all(np.isfinite(r_col[gi]), axis=1)]:
             A = keep[k].plant.A
             R = A @ V[k] - V[k] * lam_s[k][None, :]
@@ -622,6 +627,9 @@ def _setup_group(ms: Sequence[_Modal], n: int) -> None:
         b_row = np.linalg.norm(Bh, axis=2)  # ||b_i||
         cw = c_col * w_row
         rb = r_col * b_row
+        # the mode data the bound sums, weighted by a_i^2 and by a_i (a = |jw - L|^{-1})
+        S2 = np.stack([c_col ** 2, b_row ** 2], axis=2)
+        S1 = np.stack([c_col * b_row, cw, rb], axis=2)
         ok = good & np.all(np.isfinite(cw), axis=1) & np.all(np.isfinite(rb), axis=1)
         d_norm = np.linalg.norm(np.array([mo.plant.D for mo in keep]), axis=(1, 2))
     for k, mo in enumerate(keep):
@@ -631,6 +639,7 @@ def _setup_group(ms: Sequence[_Modal], n: int) -> None:
         mo.e_c, mo.e_r, mo.e_b, mo.g = float(e_c[k]), float(e_r[k]), float(e_b[k]), g
         mo.W, mo.c_col, mo.b_row = W[k], c_col[k], b_row[k]
         mo.cw, mo.r_col, mo.rb = cw[k], r_col[k], rb[k]
+        mo.S2, mo.S1 = S2[k], S1[k]
         mo.d_norm = float(d_norm[k])
         mo.ok = True
 
@@ -674,15 +683,12 @@ def _modal_many(fasts: Sequence[_Modal], omegas: Sequence[Array]
             a2 = ai * ai
             for j, i in enumerate(idx):
                 f = fasts[i]
-                # the mode data the bound sums, weighted by a_i^2 and by a_i (a = |jw - L|^{-1})
-                S2 = np.stack([f.c_col ** 2, f.b_row ** 2], axis=1)
-                S1 = np.stack([f.c_col * f.b_row, f.cw, f.rb], axis=1)
                 for s in range(int(ends[j] - sizes[j]), int(ends[j]), step):
                     sl = slice(s, min(s + step, int(ends[j])))
                     # G_k = sum_i (C^_i B^_i) / (jw_k - lambda_i): one product over the modes
                     G[sl] = inv[sl] @ f.W
-                    sq[sl] = a2[sl] @ S2
-                    lin[sl] = ai[sl] @ S1
+                    sq[sl] = a2[sl] @ f.S2
+                    lin[sl] = ai[sl] @ f.S1
             yc2, xb2 = sq[:, 0], sq[:, 1]
             s_abs, t_c, t_b = lin[:, 0], lin[:, 1], lin[:, 2]
             e_r, e_b, e_c, g, dn = (np.array([getattr(fasts[i], a) for i in idx])[mem]
