@@ -1254,28 +1254,27 @@ def _sweep_points(raw: Array) -> tuple[Array, NDArray[np.intp]]:
     """
     base, nb = _merge_rows(raw)
     k = raw.shape[0]
-    if base.shape[1] == 0:
-        base = np.full((k, 1), np.nan)
-    base[nb == 0, 0] = 1.0  # pragma: no cover - a plant has at least one nonzero pole here
-    nb = np.maximum(nb, 1)
+    if base.shape[1] == 0 or nb.min() == 0:  # pragma: no cover - every plant has a pole
+        base = np.concatenate([base, np.full((k, 1), np.nan)], axis=1)
+        base[nb == 0, 0] = 1.0
+        nb = np.maximum(nb, 1)
     rows = np.arange(k)
-    with np.errstate(over="ignore", under="ignore"):
-        lo, hi = base[:, 0] / _PROBE, base[rows, nb - 1] * _PROBE
-        if np.all((lo > 0) & (hi < np.inf)):
-            cands = np.full((k, base.shape[1] + 2), np.nan)
-            cands[:, 0] = lo
-            cands[:, 1:-1] = base
-            cands[rows, nb + 1] = hi
-            nc = nb + 2
-        else:
-            cands, nc = _merge_rows(np.concatenate([base, lo[:, None], hi[:, None]], axis=1))
-        mids = np.sqrt(cands[:, :-1] * cands[:, 1:])  # NaN past the last candidate
-    inside = np.arange(mids.shape[1])[None, :] < (nc - 1)[:, None]
-    if np.all((mids > 0) & (mids < np.inf) | ~inside):
-        pts = np.full((k, 2 * cands.shape[1] - 1), np.nan)
+    lo, hi = base[:, 0] / _PROBE, base[rows, nb - 1] * _PROBE
+    if lo.min() > 0 and hi.max() < np.inf:
+        cands = np.empty((k, base.shape[1] + 2))
+        cands[:, 0] = lo
+        cands[:, 1:-1] = base
+        cands[:, -1] = np.nan
+        cands[rows, nb + 1] = hi
+        nc = nb + 2
+    else:
+        cands, nc = _merge_rows(np.concatenate([base, lo[:, None], hi[:, None]], axis=1))
+    mids = np.sqrt(cands[:, :-1] * cands[:, 1:])  # NaN past the last candidate
+    if not np.any((mids <= 0) | (mids == np.inf)):  # NaN compares False
+        pts = np.empty((k, 2 * cands.shape[1] - 1))
         pts[:, 0::2] = cands
         pts[:, 1::2] = mids
-        pts = pts[:, :int(np.max(2 * nc - 1))]
+        pts = pts[:, :int(2 * nc.max() - 1)]
     else:
         pts = np.sort(np.concatenate([cands, mids], axis=1), axis=1)
     return pts, nc + np.maximum(nc - 1, 0)
