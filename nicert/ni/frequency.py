@@ -47,12 +47,17 @@ sample itself (if below twice the floor) is checked before the minimizer refines
 only order the work: every witness is still the checker's, and the verdict "NI" still rests
 on every sample above.
 
-:func:`definition_test_many` runs the test on a stack of plants (of any sizes):
-each member's own steps (conditions 1-4, its crossings by its own QZ, its samples), with
-the modal responses of all members -- their set-up and their values at every sample --
-computed together as array expressions, so that for the common member (strictly stable
-poles, symmetric ``D`` and ``G(0)``) the sweep is a look-up. A member's result is the one
-it gets alone, bit for bit; :func:`definition_test` is the stack of one.
+:func:`definition_test_many` runs the test on a stack of plants (of any sizes). The common
+member -- ``D = D^T``, every pole enclosed strictly in the left half plane, no DC-gain
+witness, a regular pencil (:mod:`nicert.ni.frequency_stack`) -- takes the steps below as
+array expressions over the members of its size: its samples as padded rows, the modal
+responses of all members (set-up and values at every sample) together, the few samples the
+modal response leaves to an LU response in one stacked LAPACK call, and the verdict "NI",
+or a modal violation offered to the checker, read off the arrays; every other member, and
+every member that needs more of the sweep (a search, ball arithmetic), runs its own steps
+(conditions 1-4, its crossings by its own QZ, its samples) with the modal stage still
+shared. A member's result is the one it gets alone, bit for bit; :func:`definition_test`
+is the stack of one.
 
 Everything is computed on the balanced and scaled plant of :meth:`nicert.Plant.scaled`
 (``G~(s) = G(alpha s) / (beta gamma)``, which is NI exactly when ``G`` is) and reported in the
@@ -132,7 +137,7 @@ from nicert.ni.enclosures import (
     AdjointResponse,
     ModalEnclosure,
     components,
-    eigen_residuals,
+    eigen_residuals_stack,
     mirror_signs,
     norm2,
     norm2_stack,
@@ -263,7 +268,7 @@ class _Response:
 
     The Schur form (2.3-2.8x one ``eig(A)`` at n = 100..2000, measured here) is computed at
     the first call that needs it: until then, up to :data:`_LU_MAX` frequencies in all are
-    solved by one LU factorisation of ``jwI - A`` each (:meth:`_lu`, 0.07-0.09x one
+    solved by one LU factorisation of ``jwI - A`` each (:func:`lu_responses`, 0.07-0.09x one
     ``eig(A)``), which is all the sweep needs when the modal response decides almost every
     frequency.
     """
@@ -310,7 +315,7 @@ class _Response:
         the triangular solve (``||dT|| <~ eps ||T||``) and of the products with ``B``, ``C``:
         ``||Y|| ||T|| ||X|| + ||C|| ||X|| + ||Y|| ||B|| + ||D||`` with
         ``X = (jwI - T)^{-1} B`` and ``Y = C (jwI - T)^{-1}`` (in units of
-        ``_NOISE (n + m) eps``; :meth:`_lu` states its own). Many frequencies are solved
+        ``_NOISE (n + m) eps``; :func:`lu_responses` states its own). Many frequencies are solved
         together by one substitution sweep over the rows of ``T`` (``n`` BLAS calls, no
         ``n x n`` copy per frequency); a few one by one with LAPACK.
         """
@@ -320,8 +325,8 @@ class _Response:
         with np.errstate(all="ignore"):
             if not self._schur and self._lu_count + w.size <= _LU_MAX:
                 self._lu_count += w.size
-                for i, wi in enumerate(w):
-                    G[i], mag[i] = self._lu(float(wi))
+                p = self.plant
+                G, mag = lu_responses(p.A, p.B, p.C, p.D, w, self.d_norm)
             else:
                 self.schur()
                 nx = np.empty(w.size)
@@ -338,41 +343,6 @@ class _Response:
                        + self.d_norm)
         self.count += w.size
         return G, mag
-
-    def _lu(self, w: float) -> tuple[CArray, float]:
-        """``G(jw)`` by an LU factorisation of ``M = jwI - A``, and its rounding bound.
-
-        A posteriori, from the residual ``r = B - M X~`` of the computed ``X~ = M^{-1} B``:
-        ``X - X~ = M^{-1} r``, so ``G - G~ = C M^{-1} r + (rounding of C X~ + D)``, and to
-        first order ``|G - G~| <= ||Y|| (||r~|| + gamma_{n+1} || |M||X~| + |B| ||)
-        + gamma_n || |C||X~| || + eps ||D||`` with ``Y = C M^{-1}`` (solved too) and
-        ``r~`` the residual computed in floating point (its own rounding is the
-        ``gamma_{n+1}`` term). Returned in the units of ``_NOISE (n + m) eps`` of the
-        Schur bound, so the caller scales both alike.
-        """
-        p = self.plant
-        n = self.n
-        M = (1j * w) * np.eye(n) - p.A
-        try:
-            lu, piv = sla.lu_factor(M, check_finite=False)
-        except (np.linalg.LinAlgError, ValueError):
-            return np.full((self.m, self.m), np.nan + 0j), math.nan
-        if not np.all(np.isfinite(lu)) or np.any(np.diag(lu) == 0):  # exactly singular: a pole
-            return np.full((self.m, self.m), np.nan + 0j), math.nan
-        B = p.B.astype(complex)
-        X = sla.lu_solve((lu, piv), B, check_finite=False)
-        YH = sla.lu_solve((lu, piv), p.C.T.astype(complex), trans=1, check_finite=False)
-        r = B - M @ X
-        aX = np.abs(X)
-        g1 = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
-        g0 = n * _EPS / (1 - n * _EPS)
-        err = (float(np.linalg.norm(YH)) * (float(np.linalg.norm(r)) + g1 * float(
-            np.linalg.norm(np.abs(M) @ aX + np.abs(p.B)))) + g0 * float(
-            np.linalg.norm(np.abs(p.C) @ aX)) + _EPS * self.d_norm)
-        # complex products: |fl(a b) - a b| <= sqrt(2) gamma_2 |a b|, a few eps more than the
-        # real gamma's; the Schur bound's factor 2 margin covers them, here a factor 2 too
-        mag = 2.0 * err / (_NOISE * (n + self.m) * _EPS)
-        return np.asarray(p.C @ X + self.D), mag
 
     def _one(self, w: float) -> tuple[CArray, float, float]:
         M = -self.T
@@ -423,6 +393,77 @@ class _Response:
         return np.asarray(G), np.asarray(nx), np.asarray(ny)
 
 
+def lu_responses(A: Array, B: Array, C: Array, D: Array, w: Array, d_norm: Array | float
+                 ) -> tuple[CArray, Array]:
+    """``G(j w_r)`` by an LU factorisation of ``M_r = j w_r I - A_r`` each, and its rounding bound.
+
+    ``A`` (n, n) or (k, n, n), ``B``, ``C``, ``D`` likewise (one plant for all frequencies, or
+    one per frequency), ``w`` (k,), ``d_norm`` ``||D||`` (scalar or (k,)). The LU solves of
+    all frequencies are stacked LAPACK calls (``numpy.linalg.solve``: one ``gesv`` per
+    matrix, in chunks of about :data:`_BATCH_ENTRIES` entries), so each frequency's values
+    are those it gets alone; a frequency where ``M_r`` is exactly singular (a pole) gets NaN.
+
+    A posteriori, from the residual ``r = B - M X~`` of the computed ``X~ = M^{-1} B``:
+    ``X - X~ = M^{-1} r``, so ``G - G~ = C M^{-1} r + (rounding of C X~ + D)``, and to
+    first order ``|G - G~| <= ||Y|| (||r~|| + gamma_{n+1} || |M||X~| + |B| ||)
+    + gamma_n || |C||X~| || + eps ||D||`` with ``Y = C M^{-1}`` (solved too, from
+    ``M^T Y^T = C^T``) and ``r~`` the residual computed in floating point (its own rounding
+    is the ``gamma_{n+1}`` term). Returned in the units of ``_NOISE (n + m) eps`` of the
+    Schur bound (:meth:`_Response.__call__`), so the caller scales both alike.
+    """
+    k = w.size
+    n = A.shape[-1]
+    m = B.shape[-1]
+    A3, B3, C3, D3 = (np.broadcast_to(X, (k, *X.shape[-2:])) for X in (A, B, C, D))
+    dn = np.broadcast_to(np.asarray(d_norm, dtype=float), (k,))
+    G = np.full((k, m, m), np.nan + 0j)
+    mag = np.full(k, np.nan)
+    step = max(1, _BATCH_ENTRIES // max(n * n, 1))
+    for s in range(0, k, step):
+        sl = slice(s, min(s + step, k))
+        G[sl], mag[sl] = _lu_chunk(A3[sl], B3[sl], C3[sl], D3[sl], w[sl], dn[sl])
+    return G, mag
+
+
+def _lu_chunk(A: Array, B: Array, C: Array, D: Array, w: Array, dn: Array
+              ) -> tuple[CArray, Array]:
+    """:func:`lu_responses` of one chunk of frequencies (stacked arrays)."""
+    n, m = A.shape[-1], B.shape[-1]
+    M = (1j * w)[:, None, None] * np.eye(n) - A
+    Bc = B.astype(complex)
+    Ct = np.swapaxes(C, 1, 2).astype(complex)
+    try:
+        X = np.linalg.solve(M, Bc)
+        YH = np.linalg.solve(np.swapaxes(M, 1, 2), Ct)
+        ok = np.ones(w.size, dtype=bool)
+    except np.linalg.LinAlgError:  # a singular M: each alone (the same gesv), NaN for it
+        X = np.full(Bc.shape, np.nan + 0j)
+        YH = np.full(Ct.shape, np.nan + 0j)
+        ok = np.zeros(w.size, dtype=bool)
+        for i in range(w.size):
+            try:
+                X[i:i + 1] = np.linalg.solve(M[i:i + 1], Bc[i:i + 1])
+                YH[i:i + 1] = np.linalg.solve(np.swapaxes(M[i:i + 1], 1, 2), Ct[i:i + 1])
+                ok[i] = True
+            except np.linalg.LinAlgError:
+                pass
+    r = Bc - M @ X
+    aX = np.abs(X)
+    g1 = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
+    g0 = n * _EPS / (1 - n * _EPS)
+    fro = (1, 2)
+    err = (np.linalg.norm(YH, axis=fro) * (np.linalg.norm(r, axis=fro) + g1 * np.linalg.norm(
+        np.abs(M) @ aX + np.abs(B), axis=fro)) + g0 * np.linalg.norm(np.abs(C) @ aX, axis=fro)
+        + _EPS * dn)
+    # complex products: |fl(a b) - a b| <= sqrt(2) gamma_2 |a b|, a few eps more than the
+    # real gamma's; the Schur bound's factor 2 margin covers them, here a factor 2 too
+    mag = 2.0 * err / (_NOISE * (n + m) * _EPS)
+    G = C @ X + D
+    G[~ok] = np.nan
+    mag[~ok] = np.nan
+    return np.asarray(G), np.asarray(mag)
+
+
 class _Modal:
     """``G(jw) = C V (jwI - Lambda)^{-1} V^{-1} B + D``: ``O(n m^2)`` per frequency, vectorized.
 
@@ -453,6 +494,8 @@ class _Modal:
     cw: Array
     r_col: Array
     rb: Array
+    S2: Array  # (n, 2): ||c_i||^2, ||b_i||^2
+    S1: Array  # (n, 3): ||c_i|| ||b_i||, cw_i, rb_i
     e_c: float
     e_r: float
     e_b: float
@@ -556,21 +599,21 @@ def _setup_group(ms: Sequence[_Modal], n: int) -> None:
         g = (n + 1) * _EPS / (1 - (n + 1) * _EPS)
         absV = np.abs(V)
         e_c = g * np.linalg.norm(np.abs(C) @ absV, axis=(1, 2))
-        r_col = np.empty((len(keep), n))
-        for k, mo in enumerate(keep):
-            if not good[k]:
-                continue
-            # ||r_j|| of each column of R = A V - V Lambda, at the level of the true residual
-            # (an error-free split of the product); else with the rounding of a plain
-            # evaluation
-            A = mo.plant.A
-            r_split = eigen_residuals(A, V[k], lam_s[k])
-            if r_split is not None:
-                r_col[k] = r_split
-            else:
-                R = A @ V[k] - V[k] * lam_s[k][None, :]
-                r_col[k] = np.linalg.norm(R, axis=0) + g * np.linalg.norm(
-                    np.abs(A) @ absV[k] + absV[k] * np.abs(lam_s[k])[None, :], axis=0)
+        # ||r_j|| of each column of R = A V - V Lambda, at the level of the true residual
+        # (an error-free split of the product, all members at once); else with the rounding
+        # of a plain evaluation
+        gi = np.flatnonzero(good)
+        A_s = np.array([keep[k].plant.A for k in gi]).reshape(gi.size, n, n)
+        if gi.size == len(keep):  # every member (no copies)
+            r_col = eigen_residuals_stack(A_s, V, lam_s)
+        else:
+            r_col = np.full((len(keep), n), np.nan)
+            r_col[gi] = eigen_residuals_stack(A_s, V[gi], lam_s[gi])
+        for k in gi[~np.all(np.isfinite(r_col[gi]), axis=1)]:
+            A = keep[k].plant.A
+            R = A @ V[k] - V[k] * lam_s[k][None, :]
+            r_col[k] = np.linalg.norm(R, axis=0) + g * np.linalg.norm(
+                np.abs(A) @ absV[k] + absV[k] * np.abs(lam_s[k])[None, :], axis=0)
         del absV
         e_r = np.linalg.norm(r_col, axis=1) * vi_norm  # ||V^{-1} R||
         # ||w_i|| of each row of V^{-1} (the left eigenvectors), with the error of the computed
@@ -584,6 +627,9 @@ def _setup_group(ms: Sequence[_Modal], n: int) -> None:
         b_row = np.linalg.norm(Bh, axis=2)  # ||b_i||
         cw = c_col * w_row
         rb = r_col * b_row
+        # the mode data the bound sums, weighted by a_i^2 and by a_i (a = |jw - L|^{-1})
+        S2 = np.stack([c_col ** 2, b_row ** 2], axis=2)
+        S1 = np.stack([c_col * b_row, cw, rb], axis=2)
         ok = good & np.all(np.isfinite(cw), axis=1) & np.all(np.isfinite(rb), axis=1)
         d_norm = np.linalg.norm(np.array([mo.plant.D for mo in keep]), axis=(1, 2))
     for k, mo in enumerate(keep):
@@ -593,6 +639,7 @@ def _setup_group(ms: Sequence[_Modal], n: int) -> None:
         mo.e_c, mo.e_r, mo.e_b, mo.g = float(e_c[k]), float(e_r[k]), float(e_b[k]), g
         mo.W, mo.c_col, mo.b_row = W[k], c_col[k], b_row[k]
         mo.cw, mo.r_col, mo.rb = cw[k], r_col[k], rb[k]
+        mo.S2, mo.S1 = S2[k], S1[k]
         mo.d_norm = float(d_norm[k])
         mo.ok = True
 
@@ -627,11 +674,8 @@ def _modal_many(fasts: Sequence[_Modal], omegas: Sequence[Array]
         mem = np.repeat(np.arange(len(idx)), sizes)
         lam = np.array([fasts[i].lam for i in idx])
         G = np.empty((w.size, m * m), dtype=complex)
-        yc2 = np.empty(w.size)
-        xb2 = np.empty(w.size)
-        s_abs = np.empty(w.size)
-        t_c = np.empty(w.size)
-        t_b = np.empty(w.size)
+        sq = np.empty((w.size, 2))  # ||C^ (jw - L)^{-1}||_F^2, ||(jw - L)^{-1} B^||_F^2
+        lin = np.empty((w.size, 3))  # the sums of |c_i||b_i|, ||c_i|| ||w_i||, ||r_i|| ||b_i||
         step = max(8, _MODAL_ENTRIES // max(n, 1))
         with np.errstate(all="ignore"):
             inv = 1.0 / (1j * w[:, None] - lam[mem])  # (k, n)
@@ -639,16 +683,14 @@ def _modal_many(fasts: Sequence[_Modal], omegas: Sequence[Array]
             a2 = ai * ai
             for j, i in enumerate(idx):
                 f = fasts[i]
-                c2, b2, cb = f.c_col ** 2, f.b_row ** 2, f.c_col * f.b_row
                 for s in range(int(ends[j] - sizes[j]), int(ends[j]), step):
                     sl = slice(s, min(s + step, int(ends[j])))
                     # G_k = sum_i (C^_i B^_i) / (jw_k - lambda_i): one product over the modes
                     G[sl] = inv[sl] @ f.W
-                    yc2[sl] = a2[sl] @ c2
-                    xb2[sl] = a2[sl] @ b2
-                    s_abs[sl] = ai[sl] @ cb
-                    t_c[sl] = ai[sl] @ f.cw
-                    t_b[sl] = ai[sl] @ f.rb
+                    sq[sl] = a2[sl] @ f.S2
+                    lin[sl] = ai[sl] @ f.S1
+            yc2, xb2 = sq[:, 0], sq[:, 1]
+            s_abs, t_c, t_b = lin[:, 0], lin[:, 1], lin[:, 2]
             e_r, e_b, e_c, g, dn = (np.array([getattr(fasts[i], a) for i in idx])[mem]
                                     for a in ("e_r", "e_b", "e_c", "g", "d_norm"))
             D = np.array([fasts[i].D for i in idx])
@@ -754,6 +796,53 @@ def _modal_table(fasts: Sequence[_Modal], omegas: Sequence[Array]) -> list[Modal
     return [t for t in out if t is not None]
 
 
+def modal_proposal(w: Array, table: ModalTable, gain_floor: float, below: float
+                   ) -> tuple[float, float] | None:
+    """The most negative modal upper end at the sorted distinct ``w``, if below ``below``.
+
+    ``table`` is the modal response at ``w`` (:func:`_modal_table`); the upper end is
+    ``(lambda_min + bound) / max(||G||, gain_floor)`` where ``G`` and its bound are finite
+    and the modal response does not prove ``lambda_min >= 0`` (there is no violation to
+    propose where it does). Returns ``(omega, rel)`` at the first smallest, or None.
+    """
+    hi, good = modal_upper(table, gain_floor)
+    return first_below(w, hi, good, below)
+
+
+def modal_upper(table: ModalTable, gain_floor: Array | float) -> tuple[Array, NDArray[np.bool_]]:
+    """The modal upper ends ``(lambda_min + bound) / max(||G||, gain_floor, tiny)`` of a table
+    (elementwise; ``gain_floor`` per row or one), and where a violation may be proposed:
+    ``G`` and its bound finite, ``lambda_min >= 0`` not proved."""
+    G, bound, done, phi, gn = table
+    good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(bound) & ~done
+    with np.errstate(invalid="ignore"):
+        hi = (phi + bound) / np.maximum(np.maximum(gn, gain_floor), _TINY)
+    return hi, good
+
+
+def first_below(w: Array, hi: Array, good: NDArray[np.bool_], below: float
+                ) -> tuple[float, float] | None:
+    """``(w, hi)`` at the first smallest ``hi`` where ``good``, if below ``below``."""
+    if not np.any(good):
+        return None
+    hg = hi[good]
+    k = int(np.argmin(hg))
+    if not hg[k] < below:
+        return None
+    return float(w[good][k]), float(hg[k])
+
+
+def early_result(plant: Plant, alpha: float, early: tuple[float, float], crossings: Array,
+                 count: int, tol: Tolerances) -> DefinitionResult | None:
+    """The verdict "not NI" from a modal proposal ``early`` (scaled units) if the checker
+    proves its witness on ``plant``, else None (``count``: responses so far)."""
+    w = _frequency_witness(plant, early[0] * alpha, early[1])
+    if check_witness(plant, w, tol).passed:
+        return _result(False, f"not NI: {w.detail}", witness=w, crossings=crossings,
+                       min_eig=early[1], omega_min=early[0] * alpha, n_evaluations=count)
+    return None
+
+
 class _Sweep:
     """Relative ``lambda_min`` of ``Phi`` with its rounding bound, on the scaled plant.
 
@@ -834,16 +923,7 @@ class _Sweep:
 
             self._cache = (cw, merged(old[1], G), merged(old[2], bound), merged(old[3], done),
                            merged(old[4], phi), merged(old[5], gn))
-        # where the modal response proves lambda_min >= 0 there is no violation to propose
-        good = np.all(np.isfinite(G), axis=(1, 2)) & np.isfinite(bound) & ~done
-        if not np.any(good):
-            return None
-        scale = np.maximum(np.maximum(gn[good], self.gain_floor), _TINY)
-        hi = (phi[good] + bound[good]) / scale
-        k = int(np.argmin(hi))
-        if not hi[k] < below:
-            return None
-        return float(w[good][k]), float(hi[k])
+        return modal_proposal(w, (G, bound, done, phi, gn), self.gain_floor, below)
 
     def rel(self, omega: Array) -> Array:
         """Upper end of ``lambda_min(Phi(w)) / scale(w)``; NaN where ``G`` is not finite.
@@ -1138,6 +1218,66 @@ def _merge(points: Array) -> Array:
     every offset of such a resonance into one point).
     """
     return np.unique(points[np.isfinite(points) & (points > 0)])
+
+
+def _merge_rows(P: Array) -> tuple[Array, NDArray[np.intp]]:
+    """:func:`_merge` of each row of ``P`` (NaN: no point), and the number of points of each.
+
+    Row ``i`` of the result holds that row's sorted distinct positive finite points in its
+    first ``count[i]`` places (the floats :func:`_merge` gives), NaN after them.
+    """
+    P = np.where((P > 0) & (P < np.inf), P, np.nan)
+    P.sort(axis=1)  # NaN last
+    if P.shape[1] > 1:
+        dup = P[:, 1:] == P[:, :-1]
+        if np.any(dup):
+            P[:, 1:][dup] = np.nan  # equal floats: the first one stays
+            P.sort(axis=1)
+    count = np.count_nonzero(P == P, axis=1)  # not NaN
+    return P[:, :int(count.max(initial=0))], count
+
+
+def _sweep_points(raw: Array) -> tuple[Array, NDArray[np.intp]]:
+    """The sweep's samples of each member from its raw points (rows of ``raw``, NaN-padded).
+
+    The candidates are the distinct positive finite points (:func:`_merge_rows`; ``[1]``
+    for a member without any) and two far probes, :data:`_PROBE` times below the smallest and
+    above the largest; the samples are the candidates and the geometric midpoints of
+    neighbouring ones, sorted (NaN after the first ``count[i]`` of row ``i``).
+
+    A probe is below the smallest (above the largest) candidate unless it underflows to 0
+    (overflows), and a midpoint ``fl(sqrt(fl(a b)))`` of ``a < b`` lies in ``[a, b]`` unless
+    ``a b`` under- or overflows (``sqrt(fl(a^2)) = a``, and both operations are monotonic):
+    so where the probes and midpoints are positive and finite the rows are merged and sorted
+    by placing them (the floats the general merge and sort give); otherwise by
+    :func:`_merge_rows` and a sort.
+    """
+    base, nb = _merge_rows(raw)
+    k = raw.shape[0]
+    if base.shape[1] == 0 or nb.min() == 0:  # pragma: no cover - every plant has a pole
+        base = np.concatenate([base, np.full((k, 1), np.nan)], axis=1)
+        base[nb == 0, 0] = 1.0
+        nb = np.maximum(nb, 1)
+    rows = np.arange(k)
+    lo, hi = base[:, 0] / _PROBE, base[rows, nb - 1] * _PROBE
+    if lo.min() > 0 and hi.max() < np.inf:
+        cands = np.empty((k, base.shape[1] + 2))
+        cands[:, 0] = lo
+        cands[:, 1:-1] = base
+        cands[:, -1] = np.nan
+        cands[rows, nb + 1] = hi
+        nc = nb + 2
+    else:
+        cands, nc = _merge_rows(np.concatenate([base, lo[:, None], hi[:, None]], axis=1))
+    mids = np.sqrt(cands[:, :-1] * cands[:, 1:])  # NaN past the last candidate
+    if not np.any((mids <= 0) | (mids == np.inf)):  # NaN compares False
+        pts = np.empty((k, 2 * cands.shape[1] - 1))
+        pts[:, 0::2] = cands
+        pts[:, 1::2] = mids
+        pts = pts[:, :int(2 * nc.max() - 1)]
+    else:
+        pts = np.sort(np.concatenate([cands, mids], axis=1), axis=1)
+    return pts, nc + np.maximum(nc - 1, 0)
 
 
 # ---------------------------------------------------------------------- DC gain
@@ -1580,12 +1720,14 @@ def definition_test_many(plants: Sequence[Plant], *, tol: Tolerances | None = No
                          sample_first: bool = True) -> list[DefinitionResult]:
     """:func:`definition_test` of every plant of a stack, the sweeps' modal stage shared.
 
-    Each member runs its own test up to the frequency sweep (the feedthrough, pole, DC-gain
-    and residue conditions, the crossings by QZ of its pencil, its samples); then the modal
-    responses of all members at all their samples are evaluated together
-    (:func:`_modal_table`: elementwise over the stack, one matrix product per member), and
-    each member finishes its sweep on them -- where the modal response proves
-    ``lambda_min(Phi) >= 0`` at every sample, that is the whole sweep. Members are
+    The common members go through the array path of :mod:`nicert.ni.frequency_stack` (the
+    same steps as arrays; module docstring); each other member runs its own test up to the
+    frequency sweep (the feedthrough, pole, DC-gain and residue conditions, the crossings by
+    QZ of its pencil, its samples); then the modal responses of all members at all their
+    samples are evaluated together (:func:`_modal_table`: elementwise over the stack, one
+    matrix product per member), and each member finishes its sweep on them -- where the
+    modal response proves ``lambda_min(Phi) >= 0`` at every sample, that is the whole
+    sweep. Members are
     independent: a member's result is the one it gets alone (bit for bit), whatever the
     stack; a member whose computation fails numerically gets an ``inconclusive`` result
     naming the failure, and no other member is affected.
@@ -1625,16 +1767,21 @@ def definition_test_many(plants: Sequence[Plant], *, tol: Tolerances | None = No
             raise ParameterError(f"argument {name!r}: need 0 < value < 1, got {val!r}")
     tol = tol or Tolerances()
     first = _SAMPLE_FIRST if sample_first else math.inf
-    out: list[DefinitionResult | None] = [None] * len(plants)
+    # the common case as array expressions (nicert.ni.frequency_stack); the others' steps
+    from nicert.ni.frequency_stack import fast_results
+
+    out = fast_results(plants, tol, axis_rtol, crossing_rtol, first)
     waiting: list[tuple[int, _Steps, _Request]] = []
     for i, p in enumerate(plants):
+        if out[i] is not None:
+            continue
         steps = _test_steps(p, tol, axis_rtol, crossing_rtol, first)
         req = _advance(steps, None, start=True)
         if isinstance(req, DefinitionResult):
             out[i] = req
         else:
             waiting.append((i, steps, req))
-    answers = _modal_stage([r for _, _, r in waiting])
+    answers = _modal_stage([r for _, _, r in waiting]) if waiting else []
     for (i, steps, _), t in zip(waiting, answers, strict=True):
         res = _advance(steps, t)
         if not isinstance(res, DefinitionResult):  # pragma: no cover - one request each
@@ -1687,8 +1834,13 @@ def _advance(steps: _Steps, value: _Answer | BaseException | None, start: bool =
     except StopIteration as stop:
         return cast(DefinitionResult, stop.value)
     except _NUMERICAL as exc:
-        return _result(None, f"the Definition-1 test failed numerically ({type(exc).__name__}: "
-                       f"{exc}): undecided")
+        return numerical_failure(exc)
+
+
+def numerical_failure(exc: BaseException) -> DefinitionResult:
+    """The result of a member whose test raised a numerical failure ``exc``."""
+    return _result(None, f"the Definition-1 test failed numerically ({type(exc).__name__}: "
+                   f"{exc}): undecided")
 
 
 
@@ -1882,22 +2034,15 @@ def _test_steps(plant: Plant, tol: Tolerances, axis_rtol: float, crossing_rtol: 
         screen, sc.alpha, _screen_axis(screen, poles[on_axis], sc.alpha, axis_rtol) | screen.axis)
     if res_notes:
         pole_note = "; ".join([pole_note, *res_notes] if pole_note else res_notes)
-    scr_w = np.abs(screen.poles) / sc.alpha
-    base = _merge(np.concatenate([cross, extra, pole_w, enc_pts, scr_w,
-                                  np.abs(screen.poles.imag) / sc.alpha]))
-    if base.size == 0:  # pragma: no cover - a plant has at least one nonzero pole here
-        base = np.ones(1)
-    cands = _merge(np.concatenate([base, [base[0] / _PROBE, base[-1] * _PROBE]]))
-    mids = np.sqrt(cands[:-1] * cands[1:])
-    pts = np.concatenate([cands, mids])
-    order = np.argsort(pts)
-    pts = pts[order]
+    raw = np.concatenate([cross, extra, pole_w, enc_pts, np.abs(screen.poles) / sc.alpha,
+                          np.abs(screen.poles.imag) / sc.alpha])
+    pts_rows, n_pts = _sweep_points(raw[None])
+    pts = pts_rows[0, :int(n_pts[0])]
     # do not evaluate at the imaginary-axis poles themselves
     skip = np.zeros(pts.size, dtype=bool)
     for w0 in _merge(axis_w):
         skip |= np.abs(pts - w0) <= 1e-13 * w0
     sweep = _Sweep(resp, tol.witness, static_gain_scale(ps))
-    cross_out = cross * sc.alpha
     # a clear violation in the modal response (O(n m^2) per frequency, no Schur form) is
     # offered to the checker at once: proved, it ends the test without the rest of the sweep
     # (the Schur responses, the minimizer); not proved, the sweep below decides as always
@@ -1910,14 +2055,42 @@ def _test_steps(plant: Plant, tol: Tolerances, axis_rtol: float, crossing_rtol: 
     got = yield ps, w_all
     if got is not None:
         sweep.attach(got[0], w_all, got[1])
+    return _sweep_tail(_Tail(plant, ps, sc, resp, sweep, pts, skip, wk, at_poles, cross,
+                             pole_note, poles_note, g0_orig), tol, first)
+
+
+class _Tail(NamedTuple):
+    """What the sweep of one member needs once its modal stage is answered."""
+
+    plant: Plant
+    ps: Plant
+    sc: Scaling
+    resp: _Response
+    sweep: _Sweep
+    pts: Array
+    skip: NDArray[np.bool_]
+    wk: Array
+    at_poles: NDArray[np.bool_]
+    cross: Array
+    pole_note: str
+    poles_note: str
+    g0_orig: float
+
+
+def _sweep_tail(t: _Tail, tol: Tolerances, first: float) -> DefinitionResult:
+    """The sweep of condition 2 from its samples on (:func:`_test_steps`, and the members of
+    :func:`nicert.ni.frequency_stack.fast_results` the array path does not decide)."""
+    plant, ps, sc, resp, sweep = t.plant, t.ps, t.sc, t.resp, t.sweep
+    pts, skip, wk, at_poles, cross = t.pts, t.skip, t.wk, t.at_poles, t.cross
+    pole_note, poles_note, g0_orig = t.pole_note, t.poles_note, t.g0_orig
+    cross_out = cross * sc.alpha
     for part in (wk[at_poles], wk[~at_poles]):
         early = sweep.modal_violation(part, -first * tol.witness)
         if early is not None:
-            w = _frequency_witness(plant, early[0] * sc.alpha, early[1])
-            if check_witness(plant, w, tol).passed:
-                return _result(False, f"not NI: {w.detail}", witness=w, crossings=cross_out,
-                               min_eig=early[1], omega_min=early[0] * sc.alpha,
-                               n_evaluations=resp.count + int(sweep.cached))
+            res = early_result(plant, sc.alpha, early, cross_out,
+                               resp.count + int(sweep.cached), tol)
+            if res is not None:
+                return res
     rel = np.full(pts.size, np.nan)
     rel[~skip] = sweep.rel(pts[~skip])
     if not np.any(np.isfinite(rel)):
@@ -2046,7 +2219,13 @@ def _test_steps(plant: Plant, tol: Tolerances, axis_rtol: float, crossing_rtol: 
     if pole_note:
         return _result(None, pole_note, crossings=cross_out, min_eig=sweep.best_rel,
                        omega_min=sweep.best_omega * sc.alpha, n_evaluations=resp.count)
+    return ni_result(min_eig, omega_min, resp.count, cross.size, cross_out, poles_note)
+
+
+def ni_result(min_eig: float, omega_min: float, count: int, n_cross: int, crossings: Array,
+              poles_note: str = "") -> DefinitionResult:
+    """The verdict "NI" of a finished sweep (``count`` responses, ``n_cross`` crossings)."""
     return _result(True, f"NI within tolerance: smallest relative eigenvalue of j(G - G^*) is "
-                   f"{min_eig:.3g} at w = {omega_min:.6g} rad/s ({resp.count} frequencies, "
-                   f"{cross.size} candidate crossings){poles_note}", crossings=cross_out,
-                   min_eig=min_eig, omega_min=omega_min, n_evaluations=resp.count)
+                   f"{min_eig:.3g} at w = {omega_min:.6g} rad/s ({count} frequencies, "
+                   f"{n_cross} candidate crossings){poles_note}", crossings=crossings,
+                   min_eig=min_eig, omega_min=omega_min, n_evaluations=count)
