@@ -377,19 +377,29 @@ def print_mixed(res: dict[str, Any]) -> bool:
                         "started by the fork server (this process runs several threads)")
           + "; cpu s: this process and its reaped children (the workers), per member in ms")
     head = (f"{'run':<24} {'members':>7} {'seconds':>8} {'members/s':>10} {'x serial':>9} "
-            f"{'sum time_s':>11} {'cpu s':>7} {'cpu ms':>7} {'load before/after':>18}  agrees")
+            f"{'sum time_s':>11} {'cpu s':>7} {'cpu ms':>7} {'cores':>6} "
+            f"{'load before/after':>18}  agrees")
     print(head)
     print("-" * len(head))
     for name, r in best.items():
         print(f"{name:<24} {r['count']:>7} {r['seconds']:>8.2f} {r['rate']:>10.1f} "
               f"{r['rate'] / base:>9.2f} {r['time_s']:>11.2f} {r['cpu_s']:>7.2f} "
-              f"{1e3 * r['cpu_s'] / r['count']:>7.2f} "
+              f"{1e3 * r['cpu_s'] / r['count']:>7.2f} {r['cpu_s'] / r['seconds']:>6.2f} "
               f"{r['load'][0]:>8.2f}/{r['load'][1]:<8.2f}  {r['agrees']}")
+    print("cores: cpu s over the wall time, the CPU this run's processes got on average "
+          f"(at most {jobs} for the worker runs, 1 for serial)")
     for name in ("processes", "processes (pool warm)"):
         r = best[name]
         print(f"{name}: the workers were busy {r['time_s'] / (jobs * r['seconds']):.1%} of the "
               f"wall time (sum of the rows' time_s over {jobs} x wall; the rest is start-up, "
-              "round trips and the tail; a loaded machine slows both alike)")
+              "round trips and the tail; a loaded machine slows both alike) and got "
+              f"{r['cpu_s'] / (jobs * r['seconds']):.1%} of {jobs} cores (cpu s over {jobs} x "
+              "wall: what the machine gave them)")
+    ser = best["serial"]
+    print(f"serial got {ser['cpu_s'] / ser['seconds']:.1%} of one core; "
+          f"cpu per member processes / serial = "
+          f"{best['processes']['cpu_s'] / ser['cpu_s']:.2f} (the same work costs as much CPU "
+          "in the workers as here when this is about 1)")
     res_here = best["auto, resume of half"]
     print(f"resume of half in this process (auto): {res_here['rate'] / best['auto']['rate']:.2f}x "
           f"the fresh auto rate; {res_here['reason']}")

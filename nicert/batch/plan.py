@@ -19,8 +19,8 @@ from nicert.batch.member import Opts, Results, run_chunk
 from nicert.batch.modelsets import Member
 from nicert.batch.results import ResultRow
 
-__all__ = ["CHUNK_SECONDS", "FIRST_CHUNK", "MAX_CHUNK", "Planner", "blas_limit", "row_cost",
-           "run_serial"]
+__all__ = ["CHUNK_SECONDS", "FIRST_CHUNK", "MAX_CHUNK", "MIN_TAIL", "Planner", "blas_limit",
+           "row_cost", "run_serial"]
 
 #: Seconds of work a chunk should hold once the cost per member is known: long enough that
 #: per-task overhead (pickling, scheduling: about a millisecond) is negligible, short enough
@@ -30,6 +30,11 @@ CHUNK_SECONDS = 0.5
 FIRST_CHUNK = 16
 #: Largest chunk.
 MAX_CHUNK = 4096
+#: Smallest chunk the balance rule cuts the tail into (unless fewer members are left): a
+#: stack pays a fixed cost per call (measured at n = 10 on the mixed family: a stack of one
+#: costs about twice a member of a stack of 64, one of 16 within 10 to 30 percent of it), so
+#: the last members go in stacks of this size rather than of one or two.
+MIN_TAIL = FIRST_CHUNK
 
 
 def row_cost(rows: Iterable[ResultRow]) -> tuple[float, int]:
@@ -107,7 +112,7 @@ class Planner:
         cost = self.cost
         base = FIRST_CHUNK if cost is None else math.ceil(CHUNK_SECONDS / max(cost, 1e-6))
         balance = math.ceil(left / (2 * self.workers)) if self.workers > 1 else left
-        return max(1, min(base, balance, MAX_CHUNK))
+        return max(1, min(base, max(balance, min(MIN_TAIL, left)), MAX_CHUNK))
 
     def next_chunk(self, size: int | None = None) -> list[Member] | None:
         """The next chunk (``None`` when every member was handed out).

@@ -155,7 +155,7 @@ def _member_row(member: Member, exc: BaseException, limit: float | None) -> Resu
 
 def drive(pool: Any, next_chunk: Callable[[], list[Member] | None], opts: Opts, emit: Emit,
           *, in_flight: int, cost: Callable[[], float | None] | None = None,
-          retry_workers: int = 1) -> None:
+          retry_workers: int = 1, first: int | None = None) -> None:
     """Run chunks on a pebble pool until ``next_chunk`` returns ``None``.
 
     Parameters
@@ -175,6 +175,10 @@ def drive(pool: Any, next_chunk: Callable[[], list[Member] | None], opts: Opts, 
     retry_workers : int
         Workers of the pool (started on the first retry) that retries members past their
         hard limit, each on a fresh process.
+    first : int, optional
+        Chunks scheduled at once while ``cost`` returns ``None`` (default ``in_flight``):
+        before any cost is measured every chunk is a small first one, so only as many as
+        there are workers are handed out, and the rest are sized from what they measure.
     """
     pending: dict[cf.Future[Any], tuple[str, Any]] = {}
     fresh: Any = None
@@ -183,7 +187,12 @@ def drive(pool: Any, next_chunk: Callable[[], list[Member] | None], opts: Opts, 
 
     def fill() -> None:
         nonlocal exhausted
-        while not exhausted and sum(k == "chunk" for k, _ in pending.values()) < in_flight:
+        while not exhausted:
+            limit = in_flight
+            if first is not None and cost is not None and cost() is None:
+                limit = min(in_flight, max(1, first))
+            if sum(k == "chunk" for k, _ in pending.values()) >= limit:
+                return
             chunk = next_chunk()
             if chunk is None:
                 exhausted = True
@@ -349,7 +358,7 @@ class WorkerPool:
             raise FamilySpecError("argument 'pool': the worker pool is in use by another call")
         try:
             drive(self._pool, next_chunk, opts, emit, in_flight=in_flight or 2 * self._jobs,
-                  cost=cost, retry_workers=self._jobs)
+                  cost=cost, retry_workers=self._jobs, first=self._jobs)
         finally:
             self._busy.release()
 
