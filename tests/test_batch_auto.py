@@ -20,6 +20,7 @@ import nicert.batch.auto as auto
 from nicert.batch import Progress, ResultRow, certify_family, read_results
 from nicert.batch.member import Opts, run_chunk
 from nicert.batch.modelsets import Member
+from nicert.batch.plan import FIRST_CHUNK, MIN_TAIL
 from nicert.models.families import ni_family, non_ni_family
 
 
@@ -80,9 +81,10 @@ def test_small_family_starts_no_pool(fam: list[Member]) -> None:
 
 def test_resume_starts_from_the_cost_of_its_rows(tmp_path: Path, fam: list[Member],
                                                  reference: dict[str, tuple]) -> None:
-    """The rows already written seed the cost per member: the resumed run's first chunk is
-    sized from it (not the 16 members of a run that knows nothing), and with little work
-    left no pool is started."""
+    """The rows already written seed the cost per member: the resumed run's chunks are
+    sized from it (the first chunk here, which only pays one-off costs, at most the 16
+    members of a run that knows nothing; the measured one after it from the rows), and with
+    little work left no pool is started."""
     out = tmp_path / "r.jsonl"
     certify_family(fam, backend="serial", out=out)
     lines = out.read_text().splitlines(keepends=True)
@@ -102,8 +104,13 @@ def test_resume_starts_from_the_cost_of_its_rows(tmp_path: Path, fam: list[Membe
         assert "not worth a pool" in res.backend_reason
         expected = min(left, math.ceil(0.5 / per))
     else:  # chunks here while the pool starts: small, sized from the rows' cost
-        expected = min(math.ceil(auto.WAIT_CHUNK_S / per), math.ceil(0.5 / per),
-                       math.ceil(left / 4))
+        def sized(left: int) -> int:
+            return min(math.ceil(auto.WAIT_CHUNK_S / per), math.ceil(0.5 / per),
+                       max(math.ceil(left / 4), min(MIN_TAIL, left)))
+
+        assert sizes[0] == min(sized(left), FIRST_CHUNK)  # the first: one-off costs
+        expected = sized(left - sizes[0])
+        sizes = [sizes[1] - sizes[0]]  # the second, measured
     assert sizes[0] == expected  # sized from the rows (a run that knows no cost: 16)
 
 

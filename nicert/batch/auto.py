@@ -168,7 +168,10 @@ def _pilots(planner: Planner, emit: Callable[[Results], None], opts: Opts, hard:
         start()
     size = FIRST_CHUNK if prior is None else max(1, math.ceil(WAIT_CHUNK_S / max(prior, 1e-6)))
     t = time.perf_counter()
-    first = run_serial(planner, emit, opts, blas_threads, size=size, until=_after(1))
+    # the first chunk only pays the one-off costs (not measured): small, also on a resume,
+    # since workers forked from here wait for it
+    first = run_serial(planner, emit, opts, blas_threads, size=min(size, FIRST_CHUNK),
+                       until=_after(1))
     first_s = time.perf_counter() - t
     if forked and planner.left():
         t0 = time.perf_counter()

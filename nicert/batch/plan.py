@@ -65,7 +65,8 @@ class Planner:
     chunk_size : int or None
         A fixed size (``None``: sized from the cost).
     workers : int
-        Workers that share the rest (at least two chunks each are kept for balance).
+        Workers that share the rest (at least two chunks each are kept for balance, in
+        chunks of at least :data:`MIN_TAIL` members while that many are left).
     """
 
     def __init__(self, pending: Sequence[Member], *, chunk_size: int | None,

@@ -108,7 +108,7 @@ def certify_family(members: Iterable[Any], *, backend: str = "auto",
     chunk_size : int, optional
         Members per task; default: sized from the measured cost per member (about
         half a second of work per chunk, at most 4096, and at least two chunks per worker
-        left for balance).
+        left for balance, though not fewer than 16 members a chunk while that many are left).
     time_limit : float or None
         Seconds per member before it becomes a ``timeout`` row (``None``: no limit). Worker
         processes enforce it hard (a member past it is killed with its worker and retried
