@@ -12,7 +12,8 @@ the ``time_s`` of the rows already written), :func:`choose`
    no time, since the rows it writes are real rows and the pool could not have run them
    sooner — and measures this process's seconds per member (wall clock, rows recorded),
    leaving out the first chunk, which pays the process's one-off costs (at least one more
-   chunk is measured);
+   chunk is measured; with forked workers, which are up at once, exactly one, of about
+   :data:`WORKER_PILOT_S` of work, as much as a worker's pilot chunk);
 3. once every worker has answered (the pool's start-up, measured), gives each worker one
    chunk of about :data:`WORKER_PILOT_S` of work to warm it (a worker's first chunk pays its
    one-off costs, as this process's did; not measured, skipped when little is left), then
@@ -176,6 +177,13 @@ def _pilots(planner: Planner, emit: Callable[[Results], None], opts: Opts, hard:
     if forked and planner.left():
         t0 = time.perf_counter()
         start()
+        # forked workers are up in milliseconds, so one chunk is measured here: as much
+        # work as a worker's pilot chunk (by the first chunk's cost, an over-estimate), so
+        # that both sides are measured on stacks of about one size and over more than a
+        # moment (16 members, 0.08 s, read 1.7-2.5x the steady cost here on a loaded
+        # machine, and the workers were kept at 0.7-0.8x)
+        est = first_s / max(1, first)
+        size = max(size, math.ceil(WORKER_PILOT_S / max(est, 1e-6)))
     t = time.perf_counter()
     here = run_serial(planner, emit, opts, blas_threads, size=size, until=_after(1, up))
     here_s = time.perf_counter() - t
