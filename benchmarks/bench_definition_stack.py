@@ -1,4 +1,4 @@
-"""Benchmark: :func:`nicert.ni.frequency.definition_test_many` per member, against one
+"""Benchmark: :func:`nicert.ni.definition.definition_test_many` per member, against one
 ``numpy.linalg.eig(A)`` of the same plants, measured in the same run.
 
 For each ``n`` and stack size ``k`` the members are ``random_ni_plant(n, 1, rng=1000 + i,
@@ -44,7 +44,7 @@ import json, sys, time
 import numpy as np
 from nicert.models.families import random_ni_plant, random_non_ni_plant
 from nicert.models.plant import Plant
-from nicert.ni.frequency import definition_test, definition_test_many
+from nicert.ni.definition import definition_test, definition_test_many
 from nicert.ni.poles import pole_screen
 try:
     from nicert.ni.enclosures import _cached_block_pole_bounds as cache
@@ -115,7 +115,7 @@ def _members(n: int, k: int, kind: str) -> list[Plant]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from nicert.ni.frequency import definition_test, definition_test_many
+    from nicert.ni.definition import definition_test, definition_test_many
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 40])

@@ -1,4 +1,4 @@
-"""Benchmark: the Definition-1 test :func:`nicert.ni.frequency.definition_test` against one
+"""Benchmark: the Definition-1 test :func:`nicert.ni.definition.definition_test` against one
 ``numpy.linalg.eig(A)`` of the same plant, measured in the same run.
 
 For each ``n`` it times, as medians over ``--reps`` random NI plants (``m`` inputs, lightly
@@ -45,7 +45,8 @@ import numpy as np
 
 from nicert.models.families import random_ni_plant
 from nicert.models.plant import Plant
-from nicert.ni.frequency import DefinitionResult, definition_test
+from nicert.ni.definition import definition_test
+from nicert.ni.frequency import DefinitionResult
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 

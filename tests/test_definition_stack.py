@@ -21,7 +21,8 @@ from nicert import Plant
 from nicert.models.families import NON_NI_REASONS, random_ni_plant, random_non_ni_plant
 from nicert.ni.certificate import definition_check, definition_check_many
 from nicert.ni.check import Tolerances, check_witness
-from nicert.ni.frequency import DefinitionResult, definition_test, definition_test_many
+from nicert.ni.definition import definition_test, definition_test_many
+from nicert.ni.frequency import DefinitionResult
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import oracle

@@ -21,7 +21,8 @@ from nicert import Plant, Tolerances, Witness, check_witness
 from nicert.errors import ParameterError
 from nicert.models import examples
 from nicert.models.families import NON_NI_REASONS, random_ni_plant, random_non_ni_plant
-from nicert.ni.frequency import DefinitionResult, definition_test
+from nicert.ni.definition import definition_test
+from nicert.ni.frequency import DefinitionResult
 from nicert.ni.poles import pole_witness
 
 

@@ -136,7 +136,8 @@ def _velocity_output(p: nicert.Plant) -> nicert.Plant:
 
 
 def test_sign_symmetry_decides_the_undamped_siso_chain_without_a_sweep() -> None:
-    from nicert.ni.frequency import definition_test, even_by_signs
+    from nicert.ni.definition import definition_test
+    from nicert.ni.frequency import even_by_signs
 
     p = chain(30, seed=4)
     assert even_by_signs(p)
@@ -153,7 +154,8 @@ def test_sign_symmetry_decides_the_undamped_siso_chain_without_a_sweep() -> None
 @pytest.mark.parametrize("case", ["velocity", "mixed-input", "damped-1e-300", "mimo",
                                   "free-chain-velocity"])
 def test_sign_symmetry_is_not_claimed_where_it_does_not_hold(case: str) -> None:
-    from nicert.ni.frequency import definition_test, even_by_signs
+    from nicert.ni.definition import definition_test
+    from nicert.ni.frequency import even_by_signs
 
     p = chain(12, seed=5)
     N = 12

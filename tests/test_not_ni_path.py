@@ -18,7 +18,7 @@ import nicert.ni.frequency as frequency
 from nicert import Plant, check_witness
 from nicert.models.families import random_ni_plant, random_non_ni_plant
 from nicert.ni.check import _GAIN_VERIFIED_MIN, _gain_scale
-from nicert.ni.frequency import definition_test
+from nicert.ni.definition import definition_test
 
 EPS = float(np.finfo(float).eps)
 

@@ -217,6 +217,6 @@ def test_a_missed_violation_band_is_never_ni() -> None:
                    "that check_witness proves; the test reports 'NI within tolerance' (on the "
                    "default kernel here; the float search rounds by the BLAS, so not strict)")
 def test_definition_test_sees_the_band_that_check_witness_proves() -> None:
-    from nicert.ni.frequency import definition_test
+    from nicert.ni.definition import definition_test
 
     assert definition_test(_nonnormal_miss()).is_ni is not True

@@ -17,7 +17,8 @@ from oracle_exact import exact_poles, relative_phi_min, worst_violation
 
 import nicert
 from nicert import Plant, Status, check_witness
-from nicert.ni.frequency import _frequency_witness, _Modal, definition_test
+from nicert.ni.definition import definition_test
+from nicert.ni.frequency import _frequency_witness, _Modal
 
 BAD = -1e-8
 

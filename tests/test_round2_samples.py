@@ -19,7 +19,8 @@ from oracle_exact import relative_phi_min, worst_violation
 
 import nicert
 from nicert import Plant, Status, check_witness
-from nicert.ni.frequency import _merge, definition_test
+from nicert.ni.definition import definition_test
+from nicert.ni.frequency import _merge
 from nicert.ni.poles import FLOATS_PER_HALF_BANDWIDTH, pole_screen, resonance_samples
 
 #: A violation the oracle proves above this (relative) must never be certified ``ni``.

@@ -33,7 +33,7 @@ from nicert.ni.check import (
     check_lemma_many,
     check_witness,
 )
-from nicert.ni.frequency import definition_test_many
+from nicert.ni.definition import definition_test_many
 from nicert.ni.origin import (
     ORIGIN_KINDS,
     SecondOrderProof,
@@ -321,7 +321,7 @@ class NICertificate(JSONCertificate):
         -------
         VerificationReport
             For ``ni``: the NI-lemma conditions of :func:`nicert.ni.check.check_lemma` and the
-            frequency-domain test of Definition 1 (:func:`nicert.ni.frequency.definition_test`),
+            frequency-domain test of Definition 1 (:func:`nicert.ni.definition.definition_test`),
             which must agree. For ``not_ni``: the witness re-check of
             :func:`nicert.ni.check.check_witness`. For ``inconclusive``: a failed report
             (nothing was proved).

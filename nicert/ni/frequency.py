@@ -1,7 +1,8 @@
 """The frequency-domain test of Definition 1, with a witness anyone can re-check.
 
-:func:`definition_test` decides the conditions of Definition 1 of the paper for a minimal
-realization, in this order, and stops at the first one that fails:
+:func:`nicert.ni.definition.definition_test` decides the conditions of Definition 1 of the
+paper for a minimal realization with the steps of this module, in this order, and stops at the
+first one that fails:
 
 1. ``D = D^T`` (witness kind ``"feedthrough"``): ``j(G - G^*) -> j(D - D^T)`` as
    ``omega -> oo``, which is indefinite unless ``D`` is symmetric;
@@ -47,7 +48,8 @@ sample itself (if below twice the floor) is checked before the minimizer refines
 only order the work: every witness is still the checker's, and the verdict "NI" still rests
 on every sample above.
 
-:func:`definition_test_many` runs the test on a stack of plants (of any sizes). The common
+:func:`nicert.ni.definition.definition_test_many` runs the test on a stack of plants (of any
+sizes). The common
 member -- ``D = D^T``, every pole enclosed strictly in the left half plane, no DC-gain
 witness, a regular pencil (:mod:`nicert.ni.frequency_stack`) -- takes the steps below as
 array expressions over the members of its size: its samples as padded rows, the modal
@@ -56,8 +58,8 @@ modal response leaves to an LU response in one stacked LAPACK call, and the verd
 or a modal violation offered to the checker, read off the arrays; every other member, and
 every member that needs more of the sweep (a search, ball arithmetic), runs its own steps
 (conditions 1-4, its crossings by its own QZ, its samples) with the modal stage still
-shared. A member's result is the one it gets alone, bit for bit; :func:`definition_test`
-is the stack of one.
+shared. A member's result is the one it gets alone, bit for bit;
+:func:`nicert.ni.definition.definition_test` is the stack of one.
 
 Everything is computed on the balanced and scaled plant of :meth:`nicert.Plant.scaled`
 (``G~(s) = G(alpha s) / (beta gamma)``, which is NI exactly when ``G`` is) and reported in the
@@ -122,7 +124,6 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from nicert.errors import ParameterError
 from nicert.models.plant import Plant, Scaling
 from nicert.ni.check import (
     Tolerances,
@@ -146,8 +147,7 @@ from nicert.ni.enclosures import (
 )
 from nicert.ni.poles import PoleScreen, pole_screen, pole_witness, resonance_samples
 
-__all__ = ["DefinitionResult", "definition_test", "definition_test_many", "frequency_witness",
-           "static_gain_scale"]
+__all__ = ["DefinitionResult", "frequency_witness", "static_gain_scale"]
 
 Array = NDArray[np.float64]
 CArray = NDArray[np.complex128]
@@ -229,7 +229,7 @@ _BALL_SECONDS = 30.0
 
 @dataclass(frozen=True, eq=False)
 class DefinitionResult:
-    """Outcome of :func:`definition_test`.
+    """Outcome of :func:`nicert.ni.definition.definition_test`.
 
     Attributes
     ----------
@@ -1653,143 +1653,6 @@ def _adjoint_decides(adj: AdjointResponse | ModalEnclosure, w_s: float, sc: Scal
     return bool(low * k >= -tol.witness * max(gn * k, g0))
 
 
-def definition_test(plant: Plant, *, tol: Tolerances | None = None, axis_rtol: float = 1e-9,
-                    crossing_rtol: float = 1e-2, sample_first: bool = True) -> DefinitionResult:
-    """Decide Definition 1 for a minimal realization, with a checkable witness if not NI.
-
-    Parameters
-    ----------
-    plant : Plant
-        A minimal realization: ``A (n, n)``, ``B (n, m)``, ``C (m, n)``, ``D (m, m)``. (The
-        caller reduces a non-minimal one; an uncontrollable or unobservable mode would be
-        judged as a pole.)
-    tol : Tolerances, optional
-        ``witness`` (relative size of a frequency or residue violation) and ``symmetry``
-        (``D`` and ``G(0)``); default :class:`nicert.Tolerances`.
-    axis_rtol : float
-        A pole ``p`` is on the imaginary axis when ``|Re p| <= axis_rtol * |p|``.
-    crossing_rtol : float
-        A pencil eigenvalue ``s`` is a candidate crossing when
-        ``|Re s| <= crossing_rtol * |s|``.
-    sample_first : bool
-        Offer a clear violation at a sample to the checker before the sweep is finished and
-        before its interval is refined (module docstring). False: every frequency witness is
-        the minimizer's (the deepest point of its interval), as a caller wants whose witness
-        must also hold for another realization of the plant.
-
-    Returns
-    -------
-    DefinitionResult
-        ``is_ni`` True / False (with a witness confirmed by :func:`nicert.check_witness`) /
-        None (undecided, with the reason in ``message``), the candidate crossings, the
-        smallest relative eigenvalue of ``j(G(jw) - G(jw)^*)`` found and where, and the
-        number of frequency responses evaluated. For a SISO plant the frequency condition
-        is ``Im G(jw) <= 0``.
-
-    Raises
-    ------
-    TypeError
-        If ``plant`` is not a :class:`nicert.Plant`.
-    ParameterError
-        If ``axis_rtol`` or ``crossing_rtol`` is not in ``(0, 1)``.
-
-    Notes
-    -----
-    Cost ``O(n^3)``: a Schur form of ``A`` (poles, residues, frequency responses at
-    ``O(n^2 m)`` each), one QZ of the ``(2n + m)``-square pencil of ``G(s) - G(-s)^T``, and
-    ``O(n)`` frequency responses. When that pencil is singular (``det(G(s) - G(-s)^T)``
-    vanishes identically, e.g. a lossless channel) its eigenvalues are supplemented by the
-    zeros of ``det(Phi + eps I)`` for ``eps / g = 1e-2, 1e-5, 1e-8`` (``g`` the size of the
-    scaled plant), which bracket every region where ``lambda_min(Phi) < -eps``.
-
-    References
-    ----------
-    Definition 1 (negative imaginary systems) of the paper: condition 1 (poles), condition 2
-    (``j(G(jw) - G(jw)^*) >= 0`` for ``w > 0``, with its limits ``D = D^T`` and
-    ``G(0) = G(0)^T``) and condition 3 (simple imaginary-axis poles with Hermitian PSD
-    residues).
-    """
-    if not isinstance(plant, Plant):
-        raise TypeError(f"argument 'plant': expected a nicert.Plant, got {type(plant).__name__}")
-    return definition_test_many([plant], tol=tol, axis_rtol=axis_rtol,
-                                crossing_rtol=crossing_rtol, sample_first=sample_first)[0]
-
-
-def definition_test_many(plants: Sequence[Plant], *, tol: Tolerances | None = None,
-                         axis_rtol: float = 1e-9, crossing_rtol: float = 1e-2,
-                         sample_first: bool = True) -> list[DefinitionResult]:
-    """:func:`definition_test` of every plant of a stack, the sweeps' modal stage shared.
-
-    The common members go through the array path of :mod:`nicert.ni.frequency_stack` (the
-    same steps as arrays; module docstring); each other member runs its own test up to the
-    frequency sweep (the feedthrough, pole, DC-gain and residue conditions, the crossings by
-    QZ of its pencil, its samples); then the modal responses of all members at all their
-    samples are evaluated together (:func:`_modal_table`: elementwise over the stack, one
-    matrix product per member), and each member finishes its sweep on them -- where the
-    modal response proves ``lambda_min(Phi) >= 0`` at every sample, that is the whole
-    sweep. Members are
-    independent: a member's result is the one it gets alone (bit for bit), whatever the
-    stack; a member whose computation fails numerically gets an ``inconclusive`` result
-    naming the failure, and no other member is affected.
-
-    Parameters
-    ----------
-    plants : sequence of Plant
-        Minimal realizations, of any sizes.
-    tol : Tolerances, optional
-        As for :func:`definition_test`.
-    axis_rtol : float
-        As for :func:`definition_test`.
-    crossing_rtol : float
-        As for :func:`definition_test`.
-    sample_first : bool
-        As for :func:`definition_test`.
-
-    Returns
-    -------
-    list of DefinitionResult
-        One per plant, in order.
-
-    Raises
-    ------
-    TypeError
-        If a member of ``plants`` is not a :class:`nicert.Plant`.
-    ParameterError
-        If ``axis_rtol`` or ``crossing_rtol`` is not in ``(0, 1)``.
-    """
-    plants = list(plants)
-    for i, p in enumerate(plants):
-        if not isinstance(p, Plant):
-            raise TypeError(f"argument 'plants': item {i} is not a nicert.Plant "
-                            f"({type(p).__name__})")
-    for name, val in (("axis_rtol", axis_rtol), ("crossing_rtol", crossing_rtol)):
-        if not (isinstance(val, int | float) and 0.0 < val < 1.0):
-            raise ParameterError(f"argument {name!r}: need 0 < value < 1, got {val!r}")
-    tol = tol or Tolerances()
-    first = _SAMPLE_FIRST if sample_first else math.inf
-    # the common case as array expressions (nicert.ni.frequency_stack); the others' steps
-    from nicert.ni.frequency_stack import fast_results
-
-    out = fast_results(plants, tol, axis_rtol, crossing_rtol, first)
-    waiting: list[tuple[int, _Steps, _Request]] = []
-    for i, p in enumerate(plants):
-        if out[i] is not None:
-            continue
-        steps = _test_steps(p, tol, axis_rtol, crossing_rtol, first)
-        req = _advance(steps, None, start=True)
-        if isinstance(req, DefinitionResult):
-            out[i] = req
-        else:
-            waiting.append((i, steps, req))
-    answers = _modal_stage([r for _, _, r in waiting]) if waiting else []
-    for (i, steps, _), t in zip(waiting, answers, strict=True):
-        res = _advance(steps, t)
-        if not isinstance(res, DefinitionResult):  # pragma: no cover - one request each
-            raise RuntimeError("the Definition-1 test asked for a second modal stage")
-        out[i] = res
-    return [r for r in out if r is not None]
-
-
 #: Numerical failures of one member (LAPACK, non-finite data), which end only its test.
 _NUMERICAL = (np.linalg.LinAlgError, ValueError, ArithmeticError)
 
@@ -1847,7 +1710,7 @@ def numerical_failure(exc: BaseException) -> DefinitionResult:
 
 def _test_steps(plant: Plant, tol: Tolerances, axis_rtol: float, crossing_rtol: float,
                 first: float) -> _Steps:
-    """The test of one member (see :func:`definition_test`), as a generator.
+    """The test of one member (see :func:`nicert.ni.definition.definition_test`), as a generator.
 
     It runs to the frequency sweep, then yields the one computation the members of a stack
     share -- the modal response at every sample of the sweep -- and receives it (or None:

@@ -1,4 +1,4 @@
-"""The common case of :func:`nicert.ni.frequency.definition_test_many` as array expressions.
+"""The common case of :func:`nicert.ni.definition.definition_test_many` as array expressions.
 
 A member of a stack is *plain* when the steps of the Definition-1 test
 (:func:`nicert.ni.frequency._test_steps`) reduce, for it, to the sweep of condition 2:
@@ -86,7 +86,7 @@ def fast_results(plants: Sequence[Plant], tol: Tolerances, axis_rtol: float,
         The stack (validated by the caller).
     tol : Tolerances
     axis_rtol, crossing_rtol : float
-        As for :func:`nicert.ni.frequency.definition_test`.
+        As for :func:`nicert.ni.definition.definition_test`.
     first : float
         The sample-first threshold of the steps (in witness floors; ``inf``: off).
 

@@ -15,7 +15,7 @@ Order of work, cheapest decisive test first (each stage a function below; each c
    :func:`nicert.ni.check.check_witness` proves it;
 5. the frequency-domain test of Definition 1 (the stacked witness search of
    :mod:`nicert.ni.stack` on a stack of one first, then
-   :func:`nicert.ni.frequency.definition_test`):
+   :func:`nicert.ni.definition.definition_test`):
    a violation that :func:`~nicert.ni.check.check_witness` proves gives ``not_ni`` at once; a
    test that cannot decide gives ``inconclusive`` (no candidate could be confirmed). Every
    ``ni`` needs this test, so an NI plant pays nothing for running it first, and a plant
@@ -66,9 +66,9 @@ from nicert.ni.check import (
     check_witness,
     unresolved_poles,
 )
+from nicert.ni.definition import definition_test
 from nicert.ni.extended import certify_free_body
 from nicert.ni.freebody import remove_integrators
-from nicert.ni.frequency import definition_test
 from nicert.ni.lemma.given import given_candidates
 from nicert.ni.lemma.routes import ROUTES, Candidate, Prepared, candidates, prepare
 from nicert.ni.poles import pole_witness

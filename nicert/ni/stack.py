@@ -61,7 +61,7 @@ VISIBLE_RTOL = 1e-8
 #: ``|p|``; the modal form asks ``1e-8`` of its scale).
 DISTINCT_RTOL = 1e-6
 #: Proposal: a sample is proposed when its relative eigenvalue is below ``-PROPOSE``
-#: times the witness floor (the early proposal of :func:`nicert.ni.frequency.definition_test`).
+#: times the witness floor (the early proposal of :func:`nicert.ni.definition.definition_test`).
 PROPOSE = 2.0
 #: Members above this order go to :func:`nicert.certify` (there the ``O(n^3)`` float
 #: enclosure would cost more than the Python overhead the stack saves; it is also the
