@@ -559,3 +559,24 @@ def test_sweep_points_are_the_merge_and_sort_of_each_row() -> None:
             pts, count = freq._sweep_points(raw.copy())
         for i in range(shape[0]):
             assert np.array_equal(pts[i, :count[i]], plain(raw[i])), raw[i]
+
+
+@pytest.mark.parametrize("limit", [1, 300])
+def test_modal_runs_are_the_whole_group(array_corpus: list[tuple[Plant, DefinitionResult]],
+                                        limit: int) -> None:
+    """_modal_many in runs of members (one member a run, or a few): each member's modal
+    response and bound equal the whole group's, bit for bit, and so does every result."""
+    plants = [_fresh(p).scaled()[0] for p, _ in array_corpus]
+    fasts = [f for f in freq._modal_setups(plants) if f.ok]
+    rng = np.random.default_rng(7)
+    omegas = [np.sort(rng.uniform(0.1, 10.0, size=int(rng.integers(1, 40)))) for _ in fasts]
+    whole = freq._modal_many(fasts, omegas)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(freq, "_MODAL_GROUP_ENTRIES", limit)
+        runs = freq._modal_many(fasts, omegas)
+        got = definition_test_many([_fresh(p) for p, _ in array_corpus])
+    assert len(fasts) > 20
+    for (g1, b1), (g2, b2) in zip(whole, runs, strict=True):
+        assert np.array_equal(g1, g2) and np.array_equal(b1, b2)
+    for (_p, want), r in zip(array_corpus, got, strict=True):
+        assert _same(r, want), want.message

@@ -190,6 +190,9 @@ _BATCH_ENTRIES = 1 << 20
 _LU_MAX = 24
 #: Frequency-mode pairs per chunk of the modal response (:class:`_Modal`).
 _MODAL_ENTRIES = 1 << 17
+#: Frequency-mode pairs of one run of members in :func:`_modal_many` (16 MB of complex
+#: reciprocals).
+_MODAL_GROUP_ENTRIES = 1 << 20
 #: Negative intervals refined by the minimizer before giving up on confirmation.
 _MAX_REFINE = 5
 #: A sample whose relative value (upper end, with its rounding bound) is below this many
@@ -655,8 +658,9 @@ def _modal_many(fasts: Sequence[_Modal], omegas: Sequence[Array]
     """:class:`_Modal` responses of a stack: ``G(j omega)`` and its bound for each member.
 
     The members (each with ``ok`` set) need not share a size. The elementwise parts
-    (``(jw - lambda_i)^{-1}``, its moduli, the bound's combination) run on all members'
-    frequencies of one size ``(n, m)`` at once; the sums over the modes are one matrix
+    (``(jw - lambda_i)^{-1}``, its moduli, the bound's combination) run on the frequencies of
+    a run of members of one size ``(n, m)`` at once (runs of at most
+    :data:`_MODAL_GROUP_ENTRIES` frequency-mode pairs); the sums over the modes are one matrix
     product per member and chunk of about :data:`_MODAL_ENTRIES` frequency-mode pairs (the
     ``(k, n)`` temporaries then stay in cache: 10x faster at n = 800, 12 000 frequencies,
     measured here), on the member's own rows only. So a member's values are those it gets
@@ -666,51 +670,70 @@ def _modal_many(fasts: Sequence[_Modal], omegas: Sequence[Array]
     groups: dict[tuple[int, int], list[int]] = {}
     for i, f in enumerate(fasts):
         groups.setdefault((f.n, f.m), []).append(i)
-    for (n, m), idx in groups.items():
-        ws = [np.atleast_1d(np.asarray(omegas[i], dtype=float)) for i in idx]
-        sizes = np.array([w.size for w in ws], dtype=np.intp)
-        ends = np.cumsum(sizes)
-        w = np.concatenate(ws) if ws else np.zeros(0)
-        mem = np.repeat(np.arange(len(idx)), sizes)
-        lam = np.array([fasts[i].lam for i in idx])
-        G = np.empty((w.size, m * m), dtype=complex)
-        sq = np.empty((w.size, 2))  # ||C^ (jw - L)^{-1}||_F^2, ||(jw - L)^{-1} B^||_F^2
-        lin = np.empty((w.size, 3))  # the sums of |c_i||b_i|, ||c_i|| ||w_i||, ||r_i|| ||b_i||
-        step = max(8, _MODAL_ENTRIES // max(n, 1))
-        with np.errstate(all="ignore"):
-            inv = 1.0 / (1j * w[:, None] - lam[mem])  # (k, n)
-            ai = np.abs(inv)
-            a2 = ai * ai
-            for j, i in enumerate(idx):
-                f = fasts[i]
-                for s in range(int(ends[j] - sizes[j]), int(ends[j]), step):
-                    sl = slice(s, min(s + step, int(ends[j])))
-                    # G_k = sum_i (C^_i B^_i) / (jw_k - lambda_i): one product over the modes
-                    G[sl] = inv[sl] @ f.W
-                    sq[sl] = a2[sl] @ f.S2
-                    lin[sl] = ai[sl] @ f.S1
-            yc2, xb2 = sq[:, 0], sq[:, 1]
-            s_abs, t_c, t_b = lin[:, 0], lin[:, 1], lin[:, 2]
-            e_r, e_b, e_c, g, dn = (np.array([getattr(fasts[i], a) for i in idx])[mem]
-                                    for a in ("e_r", "e_b", "e_c", "g", "d_norm"))
-            D = np.array([fasts[i].D for i in idx])
-            G3 = G.reshape(w.size, m, m) + D[mem]
-            yc = np.sqrt(yc2)  # ||C^ (jw - Lambda)^{-1}||_F
-            xb = np.sqrt(xb2)  # ||(jw - Lambda)^{-1} B^||_F
-            # the residual term two ways: ||C^ (jw - L)^{-1}|| ||V^{-1} R|| ||(jw - L)^{-1} B^||,
-            # and mode by mode, sum_ij ||c_i|| a_i ||w_i|| ||r_j|| a_j ||b_j|| (a = |jw - L|^{-1})
-            t_r = np.minimum(yc * e_r * xb, t_c * t_b)
-            bound = 2.0 * (t_r + yc * e_b + e_c * xb + g * s_abs + g * dn)
-            # the factor 2 covers the second-order terms of (K - E)^{-1}, K = jw - Lambda,
-            # E = V^{-1} R, only while ||K^{-1}|| ||E|| <= 1/2: nearer a float eigenvalue (which
-            # may be off by more than a half-bandwidth) this response proves nothing
-            if n:
-                bound[np.max(ai, axis=1) * e_r > 0.5] = np.inf
-        for j, i in enumerate(idx):
-            sl = slice(int(ends[j] - sizes[j]), int(ends[j]))
-            fasts[i].count += int(sizes[j])
-            out[i] = (np.asarray(G3[sl]), np.asarray(bound[sl]))
+    for (n, m), members in groups.items():
+        ws_all = [np.atleast_1d(np.asarray(omegas[i], dtype=float)) for i in members]
+        # members in runs of at most _MODAL_GROUP_ENTRIES frequency-mode pairs (at least one
+        # member each): the (k, n) temporaries of a run stay bounded however large the stack
+        # is; a member's values do not depend on its run
+        runs: list[list[int]] = []
+        total = 0
+        for j, w_j in enumerate(ws_all):
+            entries = w_j.size * max(n, 1)
+            if not runs or (runs[-1] and total + entries > _MODAL_GROUP_ENTRIES):
+                runs.append([])
+                total = 0
+            runs[-1].append(j)
+            total += entries
+        for run in runs:
+            _modal_run(fasts, [members[j] for j in run], [ws_all[j] for j in run], n, m, out)
     return [o for o in out if o is not None]
+
+
+def _modal_run(fasts: Sequence[_Modal], idx: Sequence[int], ws: Sequence[Array], n: int,
+               m: int, out: list[tuple[CArray, Array] | None]) -> None:
+    """:func:`_modal_many` of the members ``idx`` of one size, frequencies ``ws``, into ``out``."""
+    sizes = np.array([w.size for w in ws], dtype=np.intp)
+    ends = np.cumsum(sizes)
+    w = np.concatenate(ws) if ws else np.zeros(0)
+    mem = np.repeat(np.arange(len(idx)), sizes)
+    lam = np.array([fasts[i].lam for i in idx])
+    G = np.empty((w.size, m * m), dtype=complex)
+    sq = np.empty((w.size, 2))  # ||C^ (jw - L)^{-1}||_F^2, ||(jw - L)^{-1} B^||_F^2
+    lin = np.empty((w.size, 3))  # the sums of |c_i||b_i|, ||c_i|| ||w_i||, ||r_i|| ||b_i||
+    step = max(8, _MODAL_ENTRIES // max(n, 1))
+    with np.errstate(all="ignore"):
+        inv = 1.0 / (1j * w[:, None] - lam[mem])  # (k, n)
+        ai = np.abs(inv)
+        a2 = ai * ai
+        for j, i in enumerate(idx):
+            f = fasts[i]
+            for s in range(int(ends[j] - sizes[j]), int(ends[j]), step):
+                sl = slice(s, min(s + step, int(ends[j])))
+                # G_k = sum_i (C^_i B^_i) / (jw_k - lambda_i): one product over the modes
+                G[sl] = inv[sl] @ f.W
+                sq[sl] = a2[sl] @ f.S2
+                lin[sl] = ai[sl] @ f.S1
+        yc2, xb2 = sq[:, 0], sq[:, 1]
+        s_abs, t_c, t_b = lin[:, 0], lin[:, 1], lin[:, 2]
+        e_r, e_b, e_c, g, dn = (np.array([getattr(fasts[i], a) for i in idx])[mem]
+                                for a in ("e_r", "e_b", "e_c", "g", "d_norm"))
+        D = np.array([fasts[i].D for i in idx])
+        G3 = G.reshape(w.size, m, m) + D[mem]
+        yc = np.sqrt(yc2)  # ||C^ (jw - Lambda)^{-1}||_F
+        xb = np.sqrt(xb2)  # ||(jw - Lambda)^{-1} B^||_F
+        # the residual term two ways: ||C^ (jw - L)^{-1}|| ||V^{-1} R|| ||(jw - L)^{-1} B^||,
+        # and mode by mode, sum_ij ||c_i|| a_i ||w_i|| ||r_j|| a_j ||b_j|| (a = |jw - L|^{-1})
+        t_r = np.minimum(yc * e_r * xb, t_c * t_b)
+        bound = 2.0 * (t_r + yc * e_b + e_c * xb + g * s_abs + g * dn)
+        # the factor 2 covers the second-order terms of (K - E)^{-1}, K = jw - Lambda,
+        # E = V^{-1} R, only while ||K^{-1}|| ||E|| <= 1/2: nearer a float eigenvalue (which
+        # may be off by more than a half-bandwidth) this response proves nothing
+        if n:
+            bound[np.max(ai, axis=1) * e_r > 0.5] = np.inf
+    for j, i in enumerate(idx):
+        sl = slice(int(ends[j] - sizes[j]), int(ends[j]))
+        fasts[i].count += int(sizes[j])
+        out[i] = (np.asarray(G3[sl]), np.asarray(bound[sl]))
 
 
 def static_gain_scale(plant: Plant) -> float:
