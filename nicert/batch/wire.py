@@ -45,16 +45,6 @@ def encode(members: Sequence[Member]) -> bytes:
     return pickle.dumps((meta, stacks), protocol=pickle.HIGHEST_PROTOCOL)
 
 
-def _trusted_plant(A: Any, B: Any, C: Any, D: Any, name: str) -> Plant:
-    """A plant from arrays taken from validated plants (no re-validation)."""
-    p = object.__new__(Plant)
-    for key, value in (("A", A), ("B", B), ("C", C), ("D", D)):
-        value.setflags(write=False)
-        object.__setattr__(p, key, value)
-    object.__setattr__(p, "name", name)
-    return p
-
-
 def decode(payload: bytes) -> list[Member]:
     """The members :func:`encode` packed.
 
@@ -66,7 +56,7 @@ def decode(payload: bytes) -> list[Member]:
     plants: list[Plant | None] = [None] * len(meta)
     for idx, A, B, C, D, names in stacks:
         for j, i in enumerate(idx):
-            plants[i] = _trusted_plant(A[j], B[j], C[j], D[j], names[j])
+            plants[i] = Plant._trusted(A[j], B[j], C[j], D[j], names[j])
     return [Member(mid, plants[i], params=params, error=error, source=source)
             for i, (mid, params, error, source) in enumerate(meta)]
 

@@ -682,8 +682,10 @@ class Plant:
         return sc  # pragma: no cover - the identity scaling is exact
 
     @classmethod
-    def _checked(cls, A: Array, B: Array, C: Array, D: Array, name: str) -> Plant:
-        """A plant from float64 matrices already known valid (no copies, no validation)."""
+    def _trusted(cls, A: Array, B: Array, C: Array, D: Array, name: str) -> Plant:
+        """A plant from float64 matrices taken from validated plants (no copies, no
+        validation; the arrays are made read-only). For nicert's own use only: the scaled
+        plants of :func:`_scale_stack` and the members decoded by :mod:`nicert.batch.wire`."""
         p = object.__new__(cls)
         for key, val in (("A", A), ("B", B), ("C", C), ("D", D)):
             val.setflags(write=False)
@@ -846,7 +848,7 @@ def _scale_stack(plants: Sequence[Plant]) -> list[tuple[Array, float, float, flo
         f = (float(alpha[i]), float(beta[i]), float(gamma[i]))
         if ok[i]:
             p.__dict__["_scaling"] = Scaling(t=ts, alpha=f[0], beta=f[1], gamma=f[2])
-            p.__dict__["_scaled"] = Plant._checked(As[i].copy(), Bs[i].copy(), Cs[i].copy(),
+            p.__dict__["_scaled"] = Plant._trusted(As[i].copy(), Bs[i].copy(), Cs[i].copy(),
                                                    Ds[i].copy(), p.name)
         out.append((ts, *f))
     return out
