@@ -1698,7 +1698,7 @@ def _modal_stage(reqs: Sequence[_Request]) -> list[_Answer | BaseException]:
             try:
                 tables.append(_modal_table([fasts[k]], [reqs[k][1]])[0])
             except _NUMERICAL as exc:
-                tables.append(exc)
+                tables.append(exc.with_traceback(None))
     for k, t in zip(ok, tables, strict=True):
         out[k] = t if isinstance(t, BaseException) else (fasts[k], t)
     return out

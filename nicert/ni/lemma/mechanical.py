@@ -215,7 +215,10 @@ def mechanical_Y(A: Array, B: Array, C: Array) -> Array:
         inv = np.argsort(perm)
         return np.asarray(Yp[np.ix_(inv, inv)])
     assert first is not None
-    raise first
+    try:
+        raise first
+    finally:
+        first = None  # no frame -> exception -> frame cycle
 
 
 def second_order_Y(M: Array, K: Array, *, velocity_output: bool = False) -> Array:

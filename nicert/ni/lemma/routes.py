@@ -205,7 +205,7 @@ def _solve_many(A: Array, B: Array) -> list[Array | np.linalg.LinAlgError]:
             try:
                 out.append(np.linalg.solve(A[k:k + 1], B[k:k + 1])[0])
             except np.linalg.LinAlgError as exc:
-                out.append(exc)
+                out.append(exc.with_traceback(None))  # no frame cycle kept
         return out
 
 
@@ -222,7 +222,7 @@ def _prepare_group(plants: list[Plant]) -> list[Prepared | np.linalg.LinAlgError
         try:
             eig = q.eigen()
         except np.linalg.LinAlgError as exc:
-            out[k] = exc
+            out[k] = exc.with_traceback(None)
             continue
         secs.append(time.perf_counter() - t0)
         eigs.append(eig)
@@ -456,7 +456,7 @@ def _modal_Yz_many(mfs: list[ModalForm], bs: list[Array]) -> list[Array | Except
             try:
                 Yz[k, :q, :q] = lossless_Y(Am[k, :q, :q], Cm[k, :, :q], Tb[k, :q])
             except _EXPECTED as exc:
-                err[k] = exc
+                err[k] = exc.with_traceback(None)
     rest: list[list[tuple[int, int, Array]]] = [[] for _ in range(K)]  # (start, size, closed)
     k1: list[int] = []
     s1: list[int] = []
@@ -501,7 +501,7 @@ def _modal_Yz_many(mfs: list[ModalForm], bs: list[Array]) -> list[Array | Except
             try:
                 _rest_blocks(Yz[k], Am[k], Cm[k], Tb[k], rest[k])
             except StructureError as exc:
-                err[k] = exc
+                err[k] = exc.with_traceback(None)
     return [Yz[k] if err[k] is None else err[k] for k in range(K)]  # type: ignore[misc]
 
 
@@ -523,7 +523,7 @@ def _mode_blocks_many(Ak: Array, Ck: Array, bk: Array, owner: Array,
                                                    reach=_FACE_REACH)
             except np.linalg.LinAlgError as exc:
                 if err[k] is None:
-                    err[k] = exc
+                    err[k] = exc.with_traceback(None)
         return Yk, ok, inf
 
 
@@ -720,15 +720,17 @@ def candidates(prep: Prepared, *, routes: tuple[str, ...] = ROUTES,
         try:
             built: Reduced | Exception = route.build(work)
         except _EXPECTED as exc:
-            built = exc
+            # kept as a value: without its traceback (frame -> exception -> frame cycles
+            # would hold every member's arrays until the cyclic collector runs)
+            built = exc.with_traceback(None)
         yield _candidate(name, built)
 
 
 def _candidate(name: str, built: Reduced | Exception) -> Candidate:
     """A route's candidate in the plant's coordinates, or why there is none."""
+    if isinstance(built, Exception):
+        return Candidate(name, None, f"{type(built).__name__}: {built}")
     try:
-        if isinstance(built, Exception):
-            raise built
         Y = built.chain.invert(built.Y)
     except _EXPECTED as exc:
         return Candidate(name, None, f"{type(exc).__name__}: {exc}")
