@@ -212,11 +212,22 @@ def test_a_missed_violation_band_is_never_ni() -> None:
         assert nicert.certify(p).status is not Status.NI
 
 
-@pytest.mark.xfail(strict=False, reason="open: in these non-normal coordinates (cond(T) ~ 1e7) "
-                   "the crossing search of Definition 1 misses the violation band at 0.73 rad/s "
-                   "that check_witness proves; the test reports 'NI within tolerance' (on the "
-                   "default kernel here; the float search rounds by the BLAS, so not strict)")
 def test_definition_test_sees_the_band_that_check_witness_proves() -> None:
+    """In these non-normal coordinates (eigenvectors of condition 7e10) the crossing search
+    does not find the band's crossings; the band lies 270 to 23000 half-bandwidths below a
+    resonance of damping ratio 1.7e-7. The far resonance offsets
+    (:data:`nicert.ni.poles.RESONANCE_FAR_OFFSETS`) sample it: a witness, not
+    'NI within tolerance' (which it was while the offsets stopped at 64 half-bandwidths)."""
     from nicert.ni.definition import definition_test
 
-    assert definition_test(_nonnormal_miss()).is_ni is not True
+    p = _nonnormal_miss()
+    res = definition_test(p)
+    assert res.is_ni is False
+    assert res.witness is not None and res.witness.kind == "frequency"
+    assert nicert.check_witness(p, res.witness).passed
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cert = nicert.certify(p)
+    assert cert.status is Status.NOT_NI
+    omega = None if cert.witness is None else cert.witness.omega
+    assert omega is not None and 0.7274 < omega < 0.7303

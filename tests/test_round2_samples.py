@@ -117,6 +117,28 @@ def test_offsets_of_a_resolved_resonance_are_distinct_floats(zeta: float) -> Non
     assert near.size >= 13  # 0, +-0.25, +-0.5, +-0.75, +-1, +-1.5, +-2: distinct floats
 
 
+@pytest.mark.parametrize("zeta", [1e-7, 1e-4, 2e-3, 0.05])
+def test_far_offsets_reach_half_the_frequency_and_no_farther(zeta: float) -> None:
+    """A lightly damped resonance is sampled out to half its frequency, x4 apart (a sign
+    change of j(G - G^*) can sit hundreds of half-bandwidths away); a well damped one gets
+    the near offsets alone."""
+    from nicert.ni.poles import RESONANCE_FAR_OFFSETS, RESONANCE_FAR_REACH, RESONANCE_OFFSETS
+
+    p = _siso([_mode(zeta, 1.0, 1.0)])
+    scr = pole_screen(p)
+    pts, notes = resonance_samples(scr, 1.0, np.zeros(2, dtype=bool))
+    assert not notes
+    k = int(np.argmax(scr.poles.imag))
+    w0 = float(scr.poles[k].imag)
+    s_lo = -float(scr.poles[k].real) - float(scr.err[k])
+    far = [f for f in RESONANCE_FAR_OFFSETS if s_lo * f <= RESONANCE_FAR_REACH * w0]
+    for f in far:  # both sides, as floats of the same expression
+        assert np.any(pts == w0 + s_lo * f) and np.any(pts == w0 - s_lo * f)
+    reach = float(np.max(np.abs(pts - w0)))
+    assert reach <= max(RESONANCE_FAR_REACH * w0, s_lo * RESONANCE_OFFSETS[-1]) * (1 + 1e-12)
+    assert (len(far) > 0) == (zeta < RESONANCE_FAR_REACH / RESONANCE_FAR_OFFSETS[0])
+
+
 @pytest.mark.parametrize(("zeta", "why"), [
     # the enclosure (radius 2 ulps: the rounding of its centre) is away from the axis, but
     # the half-bandwidth is below 4 float spacings at w0 = 1

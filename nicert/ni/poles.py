@@ -132,6 +132,17 @@ def _pole_witness(plant: Plant, sc: PoleScreen) -> Witness | None:
 #: half-bandwidth).
 RESONANCE_OFFSETS = np.array([0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0,
                               16.0, 32.0, 64.0])
+#: Farther offsets (x4 apart, in half-bandwidths) of a lightly damped resonance, used while
+#: they stay within :data:`RESONANCE_FAR_REACH` of its frequency. Next to a pole
+#: ``-sigma + j w0`` with residue ``H + jN`` (``H``, ``N`` Hermitian), ``j(G - G^*)`` at
+#: ``w0 + delta`` is about ``2 (sigma H + delta N) / (sigma^2 + delta^2)`` [derived]: a small
+#: anti-Hermitian part ``N`` turns its sign at ``delta ~ -sigma H / N``, which can be
+#: hundreds of half-bandwidths away (a violation band from 270 to 23000 half-bandwidths below
+#: a resonance of damping ratio 1.7e-7 was missed when the offsets stopped at 64; its
+#: crossings, in coordinates of condition 1e10, were not found either).
+RESONANCE_FAR_OFFSETS = 4.0 ** np.arange(4, 13)
+#: The far offsets of a resonance reach at most this fraction of its frequency.
+RESONANCE_FAR_REACH = 0.5
 #: Reach of the sampled window about a resonance, in (upper bounds of) half-bandwidths.
 RESONANCE_REACH = 16.0
 #: Fewest float spacings per (lower bound of the) half-bandwidth for a resonance to count as
@@ -202,8 +213,7 @@ def resonance_samples(screen: PoleScreen, alpha: float, exclude: NDArray[np.bool
                          f"{FLOATS_PER_HALF_BANDWIDTH:g} floating-point spacings of its "
                          "frequency: j(G - G^*) is not resolved between float frequencies")
             continue
-        off = s_lo * np.concatenate([-RESONANCE_OFFSETS[::-1], RESONANCE_OFFSETS])
-        out.append(w0 + off)
+        out.append(resonance_offsets(np.array(w0), np.array(s_lo)))
         if rk > 0.25 * s_lo:
             steps = 2.0 * reach / (0.5 * s_lo)
             if not window_total + steps < WINDOW_SAMPLES_MAX:
@@ -239,15 +249,36 @@ def _plain_samples(c: NDArray[np.complex128], r: NDArray[np.float64], idx: NDArr
     return np.unique(p[np.isfinite(p) & (p > 0)])
 
 
+def resonance_offsets(w0: NDArray[np.float64], s_lo: NDArray[np.float64]
+                      ) -> NDArray[np.float64]:
+    """The offset samples of resonances at ``w0`` with half-bandwidths of at least ``s_lo``.
+
+    ``w0 +- s_lo * RESONANCE_OFFSETS`` and, while ``s_lo * offset`` is at most
+    :data:`RESONANCE_FAR_REACH` ``* w0``, ``w0 +- s_lo * RESONANCE_FAR_OFFSETS`` (NaN beyond).
+    Shape ``w0.shape + (2 * (len(RESONANCE_OFFSETS) + len(RESONANCE_FAR_OFFSETS)),)``;
+    elementwise, so a resonance's floats do not depend on the others.
+    """
+    near = np.concatenate([-RESONANCE_OFFSETS[::-1], RESONANCE_OFFSETS])
+    far = np.concatenate([-RESONANCE_FAR_OFFSETS[::-1], RESONANCE_FAR_OFFSETS])
+    w = w0[..., None]
+    s = s_lo[..., None]
+    with np.errstate(all="ignore"):
+        pts_near = w + s * near
+        reach = s * np.abs(far)
+        pts_far = np.where(reach <= RESONANCE_FAR_REACH * w, w + s * far, np.nan)
+    k = RESONANCE_FAR_OFFSETS.size
+    return np.concatenate([pts_far[..., :k], pts_near, pts_far[..., k:]], axis=-1)
+
+
 def plain_samples_stack(c: NDArray[np.complex128], r: NDArray[np.float64],
                         sel: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """The samples of :func:`_plain_samples` for each member of a stack, and where they apply.
 
     ``c`` and ``r`` (k, p): each member's enclosed poles and radii (in the units of its
-    sweep), ``sel`` the poles to sample. Returns the samples (k, p * 30; NaN for a pole not
-    selected, not yet merged) and, per member, whether every selected pole takes the offsets
-    alone (otherwise :func:`resonance_samples` must run its loop for it). Elementwise: a
-    member's floats do not depend on the stack.
+    sweep), ``sel`` the poles to sample. Returns the samples (k, p * 48; NaN for a pole not
+    selected or a far offset beyond its reach, not yet merged) and, per member, whether
+    every selected pole takes the offsets alone (otherwise :func:`resonance_samples` must
+    run its loop for it). Elementwise: a member's floats do not depend on the stack.
     """
     w0 = c.imag
     s_lo = -c.real - r
@@ -256,7 +287,6 @@ def plain_samples_stack(c: NDArray[np.complex128], r: NDArray[np.float64],
         top = w0 + (r + RESONANCE_REACH * s_hi)
         fine = ((s_lo > 0) & np.isfinite(s_hi) & np.isfinite(top)
                 & (s_lo >= FLOATS_PER_HALF_BANDWIDTH * np.spacing(top)) & (r <= 0.25 * s_lo))
-        off = np.concatenate([-RESONANCE_OFFSETS[::-1], RESONANCE_OFFSETS])
-        pts = w0[:, :, None] + s_lo[:, :, None] * off[None, None, :]
+        pts = resonance_offsets(w0, s_lo)
     pts[~sel] = np.nan
     return pts.reshape(c.shape[0], -1), np.all(fine | ~sel, axis=1)
