@@ -34,8 +34,11 @@ U = 2.0 ** -53
 #: Largest order for which products are enclosed in ball arithmetic (above: gamma bounds).
 BALL_MAX = 400
 #: Above this order :func:`equality_bound` evaluates the residual in extended precision
-#: (where the platform has one) instead of ball arithmetic.
-EQUALITY_BALL_MAX = 32
+#: (where the platform has one) instead of ball arithmetic: at every order, since the
+#: extended-precision enclosure is also the faster one at small orders (measured here,
+#: 2026-12-22: 62 vs 135 us at n = 10, 71 vs 378 us at n = 20 for one plant; 2.7 vs 109 and
+#: 9 vs 322 us per member of a stack of 200).
+EQUALITY_BALL_MAX = 0
 #: Columns per block of :func:`eigen_residuals` (its temporaries stay at ``O(n)`` columns).
 _RESIDUAL_COLUMNS = 256
 #: Largest order for which :func:`components` searches the graph in Python (above: scipy).
@@ -1308,7 +1311,11 @@ def equality_enclosure(A: Array, B: Array, C: Array, Y: Array) -> tuple[Array, A
     rounding to double), for ``n > EQUALITY_BALL_MAX`` where ``longdouble`` is wider than
     ``double`` and for ``n > BALL_MAX`` everywhere (where ``longdouble`` is ``double``, the
     double bound); ball arithmetic otherwise. Measured here (2026-12-21): at n = 100, 200, 400
-    the ball product takes 11, 41, 89 ms, the extended-precision one 0.6, 1.9, 5.5 ms.
+    the ball product takes 11, 41, 89 ms, the extended-precision one 0.6, 1.9, 5.5 ms. The
+    rounding of ``mid`` to double and the double evaluation of the bound below the normal
+    range (each at most half a subnormal unit, a few of them) are covered by
+    ``2^-1072``, as in :func:`ball_to_numpy`; the extended-precision products of doubles
+    do not underflow.
     """
     mid, rad = equality_enclosure_stack(A[None], B[None], C[None], Y[None])
     return mid[0], rad[0]
@@ -1337,7 +1344,7 @@ def equality_enclosure_stack(A: Array, B: Array, C: Array, Y: Array) -> tuple[Ar
         # the bound itself is evaluated in double: inflate it by its own relative error
         rad = 2.0 * (k * u_ext / (1.0 - k * u_ext)) * size * (1.0 + gamma(k + 2))
         mid = R.astype(float)
-        return mid, (rad + 2 * U * np.abs(mid)) * (1 + 4 * U)
+        return mid, (rad + 2 * U * np.abs(mid) + _SUBNORMAL_ULPS) * (1 + 4 * U)
     mids, rads = [], []
     with precision(PREC):
         for i in range(A.shape[0]):
