@@ -9,6 +9,7 @@ from what a generator meant to build.
 
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 from pathlib import Path
@@ -580,3 +581,49 @@ def test_modal_runs_are_the_whole_group(array_corpus: list[tuple[Plant, Definiti
         assert np.array_equal(g1, g2) and np.array_equal(b1, b2)
     for (_p, want), r in zip(array_corpus, got, strict=True):
         assert _same(r, want), want.message
+
+
+@pytest.mark.parametrize("serial", [1, 64, 4095])
+def test_modal_products_are_the_whole_chunk(array_corpus: list[tuple[Plant, DefinitionResult]],
+                                            serial: int) -> None:
+    """_modal_run's SISO products cut to at most ``_MODAL_SERIAL`` entries (and never one row
+    cut from a longer chunk): each member's modal response and bound equal those of one product
+    per chunk, bit for bit, at sample counts with every remainder; so does every result."""
+    plants = [_fresh(p).scaled()[0] for p, _ in array_corpus]
+    fasts = [f for f in freq._modal_setups(plants) if f.ok]
+    rng = np.random.default_rng(8)
+    omegas = [np.sort(rng.uniform(0.1, 10.0, size=int(rng.integers(1, 700)))) for _ in fasts]
+    omegas[:4] = [np.sort(rng.uniform(0.1, 10.0, size=s)) for s in (1, 2, 3, 4)]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(freq, "_MODAL_SERIAL", 1 << 40)  # one product per chunk
+        whole = freq._modal_many(fasts, omegas)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(freq, "_MODAL_SERIAL", serial)
+        cut = freq._modal_many(fasts, omegas)
+        got = definition_test_many([_fresh(p) for p, _ in array_corpus])
+    for (g1, b1), (g2, b2) in zip(whole, cut, strict=True):
+        assert np.array_equal(g1, g2) and np.array_equal(b1, b2)
+    for (_p, want), r in zip(array_corpus, got, strict=True):
+        assert _same(r, want), want.message
+
+
+def test_modal_products_cover_each_chunk() -> None:
+    """The products of a member's rows: consecutive, covering its chunks, none crossing a
+    chunk, at most ``_MODAL_SERIAL // n`` rows (at least 3) for ``m = 1``, one row only as a
+    whole chunk; for ``m > 1`` the chunks themselves."""
+    for start, end, step, n in [(0, 1, 8, 20), (5, 6, 8, 20), (0, 641, 6553, 20),
+                                (3, 3 + 205, 6553, 20), (0, 409 * 2 + 1, 8192, 10),
+                                (7, 1000, 9, 3000), (0, 17, 8, 1), (0, 12000, 163, 800)]:
+        whole = [*range(start, end, step), end]
+        assert [(sl.start, sl.stop) for sl in freq._modal_products(start, end, step, n, 2)] \
+            == list(itertools.pairwise(whole))
+        got = freq._modal_products(start, end, step, n, 1)
+        rows = max(3, freq._MODAL_SERIAL // n)
+        assert got[0].start == start and got[-1].stop == end
+        assert all(a.stop == b.start for a, b in itertools.pairwise(got))
+        for sl in got:
+            chunk = (sl.start - start) // step
+            assert sl.stop <= min(start + (chunk + 1) * step, end)
+            assert 1 <= sl.stop - sl.start <= max(rows, 2)
+            if sl.stop - sl.start == 1:
+                assert (sl.start - start) % step == 0 and sl.stop == min(sl.start + step, end)

@@ -114,6 +114,7 @@ is its state-space counterpart, decided elsewhere in :mod:`nicert`.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Generator, Sequence
@@ -190,6 +191,12 @@ _BATCH_ENTRIES = 1 << 20
 _LU_MAX = 24
 #: Frequency-mode pairs per chunk of the modal response (:class:`_Modal`).
 _MODAL_ENTRIES = 1 << 17
+#: Frequency-mode pairs per matrix product of a chunk, at most (:func:`_modal_products`):
+#: below OpenBLAS's threshold for threading a complex matrix-vector product (4096 entries).
+#: A threaded product waits for the other core, milliseconds when that core is busy: on this
+#: 2-core machine under load (2026-12-22) a stack of 200 NI plants at n = 20 (640 samples
+#: each) spent 1.4 s in these products with the default threads, 0.14 s with one.
+_MODAL_SERIAL = 4095
 #: Frequency-mode pairs of one run of members in :func:`_modal_many` (16 MB of complex
 #: reciprocals).
 _MODAL_GROUP_ENTRIES = 1 << 20
@@ -707,8 +714,7 @@ def _modal_run(fasts: Sequence[_Modal], idx: Sequence[int], ws: Sequence[Array],
         a2 = ai * ai
         for j, i in enumerate(idx):
             f = fasts[i]
-            for s in range(int(ends[j] - sizes[j]), int(ends[j]), step):
-                sl = slice(s, min(s + step, int(ends[j])))
+            for sl in _modal_products(int(ends[j] - sizes[j]), int(ends[j]), step, n, m):
                 # G_k = sum_i (C^_i B^_i) / (jw_k - lambda_i): one product over the modes
                 G[sl] = inv[sl] @ f.W
                 sq[sl] = a2[sl] @ f.S2
@@ -734,6 +740,30 @@ def _modal_run(fasts: Sequence[_Modal], idx: Sequence[int], ws: Sequence[Array],
         sl = slice(int(ends[j] - sizes[j]), int(ends[j]))
         fasts[i].count += int(sizes[j])
         out[i] = (np.asarray(G3[sl]), np.asarray(bound[sl]))
+
+
+def _modal_products(start: int, end: int, step: int, n: int, m: int) -> list[slice]:
+    """The rows of each matrix product of :func:`_modal_run` for one member's rows
+    ``start:end``: its chunks of ``step`` rows; for ``m = 1`` each cut into products of at
+    most :data:`_MODAL_SERIAL` entries (``n`` per row) and at least 2 rows.
+
+    A chunk of one row (numpy's vector product: another BLAS kernel) stays one product; any
+    other product has at least 2 rows, for which BLAS's matrix-vector product (and the real
+    products by ``S2``, ``S1``) gives each row the value it has in the whole chunk's product,
+    bit for bit (``tests/test_definition_stack.py``; the complex matrix-matrix product of
+    ``m > 1`` does not, so its chunks are not cut). Soundness does not rest on that: the
+    bound of the sum (``gamma_n sum_i |c_i||b_i| / |jw - lambda_i|``) holds in any order of
+    summation.
+    """
+    rows = step if m > 1 else max(3, _MODAL_SERIAL // max(n, 1))
+    out: list[slice] = []
+    for s in range(start, end, step):
+        e = min(s + step, end)
+        cuts = [*range(s, e, rows), e]
+        if len(cuts) > 2 and cuts[-1] - cuts[-2] == 1:
+            cuts[-2] -= 1  # no one-row product cut from a longer chunk
+        out.extend(slice(a, b) for a, b in itertools.pairwise(cuts))
+    return out
 
 
 def static_gain_scale(plant: Plant) -> float:
