@@ -48,8 +48,14 @@ from numpy.typing import NDArray
 from nicert.models.plant import Plant, Scaling, fill_caches
 from nicert.ni import frequency as fq
 from nicert.ni.check import Tolerances
-from nicert.ni.enclosures import block_pole_bounds_many, norm2_stack
-from nicert.ni.poles import PoleScreen, plain_samples_stack, pole_screen, resonance_samples
+from nicert.ni.enclosures import norm2_stack
+from nicert.ni.poles import (
+    PoleScreen,
+    plain_samples_stack,
+    pole_screen,
+    pole_screens_many,
+    resonance_samples,
+)
 
 __all__ = ["fast_results"]
 
@@ -116,20 +122,14 @@ def fast_results(plants: Sequence[Plant], tol: Tolerances, axis_rtol: float,
 def _fill(plants: Sequence[Plant]) -> None:
     """The caches every member's test reads, filled for the stack at once: the scalings and
     the ``eig`` of the scaled plants (:func:`nicert.models.plant.fill_caches`), and the pole
-    bounds of every dense ``A`` (one block: :func:`nicert.ni.enclosures.block_pole_bounds_many`,
-    whose cache :func:`nicert.ni.poles.pole_screen` then reads). Each is the member's own
+    screens of every dense ``A`` (one block: :func:`nicert.ni.poles.pole_screens_many`). Each
+    is the member's own
     value, the one it computes alone; only the work is shared."""
     if len(plants) < 2:
         return
     try:
         fill_caches(plants)
-        dense: dict[int, list[Plant]] = {}
-        for p in plants:
-            if "pole_screen" not in p.memo and p.n_states and np.all(p.A != 0):
-                dense.setdefault(p.n_states, []).append(p)
-        for same in dense.values():
-            if len(same) > 1:
-                block_pole_bounds_many(np.stack([p.A for p in same]))
+        pole_screens_many(plants)
     except fq._NUMERICAL:  # only caches: each member computes (and reports) its own
         pass
 

@@ -12,15 +12,19 @@ at the origin.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from nicert.models.plant import Plant
 from nicert.ni.check import Witness
-from nicert.ni.enclosures import pole_bounds_full
+from nicert.ni.enclosures import block_pole_bounds_many, pole_bounds_full
 
-__all__ = ["PoleScreen", "pole_screen", "pole_witness", "resonance_samples"]
+__all__ = ["PoleScreen", "pole_screen", "pole_screens_many", "pole_witness",
+           "resonance_samples"]
+
+_Bounds = tuple[NDArray[np.complex128], NDArray[np.float64], NDArray[np.bool_]]
 
 
 class PoleScreen:
@@ -30,6 +34,8 @@ class PoleScreen:
     ----------
     plant : Plant
         A realization; its eigenvalues are the candidate poles.
+    bounds : tuple of ndarray, optional
+        ``pole_bounds_full(plant.A)`` when the caller has it (:func:`pole_screens_many`).
 
     Attributes
     ----------
@@ -47,8 +53,10 @@ class PoleScreen:
         ``S A S = -A``, see :func:`nicert.ni.enclosures.pole_bounds_full`).
     """
 
-    def __init__(self, plant: Plant) -> None:
-        self.poles, self.err, self.axis = pole_bounds_full(plant.A)
+    def __init__(self, plant: Plant, bounds: _Bounds | None = None) -> None:
+        if bounds is None:
+            bounds = pole_bounds_full(plant.A)
+        self.poles, self.err, self.axis = bounds
         self.rhp = self.poles.real > self.err
         self.origin = np.abs(self.poles) <= self.err
         self.unresolved = (np.abs(self.poles.real) <= self.err) & ~self.origin
@@ -69,6 +77,29 @@ def pole_screen(plant: Plant) -> PoleScreen:
         done = PoleScreen(plant)
         plant.memo["pole_screen"] = done
     return done
+
+
+def pole_screens_many(plants: Sequence[Plant]) -> None:
+    """:func:`pole_screen` of the members of a stack whose ``A`` has no zero entry, memoized,
+    for those of one size at once.
+
+    Such an ``A`` is one block (:func:`nicert.ni.enclosures.components`), whose bounds
+    :func:`nicert.ni.enclosures.pole_bounds_full` takes from
+    :func:`nicert.ni.enclosures.block_pole_bounds_many` of the block alone; here that of the
+    stack, which gives each member the same arrays. A member whose bounds that does not give
+    (a failed ``eig``, non-finite entries) computes (and reports) its own screen later.
+    """
+    dense: dict[int, list[Plant]] = {}
+    for p in plants:
+        if "pole_screen" not in p.memo and p.n_states and bool((p.A != 0).all()):
+            dense.setdefault(p.n_states, []).append(p)
+    for same in dense.values():
+        if len(same) < 2:
+            continue
+        got = block_pole_bounds_many(np.stack([p.A for p in same]))
+        for p, bounds in zip(same, got, strict=True):
+            if bounds is not None:
+                p.memo["pole_screen"] = PoleScreen(p, bounds)
 
 
 def pole_witness(plant: Plant, screen: PoleScreen | None = None) -> Witness | None:
