@@ -603,7 +603,7 @@ class Plant:
         lu, piv, info = getrf(self.A)
         if info < 0:  # pragma: no cover - an illegal argument
             raise ValueError(f"getrf: illegal argument {-info}")
-        if np.min(np.abs(np.diag(lu))) <= 1e-14 * max(np.abs(self.A).max(), 1e-300):
+        if np.abs(lu.diagonal()).min() <= 1e-14 * max(np.abs(self.A).max(), 1e-300):
             return None
         X, info = getrs(lu, piv, self.B)
         if info != 0:  # pragma: no cover - an illegal argument
@@ -776,7 +776,7 @@ def balance(A: Array) -> tuple[Array, Array]:
     per-call validation (a third of the cost at n = 10). Raises ``ValueError`` for
     non-finite entries, as scipy does.
     """
-    if not np.all(np.isfinite(A)):
+    if not np.isfinite(A).all():
         raise ValueError("array must not contain infs or NaNs")
     gebal = _gebal(A.dtype.char)
     Ab, lo, hi, ps, info = gebal(A, scale=1, permute=0, overwrite_a=0)

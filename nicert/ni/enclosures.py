@@ -72,6 +72,9 @@ def norm2(M: Array) -> float:
     singular value."""
     if M.ndim == 2 and min(M.shape) > 1:
         return float(np.linalg.norm(M, 2))
+    if M.dtype == np.float64:  # numpy.linalg.norm's own steps (the same floats), no overhead
+        v = M.ravel(order="K")
+        return math.sqrt(float(v.dot(v)))
     return float(np.linalg.norm(M))
 
 

@@ -571,7 +571,7 @@ def _setup_group(ms: Sequence[_Modal], n: int) -> None:
     with np.errstate(all="ignore"):
         for mo in ms:
             lam, V = mo.plant.eigen()  # the plant's one eig (cached; the routes use it too)
-            if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(V))):
+            if not (np.isfinite(lam).all() and np.isfinite(V).all()):
                 continue
             lu, piv, info = getrf(V)
             if info < 0:  # pragma: no cover - an illegal argument
@@ -1061,13 +1061,28 @@ def _pencil_eigs(p: Plant, shift: float = 0.0) -> tuple[CArray, bool]:
     M[2 * n:, :n] = C
     M[2 * n:, n:2 * n] = B.T
     M[2 * n:, 2 * n:] = (D - D.T) - 1j * shift * np.eye(m) if shift else D - D.T
-    N = np.zeros((k, k))
-    N[:2 * n, :2 * n] = np.eye(2 * n)
-    alpha, beta = _ggev(M, N)
-    scale = max(float(np.linalg.norm(M, 1)), 1.0)
-    both_tiny = (np.abs(alpha) <= _SINGULAR * scale) & (np.abs(beta) <= _SINGULAR)
-    finite = (np.abs(beta) * _S_MAX > np.abs(alpha)) & ~both_tiny
-    return np.asarray(alpha[finite] / beta[finite]), bool(np.any(both_tiny))
+    alpha, beta = _ggev(M, _pencil_mass(n, k))
+    # ||M||_1 as numpy.linalg.norm(M, 1) computes it (the same sums), without its overhead
+    scale = max(float(np.abs(M).sum(axis=0).max()), 1.0)
+    a_abs, b_abs = np.abs(alpha), np.abs(beta)
+    both_tiny = (a_abs <= _SINGULAR * scale) & (b_abs <= _SINGULAR)
+    finite = (b_abs * _S_MAX > a_abs) & ~both_tiny
+    return np.asarray(alpha[finite] / beta[finite]), bool(both_tiny.any())
+
+
+#: ``blkdiag(I_2n, 0)`` of each pencil order (never written: ``ggev`` works on a copy).
+_MASS: dict[tuple[int, int], Array] = {}
+
+
+def _pencil_mass(n: int, k: int) -> Array:
+    """The right-hand matrix ``blkdiag(I_2n, 0)`` of :func:`_pencil_eigs`, order ``k``."""
+    N = _MASS.get((n, k))
+    if N is None:
+        N = np.zeros((k, k))
+        N[:2 * n, :2 * n] = np.eye(2 * n)
+        N.setflags(write=False)
+        _MASS[(n, k)] = N
+    return N
 
 
 #: LAPACK ``ggev`` and its workspace size for each (type, order) (queried once).
@@ -1270,7 +1285,13 @@ def _merge(points: Array) -> Array:
     resonance of damping ratio ``1e-15`` (merging within a relative ``1e-13`` had collapsed
     every offset of such a resonance into one point).
     """
-    return np.unique(points[np.isfinite(points) & (points > 0)])
+    # numpy.unique's own steps for a 1-d array (sort, keep the first of equal runs), without
+    # its overhead: no NaN is left to merge
+    x = np.sort(points[np.isfinite(points) & (points > 0)])
+    keep = np.empty(x.shape, dtype=bool)
+    keep[:1] = True
+    np.not_equal(x[1:], x[:-1], out=keep[1:])
+    return x[keep]
 
 
 def _merge_rows(P: Array) -> tuple[Array, NDArray[np.intp]]:

@@ -169,7 +169,7 @@ def _candidates(plants: Sequence[Plant], tol: Tolerances) -> list[bool]:
             except fq._NUMERICAL:
                 ok[k] = False
                 continue
-            ok[k] = bool(np.all(scr.poles.real + scr.err < 0)) and not bool(np.any(scr.axis))
+            ok[k] = bool((scr.poles.real + scr.err < 0).all()) and not bool(scr.axis.any())
     idx = [int(k) for k in np.flatnonzero(ok)]
     if not idx:
         return [bool(v) for v in ok]
@@ -186,7 +186,7 @@ def _candidates(plants: Sequence[Plant], tol: Tolerances) -> list[bool]:
         diag = np.array([np.diagonal(plants[k].A) for k in idx]).reshape(len(idx), n)
         for j, k in enumerate(idx):
             # mirror_signs needs a zero diagonal
-            if not np.any(diag[j] != 0) and fq.even_by_signs(plants[k]):
+            if not (diag[j] != 0).any() and fq.even_by_signs(plants[k]):
                 ok[k] = False
     else:
         for k in idx:
@@ -223,9 +223,9 @@ def _prefix(p: Plant, axis_rtol: float, crossing_rtol: float, enc_pts: Array | N
     ps, sc = p.scaled()
     screen = pole_screen(p)
     poles = np.asarray(ps.eigen()[0])
-    if not np.all(np.isfinite(poles)):
+    if not np.isfinite(poles).all():
         return None
-    if np.any(np.abs(poles.real) <= axis_rtol * np.abs(poles)) and np.any(
+    if (np.abs(poles.real) <= axis_rtol * np.abs(poles)).any() and np.any(
             fq._axis_poles(poles, sc.alpha, screen, axis_rtol)):
         return None
     try:

@@ -141,9 +141,9 @@ def _pattern_possible(A: Array, B: Array, C: Array) -> bool:
     realization (e.g. random coordinates) fails this at once instead of in each ordering.
     """
     p = A.shape[0] // 2
-    amax = float(np.max(np.abs(A))) or 1.0
-    bmax = float(np.max(np.abs(B))) if B.size else 0.0
-    cmax = float(np.max(np.abs(C))) if C.size else 0.0
+    amax = float(np.abs(A).max()) or 1.0
+    bmax = float(np.abs(B).max()) if B.size else 0.0
+    cmax = float(np.abs(C).max()) if C.size else 0.0
     return (int(np.count_nonzero(np.abs(np.diagonal(A)) <= ZERO_RTOL * amax)) >= p
             and int(np.count_nonzero(np.max(np.abs(B), axis=1, initial=0.0)
                                      <= ZERO_RTOL * (bmax or 1.0))) >= p

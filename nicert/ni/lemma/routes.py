@@ -734,6 +734,6 @@ def _candidate(name: str, built: Reduced | Exception) -> Candidate:
         Y = built.chain.invert(built.Y)
     except _EXPECTED as exc:
         return Candidate(name, None, f"{type(exc).__name__}: {exc}")
-    if not np.all(np.isfinite(Y)):
+    if not np.isfinite(Y).all():
         return Candidate(name, None, "candidate has non-finite entries")
     return Candidate(name, Y)
