@@ -735,11 +735,23 @@ def _modal_run(fasts: Sequence[_Modal], idx: Sequence[int], ws: Sequence[Array],
         # E = V^{-1} R, only while ||K^{-1}|| ||E|| <= 1/2: nearer a float eigenvalue (which
         # may be off by more than a half-bandwidth) this response proves nothing
         if n:
-            bound[np.max(ai, axis=1) * e_r > 0.5] = np.inf
+            bound[_row_max(ai) * e_r > 0.5] = np.inf
     for j, i in enumerate(idx):
         sl = slice(int(ends[j] - sizes[j]), int(ends[j]))
         fasts[i].count += int(sizes[j])
         out[i] = (np.asarray(G3[sl]), np.asarray(bound[sl]))
+
+
+def _row_max(X: Array) -> Array:
+    """``X.max(axis=1)`` of a 2-d array with at least one column: the same values (a maximum
+    is exact, NaN propagates) from one ``maximum.reduceat`` over the rows, which numpy's
+    reduction along short rows (one inner loop per row) takes two to four times longer
+    for (measured here at 10 and 20 columns, 64 000 and 128 000 rows)."""
+    k, n = X.shape
+    if k == 0:
+        return np.zeros(0)
+    return np.asarray(np.maximum.reduceat(np.ascontiguousarray(X).ravel(),
+                                          np.arange(0, k * n, n)))
 
 
 def _modal_products(start: int, end: int, step: int, n: int, m: int) -> list[slice]:
@@ -756,6 +768,8 @@ def _modal_products(start: int, end: int, step: int, n: int, m: int) -> list[sli
     summation.
     """
     rows = step if m > 1 else max(3, _MODAL_SERIAL // max(n, 1))
+    if 0 < end - start <= min(rows, step):  # the common case: one product
+        return [slice(start, end)]
     out: list[slice] = []
     for s in range(start, end, step):
         e = min(s + step, end)
