@@ -21,6 +21,7 @@ from nicert.ni.enclosures import (
     arb,
     ball_to_numpy,
     equality_bound,
+    equality_enclosure,
     gamma,
 )
 
@@ -50,3 +51,33 @@ def test_bound_contains_the_exact_residual_and_resolves_it(m: int, n: int) -> No
     level = 2.0 * gamma(2 * n + 2) * float(np.linalg.norm(np.abs(A) @ (np.abs(Y) @ np.abs(C).T)))
     if np.finfo(np.longdouble).eps < 2 * U:  # extended precision available
         assert bound < exact + level / 100
+
+
+def _contains(A: np.ndarray, B: np.ndarray, C: np.ndarray, Y: np.ndarray, mid: np.ndarray,
+              rad: np.ndarray) -> bool:
+    """Whether ``|B + A Y C^T - mid| <= rad`` entrywise, decided in ball arithmetic."""
+    old = flint.ctx.prec
+    flint.ctx.prec = PREC
+    try:
+        R = arb(B) + arb(A) * (arb(Y) * arb(C.T))
+        return all((R[i, j] - flint.arb(float(mid[i, j]))).abs_upper()
+                   <= flint.arb(float(rad[i, j]))
+                   for i in range(R.nrows()) for j in range(R.ncols()))
+    finally:
+        flint.ctx.prec = old
+
+
+@pytest.mark.parametrize("n", [2, 5, 12])
+def test_enclosure_contains_the_exact_residual_below_the_normal_range(n: int) -> None:
+    """A residual of subnormal size (``A Y C^T`` near ``1e-318``): the extended-precision
+    midpoint rounds to double by up to half a subnormal unit, not ``2u |mid|``; the radius
+    covers it."""
+    rng = np.random.default_rng(90 + n)
+    for trial in range(20):
+        A = rng.standard_normal((n, n)) * 2.0 ** -540
+        Y = rng.standard_normal((n, n))
+        Y = Y @ Y.T
+        C = rng.standard_normal((1, n)) * 2.0 ** -520
+        B = -(A @ (Y @ C.T)) * (1 + (trial % 3) * 2.0 ** -30)
+        mid, rad = equality_enclosure(A, B, C, Y)
+        assert _contains(A, B, C, Y, mid, rad)
