@@ -197,9 +197,12 @@ _MODAL_ENTRIES = 1 << 17
 #: 2-core machine under load (2026-12-22) a stack of 200 NI plants at n = 20 (640 samples
 #: each) spent 1.4 s in these products with the default threads, 0.14 s with one.
 _MODAL_SERIAL = 4095
-#: Frequency-mode pairs of one run of members in :func:`_modal_many` (16 MB of complex
-#: reciprocals).
-_MODAL_GROUP_ENTRIES = 1 << 20
+#: Frequency-mode pairs of one run of members in :func:`_modal_many` (1 MB of complex
+#: reciprocals: a run's temporaries are reused memory, in cache). At 16 MB each run's
+#: temporaries were fresh pages: measured here (2026-12-22) on stacks of 100 NI plants,
+#: _modal_many took 122-149 us per member at n = 10 and 306 at n = 20, at 1 MB 83-91 and
+#: 225-237. A member's values do not depend on its run.
+_MODAL_GROUP_ENTRIES = 1 << 16
 #: Negative intervals refined by the minimizer before giving up on confirmation.
 _MAX_REFINE = 5
 #: A sample whose relative value (upper end, with its rounding bound) is below this many
