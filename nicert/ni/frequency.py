@@ -114,6 +114,7 @@ is its state-space counterpart, decided elsewhere in :mod:`nicert`.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Generator, Sequence
@@ -190,9 +191,18 @@ _BATCH_ENTRIES = 1 << 20
 _LU_MAX = 24
 #: Frequency-mode pairs per chunk of the modal response (:class:`_Modal`).
 _MODAL_ENTRIES = 1 << 17
-#: Frequency-mode pairs of one run of members in :func:`_modal_many` (16 MB of complex
-#: reciprocals).
-_MODAL_GROUP_ENTRIES = 1 << 20
+#: Frequency-mode pairs per matrix product of a chunk, at most (:func:`_modal_products`):
+#: below OpenBLAS's threshold for threading a complex matrix-vector product (4096 entries).
+#: A threaded product waits for the other core, milliseconds when that core is busy: on this
+#: 2-core machine under load (2026-12-22) a stack of 200 NI plants at n = 20 (640 samples
+#: each) spent 1.4 s in these products with the default threads, 0.14 s with one.
+_MODAL_SERIAL = 4095
+#: Frequency-mode pairs of one run of members in :func:`_modal_many` (1 MB of complex
+#: reciprocals: a run's temporaries are reused memory, in cache). At 16 MB each run's
+#: temporaries were fresh pages: measured here (2026-12-22) on stacks of 100 NI plants,
+#: _modal_many took 122-149 us per member at n = 10 and 306 at n = 20, at 1 MB 83-91 and
+#: 225-237. A member's values do not depend on its run.
+_MODAL_GROUP_ENTRIES = 1 << 16
 #: Negative intervals refined by the minimizer before giving up on confirmation.
 _MAX_REFINE = 5
 #: A sample whose relative value (upper end, with its rounding bound) is below this many
@@ -564,7 +574,7 @@ def _setup_group(ms: Sequence[_Modal], n: int) -> None:
     with np.errstate(all="ignore"):
         for mo in ms:
             lam, V = mo.plant.eigen()  # the plant's one eig (cached; the routes use it too)
-            if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(V))):
+            if not (np.isfinite(lam).all() and np.isfinite(V).all()):
                 continue
             lu, piv, info = getrf(V)
             if info < 0:  # pragma: no cover - an illegal argument
@@ -707,8 +717,7 @@ def _modal_run(fasts: Sequence[_Modal], idx: Sequence[int], ws: Sequence[Array],
         a2 = ai * ai
         for j, i in enumerate(idx):
             f = fasts[i]
-            for s in range(int(ends[j] - sizes[j]), int(ends[j]), step):
-                sl = slice(s, min(s + step, int(ends[j])))
+            for sl in _modal_products(int(ends[j] - sizes[j]), int(ends[j]), step, n, m):
                 # G_k = sum_i (C^_i B^_i) / (jw_k - lambda_i): one product over the modes
                 G[sl] = inv[sl] @ f.W
                 sq[sl] = a2[sl] @ f.S2
@@ -729,11 +738,49 @@ def _modal_run(fasts: Sequence[_Modal], idx: Sequence[int], ws: Sequence[Array],
         # E = V^{-1} R, only while ||K^{-1}|| ||E|| <= 1/2: nearer a float eigenvalue (which
         # may be off by more than a half-bandwidth) this response proves nothing
         if n:
-            bound[np.max(ai, axis=1) * e_r > 0.5] = np.inf
+            bound[_row_max(ai) * e_r > 0.5] = np.inf
     for j, i in enumerate(idx):
         sl = slice(int(ends[j] - sizes[j]), int(ends[j]))
         fasts[i].count += int(sizes[j])
         out[i] = (np.asarray(G3[sl]), np.asarray(bound[sl]))
+
+
+def _row_max(X: Array) -> Array:
+    """``X.max(axis=1)`` of a 2-d array with at least one column: the same values (a maximum
+    is exact, NaN propagates) from one ``maximum.reduceat`` over the rows, which numpy's
+    reduction along short rows (one inner loop per row) takes two to four times longer
+    for (measured here at 10 and 20 columns, 64 000 and 128 000 rows)."""
+    k, n = X.shape
+    if k == 0:
+        return np.zeros(0)
+    return np.asarray(np.maximum.reduceat(np.ascontiguousarray(X).ravel(),
+                                          np.arange(0, k * n, n)))
+
+
+def _modal_products(start: int, end: int, step: int, n: int, m: int) -> list[slice]:
+    """The rows of each matrix product of :func:`_modal_run` for one member's rows
+    ``start:end``: its chunks of ``step`` rows; for ``m = 1`` each cut into products of at
+    most :data:`_MODAL_SERIAL` entries (``n`` per row) and at least 2 rows.
+
+    A chunk of one row (numpy's vector product: another BLAS kernel) stays one product; any
+    other product has at least 2 rows, for which BLAS's matrix-vector product (and the real
+    products by ``S2``, ``S1``) gives each row the value it has in the whole chunk's product,
+    bit for bit (``tests/test_definition_stack.py``; the complex matrix-matrix product of
+    ``m > 1`` does not, so its chunks are not cut). Soundness does not rest on that: the
+    bound of the sum (``gamma_n sum_i |c_i||b_i| / |jw - lambda_i|``) holds in any order of
+    summation.
+    """
+    rows = step if m > 1 else max(3, _MODAL_SERIAL // max(n, 1))
+    if 0 < end - start <= min(rows, step):  # the common case: one product
+        return [slice(start, end)]
+    out: list[slice] = []
+    for s in range(start, end, step):
+        e = min(s + step, end)
+        cuts = [*range(s, e, rows), e]
+        if len(cuts) > 2 and cuts[-1] - cuts[-2] == 1:
+            cuts[-2] -= 1  # no one-row product cut from a longer chunk
+        out.extend(slice(a, b) for a, b in itertools.pairwise(cuts))
+    return out
 
 
 def static_gain_scale(plant: Plant) -> float:
@@ -1031,13 +1078,28 @@ def _pencil_eigs(p: Plant, shift: float = 0.0) -> tuple[CArray, bool]:
     M[2 * n:, :n] = C
     M[2 * n:, n:2 * n] = B.T
     M[2 * n:, 2 * n:] = (D - D.T) - 1j * shift * np.eye(m) if shift else D - D.T
-    N = np.zeros((k, k))
-    N[:2 * n, :2 * n] = np.eye(2 * n)
-    alpha, beta = _ggev(M, N)
-    scale = max(float(np.linalg.norm(M, 1)), 1.0)
-    both_tiny = (np.abs(alpha) <= _SINGULAR * scale) & (np.abs(beta) <= _SINGULAR)
-    finite = (np.abs(beta) * _S_MAX > np.abs(alpha)) & ~both_tiny
-    return np.asarray(alpha[finite] / beta[finite]), bool(np.any(both_tiny))
+    alpha, beta = _ggev(M, _pencil_mass(n, k))
+    # ||M||_1 as numpy.linalg.norm(M, 1) computes it (the same sums), without its overhead
+    scale = max(float(np.abs(M).sum(axis=0).max()), 1.0)
+    a_abs, b_abs = np.abs(alpha), np.abs(beta)
+    both_tiny = (a_abs <= _SINGULAR * scale) & (b_abs <= _SINGULAR)
+    finite = (b_abs * _S_MAX > a_abs) & ~both_tiny
+    return np.asarray(alpha[finite] / beta[finite]), bool(both_tiny.any())
+
+
+#: ``blkdiag(I_2n, 0)`` of each pencil order (never written: ``ggev`` works on a copy).
+_MASS: dict[tuple[int, int], Array] = {}
+
+
+def _pencil_mass(n: int, k: int) -> Array:
+    """The right-hand matrix ``blkdiag(I_2n, 0)`` of :func:`_pencil_eigs`, order ``k``."""
+    N = _MASS.get((n, k))
+    if N is None:
+        N = np.zeros((k, k))
+        N[:2 * n, :2 * n] = np.eye(2 * n)
+        N.setflags(write=False)
+        _MASS[(n, k)] = N
+    return N
 
 
 #: LAPACK ``ggev`` and its workspace size for each (type, order) (queried once).
@@ -1240,7 +1302,13 @@ def _merge(points: Array) -> Array:
     resonance of damping ratio ``1e-15`` (merging within a relative ``1e-13`` had collapsed
     every offset of such a resonance into one point).
     """
-    return np.unique(points[np.isfinite(points) & (points > 0)])
+    # numpy.unique's own steps for a 1-d array (sort, keep the first of equal runs), without
+    # its overhead: no NaN is left to merge
+    x = np.sort(points[np.isfinite(points) & (points > 0)])
+    keep = np.empty(x.shape, dtype=bool)
+    keep[:1] = True
+    np.not_equal(x[1:], x[:-1], out=keep[1:])
+    return x[keep]
 
 
 def _merge_rows(P: Array) -> tuple[Array, NDArray[np.intp]]:
