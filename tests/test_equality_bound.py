@@ -81,3 +81,29 @@ def test_enclosure_contains_the_exact_residual_below_the_normal_range(n: int) ->
         B = -(A @ (Y @ C.T)) * (1 + (trial % 3) * 2.0 ** -30)
         mid, rad = equality_enclosure(A, B, C, Y)
         assert _contains(A, B, C, Y, mid, rad)
+
+
+@pytest.mark.parametrize("n", [2, 5, 12])
+def test_bound_of_a_subnormal_residual_is_not_zero(n: int) -> None:
+    """The squares of subnormal entries underflow to 0 in double: the Frobenius norm of the
+    enclosure is taken without them (a bound of 0 for a non-zero residual is not a bound)."""
+    import math
+
+    rng = np.random.default_rng(190 + n)
+    A = rng.standard_normal((n, n)) * 2.0 ** -540
+    Y = rng.standard_normal((n, n))
+    Y = Y @ Y.T
+    C = rng.standard_normal((1, n)) * 2.0 ** -520
+    B = -(A @ (Y @ C.T)) * (1 + 2.0 ** -30)
+    old = flint.ctx.prec
+    flint.ctx.prec = PREC
+    try:
+        R = arb(B) + arb(A) * (arb(Y) * arb(C.T))
+        scale = flint.arb(2) ** 1000  # the exact residual scaled into the normal range
+        low = [abs(float(R[i, 0].mid() * scale)) - float(R[i, 0].rad() * scale)
+               for i in range(n)]
+    finally:
+        flint.ctx.prec = old
+    exact_scaled = math.hypot(*(max(v, 0.0) for v in low)) * (1 - 4 * U)  # a lower bound
+    assert exact_scaled > 0
+    assert math.ldexp(equality_bound(A, B, C, Y), 1000) >= exact_scaled

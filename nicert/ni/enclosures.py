@@ -1302,7 +1302,10 @@ def equality_bound(A: Array, B: Array, C: Array, Y: Array) -> float:
     """Upper bound on ``||B + A Y C^T||_F`` for the exact data (see :func:`equality_enclosure`).
     """
     mid, rad = equality_enclosure(A, B, C, Y)
-    return float(np.sqrt(np.sum((np.abs(mid) + rad) ** 2))) * (1 + 4 * U)
+    # math.hypot scales (no squares that underflow: the sum of squares of subnormal entries
+    # is 0 in double) and errs by less than one ulp; 2^-1072 covers that ulp below the
+    # normal range
+    return math.hypot(*(np.abs(mid) + rad).ravel().tolist()) * (1 + 4 * U) + _SUBNORMAL_ULPS
 
 
 def equality_enclosure(A: Array, B: Array, C: Array, Y: Array) -> tuple[Array, Array]:
