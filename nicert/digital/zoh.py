@@ -90,6 +90,7 @@ from nicert.ni.enclosures import (
     arb,
     ball_to_numpy,
     components,
+    fro_upper,
     gamma,
     is_spd,
     precision,
@@ -686,7 +687,7 @@ def _m_max_upper(An: Array, Bn: Array, Cn: Array, Pn: Array, T: float,
         mid = 0.5 * (mid + mid.T)
         ev = np.linalg.eigvalsh(mid)
         nm = float(np.max(np.abs(ev)))
-        out.append((float(ev[-1]) + float(np.sqrt(np.sum(rad * rad))) * (1 + 4 * _EPS)
+        out.append((float(ev[-1]) + float(fro_upper(rad)) * (1 + 4 * _EPS)
                     + k * _EPS * nm) * (1 + 4 * _EPS))
     return out
 

@@ -67,6 +67,48 @@ def gamma(k: int) -> float:
     return k * U / (1.0 - k * U)
 
 
+def fro_upper(X: Array, axis: int | None = None) -> Any:
+    """Upper bound on the Euclidean (Frobenius) norm of ``|X|``, whole or along ``axis``, in
+    any range of magnitudes.
+
+    A plain ``sqrt(sum(x^2))`` is 0 when every entry is below ``1e-162`` (the squares
+    underflow), so it bounds nothing there. Here each slice is scaled by the power of two
+    ``2^-e`` of its largest entry (exact, except an entry that underflows, which loses less
+    than ``2^-1074`` in scaled units); the sum of its ``N`` squares is evaluated in floating
+    point (relative error ``gamma_(N+1)`` with the squares, and less than ``2^-1074`` for
+    each square that underflows); the root (``u``) and the scaling back (exact in the normal
+    range) follow, with ``2^-1072`` added for a result below the normal range. Not finite
+    where ``X`` has an entry that is not finite.
+
+    Parameters
+    ----------
+    X : ndarray
+        Any real or complex array (its moduli are taken).
+    axis : int, optional
+        The axis to take the norm along (default: the whole array).
+
+    Returns
+    -------
+    float or ndarray
+        The bound (a float for ``axis=None``, else an array without ``axis``).
+    """
+    A = np.abs(np.asarray(X))
+    if axis is None:
+        A = A.reshape(-1)
+        axis = 0
+    N = A.shape[axis]
+    with np.errstate(all="ignore"):
+        mx = np.max(A, axis=axis, keepdims=True, initial=0.0)
+        good = np.isfinite(mx) & (mx > 0)
+        e = np.frexp(np.where(good, mx, 1.0))[1]
+        S = np.sum(np.square(np.ldexp(A, -e)), axis=axis)
+        r = np.sqrt(S * (1.0 + gamma(N + 1)) + N * 2.0 ** -1074) * (1.0 + 2.0 * U)
+        out = np.ldexp(r, np.squeeze(e, axis=axis)) * (1.0 + 2.0 * U) + _SUBNORMAL_ULPS
+        mxs = np.squeeze(mx, axis=axis)
+        out = np.where(mxs == 0, 0.0, np.where(np.isfinite(mxs), out, mxs))
+    return float(out) if out.ndim == 0 else out
+
+
 def norm2(M: Array) -> float:
     """``||M||_2``: the Euclidean norm for a row or a column (no SVD), else the largest
     singular value."""
@@ -1302,10 +1344,7 @@ def equality_bound(A: Array, B: Array, C: Array, Y: Array) -> float:
     """Upper bound on ``||B + A Y C^T||_F`` for the exact data (see :func:`equality_enclosure`).
     """
     mid, rad = equality_enclosure(A, B, C, Y)
-    # math.hypot scales (no squares that underflow: the sum of squares of subnormal entries
-    # is 0 in double) and errs by less than one ulp; 2^-1072 covers that ulp below the
-    # normal range
-    return math.hypot(*(np.abs(mid) + rad).ravel().tolist()) * (1 + 4 * U) + _SUBNORMAL_ULPS
+    return float(fro_upper(np.abs(mid) + rad))
 
 
 def equality_enclosure(A: Array, B: Array, C: Array, Y: Array) -> tuple[Array, Array]:
@@ -1752,7 +1791,7 @@ class AdjointResponse:
 def _fro_upper(M: flint.arb_mat) -> float:
     """Upper bound on the Frobenius norm of a ball matrix."""
     mid, rad = ball_to_numpy(M)
-    return float(np.sqrt(np.sum((np.abs(mid) + rad) ** 2))) * (1 + 4 * U)
+    return float(fro_upper(np.abs(mid) + rad))
 
 
 #: Refinement steps of ``V^{-1} B`` with exact residuals in :class:`ModalEnclosure`.
@@ -1812,7 +1851,7 @@ class ModalEnclosure:
             P = np.abs(p_m + 1j * q_m) + p_r + q_r
             # |E| <= P + rho / (1 - rho) ||P||_inf entrywise; its Frobenius norm bounds ||E||_2
             Eb = P + rho / (1 - rho) * float(np.max(np.sum(P, axis=1))) * (1 + 8 * U)
-            self.e_norm = float(np.sqrt(np.sum(Eb * Eb))) * (1 + 4 * n * U)
+            self.e_norm = float(fro_upper(Eb)) * (1 + 4 * n * U)
             # X = V^{-1} B as a double-double, refined with exact residuals R = B - V X
             Bball = arb(Bb)
             Xh = Z @ Bb
@@ -1828,15 +1867,15 @@ class ModalEnclosure:
             Ri = -(Vr * Xi + Vi * Xr)
             ZRr, ZRi = cmul(Zr, Zi, Rr, Ri)
             self.x_err = (_fro_upper(ZRr) + _fro_upper(ZRi)) / (1 - rho2) * (1 + 8 * U)
-            self.x_norm = float(np.linalg.norm(Xh + Xl)) * (1 + 4 * n * U) + self.x_err
+            self.x_norm = float(fro_upper(Xh + Xl)) * (1 + 4 * n * U) + self.x_err
             CVr = arb(Cb) * Vr
             CVi = arb(Cb) * Vi
             cv_m = ball_to_numpy(CVr)
             cv_i = ball_to_numpy(CVi)
             # column norms of C V, rounded up: ||(C V) K^{-1}||_F from them per frequency
-            self.cv_col = np.sqrt(np.sum((np.abs(cv_m[0]) + cv_m[1]) ** 2
-                                         + (np.abs(cv_i[0]) + cv_i[1]) ** 2, axis=0)) * (
-                                             1 + 4 * m * U)
+            self.cv_col = fro_upper(np.concatenate([np.abs(cv_m[0]) + cv_m[1],
+                                                    np.abs(cv_i[0]) + cv_i[1]]), axis=0) * (
+                                                        1 + 4 * m * U)
             self.lam_hi, self.lam_lo = ref.lam, ref.lam_lo
             # ball entries for the per-frequency sums
             self._cv = [[flint.acb(CVr[i, k], CVi[i, k]) for k in range(n)] for i in range(m)]
@@ -1863,8 +1902,7 @@ class ModalEnclosure:
         eta = kinv * self.e_norm
         if not eta < 0.5:
             return None
-        cvk = float(np.sqrt(np.sum((self.cv_col / np.maximum(dist, 1e-300)) ** 2))) * (
-            1 + 4 * n * U)
+        cvk = float(fro_upper(self.cv_col / np.maximum(dist, 1e-300))) * (1 + 4 * n * U)
         # (1 + 16 u): the rounding of this float evaluation of the bound itself
         extra = cvk * (self.x_err + self.e_norm * kinv / (1 - eta) * self.x_norm) * (
             1 + 16 * U)
