@@ -319,3 +319,37 @@ def test_congruence_with_non_orthonormal_N(seed: int, monkeypatch: pytest.Monkey
     assert congruence.status == dense.status == "optimal"
     assert congruence.margin == pytest.approx(dense.margin, rel=1e-6)
     assert congruence.margin == pytest.approx(prob.margin(congruence.Y))
+
+
+def test_sdp_route_normalises_modal_coordinates() -> None:
+    """The ``sdp`` route hands :func:`solve_reduced` an ``O(1)`` state matrix.
+
+    Modal coordinates of a balanced, normalised plant in coordinates of condition ``1e2``
+    have ``||Am||_2`` (the spectral radius) of order ``1e-4``; with the LMI that small,
+    Clarabel stopped with ``NumericalError`` on this plant (``solver_error``). The LMI is
+    homogeneous in ``A``, so the route solves with ``A / ||A||_2``; its ``Y`` is re-checked.
+    """
+    from nicert.models.families import random_ni_plant
+    from nicert.ni.lemma.routes import candidates, prepare
+
+    plant = random_ni_plant(10, 1, rng=6, condition=1e2)
+    prep = prepare(plant)
+    assert prep.modal is not None and np.linalg.norm(prep.modal.Am, 2) < 1e-3
+    (cand,) = candidates(prep, routes=("sdp",))
+    assert cand.Y is not None, cand.reason
+    assert check_lemma(plant, cand.Y).report.passed
+
+
+def test_weak_mode_plant_is_certified_by_the_sdp() -> None:
+    """A plant with a numerically uncontrollable and unobservable mode (``psi = -8.2e-10``
+    at 31 rad/s, residue ``1e-20`` of the others): rounding leaves that mode not NI on its
+    own, the modal, Riccati and refined candidates fail the check, and the reduced SDP in
+    modal coordinates (normalised, see above) gives the certificate; it was ``inconclusive``.
+    """
+    from nicert import certify
+    from nicert.models.families import random_ni_plant
+
+    plant = random_ni_plant(20, 1, rng=1056, condition=1e2)
+    cert = certify(plant)
+    assert cert.status == "ni" and cert.route == "sdp", cert.attempts
+    assert check_lemma(plant, cert.Y).report.passed

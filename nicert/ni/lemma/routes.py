@@ -599,11 +599,27 @@ def _sdp(w: _Work) -> Reduced:
             raise RiccatiFailure(f"{n - k} states exceed the SDP fallback's limit "
                                  f"{SDP_MAX_STATES} (its cost grows like n^6)")
         red = reduce_problem(Az[k:, k:], Cz[:, k:], bz[k:])
-        res = solve_reduced(ReducedProblem(A=red.A, Y0=red.Y0, U=red.U, W=red.W))
+        res = solve_reduced(ReducedProblem(A=red.A / _lmi_scale(red.A), Y0=red.Y0, U=red.U,
+                                           W=red.W))
         if res.Y is None:
             raise RiccatiFailure(f"reduced SDP: {res.status}: {res.message}")
         Yz[k:, k:] = res.Y
     return Reduced(Yz, w.scaled.then(Congruence(T)))
+
+
+def _lmi_scale(A: Array) -> float:
+    """``||A||_2``, the factor that gives the reduced SDP its ``O(1)`` state matrix (1 if 0).
+
+    The LMI ``W^T (A Y + Y A^T) W <= 0`` is positively homogeneous in ``A`` and the equality
+    is encoded in ``Y0`` and ``U``, so ``A / ||A||_2`` has the same feasible ``Y``; only the
+    margin's balance between ``Y > 0`` and the LMI changes. Modal coordinates need it: their
+    ``||Am||_2`` is the spectral radius, which for a balanced, normalised plant in
+    ill-conditioned coordinates is far below one (random NI plants with ``condition=1e2``:
+    ``1e-4 .. 1e-2``), and with the LMI's entries that small Clarabel stopped with
+    ``NumericalError`` at its first iteration.
+    """
+    s = float(np.linalg.norm(A, 2))
+    return s if np.isfinite(s) and s > 0.0 else 1.0
 
 
 _BLOCK_RTOL = 1e-6
