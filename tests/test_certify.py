@@ -334,3 +334,16 @@ def test_time_limit_gives_inconclusive_with_the_reason() -> None:
 def test_bad_time_limit_is_a_named_error(bad: object) -> None:
     with pytest.raises(nicert.ParameterError, match="time_limit"):
         certify(examples.mems_nanopositioner(), time_limit=bad)  # type: ignore[arg-type]
+
+
+def test_negligible_mode_is_moved_onto_its_face_by_the_modal_route() -> None:
+    """One drawn residue ``psi^2 = 7e-19`` among ``O(1)`` ones (a numerically uncontrollable
+    and unobservable mode at 31 rad/s): in coordinates of condition 1e2 its modal data are
+    5.7e-2 ``|phi|`` off the face ``M = 0``, beyond the default reach 1e-2, and every route
+    failed (``inconclusive``). A negligible mode may be moved up to ``|phi|``; the modal ``Y``
+    passes the check.
+    """
+    plant = random_ni_plant(20, 1, rng=1056, condition=1e2)
+    cert = certify(plant)
+    assert cert.status is Status.NI and cert.route == "modal", cert.attempts
+    assert nicert.check_lemma(plant, cert.Y).report.passed

@@ -340,16 +340,16 @@ def test_sdp_route_normalises_modal_coordinates() -> None:
     assert check_lemma(plant, cand.Y).report.passed
 
 
-def test_weak_mode_plant_is_certified_by_the_sdp() -> None:
+def test_weak_mode_plant_sdp_route() -> None:
     """A plant with a numerically uncontrollable and unobservable mode (``psi = -8.2e-10``
     at 31 rad/s, residue ``1e-20`` of the others): rounding leaves that mode not NI on its
-    own, the modal, Riccati and refined candidates fail the check, and the reduced SDP in
-    modal coordinates (normalised, see above) gives the certificate; it was ``inconclusive``.
+    own, so the plant needs a coupled ``Y``; the reduced SDP in modal coordinates (normalised,
+    see above) finds one the checker accepts (it was ``solver_error``).
     """
-    from nicert import certify
     from nicert.models.families import random_ni_plant
+    from nicert.ni.lemma.routes import candidates, prepare
 
     plant = random_ni_plant(20, 1, rng=1056, condition=1e2)
-    cert = certify(plant)
-    assert cert.status == "ni" and cert.route == "sdp", cert.attempts
-    assert check_lemma(plant, cert.Y).report.passed
+    (cand,) = candidates(prepare(plant), routes=("sdp",))
+    assert cand.Y is not None, cand.reason
+    assert check_lemma(plant, cand.Y).report.passed

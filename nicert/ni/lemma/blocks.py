@@ -64,7 +64,7 @@ def first_order_blocks(a: Array, C: Array, b: Array, *, rtol: float = 1e-6
     return y, ok
 
 
-def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6, reach: float = 0.0
+def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6, reach: float | Array = 0.0
                 ) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
     """Closed-form ``Y_k`` for 2x2 mode blocks.
 
@@ -78,10 +78,10 @@ def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6, reach: floa
         Blocks of ``-A^{-1} B``.
     rtol : float
         Relative tolerance for ranks, the forced face ``M = 0`` and consistency.
-    reach : float
+    reach : float or ndarray of shape (K,)
         Largest relative change of the known part ``phi = Y_k u`` allowed to move a rank-one
         block whose ``M`` is beyond the slack exactly onto its face ``M = 0`` (see
-        :func:`_onto_face`); 0 (the default) moves none.
+        :func:`_onto_face`), one for all blocks or one per block; 0 (the default) moves none.
 
     Returns
     -------
@@ -164,7 +164,7 @@ def mode_blocks(A: Array, C: Array, b: Array, *, rtol: float = 1e-6, reach: floa
     return Y, ok, infeasible
 
 
-def _mode_blocks_siso(A: Array, c: Array, b: Array, *, rtol: float, reach: float
+def _mode_blocks_siso(A: Array, c: Array, b: Array, *, rtol: float, reach: float | Array
                       ) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
     """:func:`mode_blocks` for one input and output, written out component by component.
 
@@ -218,7 +218,8 @@ def _mode_blocks_siso(A: Array, c: Array, b: Array, *, rtol: float, reach: float
 
 
 def _onto_face(t11: Array, t12: Array, y11: Array, y12: Array, M: Array, scale: Array,
-               reach: float) -> tuple[Array, Array, Array, NDArray[np.bool_], NDArray[np.bool_]]:
+               reach: float | Array
+               ) -> tuple[Array, Array, Array, NDArray[np.bool_], NDArray[np.bool_]]:
     """Move ``phi = Y_k u`` onto the face ``M = 0`` when ``M`` is beyond ``_FACE_SLACK``.
 
     ``M = 2 (t11 y11 + t12 y12)`` is zero in exact arithmetic for a mode of relative degree

@@ -511,8 +511,9 @@ def _mode_blocks_many(Ak: Array, Ck: Array, bk: Array, owner: Array,
     each block). Its SVD fails for the whole array when one member's data are not finite:
     then each member's blocks are solved alone, and a member whose SVD fails gets the error
     in ``err`` (its blocks are marked neither solved nor infeasible)."""
+    reach = _face_reach(Ck, bk, owner)
     try:
-        return mode_blocks(Ak, Ck, bk, rtol=_BLOCK_RTOL, reach=_FACE_REACH)
+        return mode_blocks(Ak, Ck, bk, rtol=_BLOCK_RTOL, reach=reach)
     except np.linalg.LinAlgError:
         L = Ak.shape[0]
         Yk, ok, inf = np.zeros((L, 2, 2)), np.zeros(L, dtype=bool), np.zeros(L, dtype=bool)
@@ -520,11 +521,27 @@ def _mode_blocks_many(Ak: Array, Ck: Array, bk: Array, owner: Array,
             j = np.nonzero(owner == k)[0]
             try:
                 Yk[j], ok[j], inf[j] = mode_blocks(Ak[j], Ck[j], bk[j], rtol=_BLOCK_RTOL,
-                                                   reach=_FACE_REACH)
+                                                   reach=reach[j])
             except np.linalg.LinAlgError as exc:
                 if err[k] is None:
                     err[k] = exc.with_traceback(None)
         return Yk, ok, inf
+
+
+def _face_reach(Ck: Array, bk: Array, owner: Array) -> Array:
+    """Per-block reach of the move onto the face ``M = 0`` (see :data:`_FACE_REACH`).
+
+    A mode whose weight ``||C_k|| ||b_k||`` (the size of its ``G(0)`` term) is at most
+    :data:`_NEGLIGIBLE_MODE` times the largest of its member's modes is numerically
+    uncontrollable and unobservable: its modal data are rounding of the rest of the plant, far
+    off in relative terms, so it may be moved any distance up to ``|phi|`` (reach 1). The
+    assembled ``Y`` is checked as always; a block no larger reach could move stays as before.
+    """
+    g = (np.linalg.norm(Ck.reshape(Ck.shape[0], -1), axis=1)
+         * np.linalg.norm(bk.reshape(bk.shape[0], -1), axis=1))
+    gmax = np.zeros(int(owner.max()) + 1 if owner.size else 0)
+    np.maximum.at(gmax, owner, g)
+    return np.where(g <= _NEGLIGIBLE_MODE * gmax[owner], 1.0, _FACE_REACH)
 
 
 def _rest_blocks(Yz: Array, Am: Array, Cm: Array, Ti_b: Array,
@@ -629,6 +646,11 @@ _BLOCK_RTOL = 1e-6
 #: (gauss n = 2000: one mode, 1.3e-3). A heuristic of the construction, not of the verdict:
 #: the assembled ``Y`` (and so the changed ``b``) is checked independently.
 _FACE_REACH = 1e-2
+#: A mode whose ``||C_k|| ||b_k||`` is at most this fraction of the largest of its plant's is
+#: negligible: its move onto the face may reach ``|phi|`` (see :func:`_face_reach`). One drawn
+#: residue ``psi^2 = 7e-19`` among ``O(1)`` ones (random_ni_plant(20, 1, rng=1056), weight
+#: ratio 5e-20) needs a move of 5.7e-2 ``|phi|`` in coordinates of condition 1e2.
+_NEGLIGIBLE_MODE = 1e-12
 #: Largest stable part handed to the SDP fallback (its cost grows like ``n^6``).
 SDP_MAX_STATES = 30
 #: Largest plant handed to the Riccati routes: their Hamiltonian has ``2n`` states, so one
