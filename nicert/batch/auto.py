@@ -47,7 +47,12 @@ __all__ = ["MIN_GAIN", "MIN_WORK_S", "SMALL", "WORKER_PILOT_S", "Choice", "choos
 SMALL = 64
 #: A resumed run whose pending members take less than this many seconds here (by the
 #: ``time_s`` of the rows already written) runs in this process: a pool would not pay off.
-MIN_WORK_S = 2.0
+#: Measured (2026-12-22, ``nicert batch --resume``, 2 workers, mixed n = 10 family): with
+#: 300 members left (1.2 s by the rows' ``time_s``, about 0.5 s of work) a pool and this
+#: process tie (1.64-1.96 s against 1.72-2.07 s); with 130 left the pool lost (up to 1.81 s
+#: against 1.30-1.44 s); with 1000 left (1.9 s by the rows) this process took 0.58x the fresh
+#: run's rate where the fresh run's pool ran at 1.6x. (It was 2 s.)
+MIN_WORK_S = 1.0
 #: Seconds of work (at this process's measured cost) in each worker's pilot chunk.
 WORKER_PILOT_S = 0.4
 #: Seconds of work in a chunk certified here while the pool starts (small, so the switch to
