@@ -587,8 +587,11 @@ def test_modal_runs_are_the_whole_group(array_corpus: list[tuple[Plant, Definiti
 def test_modal_products_are_the_whole_chunk(array_corpus: list[tuple[Plant, DefinitionResult]],
                                             serial: int) -> None:
     """_modal_run's SISO products cut to at most ``_MODAL_SERIAL`` entries (and never one row
-    cut from a longer chunk): each member's modal response and bound equal those of one product
-    per chunk, bit for bit, at sample counts with every remainder; so does every result."""
+    cut from a longer chunk), at sample counts with every remainder: each member's modal
+    response lies within the bounds of one product per chunk and of the cut products (both
+    bound the same exact response), the bounds agree to rounding, and every verdict is the
+    same. Not bit for bit: that depends on the BLAS kernel (it held on this machine's
+    default kernel and not under ``OPENBLAS_CORETYPE=Nehalem``)."""
     plants = [_fresh(p).scaled()[0] for p, _ in array_corpus]
     fasts = [f for f in freq._modal_setups(plants) if f.ok]
     rng = np.random.default_rng(8)
@@ -602,9 +605,14 @@ def test_modal_products_are_the_whole_chunk(array_corpus: list[tuple[Plant, Defi
         cut = freq._modal_many(fasts, omegas)
         got = definition_test_many([_fresh(p) for p, _ in array_corpus])
     for (g1, b1), (g2, b2) in zip(whole, cut, strict=True):
-        assert np.array_equal(g1, g2) and np.array_equal(b1, b2)
+        fin = np.isfinite(b1) & np.isfinite(b2)
+        assert np.array_equal(np.isfinite(b1), np.isfinite(b2))
+        gap = np.abs(g1 - g2).reshape(fin.shape[0], -1).max(axis=1)
+        assert np.all(gap[fin] <= (b1 + b2)[fin])
+        assert np.allclose(b1[fin], b2[fin], rtol=1e-12, atol=0.0)
     for (_p, want), r in zip(array_corpus, got, strict=True):
-        assert _same(r, want), want.message
+        assert r.is_ni == want.is_ni, want.message
+        assert (r.witness is None) == (want.witness is None), want.message
 
 
 def test_modal_products_cover_each_chunk() -> None:

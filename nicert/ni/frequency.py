@@ -763,12 +763,15 @@ def _modal_products(start: int, end: int, step: int, n: int, m: int) -> list[sli
     most :data:`_MODAL_SERIAL` entries (``n`` per row) and at least 2 rows.
 
     A chunk of one row (numpy's vector product: another BLAS kernel) stays one product; any
-    other product has at least 2 rows, for which BLAS's matrix-vector product (and the real
-    products by ``S2``, ``S1``) gives each row the value it has in the whole chunk's product,
-    bit for bit (``tests/test_definition_stack.py``; the complex matrix-matrix product of
-    ``m > 1`` does not, so its chunks are not cut). Soundness does not rest on that: the
-    bound of the sum (``gamma_n sum_i |c_i||b_i| / |jw - lambda_i|``) holds in any order of
-    summation.
+    other product has at least 2 rows. The cuts are counted from the member's own first row,
+    so a member's products, and its floats, are the same alone and in any stack. Whether a
+    cut product gives each row the bits of the whole chunk's product depends on the BLAS
+    kernel (on this machine's default kernel it does; under ``OPENBLAS_CORETYPE=Nehalem`` the
+    real products of the bound differ in the last bits; the complex matrix-matrix product of
+    ``m > 1`` differs on both, which is why its chunks are not cut). Soundness does not rest
+    on it: the bound of the sum (``gamma_n sum_i |c_i||b_i| / |jw - lambda_i|``) holds in any
+    order of summation (``tests/test_definition_stack.py`` checks that cut and whole products
+    lie within each other's bounds).
     """
     rows = step if m > 1 else max(3, _MODAL_SERIAL // max(n, 1))
     if 0 < end - start <= min(rows, step):  # the common case: one product
