@@ -1090,8 +1090,10 @@ def _pencil_eigs(p: Plant, shift: float = 0.0) -> tuple[CArray, bool]:
     return np.asarray(alpha[finite] / beta[finite]), bool(both_tiny.any())
 
 
-#: ``blkdiag(I_2n, 0)`` of each pencil order (never written: ``ggev`` works on a copy).
+#: ``blkdiag(I_2n, 0)`` of each pencil order (never written: ``ggev`` works on a copy), kept
+#: up to order :data:`_MASS_MAX` (a lossless plant's QZ at n = 2000 would keep 128 MB).
 _MASS: dict[tuple[int, int], Array] = {}
+_MASS_MAX = 256
 
 
 def _pencil_mass(n: int, k: int) -> Array:
@@ -1101,7 +1103,8 @@ def _pencil_mass(n: int, k: int) -> Array:
         N = np.zeros((k, k))
         N[:2 * n, :2 * n] = np.eye(2 * n)
         N.setflags(write=False)
-        _MASS[(n, k)] = N
+        if k <= _MASS_MAX:
+            _MASS[(n, k)] = N
     return N
 
 
